@@ -1,0 +1,128 @@
+"""Generalized inertia, damping and moment of a one-degree-of-freedom operation.
+
+The paper's equation of motion (its eq. 1) is  I(θ) θ'' + C(θ) θ'² = M(θ, θ') with
+
+* I(θ) = Σ mᵢ (h_gix² + h_giy²) + Iᵢ hᵢ²                    (eq. 2), kg·m² (or kg)
+* C(θ) = Σ mᵢ (h_gix h'_gix + h_giy h'_giy) + Iᵢ hᵢ h'ᵢ = ½ dI/dθ   (eq. 3)
+* M(θ, θ') = h · Q, the virtual work of every force element per unit δθ.
+
+Here h is the vector of first-order kinematic coefficients of every body's CG and angle
+(h_gix, h_giy, hᵢ in the paper's notation) and h' the second-order ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from toggledyn.dynamics.forces import ForceEval, ForceSet, resolve_free_lengths
+from toggledyn.errors import SimulationError
+from toggledyn.kinematics.path import Path
+from toggledyn.kinematics.system import KinState, System
+from toggledyn.model.elements import Mechanism, Operation
+
+
+@dataclass(frozen=True)
+class Generalized:
+    """Generalized quantities at one state.
+
+    ``I`` kg·m² (kg for a prismatic coordinate), ``C`` = ½ dI/dθ, ``M`` N·m (N);
+    ``alpha`` = θ'' = (M − C θ'²)/I; ``ks`` the kinematic state; ``forces`` the force
+    evaluation (potential J, damper power W, per-element states).
+    """
+
+    theta: float
+    omega: float
+    I: float
+    C: float
+    M: float
+    alpha: float
+    ks: KinState
+    forces: ForceEval
+
+
+class Dynamics:
+    """A mechanism compiled for one operation: its path, force elements and equation
+    of motion.
+
+    Parameters
+    ----------
+    mech: the mechanism description.
+    operation: an :class:`Operation`, an operation name, or None for the first one.
+    free_lengths: resolved spring free lengths / free angles; by default computed from
+        the springs' free lengths or preloads at the start of the model's first
+        operation.
+    theta0: assemble at this coordinate instead of the operation's ``theta0``.
+    """
+
+    def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
+                 free_lengths: dict[str, float] | None = None,
+                 theta0: float | None = None, guess: np.ndarray | None = None) -> None:
+        op = operation if isinstance(operation, Operation) else mech.operation(operation)
+        self.mech = mech
+        self.op = op
+        self.system = System(mech, op)
+        ForceSet(self.system, {})  # registers the force elements' points
+        self.system.sealed = True
+        self.theta0 = op.theta0 if theta0 is None else float(theta0)
+        self.path = Path(self.system, self.theta0, guess=guess)
+        if free_lengths is None:
+            first = mech.operations[0] if mech.operations else op
+            if first is op or first.name == op.name:
+                ref_state = self.path.state(op.theta0)
+                free_lengths = resolve_free_lengths(mech, ref_state, self.system)
+            else:
+                ref = Dynamics(mech, first, free_lengths={})
+                free_lengths = resolve_free_lengths(
+                    mech, ref.path.state(first.theta0), ref.system)
+        self.free_lengths = dict(free_lengths)
+        self.forces = ForceSet(self.system, self.free_lengths)
+
+    # ------------------------------------------------------------- quantities
+    def inertia_terms(self, ks: KinState) -> tuple[float, float]:
+        """(I, C) at kinematic state ``ks`` — eqs. 2 and 3."""
+        m = self.system.mass_diag
+        return float(np.dot(m, ks.h * ks.h)), float(np.dot(m, ks.h * ks.hp))
+
+    def at(self, theta: float, omega: float = 0.0) -> Generalized:
+        """All generalized quantities at θ (rad or m) and θ' (rad/s or m/s)."""
+        ks = self.path.state(theta)
+        I, C = self.inertia_terms(ks)
+        fe = self.forces.evaluate(ks, omega)
+        if not I > 0:
+            raise SimulationError(
+                f"operation {self.op.name!r}: generalized inertia I = {I:.3g} at θ = {theta:.6g}"
+                " is not positive; every moving body needs mass, and a body that only "
+                "rotates needs a centroidal inertia > 0")
+        alpha = (fe.M - C * omega * omega) / I
+        return Generalized(theta, omega, I, C, fe.M, alpha, ks, fe)
+
+    def I(self, theta: float) -> float:  # noqa: E743 - the paper's symbol
+        """Generalized inertia I(θ), eq. 2."""
+        return self.inertia_terms(self.path.state(theta))[0]
+
+    def C(self, theta: float) -> float:
+        """Generalized damping C(θ) = ½ dI/dθ, eq. 3."""
+        return self.inertia_terms(self.path.state(theta))[1]
+
+    def M(self, theta: float, omega: float = 0.0) -> float:
+        """Generalized moment M(θ, θ') by virtual work of every force element."""
+        return self.forces.evaluate(self.path.state(theta), omega).M
+
+    def kinetic_energy(self, ks: KinState, omega: float) -> np.ndarray:
+        """Kinetic energy of every free body (J), eq. 6: ½ m v² + ½ I ω²."""
+        m = self.system.mass_diag.reshape(-1, 3)
+        hb = ks.h.reshape(-1, 3)
+        return 0.5 * omega * omega * np.sum(m * hb * hb, axis=1)
+
+    def grid(self, thetas: np.ndarray, omega: float = 0.0) -> dict[str, np.ndarray]:
+        """I, C, M (and the potential energy V) on a grid of θ values."""
+        thetas = np.asarray(thetas, float)
+        out = {k: np.empty(len(thetas)) for k in ("theta", "I", "C", "M", "V")}
+        for k, th in enumerate(thetas):
+            g = self.at(float(th), omega)
+            out["theta"][k] = th
+            out["I"][k], out["C"][k], out["M"][k] = g.I, g.C, g.M
+            out["V"][k] = g.forces.potential
+        return out

@@ -1,0 +1,43 @@
+"""The exception tree of toggledyn.
+
+Every error raised on bad input derives from :class:`ToggledynError` and from the
+matching built-in exception, so callers may catch either.  Messages name the element
+at fault, what was given, what was expected and how to fix it.
+"""
+
+from __future__ import annotations
+
+
+class ToggledynError(Exception):
+    """Root of all toggledyn errors."""
+
+
+class ModelError(ToggledynError, ValueError):
+    """A model description is invalid (unknown reference, bad value, wrong mobility)."""
+
+    def __init__(self, message: str, element: str | None = None) -> None:
+        self.element = element
+        super().__init__(f"{element}: {message}" if element else message)
+
+
+class UnitError(ModelError):
+    """A quantity in a model or study file has missing or wrong units."""
+
+
+class AssemblyError(ToggledynError, RuntimeError):
+    """The loop-closure equations cannot be solved at the requested coordinate."""
+
+    def __init__(self, message: str, theta: float | None = None, residual: float | None = None,
+                 joint: str | None = None) -> None:
+        self.theta = theta
+        self.residual = residual
+        self.joint = joint
+        super().__init__(message)
+
+
+class LockupError(AssemblyError):
+    """The constraint Jacobian is singular: the input coordinate cannot move further."""
+
+
+class SimulationError(ToggledynError, RuntimeError):
+    """The integration failed (non-finite state, non-positive generalized inertia, ...)."""

@@ -1,0 +1,324 @@
+"""Position analysis along the generalized coordinate: assembly, branch tracking,
+lock-up and dead-centre (toggle) detection.
+
+A :class:`Path` assembles the mechanism once and then follows one assembly branch by
+continuation: it keeps *anchors* (solved configurations, at most ``step`` apart) and
+answers :meth:`Path.state` for any θ by a Taylor predictor from the nearest anchor and a
+Newton corrector.  The answer for a given θ therefore does not depend on the order in
+which θ values are asked for, and the branch cannot jump.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from toggledyn.errors import AssemblyError, LockupError, ModelError
+from toggledyn.kinematics.system import KinState, System
+
+
+@dataclass(frozen=True)
+class Lockup:
+    """The input cannot move past ``theta`` in direction ``direction`` (+1 / −1)."""
+
+    theta: float
+    direction: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class DeadCentre:
+    """A toggle (dead-centre) position: ``output``'s velocity coefficient is zero."""
+
+    output: str
+    theta: float
+    value: float
+    kind: str  # "maximum" or "minimum" of the output along θ
+
+
+class Path:
+    """The assembly branch of a :class:`System` through the starting coordinate.
+
+    Parameters
+    ----------
+    system: the compiled mechanism.
+    theta0: the coordinate to assemble at (rad or m).
+    guess: starting coordinates for assembly (default: the drawing position).
+    step: largest anchor spacing (default 2° for a revolute coordinate, 1 % of the
+        mechanism size for a prismatic one).
+    """
+
+    def __init__(self, system: System, theta0: float, guess: np.ndarray | None = None,
+                 step: float | None = None) -> None:
+        self.sys = system
+        self.scale = system.length_scale()
+        self.tol = 1e-12 * max(self.scale, 1.0)
+        if step is None:
+            step = math.radians(2.0) if system.drive_kind == "revolute" else 0.01 * self.scale
+        self.step = float(step)
+        self.limits: dict[int, Lockup] = {}
+        self._check_mobility(guess)
+        q0 = self._assemble(theta0, guess)
+        a0 = self._complete(theta0, q0)
+        self.theta0 = float(theta0)
+        # anchors on each side of theta0, ordered outwards
+        self._up: list[KinState] = [a0]
+        self._down: list[KinState] = [a0]
+        self._up_t: list[float] = [a0.theta]
+        self._down_t: list[float] = [-a0.theta]
+        self.branch_sign = math.copysign(1.0, a0.detJ)
+
+    # --------------------------------------------------------------- checks
+    def _check_mobility(self, guess: np.ndarray | None) -> None:
+        s = self.sys
+        g = s.grubler()
+        q = s.drawn_q() if guess is None else guess
+        m_rank = s.constraint_rank(q)
+        if g != 1 or m_rank != 1:
+            raise ModelError(
+                f"the mechanism must have exactly one degree of freedom for operation "
+                f"{s.op.name!r}: Grübler count gives {g} (3×{s.nb} coordinates − "
+                f"{s.n_constraints} constraints) and the constraint Jacobian rank gives {m_rank} "
+                "at the drawing position; "
+                + ("add a joint or lock a body" if max(g, m_rank) > 1 else
+                   "remove a joint or unlock a body (redundant constraints are not supported)"),
+                f"operation {s.op.name}",
+            )
+
+    # -------------------------------------------------------------- solving
+    def newton(self, q: np.ndarray, theta: float, maxit: int = 12,
+               damped: bool = False) -> tuple[np.ndarray, bool, float]:
+        """Newton–Raphson on [Φ; θ(q) − θ] from ``q``; returns (q, converged, |residual|)."""
+        q, ok, res, _ = self._newton(q, theta, maxit, damped)
+        return q, ok, res
+
+    def _residual(self, q: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = self.sys
+        P, rel = s.points(q)
+        F = np.concatenate((s._phi(q, P), (s.coordinate(q, P) - theta,)))
+        return F, P, rel
+
+    def _newton(self, q: np.ndarray, theta: float, maxit: int, damped: bool
+                ) -> tuple[np.ndarray, bool, float, tuple | None]:
+        """Newton iterations; on success also returns (P, rel, J) at the solution."""
+        s = self.sys
+        q = q.copy()
+        res = math.inf
+        for _ in range(maxit):
+            F, P, rel = self._residual(q, theta)
+            res = float(np.max(np.abs(F)))
+            if not math.isfinite(res):
+                return q, False, res, None
+            J = s.jacobian(q, P, rel)
+            if res < self.tol:
+                return q, True, res, (P, rel, J)
+            try:
+                dq = np.linalg.solve(J, -F)
+            except np.linalg.LinAlgError:
+                return q, False, res, None
+            if damped:
+                big = float(np.max(np.abs(dq[2::3]))) if s.nb else 0.0
+                if big > 0.5:
+                    dq *= 0.5 / big
+                lam = 1.0
+                while lam > 2e-4:
+                    Ft, _, _ = self._residual(q + lam * dq, theta)
+                    if np.max(np.abs(Ft)) < res:
+                        break
+                    lam *= 0.5
+                q = q + lam * dq
+            else:
+                q = q + dq
+        F, P, rel = self._residual(q, theta)
+        res = float(np.max(np.abs(F)))
+        if res < self.tol * 10:
+            return q, True, res, (P, rel, s.jacobian(q, P, rel))
+        return q, False, res, None
+
+    def _complete(self, theta: float, q: np.ndarray, pre: tuple | None = None) -> KinState:
+        """Kinematic coefficients h, h' at a solved configuration."""
+        s = self.sys
+        if pre is None:
+            P, rel = s.points(q)
+            J = s.jacobian(q, P, rel)
+        else:
+            P, rel, J = pre
+        try:
+            Ji = np.linalg.inv(J)
+        except np.linalg.LinAlgError:
+            raise LockupError(
+                f"singular constraint Jacobian at θ = {theta:.6g}: lock-up", theta=theta) from None
+        h = Ji[:, -1].copy()
+        hp = -(Ji @ s.gamma(q, P, rel, h))
+        return KinState(theta, q, h, hp, P, rel, float(np.linalg.det(J)))
+
+    def _assemble(self, theta0: float, guess: np.ndarray | None) -> np.ndarray:
+        s = self.sys
+        q = s.drawn_q() if guess is None else np.asarray(guess, float).copy()
+        theta_d = s.coordinate(q)
+        q, ok, res = self.newton(q, theta_d, maxit=50, damped=True)
+        if not ok:
+            P, _ = s.points(q)
+            phi = s._phi(q, P)
+            name, gap = self._worst_joint(phi)
+            raise AssemblyError(
+                f"operation {s.op.name!r}: the mechanism does not assemble near its drawing "
+                f"position (loop-closure residual {res:.3g}; worst joint {name!r}, open by "
+                f"{gap:.3g} m); check the joint points and body poses",
+                theta=theta_d, residual=res, joint=name)
+        # continuation from the drawn coordinate to theta0
+        theta = s.coordinate(q)
+        n = max(1, math.ceil(abs(theta0 - theta) / (0.5 * (self.step or 1.0))))
+        for k in range(1, n + 1):
+            t = theta + (theta0 - theta) * k / n
+            q, ok, res = self.newton(q, t, maxit=50, damped=True)
+            if not ok:
+                raise AssemblyError(
+                    f"operation {s.op.name!r}: the mechanism does not assemble at the initial "
+                    f"coordinate θ0 = {theta0:.6g}; moving from the drawing position "
+                    f"(θ = {theta:.6g}) the loop closure fails at θ = {t:.6g} "
+                    f"(residual {res:.3g}); choose θ0 inside the reachable range",
+                    theta=t, residual=res)
+        return q
+
+    def _worst_joint(self, phi: np.ndarray) -> tuple[str, float]:
+        worst, gap = "", 0.0
+        for name, sl in self.sys.joint_rows.items():
+            g = float(np.max(np.abs(phi[sl])))
+            if g >= gap:
+                worst, gap = name, g
+        return worst, gap
+
+    # ----------------------------------------------------------- anchors
+    def _extend(self, direction: int, target: float) -> None:
+        """Add anchors in ``direction`` until ``target`` is within half a step."""
+        side = self._up if direction > 0 else self._down
+        keys = self._up_t if direction > 0 else self._down_t
+        while direction * (target - side[-1].theta) > 0.5 * self.step:
+            if direction in self.limits:
+                lim = self.limits[direction]
+                raise LockupError(
+                    f"operation {self.sys.op.name!r}: lock-up at θ = {lim.theta:.9g}: "
+                    f"{lim.reason}; the input cannot move further", theta=lim.theta)
+            last = side[-1]
+            d = self.step
+            while True:
+                new = self._try_step(last, direction * d)
+                if new is not None:
+                    break
+                d *= 0.5
+                if d < 1e-7 * self.step:
+                    self.limits[direction] = Lockup(
+                        last.theta, direction,
+                        "the constraint Jacobian becomes singular (no assembly beyond this "
+                        "coordinate on the current branch)")
+                    break
+            if new is None:
+                continue
+            side.append(new)
+            keys.append(direction * new.theta)
+
+    def _try_step(self, a: KinState, dtheta: float) -> KinState | None:
+        theta = a.theta + dtheta
+        pred = a.q + a.h * dtheta + 0.5 * a.hp * dtheta**2
+        q, ok, _, pre = self._newton(pred, theta, 12, False)
+        if not ok:
+            return None
+        try:
+            ks = self._complete(theta, q, pre)
+        except LockupError:
+            return None
+        if math.copysign(1.0, ks.detJ) != math.copysign(1.0, a.detJ):
+            return None
+        # the corrector must stay near the predictor (no branch jump)
+        err = np.abs(q - pred)
+        if np.max(err[2::3], initial=0.0) > 0.05 or np.max(
+                np.concatenate([err[0::3], err[1::3]]), initial=0.0) > 0.05 * self.scale:
+            return None
+        return ks
+
+    def _nearest(self, theta: float) -> KinState:
+        if theta >= self.theta0:
+            self._extend(+1, theta)
+            keys, side = self._up_t, self._up
+            x = theta
+        else:
+            self._extend(-1, theta)
+            keys, side = self._down_t, self._down
+            x = -theta
+        i = bisect.bisect_left(keys, x)
+        cands = [k for k in (i - 1, i) if 0 <= k < len(side)]
+        return min((side[k] for k in cands), key=lambda a: abs(a.theta - theta))
+
+    # -------------------------------------------------------------- public
+    def state(self, theta: float) -> KinState:
+        """Configuration and kinematic coefficients at coordinate ``theta``.
+
+        Raises :class:`LockupError` when ``theta`` lies beyond a lock-up of the branch.
+        """
+        if not math.isfinite(theta):
+            raise AssemblyError(f"coordinate is not finite ({theta!r})", theta=theta)
+        a = self._nearest(theta)
+        d = theta - a.theta
+        if d == 0.0:
+            return a
+        for direction, lim in self.limits.items():
+            if direction * (theta - lim.theta) > 0:
+                raise LockupError(
+                    f"operation {self.sys.op.name!r}: θ = {theta:.9g} lies beyond the lock-up "
+                    f"at θ = {lim.theta:.9g}", theta=lim.theta)
+        pred = a.q + a.h * d + 0.5 * a.hp * d * d
+        q, ok, res, pre = self._newton(pred, theta, 12, False)
+        if not ok:
+            # near a lock-up the last half step may not converge: refine by anchors
+            ks = self._try_step(a, d)
+            if ks is None:
+                raise LockupError(
+                    f"operation {self.sys.op.name!r}: no assembly at θ = {theta:.9g} "
+                    f"(residual {res:.3g}); lock-up near θ = {a.theta:.9g}", theta=a.theta)
+            return ks
+        return self._complete(theta, q, pre)
+
+    def scan(self, lo: float, hi: float) -> list[KinState]:
+        """All anchors between ``lo`` and ``hi`` (extending up to a lock-up), ordered by θ."""
+        for direction, target in ((+1, hi), (-1, lo)):
+            if direction * (target - self.theta0) > 0:
+                try:
+                    self._extend(direction, target)
+                except LockupError:
+                    pass
+        out = [a for a in reversed(self._down[1:]) if a.theta >= lo - 1e-15]
+        out += [a for a in self._up if a.theta <= hi + 1e-15]
+        return out
+
+    def range(self) -> tuple[float, float]:
+        """Lowest and highest θ reached by the anchors so far."""
+        return self._down[-1].theta, self._up[-1].theta
+
+    def dead_centres(self, lo: float, hi: float, channels: dict[str, tuple[int, float]] | None
+                     = None) -> list[DeadCentre]:
+        """Toggle positions in [lo, hi]: where a body angle's or a CG coordinate's
+        coefficient changes sign (the output reaches an extreme while θ moves on).
+
+        ``channels`` maps an output name to (index into q, sign); by default every free
+        body's angle.
+        """
+        s = self.sys
+        if channels is None:
+            channels = {f"body.{b.name}.angle": (3 * i + 2, 1.0) for i, b in enumerate(s.free)}
+        anchors = self.scan(lo, hi)
+        found: list[DeadCentre] = []
+        for name, (idx, _) in channels.items():
+            vals = [a.h[idx] for a in anchors]
+            for a, b, va, vb in zip(anchors, anchors[1:], vals, vals[1:], strict=False):
+                if va == 0.0 or va * vb >= 0:
+                    continue
+                t = brentq(lambda th, i=idx: self.state(th).h[i], a.theta, b.theta, xtol=1e-14)
+                ks = self.state(t)
+                kind = "maximum" if va > 0 else "minimum"
+                found.append(DeadCentre(name, t, float(ks.q[idx]), kind))
+        return sorted(found, key=lambda d: d.theta)

@@ -1,0 +1,298 @@
+"""The frozen description of a planar mechanism (SI units, radians).
+
+A :class:`Mechanism` holds bodies, ground points, joints, force elements and operations.
+It is never changed by an analysis: design variants are new objects made with
+:func:`dataclasses.replace` (see :func:`toggledyn.model.variant`).
+
+Geometry convention
+-------------------
+Every body has its own frame.  Its points and its centre of gravity are given in that
+frame, and ``pose`` places the frame in the global frame in the *drawing position*
+(the position the designer drew; it is the starting guess for assembly).  The default
+pose ``(0, 0, 0)`` means "the body frame coincides with the global frame when drawn",
+so a mechanism may simply be drawn in global coordinates.  A body's *angle* is the
+rotation of its frame from the global x axis, so in the drawing position it equals
+``pose[2]``.
+
+Point references are strings ``"body.point"``; ground points are ``"ground.NAME"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Literal
+
+GROUND = "ground"
+
+Vec2 = tuple[float, float]
+
+
+def _freeze_points(obj: object, name: str) -> None:
+    pts = getattr(obj, name)
+    frozen = MappingProxyType({str(k): (float(v[0]), float(v[1])) for k, v in dict(pts).items()})
+    object.__setattr__(obj, name, frozen)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid link.
+
+    Attributes
+    ----------
+    name: unique name.
+    mass: kg, > 0.
+    inertia: centroidal moment of inertia about the out-of-plane axis, kg·m², ≥ 0.
+    cg: centre of gravity in the body frame, m.
+    points: named points in the body frame, m.
+    pose: (x m, y m, angle rad) of the body frame in the drawing position.
+    """
+
+    name: str
+    mass: float
+    inertia: float
+    cg: Vec2 = (0.0, 0.0)
+    points: Mapping[str, Vec2] = field(default_factory=dict)
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _freeze_points(self, "points")
+        object.__setattr__(self, "cg", (float(self.cg[0]), float(self.cg[1])))
+        object.__setattr__(self, "pose", tuple(float(v) for v in self.pose))
+
+
+@dataclass(frozen=True)
+class Revolute:
+    """A pin joint joining point ``a`` to point ``b`` (``"body.point"`` strings).
+
+    ``pin_radius`` (m) is the journal radius used for Coulomb friction; ``mu`` the
+    friction coefficient (kinetic), ``mu_static`` the static one (defaults to ``mu``).
+    """
+
+    name: str
+    a: str
+    b: str
+    pin_radius: float = 0.0
+    mu: float = 0.0
+    mu_static: float | None = None
+
+
+@dataclass(frozen=True)
+class Prismatic:
+    """A sliding joint: point ``slider`` of one body moves along a line of another.
+
+    ``guide`` is a point on the guide line (``"body.point"``, may be ground);
+    ``axis`` the line's direction in the guide body's frame (normalized on use).
+    The slider body keeps its angle relative to the guide body.  The joint's
+    displacement is the distance from ``guide`` to ``slider`` measured along ``axis``.
+    ``length`` (m) is the slider's bearing length, ``mu`` its friction coefficient.
+    """
+
+    name: str
+    guide: str
+    slider: str
+    axis: Vec2 = (1.0, 0.0)
+    length: float = 0.0
+    mu: float = 0.0
+    mu_static: float | None = None
+
+
+Joint = Revolute | Prismatic
+
+SpringMode = Literal["both", "tension", "compression"]
+
+
+@dataclass(frozen=True)
+class Spring:
+    """A spring between two points.
+
+    The force is along the line joining the points; positive force is tension.
+    Deflection δ = L − free_length (positive = stretched).
+
+    * ``mode="both"``: force k·δ (or the table) for either sign of δ;
+    * ``mode="tension"``: acts only when stretched by more than ``gap``: k·(δ − gap);
+    * ``mode="compression"``: acts only when compressed by more than ``gap``.
+
+    Give either ``free_length`` (m) or ``preload`` (N, force magnitude at the start of
+    the first operation; for ``mode="both"`` signed, positive = tension).  ``table``
+    replaces the linear law by a force–deflection table ((δ m, F N) pairs, piecewise
+    linear, end slopes extrapolated); deflection there means compression for
+    ``mode="compression"`` and elongation otherwise, force its magnitude.
+    """
+
+    name: str
+    a: str
+    b: str
+    stiffness: float = 0.0
+    free_length: float | None = None
+    preload: float | None = None
+    mode: SpringMode = "both"
+    gap: float = 0.0
+    table: tuple[tuple[float, float], ...] | None = None
+
+
+@dataclass(frozen=True)
+class TorsionSpring:
+    """A torsional spring at a revolute joint.
+
+    Torque −k·(φ_rel − free_angle) acts on the joint's ``b`` body and the opposite on
+    its ``a`` body, φ_rel being the angle of body b minus the angle of body a (rad).
+    Give ``free_angle`` (rad) or ``preload`` (N·m at the start of the first operation;
+    positive = tending to increase φ_rel).
+    """
+
+    name: str
+    joint: str
+    stiffness: float
+    free_angle: float | None = None
+    preload: float | None = None
+
+
+@dataclass(frozen=True)
+class Force:
+    """A constant force (N, global components) applied at a point ``"body.point"``."""
+
+    name: str
+    point: str
+    fx: float = 0.0
+    fy: float = 0.0
+
+
+@dataclass(frozen=True)
+class Torque:
+    """A constant torque (N·m, counter-clockwise positive) on ``body``.
+
+    With ``reaction`` set to another body the opposite torque acts on that body
+    (a motor or spring torque between two links).
+    """
+
+    name: str
+    body: str
+    torque: float
+    reaction: str | None = None
+
+
+@dataclass(frozen=True)
+class Damper:
+    """A linear damper between two points: tension force c·dL/dt (N·s/m)."""
+
+    name: str
+    a: str
+    b: str
+    damping: float
+
+
+@dataclass(frozen=True)
+class RotaryDamper:
+    """A rotational damper at a revolute joint: torque −c·dφ_rel/dt (N·m·s/rad)."""
+
+    name: str
+    joint: str
+    damping: float
+
+
+ForceElement = Spring | TorsionSpring | Force | Torque | Damper | RotaryDamper
+
+
+@dataclass(frozen=True)
+class StopCondition:
+    """Ends (or only marks, with ``terminal=False``) an integration when ``output``
+    crosses ``value``.
+
+    ``output`` is a channel name (see :mod:`toggledyn.outputs`): ``"theta"``,
+    ``"omega"``, ``"body.NAME.angle"``, ``"body.NAME.x"``, ``"point.BODY.POINT.y"``,
+    ``"spring.NAME.length"``, ``"spring.NAME.force"``, ``"joint.NAME.coordinate"``.
+    ``direction``: +1 only rising crossings, −1 only falling, 0 both.
+    """
+
+    output: str
+    value: float
+    direction: int = 0
+    terminal: bool = True
+    name: str | None = None
+
+    @property
+    def label(self) -> str:
+        return self.name or f"{self.output}={self.value:g}"
+
+
+@dataclass(frozen=True)
+class Operation:
+    """One single-degree-of-freedom motion of the mechanism.
+
+    ``coordinate`` names the joint whose relative angle (revolute: angle of body b
+    minus angle of body a, plus ``offset``) or displacement (prismatic, plus
+    ``offset``) is the generalized coordinate θ.  ``locked`` bodies are held fixed at
+    their drawing pose (a latch acting as ground).  The motion starts at θ = ``theta0``
+    with θ' = ``omega0`` and runs to ``t_end`` s or a terminal stop condition.
+    """
+
+    name: str
+    coordinate: str
+    theta0: float
+    omega0: float = 0.0
+    t_end: float = 0.1
+    offset: float = 0.0
+    locked: tuple[str, ...] = ()
+    stops: tuple[StopCondition, ...] = ()
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """A complete planar mechanism description (SI units, radians)."""
+
+    name: str
+    bodies: tuple[Body, ...]
+    joints: tuple[Joint, ...]
+    ground: Mapping[str, Vec2] = field(default_factory=dict)
+    forces: tuple[ForceElement, ...] = ()
+    operations: tuple[Operation, ...] = ()
+    gravity: Vec2 = (0.0, 0.0)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        _freeze_points(self, "ground")
+        object.__setattr__(self, "bodies", tuple(self.bodies))
+        object.__setattr__(self, "joints", tuple(self.joints))
+        object.__setattr__(self, "forces", tuple(self.forces))
+        object.__setattr__(self, "operations", tuple(self.operations))
+        object.__setattr__(self, "gravity", (float(self.gravity[0]), float(self.gravity[1])))
+        from toggledyn.model.validation import check_mechanism
+
+        check_mechanism(self)
+
+    # -- look-ups ---------------------------------------------------------------
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(name)
+
+    def joint(self, name: str) -> Joint:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(name)
+
+    def force(self, name: str) -> ForceElement:
+        for f in self.forces:
+            if f.name == name:
+                return f
+        raise KeyError(name)
+
+    def operation(self, name: str | None = None) -> Operation:
+        """The operation called ``name`` (the first one when ``name`` is None)."""
+        from toggledyn.errors import ModelError
+
+        if not self.operations:
+            raise ModelError("the model declares no operation; add an [[operations]] table",
+                             self.name)
+        if name is None:
+            return self.operations[0]
+        for op in self.operations:
+            if op.name == name:
+                return op
+        known = ", ".join(o.name for o in self.operations)
+        raise ModelError(f"no operation named {name!r}; the model has: {known}", self.name)

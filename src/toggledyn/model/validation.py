@@ -1,0 +1,220 @@
+"""Checks that a :class:`~toggledyn.model.elements.Mechanism` is well formed.
+
+These are the checks that need no assembly: names, references, signs of masses and
+stiffnesses, finiteness.  Mobility and assembly are checked when the mechanism is
+compiled for an operation (:mod:`toggledyn.kinematics.system`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from toggledyn.errors import ModelError
+
+if TYPE_CHECKING:
+    from toggledyn.model.elements import Mechanism
+
+
+def _finite(value: float, where: str) -> None:
+    if not math.isfinite(value):
+        raise ModelError(f"value {value!r} is not finite", where)
+
+
+def split_ref(ref: str, where: str) -> tuple[str, str]:
+    """Split ``"body.point"`` into its parts, with a clear error for other text."""
+    if not isinstance(ref, str) or ref.count(".") != 1 or ref.startswith(".") or ref.endswith("."):
+        raise ModelError(
+            f"point reference {ref!r} must be written 'body.point' (or 'ground.point')", where
+        )
+    body, point = ref.split(".")
+    return body, point
+
+
+def check_point(mech: Mechanism, ref: str, where: str) -> None:
+    """Raise :class:`ModelError` unless ``ref`` names an existing point."""
+    from toggledyn.model.elements import GROUND
+
+    body, point = split_ref(ref, where)
+    if body == GROUND:
+        if point not in mech.ground:
+            known = ", ".join(sorted(mech.ground)) or "none"
+            raise ModelError(
+                f"unknown ground point {point!r} in {ref!r}; ground points are: {known}", where
+            )
+        return
+    names = {b.name: b for b in mech.bodies}
+    if body not in names:
+        known = ", ".join(sorted(names)) or "none"
+        raise ModelError(f"unknown body {body!r} in {ref!r}; bodies are: {known}", where)
+    if point != "cg" and point not in names[body].points:
+        known = ", ".join(sorted(names[body].points)) or "none"
+        raise ModelError(
+            f"body {body!r} has no point {point!r}; its points are: {known} (and 'cg')", where
+        )
+
+
+def check_mechanism(mech: Mechanism) -> None:
+    """Validate names, references and values of ``mech``; raise :class:`ModelError`."""
+    from toggledyn.model.elements import (
+        GROUND,
+        Damper,
+        Force,
+        Prismatic,
+        Revolute,
+        RotaryDamper,
+        Spring,
+        Torque,
+        TorsionSpring,
+    )
+
+    if not mech.bodies:
+        raise ModelError("a mechanism needs at least one moving body", mech.name)
+    seen: dict[str, str] = {}
+    for kind, items in (("body", mech.bodies), ("joint", mech.joints), ("force element", mech.forces)):
+        for item in items:
+            if not item.name or not isinstance(item.name, str):
+                raise ModelError(f"every {kind} needs a non-empty name", f"{kind} {item!r}")
+            if "." in item.name:
+                raise ModelError(f"names may not contain '.', got {item.name!r}", f"{kind} {item.name}")
+            if item.name in seen:
+                raise ModelError(
+                    f"duplicate name {item.name!r}: already used by a {seen[item.name]}; "
+                    "names of bodies, joints and force elements must be unique",
+                    f"{kind} {item.name}",
+                )
+            seen[item.name] = kind
+    if GROUND in seen:
+        raise ModelError(f"'{GROUND}' is reserved for the fixed frame", f"{seen[GROUND]} {GROUND}")
+    for g in mech.gravity:
+        _finite(g, f"{mech.name}.gravity")
+    for pname, xy in mech.ground.items():
+        for v in xy:
+            _finite(v, f"ground.{pname}")
+
+    for b in mech.bodies:
+        where = f"body {b.name}"
+        for v in (*b.cg, *b.pose, b.mass, b.inertia):
+            _finite(v, where)
+        for pname, xy in b.points.items():
+            for v in xy:
+                _finite(v, f"{where}.points.{pname}")
+        if b.mass <= 0:
+            raise ModelError(
+                f"mass must be > 0 kg, got {b.mass!r}; give the link's real mass "
+                "(a small value for a nearly massless link)", where)
+        if b.inertia < 0:
+            raise ModelError(
+                f"centroidal inertia must be >= 0 kg*m^2, got {b.inertia!r}", where)
+
+    joints = {j.name: j for j in mech.joints}
+    for j in mech.joints:
+        where = f"joint {j.name}"
+        if isinstance(j, Revolute):
+            check_point(mech, j.a, where + ".a")
+            check_point(mech, j.b, where + ".b")
+            if split_ref(j.a, where)[0] == split_ref(j.b, where)[0]:
+                raise ModelError("both ends are on the same body", where)
+            for v in (j.pin_radius, j.mu):
+                _finite(v, where)
+            if j.pin_radius < 0:
+                raise ModelError(f"pin_radius must be >= 0 m, got {j.pin_radius!r}", where)
+        elif isinstance(j, Prismatic):
+            check_point(mech, j.guide, where + ".guide")
+            check_point(mech, j.slider, where + ".slider")
+            if split_ref(j.guide, where)[0] == split_ref(j.slider, where)[0]:
+                raise ModelError("guide and slider are on the same body", where)
+            if math.hypot(*j.axis) < 1e-12:
+                raise ModelError("axis must be a non-zero vector, e.g. [1, 0]", where)
+            if j.length < 0:
+                raise ModelError(f"length must be >= 0 m, got {j.length!r}", where)
+        else:
+            raise ModelError(f"unknown joint type {type(j).__name__}", where)
+        mu_s = j.mu_static
+        if j.mu < 0 or (mu_s is not None and mu_s < 0):
+            raise ModelError("friction coefficients must be >= 0", where)
+
+    for f in mech.forces:
+        where = f"force element {f.name}"
+        if isinstance(f, Spring):
+            where = f"spring {f.name}"
+            check_point(mech, f.a, where + ".a")
+            check_point(mech, f.b, where + ".b")
+            _finite(f.stiffness, where)
+            if f.stiffness < 0:
+                raise ModelError(f"stiffness must be >= 0 N/m, got {f.stiffness!r}", where)
+            if f.mode not in ("both", "tension", "compression"):
+                raise ModelError(
+                    f"mode must be 'both', 'tension' or 'compression', got {f.mode!r}", where)
+            if f.gap < 0:
+                raise ModelError(f"gap must be >= 0 m, got {f.gap!r}", where)
+            if (f.free_length is None) == (f.preload is None):
+                raise ModelError("give exactly one of free_length and preload", where)
+            if f.free_length is not None and f.free_length < 0:
+                raise ModelError(f"free_length must be >= 0 m, got {f.free_length!r}", where)
+            if f.preload is not None and f.mode != "both" and f.preload < 0:
+                raise ModelError(
+                    f"preload of a {f.mode} spring is a force magnitude and must be >= 0 N", where)
+            if f.table is not None:
+                rows = list(f.table)
+                if len(rows) < 2:
+                    raise ModelError("a force-deflection table needs at least two rows", where)
+                xs = [r[0] for r in rows]
+                if any(b <= a for a, b in zip(xs, xs[1:], strict=False)):
+                    raise ModelError("table deflections must be strictly increasing", where)
+            elif f.stiffness == 0:
+                raise ModelError("a linear spring needs stiffness > 0 (or a table)", where)
+        elif isinstance(f, TorsionSpring | RotaryDamper):
+            kind = "torsion spring" if isinstance(f, TorsionSpring) else "rotary damper"
+            where = f"{kind} {f.name}"
+            if f.joint not in joints:
+                raise ModelError(f"unknown joint {f.joint!r}", where)
+            if not isinstance(joints[f.joint], Revolute):
+                raise ModelError(f"joint {f.joint!r} must be revolute", where)
+            if isinstance(f, TorsionSpring):
+                if f.stiffness <= 0:
+                    raise ModelError(f"stiffness must be > 0 N*m/rad, got {f.stiffness!r}", where)
+                if (f.free_angle is None) == (f.preload is None):
+                    raise ModelError("give exactly one of free_angle and preload", where)
+            elif f.damping < 0:
+                raise ModelError(f"damping must be >= 0, got {f.damping!r}", where)
+        elif isinstance(f, Force):
+            check_point(mech, f.point, where + ".point")
+        elif isinstance(f, Torque):
+            if f.body not in {b.name for b in mech.bodies}:
+                raise ModelError(f"unknown body {f.body!r}", where)
+            if f.reaction is not None and f.reaction not in {b.name for b in mech.bodies} | {GROUND}:
+                raise ModelError(f"unknown reaction body {f.reaction!r}", where)
+        elif isinstance(f, Damper):
+            where = f"damper {f.name}"
+            check_point(mech, f.a, where + ".a")
+            check_point(mech, f.b, where + ".b")
+            if f.damping < 0:
+                raise ModelError(f"damping must be >= 0 N*s/m, got {f.damping!r}", where)
+        else:
+            raise ModelError(f"unknown force element type {type(f).__name__}", where)
+
+    op_names: set[str] = set()
+    for op in mech.operations:
+        where = f"operation {op.name}"
+        if op.name in op_names:
+            raise ModelError("duplicate operation name", where)
+        op_names.add(op.name)
+        if op.coordinate not in joints:
+            known = ", ".join(joints) or "none"
+            raise ModelError(
+                f"coordinate must name a joint, got {op.coordinate!r}; joints are: {known}", where)
+        for v in (op.theta0, op.omega0, op.t_end, op.offset):
+            _finite(v, where)
+        if op.t_end <= 0:
+            raise ModelError(f"t_end must be > 0 s, got {op.t_end!r}", where)
+        bodies = {b.name for b in mech.bodies}
+        for lb in op.locked:
+            if lb not in bodies:
+                raise ModelError(f"locked body {lb!r} is not a body of the model", where)
+        for s in op.stops:
+            from toggledyn.outputs import parse_output
+
+            parse_output(mech, s.output, f"{where}.stops")
+            if s.direction not in (-1, 0, 1):
+                raise ModelError("stop direction must be -1, 0 or +1", where)

@@ -1,0 +1,120 @@
+"""Named output channels: what stop conditions, events and results refer to.
+
+Channel names:
+
+* ``theta``, ``omega`` — the generalized coordinate (rad or m) and its rate;
+* ``body.NAME.angle`` (rad), ``body.NAME.x``, ``body.NAME.y`` (CG, m);
+* ``point.BODY.POINT.x`` / ``.y`` (m) — any named point, ``BODY`` may be ``ground``;
+* ``spring.NAME.length`` (m, rad for a torsion spring), ``spring.NAME.force``
+  (N tension, N·m for torques) — springs and dampers;
+* ``joint.NAME.coordinate`` — a revolute joint's relative angle (rad, body b minus
+  body a) or a prismatic joint's displacement (m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import (
+    Damper,
+    Mechanism,
+    Prismatic,
+    RotaryDamper,
+    Spring,
+    TorsionSpring,
+)
+
+if TYPE_CHECKING:
+    from toggledyn.dynamics.forces import ForceEval
+    from toggledyn.kinematics.system import KinState, System
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A parsed output channel: ``kind`` and its arguments."""
+
+    name: str
+    kind: str
+    args: tuple[str, ...]
+
+
+def parse_output(mech: Mechanism, name: str, where: str = "output") -> Channel:
+    """Parse and check an output channel name against ``mech``."""
+    parts = name.split(".") if isinstance(name, str) else []
+    bad = ModelError(
+        f"unknown output {name!r}; use theta, omega, body.NAME.angle|x|y, "
+        "point.BODY.POINT.x|y, spring.NAME.length|force or joint.NAME.coordinate", where)
+    if parts in (["theta"], ["omega"]):
+        return Channel(name, parts[0], ())
+    if len(parts) == 3 and parts[0] == "body":
+        if parts[1] not in {b.name for b in mech.bodies} or parts[2] not in ("angle", "x", "y"):
+            raise bad
+        return Channel(name, "body", (parts[1], parts[2]))
+    if len(parts) == 4 and parts[0] == "point":
+        from toggledyn.model.validation import check_point
+
+        check_point(mech, f"{parts[1]}.{parts[2]}", where)
+        if parts[3] not in ("x", "y"):
+            raise bad
+        return Channel(name, "point", (parts[1], parts[2], parts[3]))
+    if len(parts) == 3 and parts[0] == "spring":
+        names = {f.name for f in mech.forces
+                 if isinstance(f, Spring | Damper | TorsionSpring | RotaryDamper)}
+        if parts[1] not in names or parts[2] not in ("length", "force"):
+            raise bad
+        return Channel(name, "spring", (parts[1], parts[2]))
+    if len(parts) == 3 and parts[0] == "joint":
+        if parts[1] not in {j.name for j in mech.joints} or parts[2] != "coordinate":
+            raise bad
+        return Channel(name, "joint", (parts[1],))
+    raise bad
+
+
+def evaluate(ch: Channel, sys: System, ks: KinState, omega: float,
+             fe: ForceEval | None = None) -> float:
+    """Value of channel ``ch`` at state (``ks``, ``omega``); ``fe`` is needed for springs."""
+    if ch.kind == "theta":
+        return ks.theta
+    if ch.kind == "omega":
+        return omega
+    if ch.kind == "body":
+        body, what = ch.args
+        r, phi = sys.ext_pose(ks.q)
+        i = sys.ext_index[body]
+        return float(phi[i] if what == "angle" else r[i, 0 if what == "x" else 1])
+    if ch.kind == "point":
+        body, point, what = ch.args
+        P, _, _ = sys.point_state(f"{body}.{point}", ks)
+        return float(P[0 if what == "x" else 1])
+    if ch.kind == "spring":
+        if fe is None:
+            raise ValueError("spring channels need the force evaluation")
+        st = fe.elements[ch.args[0]]
+        return st.length if ch.args[1] == "length" else st.force
+    if ch.kind == "joint":
+        return joint_coordinate(sys, ch.args[0], ks)[0]
+    raise ValueError(ch.kind)  # pragma: no cover
+
+
+def joint_coordinate(sys: System, joint: str, ks: KinState) -> tuple[float, float]:
+    """(value, d value/dθ) of a joint's relative coordinate (rad or m)."""
+    j = sys.mech.joint(joint)
+    _, phi = sys.ext_pose(ks.q)
+    _, hphi = sys.ext_coeff(ks.h)
+    if isinstance(j, Prismatic):
+        from toggledyn.kinematics.system import perp, rot
+
+        Pg, vg, _ = sys.point_state(j.guide, ks)
+        Ps, vs, _ = sys.point_state(j.slider, ks)
+        gb = sys.ext_index[j.guide.split(".")[0]]
+        u = np.array(j.axis, float) / np.hypot(*j.axis)
+        uG = rot(phi[gb]) @ u
+        d = Ps - Pg
+        return float(uG @ d), float(perp(uG) @ d * hphi[gb] + uG @ (vs - vg))
+    ba = sys.ext_index[j.a.split(".")[0]]
+    bb = sys.ext_index[j.b.split(".")[0]]
+    return float(phi[bb] - phi[ba]), float(hphi[bb] - hphi[ba])

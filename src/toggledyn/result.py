@@ -1,0 +1,141 @@
+"""Result objects of analyses: frozen time series with named channels."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened during a simulation.
+
+    ``kind``: ``"stop"`` (a stop condition), ``"lockup"``, ``"t_end"``, ``"mark"``
+    (a non-terminal condition crossed); ``name`` its label; ``t`` s; ``theta`` rad or
+    m; ``omega`` rad/s or m/s.
+    """
+
+    kind: str
+    name: str
+    t: float
+    theta: float
+    omega: float
+    detail: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "name": self.name, "t_s": self.t, "theta": self.theta,
+                "omega": self.omega, "detail": self.detail}
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A simulated motion.
+
+    Arrays have time first.  ``t`` s, ``theta`` (rad or m), ``omega`` = θ',
+    ``alpha`` = θ''; ``channels`` maps names to arrays of the same length:
+
+    * ``body.NAME.x|y`` (CG, m), ``body.NAME.angle`` (rad), ``body.NAME.vx|vy`` (m/s),
+      ``body.NAME.omega`` (rad/s), ``body.NAME.kinetic`` (J);
+    * ``spring.NAME.length`` (m or rad), ``spring.NAME.force`` (N or N·m);
+    * ``energy.kinetic``, ``energy.potential``, ``energy.dissipated`` (dampers),
+      ``energy.total`` (sum of the three), J;
+    * ``I``, ``C``, ``M`` — the generalized quantities along the motion.
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    omega: np.ndarray
+    alpha: np.ndarray
+    channels: dict[str, np.ndarray]
+    events: tuple[Event, ...]
+    success: bool
+    message: str
+    status: str
+    settings: dict[str, Any] = field(default_factory=dict)
+    model: str = ""
+    operation: str = ""
+    coordinate_unit: str = "rad"
+
+    # ------------------------------------------------------------ derived
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def energy_drift_rel(self) -> float:
+        """max |E(t) − E(0)| / max kinetic energy, E = kinetic + potential + damper loss.
+
+        Meaningful when nothing else dissipates (no friction or impacts); relative to
+        the largest kinetic energy reached, i.e. to the energy actually converted.
+        """
+        E = self.channels["energy.total"]
+        T = self.channels["energy.kinetic"]
+        scale = max(float(np.max(np.abs(T))), 1e-300)
+        return float(np.max(np.abs(E - E[0])) / scale)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        base = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
+        if name in base:
+            return base[name]
+        try:
+            return self.channels[name]
+        except KeyError:
+            raise KeyError(f"no channel {name!r}; channels: {', '.join(self.channels)}") from None
+
+    def summary(self) -> dict[str, Any]:
+        """The documented JSON summary (SI units; keys end in their unit)."""
+        return {
+            "model": self.model,
+            "operation": self.operation,
+            "success": self.success,
+            "status": self.status,
+            "message": self.message,
+            "t_end_s": self.t_end,
+            "theta_start": float(self.theta[0]),
+            "theta_end": float(self.theta[-1]),
+            "theta_end_rad" if self.coordinate_unit == "rad" else "theta_end_m":
+                float(self.theta[-1]),
+            "omega_end": float(self.omega[-1]),
+            "coordinate_unit": self.coordinate_unit,
+            "kinetic_energy_end_J": float(self.channels["energy.kinetic"][-1]),
+            "kinetic_energy_max_J": float(np.max(self.channels["energy.kinetic"])),
+            "energy_drift_rel": self.energy_drift_rel,
+            "events": [e.as_dict() for e in self.events],
+            "settings": self.settings,
+            "samples": int(len(self.t)),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.summary(), indent=2, default=_jsonable)
+
+    def to_dataframe(self) -> Any:
+        """All series as a pandas DataFrame indexed by time (pandas imported lazily)."""
+        import pandas as pd
+
+        data = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
+        data.update(self.channels)
+        return pd.DataFrame(data).set_index("t")
+
+    def to_csv(self, path: str) -> None:
+        """Write all series to CSV (SI units; column names as in :attr:`channels`)."""
+        self.to_dataframe().to_csv(path)
+
+    def plot(self, ax: Any = None, **kw: Any) -> Any:
+        """θ(t) and output travel; see :func:`toggledyn.report.plots.plot_motion`."""
+        from toggledyn.report.plots import plot_motion
+
+        return plot_motion(self, ax=ax, **kw)
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, float) and not math.isfinite(o):
+        return str(o)
+    return str(o)
