@@ -14,7 +14,7 @@ Channel names:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -118,3 +118,50 @@ def joint_coordinate(sys: System, joint: str, ks: KinState) -> tuple[float, floa
     ba = sys.ext_index[j.a.split(".")[0]]
     bb = sys.ext_index[j.b.split(".")[0]]
     return float(phi[bb] - phi[ba]), float(hphi[bb] - hphi[ba])
+
+
+def coefficient(ch: Channel, sys: System, ks: KinState) -> float:
+    """d(channel)/dθ of a geometric channel at ``ks`` (exact, from the coefficients h)."""
+    if ch.kind == "theta":
+        return 1.0
+    if ch.kind == "body":
+        body, what = ch.args
+        hr, hphi = sys.ext_coeff(ks.h)
+        i = sys.ext_index[body]
+        return float(hphi[i] if what == "angle" else hr[i, 0 if what == "x" else 1])
+    if ch.kind == "point":
+        body, point, what = ch.args
+        _, v, _ = sys.point_state(f"{body}.{point}", ks)
+        return float(v[0 if what == "x" else 1])
+    if ch.kind == "joint":
+        return joint_coordinate(sys, ch.args[0], ks)[1]
+    if ch.kind == "spring" and ch.args[1] == "length":
+        f = sys.mech.force(ch.args[0])
+        if isinstance(f, Spring | Damper):
+            Pa, va, _ = sys.point_state(f.a, ks)
+            Pb, vb, _ = sys.point_state(f.b, ks)
+            d = Pb - Pa
+            return float(d @ (vb - va) / np.hypot(*d))
+        return joint_coordinate(sys, f.joint, ks)[1]  # type: ignore[union-attr]
+    raise ModelError(f"output {ch.name!r} has no kinematic coefficient (it is not geometric)")
+
+
+def dead_centres(path: Any, lo: float, hi: float, names: list[str] | None = None) -> list[Any]:
+    """Toggle positions of the named outputs over [lo, hi] of ``path``.
+
+    By default: the operation's declared output, every free body's angle, and every
+    prismatic joint's displacement (other than the coordinate itself).
+    """
+    sys = path.sys
+    if names is None:
+        names = [sys.op.output] if sys.op.output else []
+        names += [f"body.{b.name}.angle" for b in sys.free]
+        names += [f"joint.{j.name}.coordinate" for j in sys.mech.joints
+                  if isinstance(j, Prismatic) and j.name != sys.op.coordinate]
+        names = list(dict.fromkeys(n for n in names if n != "theta"))
+    specs = {}
+    for n in names:
+        ch = parse_output(sys.mech, n)
+        specs[n] = (lambda ks, ch=ch: evaluate(ch, sys, ks, 0.0),
+                    lambda ks, ch=ch: coefficient(ch, sys, ks))
+    return path.dead_centres(lo, hi, specs)

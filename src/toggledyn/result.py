@@ -59,6 +59,7 @@ class SimulationResult:
     model: str = ""
     operation: str = ""
     coordinate_unit: str = "rad"
+    output: str | None = None
 
     # ------------------------------------------------------------ derived
     @property

@@ -338,6 +338,9 @@ def _record(dyn: Dynamics, integ: Integrator, ts: np.ndarray, ys: np.ndarray,
     for k in ("I", "C", "M", "energy.kinetic", "energy.potential", "energy.dissipated",
               "energy.total"):
         ch[k] = np.empty(n)
+    out_ch = parse_output(dyn.mech, dyn.op.output) if dyn.op.output else None
+    if out_ch is not None and dyn.op.output not in ch:
+        ch[dyn.op.output] = np.empty(n)
     alpha = np.empty(n)
     for i in range(n):
         th, om, ed = float(ys[0, i]), float(ys[1, i]), float(ys[2, i])
@@ -361,11 +364,14 @@ def _record(dyn: Dynamics, integ: Integrator, ts: np.ndarray, ys: np.ndarray,
         ch["energy.potential"][i] = g.forces.potential
         ch["energy.dissipated"][i] = ed
         ch["energy.total"][i] = T + g.forces.potential + ed
+        if out_ch is not None:
+            ch[out_ch.name][i] = evaluate(out_ch, sys, ks, om, g.forces)
     unit = "m" if isinstance(dyn.system.driver, Prismatic) else "rad"
     settings = {"integrator": integ.name}
     settings.update({k: v for k, v in integ.__dict__.items() if k != "name"})
     settings["t_end_requested_s"] = tf
     return SimulationResult(
+        output=dyn.op.output,
         t=ts, theta=ys[0].copy(), omega=ys[1].copy(), alpha=alpha, channels=ch,
         events=tuple(events), success=True, message=msg, status=status,
         settings=settings, model=dyn.mech.name, operation=dyn.op.name, coordinate_unit=unit)

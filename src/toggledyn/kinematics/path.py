@@ -13,6 +13,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -299,26 +300,35 @@ class Path:
         """Lowest and highest θ reached by the anchors so far."""
         return self._down[-1].theta, self._up[-1].theta
 
-    def dead_centres(self, lo: float, hi: float, channels: dict[str, tuple[int, float]] | None
-                     = None) -> list[DeadCentre]:
-        """Toggle positions in [lo, hi]: where a body angle's or a CG coordinate's
-        coefficient changes sign (the output reaches an extreme while θ moves on).
+    def dead_centres(self, lo: float, hi: float,
+                     channels: dict[str, Any] | None = None) -> list[DeadCentre]:
+        """Toggle positions in [lo, hi]: where an output's velocity coefficient changes
+        sign (the output reaches an extreme while θ moves on).
 
-        ``channels`` maps an output name to (index into q, sign); by default every free
-        body's angle.
+        ``channels`` maps an output name to either ``(index into q, sign)`` or a pair of
+        callables ``(value(ks), coefficient(ks))``; by default every free body's angle.
         """
         s = self.sys
         if channels is None:
             channels = {f"body.{b.name}.angle": (3 * i + 2, 1.0) for i, b in enumerate(s.free)}
         anchors = self.scan(lo, hi)
         found: list[DeadCentre] = []
-        for name, (idx, _) in channels.items():
-            vals = [a.h[idx] for a in anchors]
+        for name, spec in channels.items():
+            if isinstance(spec[0], int | np.integer):
+                idx = int(spec[0])
+
+                def value(ks: KinState, i: int = idx) -> float:
+                    return float(ks.q[i])
+
+                def coeff(ks: KinState, i: int = idx) -> float:
+                    return float(ks.h[i])
+            else:
+                value, coeff = spec
+            vals = [coeff(a) for a in anchors]
             for a, b, va, vb in zip(anchors, anchors[1:], vals, vals[1:], strict=False):
                 if va == 0.0 or va * vb >= 0:
                     continue
-                t = brentq(lambda th, i=idx: self.state(th).h[i], a.theta, b.theta, xtol=1e-14)
-                ks = self.state(t)
+                t = brentq(lambda th, c=coeff: c(self.state(th)), a.theta, b.theta, xtol=1e-14)
                 kind = "maximum" if va > 0 else "minimum"
-                found.append(DeadCentre(name, t, float(ks.q[idx]), kind))
+                found.append(DeadCentre(name, t, value(self.state(t)), kind))
         return sorted(found, key=lambda d: d.theta)

@@ -226,6 +226,8 @@ class Operation:
     ``offset``) is the generalized coordinate θ.  ``locked`` bodies are held fixed at
     their drawing pose (a latch acting as ground).  The motion starts at θ = ``theta0``
     with θ' = ``omega0`` and runs to ``t_end`` s or a terminal stop condition.
+    ``output`` names the channel that is the operation's useful motion (e.g.
+    ``"body.rocker.angle"`` or ``"point.plunger.C.x"``), shown as "output travel".
     """
 
     name: str
@@ -237,6 +239,7 @@ class Operation:
     locked: tuple[str, ...] = ()
     stops: tuple[StopCondition, ...] = ()
     description: str = ""
+    output: str | None = None
 
 
 @dataclass(frozen=True)

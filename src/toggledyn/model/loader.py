@@ -203,7 +203,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
     for k, o in enumerate(data.get("operations", [])):
         w = f"operations[{k}]"
         _keys(o, {"name", "coordinate", "theta0", "omega0", "t_end", "offset", "locked", "stops",
-                  "description"}, {"name", "coordinate", "theta0"}, w)
+                  "description", "output"}, {"name", "coordinate", "theta0"}, w)
         w = f"operations.{o['name']}"
         coord = _str(o["coordinate"], w + ".coordinate")
         if coord not in joint_kinds:
@@ -228,7 +228,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             t_end=to_si(o.get("t_end", 0.1), "time", w + ".t_end"),
             offset=to_si(o.get("offset", 0.0), cdim, w + ".offset"),
             locked=tuple(o.get("locked", ())), stops=tuple(stops),
-            description=str(o.get("description", ""))))
+            description=str(o.get("description", "")),
+            output=_str(o["output"], w + ".output") if "output" in o else None))
 
     return Mechanism(name=name, bodies=tuple(bodies), joints=tuple(joints), ground=ground,
                      forces=tuple(forces), operations=tuple(operations), gravity=gravity,  # type: ignore[arg-type]

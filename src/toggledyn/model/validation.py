@@ -212,9 +212,11 @@ def check_mechanism(mech: Mechanism) -> None:
         for lb in op.locked:
             if lb not in bodies:
                 raise ModelError(f"locked body {lb!r} is not a body of the model", where)
-        for s in op.stops:
-            from toggledyn.outputs import parse_output
+        from toggledyn.outputs import parse_output
 
+        if op.output is not None:
+            parse_output(mech, op.output, f"{where}.output")
+        for s in op.stops:
             parse_output(mech, s.output, f"{where}.stops")
             if s.direction not in (-1, 0, 1):
                 raise ModelError("stop direction must be -1, 0 or +1", where)

@@ -1,0 +1,168 @@
+"""The ``toggledyn`` command line: a thin table of subcommands over the public API.
+
+Every MODEL argument accepts a path to a TOML model file or a bundled example's name.
+Errors in the input print one clear line to stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from toggledyn.errors import ToggledynError
+
+
+def _load(model: str) -> Any:
+    import toggledyn as td
+
+    return td.load_model(model)
+
+
+def _integrator(args: argparse.Namespace) -> Any:
+    import toggledyn as td
+
+    if args.method == "rk4":
+        return td.RK4(dt=args.dt)
+    kw: dict[str, Any] = {}
+    if args.rtol is not None:
+        kw["rtol"] = args.rtol
+        kw["atol"] = args.rtol * 1e-2
+    return td.Adaptive(**kw)
+
+
+def _fmt_theta(value: float, unit: str) -> str:
+    return f"{math.degrees(value):.4f} deg" if unit == "rad" else f"{value * 1e3:.4f} mm"
+
+
+def cmd_examples(args: argparse.Namespace) -> int:
+    """List the bundled example models."""
+    from toggledyn.examples import example_description, example_names, example_path
+
+    rows = [(n, example_description(n)) for n in example_names()]
+    if args.json:
+        print(json.dumps([{"name": n, "description": d, "path": str(example_path(n))}
+                          for n, d in rows], indent=2))
+        return 0
+    width = max(len(n) for n, _ in rows)
+    for n, d in rows:
+        print(f"{n:<{width}}  {d}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Simulate one operation and print a summary."""
+    import toggledyn as td
+
+    mech = _load(args.model)
+    dyn = td.Dynamics(mech, args.operation)
+    res = td.simulate(mech, dyn.op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn)
+    lo, hi = float(min(res.theta)), float(max(res.theta))
+    from toggledyn.outputs import dead_centres
+
+    dcs = dead_centres(dyn.path, lo, hi)
+    summary = res.summary()
+    summary["dead_centres"] = [{"output": d.output, "theta": d.theta, "value": d.value,
+                                "kind": d.kind} for d in dcs]
+    summary["lockups"] = [{"theta": lk.theta, "direction": lk.direction, "reason": lk.reason}
+                          for lk in dyn.path.limits.values()]
+    if args.csv:
+        res.to_csv(args.csv)
+    if args.plot:
+        from toggledyn.report.plots import plot_motion, save
+
+        save(plot_motion(res), args.plot)
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+        return 0
+    u = res.coordinate_unit
+    print(f"model      {res.model}")
+    print(f"operation  {res.operation}  (coordinate: joint {dyn.op.coordinate})")
+    print(f"integrator {res.settings['integrator']}  status: {res.status} — {res.message}")
+    print(f"t_end      {res.t_end * 1e3:.4f} ms")
+    print(f"theta      {_fmt_theta(res.theta[0], u)} -> {_fmt_theta(res.theta[-1], u)}")
+    rate = "rad/s" if u == "rad" else "m/s"
+    print(f"omega end  {res.omega[-1]:.6g} {rate}   max |omega| {max(abs(res.omega)):.6g} {rate}")
+    print(f"kinetic    max {summary['kinetic_energy_max_J']:.6g} J, "
+          f"end {summary['kinetic_energy_end_J']:.6g} J")
+    print(f"energy drift (relative to max kinetic energy) {res.energy_drift_rel:.3e}")
+    if res.output and res.output in res.channels:
+        y = res.channels[res.output]
+        unit = "deg" if res.output.endswith("angle") else "mm"
+        k = math.degrees(1) if unit == "deg" else 1e3
+        print(f"output     {res.output}: {y[0] * k:.4f} -> {y[-1] * k:.4f} {unit}")
+    for e in res.events:
+        print(f"event      {e.kind:<7} {e.name:<28} t = {e.t * 1e3:9.4f} ms  "
+              f"theta = {_fmt_theta(e.theta, u)}")
+    for d in dcs:
+        print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
+    for lk in dyn.path.limits.values():
+        print(f"lock-up    at theta = {_fmt_theta(lk.theta, u)} ({lk.reason})")
+    if args.plot:
+        print(f"plot       {args.plot}")
+    if args.csv:
+        print(f"csv        {args.csv}")
+    return 0
+
+
+Command = tuple[Callable[[argparse.Namespace], int], Callable[[argparse.ArgumentParser], None]]
+
+
+def _add_model(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", help="model file (.toml) or bundled example name")
+    p.add_argument("--operation", "-o", default=None, help="operation name (default: first)")
+
+
+def _add_run(p: argparse.ArgumentParser) -> None:
+    _add_model(p)
+    p.add_argument("--method", choices=("adaptive", "rk4"), default="adaptive",
+                   help="integrator: adaptive DOP853 with events (default) or fixed-step RK4")
+    p.add_argument("--dt", type=float, default=None, help="RK4 step in s (default t_end/2000)")
+    p.add_argument("--rtol", type=float, default=None, help="adaptive relative tolerance")
+    p.add_argument("--t-end", type=float, default=None, help="end time in s (default: model's)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="write θ(t) and output travel")
+    p.add_argument("--csv", metavar="FILE.csv", help="write all time series (SI)")
+
+
+def _add_examples(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true")
+
+
+COMMANDS: dict[str, Command] = {
+    "examples": (cmd_examples, _add_examples),
+    "run": (cmd_run, _add_run),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="toggledyn", description="Dynamics of spring-operated toggle mechanisms.")
+    from toggledyn import __version__
+
+    parser.add_argument("--version", action="version", version=f"toggledyn {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (fn, add) in COMMANDS.items():
+        p = sub.add_parser(name, help=(fn.__doc__ or "").strip().splitlines()[0])
+        add(p)
+        p.set_defaults(func=fn)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ToggledynError as exc:
+        print(f"toggledyn: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("toggledyn: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

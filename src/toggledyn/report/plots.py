@@ -1,0 +1,79 @@
+"""Plots of results.  The only module (with its package) that imports matplotlib.
+
+Plot functions take an optional ``ax`` (or axes), return the figure, and never call
+``show()``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from toggledyn.result import SimulationResult
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        try:
+            matplotlib.use("Agg")
+        except Exception:  # pragma: no cover - backend already fixed by the user
+            pass
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _display(name: str, values: np.ndarray, unit_hint: str) -> tuple[np.ndarray, str]:
+    """Convert an SI series to display units (deg, mm) by its name."""
+    if name.endswith(".angle") or (name == "theta" and unit_hint == "rad"):
+        return np.degrees(values), "deg"
+    if name.endswith((".x", ".y", ".length")) or (name == "theta" and unit_hint == "m"):
+        return values * 1e3, "mm"
+    return values, ""
+
+
+def plot_motion(result: SimulationResult, ax: Any = None, output: str | None = None) -> Any:
+    """θ(t) and the operation's output travel against time (ms), events marked.
+
+    ``ax``: a pair of axes to draw in (default: a new figure with two panels).
+    ``output``: channel to show as travel (default: the operation's ``output``).
+    """
+    plt = _pyplot()
+    if ax is None:
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 6), layout="constrained")
+    else:
+        axes = ax
+        fig = axes[0].figure
+    t_ms = result.t * 1e3
+    th, unit = _display("theta", result.theta, result.coordinate_unit)
+    axes[0].plot(t_ms, th, color="C0")
+    axes[0].set_ylabel(f"θ [{unit}]")
+    axes[0].set_title(f"{result.model} — {result.operation}")
+    name = output or result.output
+    if name and name in result.channels:
+        y, u = _display(name, result.channels[name], result.coordinate_unit)
+        axes[1].plot(t_ms, y, color="C1")
+        axes[1].set_ylabel(f"{name} [{u}]" if u else name)
+    else:
+        axes[1].plot(t_ms, result.omega, color="C1")
+        axes[1].set_ylabel("θ' [rad/s]" if result.coordinate_unit == "rad" else "θ' [m/s]")
+    for e in result.events:
+        for a in axes:
+            a.axvline(e.t * 1e3, color="0.6", lw=0.8, ls="--")
+        axes[0].annotate(e.name, (e.t * 1e3, axes[0].get_ylim()[1]), fontsize=7, rotation=90,
+                         va="top", ha="right", color="0.3")
+    axes[-1].set_xlabel("t [ms]")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    return fig
+
+
+def save(fig: Any, path: str) -> None:
+    """Write a figure to ``path`` (format from the suffix) and close it."""
+    plt = _pyplot()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
