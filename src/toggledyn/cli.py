@@ -59,7 +59,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     mech = _load(args.model)
     dyn = td.Dynamics(mech, args.operation)
-    res = td.simulate(mech, dyn.op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn)
+    res = td.simulate(mech, dyn.op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn,
+                      friction=args.friction)
     lo, hi = float(min(res.theta)), float(max(res.theta))
     from toggledyn.outputs import dead_centres
 
@@ -88,7 +89,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"omega end  {res.omega[-1]:.6g} {rate}   max |omega| {max(abs(res.omega)):.6g} {rate}")
     print(f"kinetic    max {summary['kinetic_energy_max_J']:.6g} J, "
           f"end {summary['kinetic_energy_end_J']:.6g} J")
-    print(f"energy drift (relative to max kinetic energy) {res.energy_drift_rel:.3e}")
+    print(f"energy     released {res.energy_released:.6g} J, friction "
+          f"{summary['friction_loss_J']['total']:.6g} J, dampers {summary['damper_loss_J']:.6g} J")
+    if summary["friction_loss_J"]["total"] > 0:
+        per = ", ".join(f"{k} {v:.4g}" for k, v in summary["friction_loss_J"].items()
+                        if k != "total")
+        print(f"friction   per joint (J): {per}")
+    print(f"closure    residual of the energy books {res.closure_residual_rel:.3e} (relative); "
+          f"mechanical energy drift {res.energy_drift_rel:.3e}")
     if res.output and res.output in res.channels:
         y = res.channels[res.output]
         unit = "deg" if res.output.endswith("angle") else "mm"
@@ -123,9 +131,92 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=float, default=None, help="RK4 step in s (default t_end/2000)")
     p.add_argument("--rtol", type=float, default=None, help="adaptive relative tolerance")
     p.add_argument("--t-end", type=float, default=None, help="end time in s (default: model's)")
+    p.add_argument("--friction", choices=("coupled", "lagged", "off"), default="coupled",
+                   help="joint friction: consistent with the reactions at every evaluation "
+                   "(coupled, default), the paper's one-step lag (lagged, needs --method rk4), "
+                   "or none")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write θ(t) and output travel")
     p.add_argument("--csv", metavar="FILE.csv", help="write all time series (SI)")
+
+
+def cmd_torque(args: argparse.Namespace) -> int:
+    """Quasi-static drive torque over the operation's range (θ' = 0)."""
+    import numpy as np
+
+    import toggledyn as td
+    from toggledyn.dynamics.inverse import quasi_static_torque
+
+    mech = _load(args.model)
+    dyn = td.Dynamics(mech, args.operation)
+    op = dyn.op
+    unit = "rad" if dyn.system.drive_kind == "revolute" else "m"
+    conv = math.degrees if unit == "rad" else (lambda v: v * 1e3)
+    inv = math.radians if unit == "rad" else (lambda v: v * 1e-3)
+    start = inv(args.start) if args.start is not None else op.theta0
+    if args.end is not None:
+        end = inv(args.end)
+    else:
+        stops = [s.value for s in op.stops if s.output == "theta"]
+        if stops:
+            end = stops[0]
+        else:
+            d = math.copysign(1.0, dyn.M(start) or 1.0)
+            span = math.pi if unit == "rad" else 2.0 * dyn.path.scale
+            lo, hi = (start, start + span) if d > 0 else (start - span, start)
+            dyn.path.scan(lo, hi)
+            rlo, rhi = dyn.path.range()
+            end = rhi if d > 0 else rlo
+    res = quasi_static_torque(dyn, start, end, n=args.n, friction=args.friction)
+    d = math.copysign(1.0, end - start)
+    along = res.torque_virtual_work * d
+    k = int(np.argmax(along))
+    tunit = "N*m" if unit == "rad" else "N"
+    cu = "deg" if unit == "rad" else "mm"
+    summary = {
+        "model": mech.name, "operation": op.name, "friction": args.friction,
+        "theta_from": start, "theta_to": end, "coordinate_unit": unit,
+        "torque_unit": tunit,
+        "max_required_torque": max(float(along[k]), 0.0),
+        "theta_at_max_required": float(res.theta[k]),
+        "methods_disagreement_rel": res.max_disagreement_rel,
+        "theta": res.theta.tolist(), "torque": res.torque_virtual_work.tolist(),
+    }
+    if args.plot:
+        from toggledyn.report.plots import plot_torque, save
+
+        save(plot_torque(res, direction=d), args.plot)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"model      {mech.name}   operation {op.name}   friction: {args.friction}")
+    print(f"quasi-static drive torque along the motion ({tunit}; positive = the drive must "
+          "push, negative = the springs drive the mechanism)")
+    print(f"{'theta [' + cu + ']':>14} {'torque':>14}")
+    step = max(1, len(res.theta) // 20)
+    for i in sorted(set(range(0, len(res.theta), step)) | {len(res.theta) - 1}):
+        print(f"{conv(res.theta[i]):14.4f} {along[i]:14.6g}")
+    if along[k] > 0:
+        print(f"minimum torque required to operate: {along[k]:.6g} {tunit} "
+              f"(at theta = {conv(res.theta[k]):.4f} {cu})")
+    else:
+        print("the springs drive the mechanism over the whole range: no drive torque needed "
+              f"(least margin {-along[k]:.6g} {tunit} at theta = {conv(res.theta[k]):.4f} {cu})")
+    print(f"virtual work vs matrix method: max relative difference "
+          f"{res.max_disagreement_rel:.2e}")
+    return 0
+
+
+def _add_torque(p: argparse.ArgumentParser) -> None:
+    _add_model(p)
+    p.add_argument("--from", dest="start", type=float, default=None,
+                   help="start coordinate in deg (mm for a sliding coordinate); default θ0")
+    p.add_argument("--to", dest="end", type=float, default=None,
+                   help="end coordinate in deg (mm); default: the operation's theta stop")
+    p.add_argument("--n", type=int, default=181, help="number of positions")
+    p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="FILE.png")
 
 
 def _add_examples(p: argparse.ArgumentParser) -> None:
@@ -135,6 +226,7 @@ def _add_examples(p: argparse.ArgumentParser) -> None:
 COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
     "run": (cmd_run, _add_run),
+    "torque": (cmd_torque, _add_torque),
 }
 
 

@@ -60,6 +60,7 @@ class SimulationResult:
     operation: str = ""
     coordinate_unit: str = "rad"
     output: str | None = None
+    joints: tuple[str, ...] = ()
 
     # ------------------------------------------------------------ derived
     @property
@@ -68,15 +69,39 @@ class SimulationResult:
 
     @property
     def energy_drift_rel(self) -> float:
-        """max |E(t) − E(0)| / max kinetic energy, E = kinetic + potential + damper loss.
+        """max |E(t) − E(0)| / max kinetic energy, E = kinetic + potential energy.
 
-        Meaningful when nothing else dissipates (no friction or impacts); relative to
-        the largest kinetic energy reached, i.e. to the energy actually converted.
+        The relative change of total mechanical energy: meaningful when nothing
+        dissipates (no friction, dampers or impacts); relative to the largest kinetic
+        energy reached, i.e. to the energy actually converted.
         """
         E = self.channels["energy.total"]
+        return float(np.max(np.abs(E - E[0])) / self._energy_scale())
+
+    def _energy_scale(self) -> float:
         T = self.channels["energy.kinetic"]
-        scale = max(float(np.max(np.abs(T))), 1e-300)
-        return float(np.max(np.abs(E - E[0])) / scale)
+        V = self.channels["energy.potential"]
+        released = float(np.max(np.abs(V - V[0])))
+        return max(float(np.max(np.abs(T))), released, 1e-300)
+
+    @property
+    def energy_released(self) -> float:
+        """Energy released by springs, gravity and loads: V(0) − V(t_end), J."""
+        V = self.channels["energy.potential"]
+        return float(V[0] - V[-1])
+
+    @property
+    def closure_residual_rel(self) -> float:
+        """Energy books' residual: max |ΔT + ΔV + E_dampers + E_friction| over the motion,
+        relative to the largest energy released (or kinetic energy reached)."""
+        return float(np.max(np.abs(self.channels["energy.closure"])) / self._energy_scale())
+
+    @property
+    def friction_loss(self) -> dict[str, float]:
+        """Friction loss per joint and ``total`` at the end, J (the paper's eq. 7)."""
+        out = {j: float(self.channels[f"friction.{j}.energy"][-1]) for j in self.joints}
+        out["total"] = float(sum(out.values()))
+        return out
 
     def __getitem__(self, name: str) -> np.ndarray:
         base = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
@@ -105,9 +130,13 @@ class SimulationResult:
             "kinetic_energy_end_J": float(self.channels["energy.kinetic"][-1]),
             "kinetic_energy_max_J": float(np.max(self.channels["energy.kinetic"])),
             "energy_drift_rel": self.energy_drift_rel,
+            "energy_released_J": self.energy_released,
+            "friction_loss_J": self.friction_loss,
+            "damper_loss_J": float(self.channels["energy.dissipated"][-1]),
+            "closure_residual_rel": self.closure_residual_rel,
             "events": [e.as_dict() for e in self.events],
             "settings": self.settings,
-            "samples": int(len(self.t)),
+            "samples": len(self.t),
         }
 
     def to_json(self) -> str:

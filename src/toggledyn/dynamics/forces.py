@@ -178,7 +178,7 @@ class ForceSet:
                 ia, ib, L0, law = extra
                 d = P[ib] - P[ia]
                 L = math.hypot(d[0], d[1])
-                if L < 1e-12 * s.length_scale_cached():
+                if 1e-12 * s.length_scale_cached() > L:
                     raise SimulationError(
                         f"{type(f).__name__.lower()} {f.name}: its two points coincide at "
                         f"θ = {ks.theta:.6g} (zero length, no line of action); move a point")
@@ -240,11 +240,12 @@ class ForceSet:
         return ForceEval(Q, M, V + Vg, loss, elements, Vg)
 
 
-def resolve_free_lengths(mech: Mechanism, first_state: KinState, system: System) -> dict[str, float]:
+def resolve_free_lengths(mech: Mechanism, first_state: KinState,
+                         system: System) -> dict[str, float]:
     """Free lengths (m) and free angles (rad) of every spring, from its ``free_length``
     or from its ``preload`` at ``first_state`` (the start of the first operation)."""
     out: dict[str, float] = {}
-    P, _ = first_state.P, first_state.rel
+    _P, _ = first_state.P, first_state.rel
     _, phi = system.ext_pose(first_state.q)
     for f in mech.forces:
         where = f"spring {f.name}"

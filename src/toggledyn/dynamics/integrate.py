@@ -1,14 +1,26 @@
-"""Forward dynamics of one operation: I θ'' + C θ'² = M from a given state.
+"""Forward dynamics of one operation: I θ'' + C θ'² = M + M_f from a given state.
 
 Two integrators (small strategy classes with typed options):
 
 * :class:`RK4` — classical fixed-step fourth-order Runge–Kutta, the paper's method;
   stop conditions are located inside a step on the cubic Hermite interpolant.
 * :class:`Adaptive` — scipy's embedded Runge–Kutta (DOP853 by default) with step-size
-  control and event location.
+  control and event location; it restarts at kinks of the force laws (a spring
+  engaging) instead of stepping across them.
 
-The state is (θ, θ', E_d): E_d (J) is the energy dissipated by dampers, integrated
-alongside so that the energy books close: kinetic + potential + E_d is constant.
+Three friction schemes: ``"off"``; ``"coupled"`` — reactions and friction made
+consistent at every evaluation (:class:`~toggledyn.dynamics.kinetostatics.Kinetostatics`);
+``"lagged"`` — the paper's flow chart: friction from the reactions at the end of the
+previous step, held over the next one (RK4 only; zero at t = 0).
+
+With friction the motion runs in *phases* of constant direction.  When θ' reaches
+zero the phase ends ("stall"); static friction then either holds the mechanism
+(it sticks: the run ends, with the torque deficit) or the motion restarts in the
+direction of the net moment.  Friction never pushes the wrong way.
+
+The state is (θ, θ', E_d, E_f,1 … E_f,n): E_d the energy dissipated by dampers and
+E_f,j the friction loss at joint j (J), integrated alongside so that the energy books
+close: kinetic + potential + E_d + Σ E_f is constant.
 """
 
 from __future__ import annotations
@@ -16,16 +28,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError, SimulationError
 from toggledyn.model.elements import Mechanism, Operation, Prismatic, Spring, StopCondition
 from toggledyn.outputs import Channel, evaluate, parse_output
 from toggledyn.result import Event, SimulationResult
+
+FrictionScheme = Literal["off", "coupled", "lagged"]
 
 
 @dataclass(frozen=True)
@@ -61,10 +77,79 @@ Integrator = RK4 | Adaptive
 @dataclass
 class _Condition:
     label: str
-    kind: str
+    kind: str  # stop | mark | lockup | kink | stall
     fn: Callable[[float, float], float]
     direction: int
     terminal: bool
+
+
+@dataclass
+class _Phase:
+    """One integrated stretch of constant motion direction."""
+
+    t0: float
+    t1: float
+    direction: float
+    dense: Callable[[np.ndarray], np.ndarray] | None = None  # adaptive
+    ts: np.ndarray | None = None  # RK4 samples
+    ys: np.ndarray | None = None
+    F: np.ndarray | None = None  # lagged friction magnitudes per RK4 sample
+
+
+@dataclass
+class _PhaseEnd:
+    t: float
+    y: np.ndarray
+    kind: str  # t_end | stop | lockup | stall
+    label: str
+
+
+class _Model:
+    """The right-hand side and bookkeeping shared by both integrators."""
+
+    def __init__(self, dyn: Dynamics, friction: FrictionScheme) -> None:
+        self.dyn = dyn
+        self.kin = Kinetostatics(dyn.system)
+        self.friction = friction if self.kin.has_friction else "off"
+        self.nj = self.kin.nj
+        # friction-energy states only when friction acts (they would dilute the error norm)
+        self.ny = 3 + (self.nj if self.friction != "off" else 0)
+        self.direction = 1.0
+        self.F_lag = np.zeros(self.nj)
+
+    def evaluate(self, theta: float, omega: float, direction: float | None = None):  # type: ignore[no-untyped-def]
+        """(Generalized, KinetoState | None) at a state."""
+        g = self.dyn.at(theta, omega)
+        if self.friction == "off":
+            return g, None
+        d = self.direction if direction is None else direction
+        lag = self.F_lag if self.friction == "lagged" else None
+        st = self.kin.solve(g.ks, g.forces, g.I, g.C, omega, d, lagged_F=lag)
+        return g, st
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        g, st = self.evaluate(float(y[0]), float(y[1]))
+        out = np.zeros(self.ny)
+        out[0] = y[1]
+        out[2] = g.forces.power_loss
+        if st is None:
+            out[1] = g.alpha
+        else:
+            out[1] = st.alpha
+            out[3:] = st.F * np.abs(st.rate * y[1])
+        return out
+
+    def update_lag(self, y: np.ndarray) -> None:
+        """Paper's scheme: friction for the next step from the reactions now."""
+        if self.friction != "lagged":
+            return
+        g = self.dyn.at(float(y[0]), float(y[1]))
+        st = self.kin.solve(g.ks, g.forces, g.I, g.C, float(y[1]), self.direction,
+                            lagged_F=self.F_lag)
+        mu = np.array([jf.mu for jf in self.kin.joints])
+        rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.kin.joints])
+        visc = np.array([jf.viscous for jf in self.kin.joints]) * np.abs(st.rate * y[1])
+        self.F_lag = mu * rad * self.kin.normal_loads(st.lam) + visc
 
 
 def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Condition]:
@@ -89,60 +174,6 @@ def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Conditio
     return out
 
 
-def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
-             integrator: Integrator | None = None, theta0: float | None = None,
-             omega0: float | None = None, t_end: float | None = None,
-             stops: Sequence[StopCondition] | None = None,
-             dynamics: Dynamics | None = None) -> SimulationResult:
-    """Simulate one operation of ``mech`` from rest (or the given state).
-
-    Parameters
-    ----------
-    mech: the mechanism.
-    operation: operation object or name (default: the first one).
-    integrator: :class:`Adaptive` (default) or :class:`RK4`.
-    theta0, omega0, t_end: override the operation's start state (rad or m, /s) and
-        end time (s).
-    stops: stop conditions (default: the operation's).
-    dynamics: a prepared :class:`Dynamics` to reuse (its path anchors are kept).
-    """
-    integrator = integrator or Adaptive()
-    dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
-    op = dyn.op
-    th0 = op.theta0 if theta0 is None else float(theta0)
-    om0 = op.omega0 if omega0 is None else float(omega0)
-    tf = op.t_end if t_end is None else float(t_end)
-    if not tf > 0:
-        raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
-    stops = op.stops if stops is None else tuple(stops)
-    # look for lock-ups around the start so they become events
-    span = math.pi if dyn.system.drive_kind == "revolute" else 2.0 * dyn.path.scale
-    dyn.path.scan(th0 - span, th0 + span)
-
-    for _attempt in range(4):
-        conds = _conditions(dyn, stops)
-        try:
-            if isinstance(integrator, RK4):
-                ts, ys, events, status, msg = _run_rk4(dyn, integrator, th0, om0, tf, conds)
-            elif isinstance(integrator, Adaptive):
-                ts, ys, events, status, msg = _run_adaptive(dyn, integrator, th0, om0, tf, conds)
-            else:
-                raise ModelError(f"unknown integrator {integrator!r}; use RK4 or Adaptive")
-            break
-        except LockupError:
-            if _attempt == 3:
-                raise
-            continue  # the path now knows the lock-up: run again with it as an event
-    return _record(dyn, integrator, ts, ys, events, status, msg, tf)
-
-
-def _rhs(dyn: Dynamics) -> Callable[[float, np.ndarray], np.ndarray]:
-    def f(t: float, y: np.ndarray) -> np.ndarray:
-        g = dyn.at(float(y[0]), float(y[1]))
-        return np.array([y[1], g.alpha, g.forces.power_loss])
-    return f
-
-
 def _kinks(dyn: Dynamics) -> list[_Condition]:
     """Where the force law has a kink (a spring engaging, a table break point): the
     adaptive integrator restarts there instead of stepping across the discontinuity."""
@@ -151,10 +182,7 @@ def _kinks(dyn: Dynamics) -> list[_Condition]:
         if not isinstance(f, Spring):
             continue
         law = extra[3]
-        name = f"spring.{f.name}.length"
-        ch = parse_output(dyn.mech, name)
         L0 = dyn.free_lengths[f.name]
-        # lengths at which the law changes slope
         marks: list[float] = []
         if f.mode == "tension":
             marks.append(L0 + f.gap)
@@ -167,165 +195,320 @@ def _kinks(dyn: Dynamics) -> list[_Condition]:
         elif law is not None:
             marks += [L0 + x for x in law.x]
         for Lk in marks:
-            def fn(theta: float, omega: float, ch: Channel = ch, Lk: float = Lk) -> float:
+            def fn(theta: float, omega: float, name: str = f.name, Lk: float = Lk) -> float:
                 ks = dyn.path.state(theta)
-                return dyn.forces.evaluate(ks, omega).elements[ch.args[0]].length - Lk
-            out.append(_Condition(f"kink {name}={Lk:.6g}", "kink", fn, 0, True))
+                return dyn.forces.evaluate(ks, omega).elements[name].length - Lk
+            out.append(_Condition(f"kink spring.{f.name}.length={Lk:.6g}", "kink", fn, 0, True))
     return out
 
 
-def _run_adaptive(dyn: Dynamics, opt: Adaptive, th0: float, om0: float, tf: float,
-                  conds: list[_Condition]):  # type: ignore[no-untyped-def]
+def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
+             integrator: Integrator | None = None, friction: FrictionScheme = "coupled",
+             theta0: float | None = None, omega0: float | None = None,
+             t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
+             dynamics: Dynamics | None = None, max_phases: int = 200) -> SimulationResult:
+    """Simulate one operation of ``mech`` from rest (or the given state).
+
+    Parameters
+    ----------
+    mech: the mechanism.
+    operation: operation object or name (default: the first one).
+    integrator: :class:`Adaptive` (default) or :class:`RK4`.
+    friction: ``"coupled"`` (default), ``"lagged"`` (the paper's scheme, RK4 only) or
+        ``"off"``; joints without friction coefficients have none in any scheme.
+    theta0, omega0, t_end: override the operation's start state (rad or m, /s) and
+        end time (s).
+    stops: stop conditions (default: the operation's).
+    dynamics: a prepared :class:`Dynamics` to reuse (its path anchors are kept).
+    max_phases: bound on stall/restart phases (ends a slowly decaying oscillation).
+    """
+    integrator = integrator or Adaptive()
+    if friction not in ("off", "coupled", "lagged"):
+        raise ModelError(f"friction must be 'off', 'coupled' or 'lagged', got {friction!r}")
+    if friction == "lagged" and not isinstance(integrator, RK4):
+        raise ModelError("the lagged friction scheme (the paper's) needs the fixed-step RK4 "
+                         "integrator; use integrator=RK4(dt=...) or friction='coupled'")
+    if not isinstance(integrator, RK4 | Adaptive):
+        raise ModelError(f"unknown integrator {integrator!r}; use RK4 or Adaptive")
+    dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
+    op = dyn.op
+    th0 = op.theta0 if theta0 is None else float(theta0)
+    om0 = op.omega0 if omega0 is None else float(omega0)
+    tf = op.t_end if t_end is None else float(t_end)
+    if not tf > 0:
+        raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
+    stops = op.stops if stops is None else tuple(stops)
+    span = math.pi if dyn.system.drive_kind == "revolute" else 2.0 * dyn.path.scale
+    dyn.path.scan(th0 - span, th0 + span)  # lock-ups near the start become events
+
+    for attempt in range(4):
+        model = _Model(dyn, friction)
+        try:
+            phases, events, status, msg = _run(model, integrator, th0, om0, tf, stops,
+                                               max_phases)
+            break
+        except LockupError:
+            if attempt == 3:
+                raise
+            continue  # the path now knows the lock-up: run again with it as an event
+    return _record(model, integrator, phases, events, status, msg, tf)
+
+
+def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
+         stops: Sequence[StopCondition], max_phases: int):  # type: ignore[no-untyped-def]
+    dyn = model.dyn
+    conds = _conditions(dyn, stops)
+    kinks = _kinks(dyn) if isinstance(integ, Adaptive) else []
+    t, y = 0.0, np.zeros(model.ny)
+    y[0], y[1] = th0, om0
+    events: list[Event] = []
+    phases: list[_Phase] = []
+    status, msg = "t_end", f"reached t_end = {tf:g} s"
+    for _ in range(max_phases):
+        if model.friction != "off" and y[1] == 0.0:
+            g = dyn.at(float(y[0]), 0.0)
+            sticks, Mabs, cap = model.kin.stick_check(g.ks, g.forces)
+            if sticks:
+                deficit = cap - Mabs
+                detail = (f"drive moment {Mabs:.6g} <= static friction capacity {cap:.6g}; "
+                          f"torque deficit {deficit:.6g}")
+                first = not phases
+                kind = "stuck" if first else "stalled"
+                events.append(Event(kind, kind, t, float(y[0]), 0.0, detail))
+                status = kind
+                msg = (f"{'does not start' if first else 'stalled and sticks'} at "
+                       f"theta = {y[0]:.6g}: {detail}")
+                if first:
+                    phases.append(_Phase(t, t, 1.0, ts=np.array([t]), ys=y[:, None].copy(),
+                                         F=np.zeros((model.nj, 1))))
+                break
+            model.direction = math.copysign(1.0, g.M)
+        elif y[1] != 0.0:
+            model.direction = math.copysign(1.0, y[1])
+        phase_conds = list(conds)
+        if model.friction != "off":
+            d = model.direction
+            phase_conds.append(_Condition("stall", "stall", lambda th, om: om,
+                                          -int(d), True))
+        if isinstance(integ, Adaptive):
+            ph, evs, end = _phase_adaptive(model, integ, t, y, tf, phase_conds, kinks)
+        else:
+            ph, evs, end = _phase_rk4(model, integ, t, y, tf, phase_conds)
+        phases.append(ph)
+        events += evs
+        t, y = end.t, end.y.copy()
+        if end.kind == "stall":
+            y[1] = 0.0
+            events.append(Event("stall", "stall", t, float(y[0]), 0.0,
+                                "theta' reached zero; static friction check follows"))
+            if t >= tf:
+                break
+            continue
+        if end.kind == "t_end":
+            events.append(Event("t_end", "t_end", t, float(y[0]), float(y[1])))
+        else:
+            events.append(Event(end.kind, end.label, t, float(y[0]), float(y[1])))
+            status, msg = end.kind, f"stopped by {end.label} at t = {t:.6g} s"
+        break
+    else:
+        status, msg = "max_phases", (f"ended after {max_phases} stall/restart phases at "
+                                     f"t = {t:.6g} s (a decaying oscillation)")
+    events.sort(key=lambda e: e.t)
+    return phases, events, status, msg
+
+
+def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf: float,
+                    conds: list[_Condition], kinks: list[_Condition]):  # type: ignore[no-untyped-def]
     if opt.method not in ("DOP853", "RK45", "Radau", "LSODA", "BDF", "RK23"):
         raise ModelError(f"unknown adaptive method {opt.method!r}; use DOP853, RK45 or Radau")
-    conds = conds + _kinks(dyn)
-    f = _rhs(dyn)
-    t0, y0 = 0.0, np.array([th0, om0, 0.0])
-    pieces: list[tuple[float, float, object]] = []
+    allc = conds + kinks
+    pieces: list[tuple[float, float, Callable]] = []
     events: list[Event] = []
-    just_fired: dict[int, float] = {}  # condition index -> side it was left on
-    status, msg = "t_end", f"reached t_end = {tf:g} s"
+    just_fired: dict[int, float] = {}
+    t_start, y = t0, y0.copy()
+    end = _PhaseEnd(tf, y, "t_end", "t_end")
     for _segment in range(10_000):
         evfns = []
-        for i, c in enumerate(conds):
+        for i, c in enumerate(allc):
             side = just_fired.get(i, 0.0)
+            if c.kind == "stall" and t_start == t0 and y[1] == 0.0:
+                side = float(model.direction)  # leaving rest: θ' has the phase's sign
 
-            def ev(t: float, y: np.ndarray, c: _Condition = c, side: float = side,
-                   ts: float = t0) -> float:
+            def ev(t: float, yy: np.ndarray, c: _Condition = c, side: float = side,
+                   ts: float = t_start) -> float:
                 if side and t <= ts:
                     return side * 1e-300
-                return c.fn(float(y[0]), float(y[1]))
+                return c.fn(float(yy[0]), float(yy[1]))
             ev.terminal = c.terminal  # type: ignore[attr-defined]
             ev.direction = c.direction  # type: ignore[attr-defined]
             evfns.append(ev)
-        sol = solve_ivp(f, (t0, tf), y0, method=opt.method, rtol=opt.rtol, atol=opt.atol,
-                        max_step=opt.max_step, events=evfns or None, dense_output=True)
+        sol = solve_ivp(model.rhs, (t_start, tf), y, method=opt.method, rtol=opt.rtol,
+                        atol=opt.atol, max_step=opt.max_step, events=evfns or None,
+                        dense_output=True)
         if sol.status == -1:
-            raise SimulationError(f"operation {dyn.op.name!r}: integration failed: {sol.message}")
+            raise SimulationError(
+                f"operation {model.dyn.op.name!r}: integration failed: {sol.message}")
         t1 = float(sol.t[-1])
-        pieces.append((t0, t1, sol.sol))
+        pieces.append((t_start, t1, sol.sol))
         stopper: tuple[int, float, np.ndarray] | None = None
-        for i, (c, te, ye) in enumerate(zip(conds, sol.t_events or [], sol.y_events or [],
+        for i, (c, te, ye) in enumerate(zip(allc, sol.t_events or [], sol.y_events or [],
                                             strict=False)):
-            for t, y in zip(te, ye, strict=False):
-                if c.kind != "kink":
-                    events.append(Event(c.kind, c.label, float(t), float(y[0]), float(y[1])))
-                if c.terminal and abs(float(t) - t1) <= 1e-12 * max(1.0, t1):
-                    if stopper is None or c.kind != "kink":
-                        stopper = (i, float(t), np.asarray(y, float))
+            for tt, yy in zip(te, ye, strict=False):
+                if c.kind in ("mark", "stop", "lockup"):
+                    events.append(Event(c.kind, c.label, float(tt), float(yy[0]), float(yy[1])))
+                if c.terminal and abs(float(tt) - t1) <= 1e-12 * max(1.0, t1) and (
+                        stopper is None or c.kind != "kink"):
+                    stopper = (i, float(tt), np.asarray(yy, float))
         if sol.status != 1 or stopper is None:
+            end = _PhaseEnd(t1, sol.y[:, -1].copy(), "t_end", "t_end")
             break
         i, te, ye = stopper
-        c = conds[i]
+        c = allc[i]
         if c.kind != "kink":
-            status, msg = c.kind, f"stopped by {c.label} at t = {te:.6g} s"
+            end = _PhaseEnd(te, ye.copy(), c.kind, c.label)
             break
-        # restart at the kink, on the far side of it
-        g_prev = c.fn(float(sol.y[0, max(0, sol.y.shape[1] - 2)]),
-                      float(sol.y[1, max(0, sol.y.shape[1] - 2)]))
+        k = max(0, sol.y.shape[1] - 2)
+        g_prev = c.fn(float(sol.y[0, k]), float(sol.y[1, k]))
         just_fired = {i: -math.copysign(1.0, g_prev) if g_prev != 0 else 1.0}
-        t0, y0 = te, ye.copy()
+        t_start, y = te, ye.copy()
     else:  # pragma: no cover - a defence against chattering kinks
-        raise SimulationError(f"operation {dyn.op.name!r}: more than 10000 restarts at force "
-                              "law kinks; the motion chatters on a spring's engagement point")
-    t_final = pieces[-1][1]
-    grid = np.linspace(0.0, t_final, max(2, opt.n_out))
-    tev = [e.t for e in events if e.t <= t_final]
-    ts = np.unique(np.concatenate([grid, tev, [t[0] for t in pieces], [t_final]]))
-    ys = np.empty((3, len(ts)))
-    for k, (a, b, solf) in enumerate(pieces):
-        sel = (ts >= a) & ((ts < b) if k < len(pieces) - 1 else (ts <= b))
-        if np.any(sel):
-            ys[:, sel] = solf(ts[sel])  # type: ignore[operator]
-    ys[:, -1] = sol.y[:, -1]
-    events.sort(key=lambda e: e.t)
-    if status == "t_end":
-        events.append(Event("t_end", "t_end", t_final, float(ys[0, -1]), float(ys[1, -1])))
-    return ts, ys, events, status, msg
+        raise SimulationError(
+            f"operation {model.dyn.op.name!r}: more than 10000 restarts at force-law kinks; "
+            "the motion chatters on a spring's engagement point")
+    # a terminal event's own record: keep only events up to the phase end
+    events = [e for e in events if e.t <= end.t + 1e-15 and not (
+        e.kind in ("stop", "lockup") and e.t == end.t)]
+
+    def dense(ts: np.ndarray, pieces: list = pieces) -> np.ndarray:
+        out = np.empty((len(y0), len(ts)))
+        for k, (a, b, f) in enumerate(pieces):
+            sel = (ts >= a) & ((ts < b) if k < len(pieces) - 1 else (ts <= b))
+            if np.any(sel):
+                out[:, sel] = f(ts[sel])
+        return out
+
+    return _Phase(t0, end.t, model.direction, dense=dense), events, end
 
 
 def _hermite(t0: float, t1: float, y0: float, y1: float, d0: float, d1: float,
-             t: float) -> tuple[float, float]:
-    """Cubic Hermite value and derivative at t."""
+             t: float) -> float:
+    """Cubic Hermite interpolant at t."""
     h = t1 - t0
     s = (t - t0) / h
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, \
-        s**3 - s**2
-    v = h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
-    dv = ((6 * s**2 - 6 * s) * y0 + (3 * s**2 - 4 * s + 1) * h * d0 + (-6 * s**2 + 6 * s) * y1
-          + (3 * s**2 - 2 * s) * h * d1) / h
-    return v, dv
+    return ((2 * s**3 - 3 * s**2 + 1) * y0 + (s**3 - 2 * s**2 + s) * h * d0
+            + (-2 * s**3 + 3 * s**2) * y1 + (s**3 - s**2) * h * d1)
 
 
-def _run_rk4(dyn: Dynamics, opt: RK4, th0: float, om0: float, tf: float,
-             conds: list[_Condition]):  # type: ignore[no-untyped-def]
-    f = _rhs(dyn)
-    dt = opt.dt if opt.dt is not None else tf / 2000.0
+def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
+               conds: list[_Condition]):  # type: ignore[no-untyped-def]
+    f = model.rhs
+    dt = opt.dt if opt.dt is not None else model.dyn.op.t_end / 2000.0
     if not dt > 0:
         raise ModelError(f"RK4 step dt must be > 0 s, got {dt!r}")
-    n = max(1, math.ceil(tf / dt - 1e-9))
-    y = np.array([th0, om0, 0.0])
-    t = 0.0
+    t, y = t0, y0.copy()
     k1 = f(t, y)
-    ts, ys = [0.0], [y.copy()]
+    ts, ys, Fs = [t], [y.copy()], [model.F_lag.copy()]
     gvals = [c.fn(y[0], y[1]) for c in conds]
+    for i, c in enumerate(conds):  # leaving rest: θ' starts with the phase's sign
+        if c.kind == "stall" and y[1] == 0.0:
+            gvals[i] = model.direction * 1e-300
     events: list[Event] = []
-    status, msg = "t_end", f"reached t_end = {tf:g} s"
-    for step in range(n):
-        h = min(dt, tf - t) if step == n - 1 else dt
+    end = None
+    while end is None:
+        if t >= tf * (1 - 1e-14):
+            end = _PhaseEnd(t, y, "t_end", "t_end")
+            break
+        h = min(dt, tf - t)
         k2 = f(t + h / 2, y + h / 2 * k1)
         k3 = f(t + h / 2, y + h / 2 * k2)
         k4 = f(t + h, y + h * k3)
         y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         if not np.all(np.isfinite(y1)):
-            raise SimulationError(f"operation {dyn.op.name!r}: RK4 state became non-finite at "
-                                  f"t = {t + h:.6g} s; reduce dt")
+            raise SimulationError(f"operation {model.dyn.op.name!r}: RK4 state became "
+                                  f"non-finite at t = {t + h:.6g} s; reduce dt")
         t1 = t + h
         k1n = f(t1, y1)
-        stop_here: tuple[float, np.ndarray, _Condition] | None = None
+        first: tuple[float, np.ndarray, _Condition] | None = None
         for i, c in enumerate(conds):
             g1 = c.fn(y1[0], y1[1])
             g0 = gvals[i]
             gvals[i] = g1
             crossed = (g0 < 0 <= g1 and c.direction >= 0) or (g0 > 0 >= g1 and c.direction <= 0)
-            if not crossed or g0 == 0.0:
+            if not crossed:
                 continue
 
-            def interp(tt: float) -> np.ndarray:
-                th, _ = _hermite(t, t1, y[0], y1[0], y[1], y1[1], tt)
-                om, _ = _hermite(t, t1, y[1], y1[1], k1[1], k1n[1], tt)
-                ed = y[2] + (tt - t) / h * (y1[2] - y[2])
-                return np.array([th, om, ed])
+            def interp(tt: float, y: np.ndarray = y, y1: np.ndarray = y1, t: float = t,
+                       t1: float = t1, k1: np.ndarray = k1, k1n: np.ndarray = k1n) -> np.ndarray:
+                out = y + (tt - t) / (t1 - t) * (y1 - y)
+                out[0] = _hermite(t, t1, y[0], y1[0], y[1], y1[1], tt)
+                out[1] = _hermite(t, t1, y[1], y1[1], k1[1], k1n[1], tt)
+                return out
 
-            te = brentq(lambda tt, c=c: c.fn(*interp(tt)[:2]), t, t1, xtol=1e-15)
+            te = brentq(lambda tt, c=c, interp=interp: c.fn(*interp(tt)[:2]), t, t1,
+                        xtol=1e-15) if g0 != 0.0 else t
             ye = interp(te)
-            events.append(Event(c.kind, c.label, te, float(ye[0]), float(ye[1])))
-            if c.terminal and (stop_here is None or te < stop_here[0]):
-                stop_here = (te, ye, c)
-        if stop_here is not None:
-            te, ye, c = stop_here
-            events = [e for e in events if e.t <= te]
+            if c.kind == "mark":
+                events.append(Event(c.kind, c.label, te, float(ye[0]), float(ye[1])))
+            elif first is None or te < first[0]:
+                first = (te, ye, c)
+        if first is not None:
+            te, ye, c = first
             ts.append(te)
             ys.append(ye)
-            status, msg = c.kind, f"stopped by {c.label} at t = {te:.6g} s"
+            Fs.append(model.F_lag.copy())
+            end = _PhaseEnd(te, ye, c.kind, c.label)
             break
-        t, y, k1 = t1, y1, k1n
+        t, y = t1, y1
+        model.update_lag(y)
+        k1 = f(t, y) if model.friction == "lagged" else k1n
         ts.append(t)
         ys.append(y.copy())
-    else:
-        events.append(Event("t_end", "t_end", t, float(y[0]), float(y[1])))
-    ts_a = np.array(ts)
-    ys_a = np.array(ys).T
+        Fs.append(model.F_lag.copy())
+    ts_a, ys_a, Fs_a = np.array(ts), np.array(ys).T, np.array(Fs).T
     if len(ts_a) > opt.max_samples:
         keep = np.unique(np.concatenate([
             np.linspace(0, len(ts_a) - 1, opt.max_samples).round().astype(int), [len(ts_a) - 1]]))
-        ts_a, ys_a = ts_a[keep], ys_a[:, keep]
-    return ts_a, ys_a, events, status, msg
+        ts_a, ys_a, Fs_a = ts_a[keep], ys_a[:, keep], Fs_a[:, keep]
+    events = [e for e in events if e.t <= end.t]
+    return _Phase(t0, end.t, model.direction, ts=ts_a, ys=ys_a, F=Fs_a), events, end
 
 
-def _record(dyn: Dynamics, integ: Integrator, ts: np.ndarray, ys: np.ndarray,
-            events: list[Event], status: str, msg: str, tf: float) -> SimulationResult:
+def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # type: ignore[no-untyped-def]
+    """(t, y, direction, F_lag or None) of the stored samples, phase by phase."""
+    t_all, y_all, d_all, F_all = [], [], [], []
+    t_final = phases[-1].t1
+    for k, ph in enumerate(phases):
+        if ph.dense is not None:
+            n = max(2, round(integ.n_out * (ph.t1 - ph.t0) / max(t_final, 1e-300)))  # type: ignore[union-attr]
+            tev = [e.t for e in events if ph.t0 <= e.t <= ph.t1]
+            ts = np.unique(np.concatenate([np.linspace(ph.t0, ph.t1, n), tev]))
+            ys = ph.dense(ts)
+            F = None
+        else:
+            ts, ys, F = ph.ts, ph.ys, ph.F
+        if k > 0 and len(t_all) and len(ts) and ts[0] <= t_all[-1][-1]:
+            ts, ys = ts[1:], ys[:, 1:]  # the restart sample is the previous phase's last
+            if F is not None:
+                F = F[:, 1:]
+        t_all.append(ts)
+        y_all.append(ys)
+        d_all.append(np.full(len(ts), ph.direction))
+        F_all.append(F)
+    return t_all, y_all, d_all, F_all
+
+
+def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list[Event],
+            status: str, msg: str, tf: float) -> SimulationResult:
+    dyn = model.dyn
     sys = dyn.system
+    kin = model.kin
+    t_parts, y_parts, d_parts, F_parts = _samples(phases, integ, events)
+    ts = np.concatenate(t_parts)
+    ys = np.concatenate(y_parts, axis=1)
+    dirs = np.concatenate(d_parts)
+    lagF = None
+    if model.friction == "lagged":
+        lagF = np.concatenate([F for F in F_parts if F is not None], axis=1)
     n = len(ts)
     ch: dict[str, np.ndarray] = {}
     names_b = [b.name for b in sys.free]
@@ -335,18 +518,33 @@ def _record(dyn: Dynamics, integ: Integrator, ts: np.ndarray, ys: np.ndarray,
     for s in dyn.forces.spring_names:
         ch[f"spring.{s}.length"] = np.empty(n)
         ch[f"spring.{s}.force"] = np.empty(n)
-    for k in ("I", "C", "M", "energy.kinetic", "energy.potential", "energy.dissipated",
-              "energy.total"):
-        ch[k] = np.empty(n)
+    for jf in kin.joints:
+        comps = ("x", "y", "magnitude") if jf.kind == "revolute" else ("normal", "moment",
+                                                                        "magnitude")
+        for c in comps:
+            ch[f"reaction.{jf.name}.{c}"] = np.empty(n)
+        ch[f"friction.{jf.name}.load"] = np.zeros(n)
+        ch[f"friction.{jf.name}.energy"] = np.zeros(n)
+    for k in ("I", "C", "M", "M_friction", "drive_reaction", "energy.kinetic",
+              "energy.potential", "energy.total", "energy.dissipated", "energy.friction",
+              "energy.closure"):
+        ch[k] = np.zeros(n)
     out_ch = parse_output(dyn.mech, dyn.op.output) if dyn.op.output else None
     if out_ch is not None and dyn.op.output not in ch:
         ch[dyn.op.output] = np.empty(n)
     alpha = np.empty(n)
     for i in range(n):
-        th, om, ed = float(ys[0, i]), float(ys[1, i]), float(ys[2, i])
+        th, om = float(ys[0, i]), float(ys[1, i])
         g = dyn.at(th, om)
         ks = g.ks
-        alpha[i] = g.alpha
+        if model.friction == "off":
+            st = kin.solve(ks, g.forces, g.I, g.C, om, dirs[i], lagged_F=np.zeros(kin.nj))
+        elif model.friction == "lagged":
+            assert lagF is not None
+            st = kin.solve(ks, g.forces, g.I, g.C, om, dirs[i], lagged_F=lagF[:, i])
+        else:
+            st = kin.solve(ks, g.forces, g.I, g.C, om, dirs[i])
+        alpha[i] = st.alpha
         qb = ks.q.reshape(-1, 3)
         vb = (ks.h * om).reshape(-1, 3)
         ke = dyn.kinetic_energy(ks, om)
@@ -355,23 +553,39 @@ def _record(dyn: Dynamics, integ: Integrator, ts: np.ndarray, ys: np.ndarray,
             ch[f"body.{b}.vx"][i], ch[f"body.{b}.vy"][i], ch[f"body.{b}.omega"][i] = vb[j]
             ch[f"body.{b}.kinetic"][i] = ke[j]
         for s in dyn.forces.spring_names:
-            st = g.forces.elements[s]
-            ch[f"spring.{s}.length"][i] = st.length
-            ch[f"spring.{s}.force"][i] = st.force
+            est = g.forces.elements[s]
+            ch[f"spring.{s}.length"][i] = est.length
+            ch[f"spring.{s}.force"][i] = est.force
+        loads = kin.normal_loads(st.lam)
+        for k, jf in enumerate(kin.joints):
+            r = st.lam[jf.rows]
+            if jf.kind == "revolute":
+                ch[f"reaction.{jf.name}.x"][i], ch[f"reaction.{jf.name}.y"][i] = r
+            else:
+                ch[f"reaction.{jf.name}.normal"][i], ch[f"reaction.{jf.name}.moment"][i] = r
+            ch[f"reaction.{jf.name}.magnitude"][i] = loads[k]
+            ch[f"friction.{jf.name}.load"][i] = st.F[k]
+            if model.ny > 3:
+                ch[f"friction.{jf.name}.energy"][i] = ys[3 + k, i]
         T = 0.5 * g.I * om * om
         ch["I"][i], ch["C"][i], ch["M"][i] = g.I, g.C, g.M
+        ch["M_friction"][i] = st.Mf
+        ch["drive_reaction"][i] = st.lam[-1]
         ch["energy.kinetic"][i] = T
         ch["energy.potential"][i] = g.forces.potential
-        ch["energy.dissipated"][i] = ed
-        ch["energy.total"][i] = T + g.forces.potential + ed
+        ch["energy.total"][i] = T + g.forces.potential
+        ch["energy.dissipated"][i] = ys[2, i]
+        ch["energy.friction"][i] = float(np.sum(ys[3:, i]))
         if out_ch is not None:
             ch[out_ch.name][i] = evaluate(out_ch, sys, ks, om, g.forces)
+    E = ch["energy.total"] + ch["energy.dissipated"] + ch["energy.friction"]
+    ch["energy.closure"] = E - E[0]
     unit = "m" if isinstance(dyn.system.driver, Prismatic) else "rad"
-    settings = {"integrator": integ.name}
+    settings: dict[str, object] = {"integrator": integ.name, "friction": model.friction}
     settings.update({k: v for k, v in integ.__dict__.items() if k != "name"})
     settings["t_end_requested_s"] = tf
     return SimulationResult(
-        output=dyn.op.output,
         t=ts, theta=ys[0].copy(), omega=ys[1].copy(), alpha=alpha, channels=ch,
-        events=tuple(events), success=True, message=msg, status=status,
-        settings=settings, model=dyn.mech.name, operation=dyn.op.name, coordinate_unit=unit)
+        events=tuple(events), success=True, message=msg, status=status, settings=settings,
+        model=dyn.mech.name, operation=dyn.op.name, coordinate_unit=unit,
+        output=dyn.op.output, joints=tuple(jf.name for jf in kin.joints))

@@ -11,6 +11,7 @@ which θ values are asked for, and the branch cannot jump.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -155,7 +156,7 @@ class Path:
                 f"singular constraint Jacobian at θ = {theta:.6g}: lock-up", theta=theta) from None
         h = Ji[:, -1].copy()
         hp = -(Ji @ s.gamma(q, P, rel, h))
-        return KinState(theta, q, h, hp, P, rel, float(np.linalg.det(J)))
+        return KinState(theta, q, h, hp, P, rel, float(np.linalg.det(J)), Ji)
 
     def _assemble(self, theta0: float, guess: np.ndarray | None) -> np.ndarray:
         s = self.sys
@@ -288,10 +289,8 @@ class Path:
         """All anchors between ``lo`` and ``hi`` (extending up to a lock-up), ordered by θ."""
         for direction, target in ((+1, hi), (-1, lo)):
             if direction * (target - self.theta0) > 0:
-                try:
+                with contextlib.suppress(LockupError):
                     self._extend(direction, target)
-                except LockupError:
-                    pass
         out = [a for a in reversed(self._down[1:]) if a.theta >= lo - 1e-15]
         out += [a for a in self._up if a.theta <= hi + 1e-15]
         return out

@@ -58,7 +58,8 @@ class KinState:
     ``q``: coordinates; ``h``: first-order coefficients dq/dθ; ``hp``: second-order
     d²q/dθ²; ``P``: global positions of the system's indexed points (m);
     ``rel``: those points relative to their body's CG (m); ``detJ``: determinant of
-    the driven Jacobian (its sign follows the assembly branch).
+    the driven Jacobian (its sign follows the assembly branch); ``Jinv``: its inverse
+    (kept for the reaction solves of kinetostatics).
     """
 
     theta: float
@@ -68,6 +69,7 @@ class KinState:
     P: np.ndarray
     rel: np.ndarray
     detJ: float
+    Jinv: np.ndarray | None = None
 
 
 class System:
@@ -252,7 +254,7 @@ class System:
 
     def residual(self, q: np.ndarray, theta: float) -> np.ndarray:
         """Φ(q) stacked with the driving constraint θ(q) − θ (m and rad)."""
-        P, rel = self.points(q)
+        P, _rel = self.points(q)
         return np.concatenate([self._phi(q, P), [self.coordinate(q, P) - theta]])
 
     def _phi(self, q: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -275,7 +277,7 @@ class System:
         if self.drive_kind == "revolute":
             ba, bb = self.drive_bodies
             return float(phi[bb] - phi[ba] + self.op.offset)
-        pg, ps, gb, sb, u, _ = self.drive_prismatic
+        pg, ps, gb, _sb, u, _ = self.drive_prismatic
         return float((rot(phi[gb]) @ u) @ (P[ps] - P[pg]) + self.op.offset)
 
     def _compile_jacobian_template(self) -> None:

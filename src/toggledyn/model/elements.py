@@ -67,7 +67,8 @@ class Revolute:
     """A pin joint joining point ``a`` to point ``b`` (``"body.point"`` strings).
 
     ``pin_radius`` (m) is the journal radius used for Coulomb friction; ``mu`` the
-    friction coefficient (kinetic), ``mu_static`` the static one (defaults to ``mu``).
+    friction coefficient (kinetic), ``mu_static`` the static one (defaults to ``mu``);
+    ``viscous`` an optional viscous friction coefficient (N·m·s/rad).
     """
 
     name: str
@@ -76,6 +77,7 @@ class Revolute:
     pin_radius: float = 0.0
     mu: float = 0.0
     mu_static: float | None = None
+    viscous: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -86,7 +88,9 @@ class Prismatic:
     ``axis`` the line's direction in the guide body's frame (normalized on use).
     The slider body keeps its angle relative to the guide body.  The joint's
     displacement is the distance from ``guide`` to ``slider`` measured along ``axis``.
-    ``length`` (m) is the slider's bearing length, ``mu`` its friction coefficient.
+    ``length`` (m) is the slider's bearing length: with a length, the moment the joint
+    carries is taken by two edge loads whose friction adds up; ``mu`` / ``mu_static``
+    the kinetic / static friction coefficients, ``viscous`` (N·s/m) a viscous term.
     """
 
     name: str
@@ -96,6 +100,7 @@ class Prismatic:
     length: float = 0.0
     mu: float = 0.0
     mu_static: float | None = None
+    viscous: float = 0.0
 
 
 Joint = Revolute | Prismatic

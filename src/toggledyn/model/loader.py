@@ -115,12 +115,13 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
     for jname, j in data["joints"].items():
         w = f"joints.{jname}"
         kind = j.get("type", "revolute") if isinstance(j, Mapping) else None
-        friction = {"mu", "mu_static"}
+        friction = {"mu", "mu_static", "viscous"}
         if kind == "revolute":
             _keys(j, {"type", "a", "b", "pin_radius"} | friction, {"a", "b"}, w)
             joints.append(Revolute(
                 jname, _str(j["a"], w + ".a"), _str(j["b"], w + ".b"),
                 pin_radius=to_si(j.get("pin_radius", 0.0), "length", w + ".pin_radius"),
+                viscous=to_si(j.get("viscous", 0.0), "rotational_damping", w + ".viscous"),
                 mu=to_si(j.get("mu", 0.0), "dimensionless", w + ".mu"),
                 mu_static=to_si(j["mu_static"], "dimensionless", w + ".mu_static")
                 if "mu_static" in j else None))
@@ -135,6 +136,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
                 jname, _str(j["guide"], w + ".guide"), _str(j["slider"], w + ".slider"),
                 axis=(float(axis[0]), float(axis[1])),
                 length=to_si(j.get("length", 0.0), "length", w + ".length"),
+                viscous=to_si(j.get("viscous", 0.0), "damping", w + ".viscous"),
                 mu=to_si(j.get("mu", 0.0), "dimensionless", w + ".mu"),
                 mu_static=to_si(j["mu_static"], "dimensionless", w + ".mu_static")
                 if "mu_static" in j else None))
@@ -252,7 +254,8 @@ def _channel_dimension(out: str, cdim: str, vdim: str, forces: list[ForceElement
     if parts[0] == "point":
         return "length"
     if parts[0] == "spring" and len(parts) == 3:
-        rot = any(f.name == parts[1] and isinstance(f, TorsionSpring | RotaryDamper) for f in forces)
+        rot = any(f.name == parts[1] and isinstance(f, TorsionSpring | RotaryDamper)
+                  for f in forces)
         if parts[2] == "length":
             return "angle" if rot else "length"
         return "torque" if rot else "force"

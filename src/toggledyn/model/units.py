@@ -77,7 +77,8 @@ def to_si(value: Any, dimension: str, where: str) -> float:
     if dimension not in DIMENSIONS:
         raise KeyError(f"unknown dimension {dimension!r}")
     if isinstance(value, bool):
-        raise UnitError(f"expected a {dimension.replace('_', ' ')}, got the boolean {value!r}", where)
+        raise UnitError(
+            f"expected a {dimension.replace('_', ' ')}, got the boolean {value!r}", where)
     if isinstance(value, int | float):
         out = float(value)
     elif isinstance(value, str):

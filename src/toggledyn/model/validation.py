@@ -7,6 +7,7 @@ compiled for an operation (:mod:`toggledyn.kinematics.system`).
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import TYPE_CHECKING
 
@@ -71,12 +72,14 @@ def check_mechanism(mech: Mechanism) -> None:
     if not mech.bodies:
         raise ModelError("a mechanism needs at least one moving body", mech.name)
     seen: dict[str, str] = {}
-    for kind, items in (("body", mech.bodies), ("joint", mech.joints), ("force element", mech.forces)):
+    groups = (("body", mech.bodies), ("joint", mech.joints), ("force element", mech.forces))
+    for kind, items in groups:
         for item in items:
             if not item.name or not isinstance(item.name, str):
                 raise ModelError(f"every {kind} needs a non-empty name", f"{kind} {item!r}")
             if "." in item.name:
-                raise ModelError(f"names may not contain '.', got {item.name!r}", f"{kind} {item.name}")
+                raise ModelError(f"names may not contain '.', got {item.name!r}",
+                                 f"{kind} {item.name}")
             if item.name in seen:
                 raise ModelError(
                     f"duplicate name {item.name!r}: already used by a {seen[item.name]}; "
@@ -131,8 +134,11 @@ def check_mechanism(mech: Mechanism) -> None:
         else:
             raise ModelError(f"unknown joint type {type(j).__name__}", where)
         mu_s = j.mu_static
-        if j.mu < 0 or (mu_s is not None and mu_s < 0):
+        if j.mu < 0 or (mu_s is not None and mu_s < 0) or j.viscous < 0:
             raise ModelError("friction coefficients must be >= 0", where)
+        if isinstance(j, Revolute) and (j.mu > 0 or (mu_s or 0) > 0) and j.pin_radius <= 0:
+            raise ModelError("a friction coefficient needs pin_radius > 0 (the friction "
+                             "circle radius); give the pin radius", where)
 
     for f in mech.forces:
         where = f"force element {f.name}"
@@ -160,7 +166,7 @@ def check_mechanism(mech: Mechanism) -> None:
                 if len(rows) < 2:
                     raise ModelError("a force-deflection table needs at least two rows", where)
                 xs = [r[0] for r in rows]
-                if any(b <= a for a, b in zip(xs, xs[1:], strict=False)):
+                if any(b <= a for a, b in itertools.pairwise(xs)):
                     raise ModelError("table deflections must be strictly increasing", where)
             elif f.stiffness == 0:
                 raise ModelError("a linear spring needs stiffness > 0 (or a table)", where)
@@ -183,7 +189,8 @@ def check_mechanism(mech: Mechanism) -> None:
         elif isinstance(f, Torque):
             if f.body not in {b.name for b in mech.bodies}:
                 raise ModelError(f"unknown body {f.body!r}", where)
-            if f.reaction is not None and f.reaction not in {b.name for b in mech.bodies} | {GROUND}:
+            known = {b.name for b in mech.bodies} | {GROUND}
+            if f.reaction is not None and f.reaction not in known:
                 raise ModelError(f"unknown reaction body {f.reaction!r}", where)
         elif isinstance(f, Damper):
             where = f"damper {f.name}"

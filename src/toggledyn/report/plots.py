@@ -6,6 +6,7 @@ Plot functions take an optional ``ax`` (or axes), return the figure, and never c
 
 from __future__ import annotations
 
+import contextlib
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -18,10 +19,8 @@ def _pyplot() -> Any:
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        try:
+        with contextlib.suppress(Exception):  # a backend the user fixed stays
             matplotlib.use("Agg")
-        except Exception:  # pragma: no cover - backend already fixed by the user
-            pass
     import matplotlib.pyplot as plt
 
     return plt
@@ -77,3 +76,22 @@ def save(fig: Any, path: str) -> None:
     plt = _pyplot()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_torque(inv: Any, direction: float = 1.0, ax: Any = None) -> Any:
+    """Quasi-static drive torque along the motion against θ (an InverseResult)."""
+    plt = _pyplot()
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    else:
+        fig = ax.figure
+    x, u = _display("theta", inv.theta, inv.coordinate_unit)
+    ax.plot(x, inv.torque_virtual_work * direction, label="virtual work")
+    ax.plot(x, inv.torque_matrix * direction, ls="--", label="matrix method")
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel(f"θ [{u}]")
+    ax.set_ylabel("drive torque along the motion [N·m]" if inv.coordinate_unit == "rad"
+                  else "drive force along the motion [N]")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    return fig

@@ -1,0 +1,295 @@
+"""Joint reactions by the matrix method, and Coulomb joint friction.
+
+Equations of motion in body coordinates, with the driving constraint of the
+operation's coordinate θ:
+
+    M_b q̈ = Q + Q_f − Jᵀ [λ; μ],      q̈ = h θ'' + h' θ'²,      J = [Φ_q; θ_q]
+
+so the multipliers follow from one product with the inverse Jacobian already
+computed for the kinematic coefficients:  [λ; μ] = J⁻ᵀ (Q + Q_f − M_b q̈).
+For a motion that satisfies the generalized equation of motion μ = 0; for a
+prescribed motion −μ is the drive torque (force) the motion needs (matrix method),
+which must equal I θ'' + C θ'² − M − M_f (virtual work).
+
+Reactions: a revolute joint's multipliers are the force (N, global) that body ``a``
+exerts on body ``b``; a prismatic joint's are the normal force on the slider (N, along
+the guide normal) and the moment it carries (N·m).
+
+Coulomb friction (magnitudes F_j ≥ 0):
+
+* revolute: torque μ r_pin |R| opposing the relative rotation (friction circle);
+* prismatic: force μ (|F₁| + |F₂|) opposing the sliding, where F₁, F₂ are the edge
+  loads that carry the normal force and the moment over the bearing length
+  (μ |N| when no length is given);
+* both plus an optional viscous term.
+
+The magnitudes depend on the reactions, which depend on θ'' and on the friction
+itself; :meth:`Kinetostatics.solve` makes them consistent by fixed-point iteration
+(the map contracts by about μ r_pin / link length).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from toggledyn.dynamics.forces import ForceEval
+from toggledyn.errors import SimulationError
+from toggledyn.kinematics.system import KinState, System, cross, perp, rot
+from toggledyn.model.elements import Prismatic, Revolute
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """Friction data of one joint, compiled."""
+
+    name: str
+    kind: str  # "revolute" | "prismatic"
+    rows: slice
+    mu: float
+    mu_static: float
+    radius: float  # pin radius (revolute); unused for prismatic
+    length: float  # bearing length (prismatic)
+    viscous: float
+    a: int  # extended body index (revolute: a; prismatic: guide)
+    b: int  # extended body index (revolute: b; prismatic: slider)
+    p_slider: int = -1  # point index of the slider point (prismatic)
+    p_guide: int = -1
+    axis: tuple[float, float] = (1.0, 0.0)
+
+
+@dataclass
+class KinetoState:
+    """Consistent solution at one state: θ'' (``alpha``), multipliers, friction.
+
+    ``lam``: all multipliers (the last is the driver's μ); ``F``: friction magnitudes
+    per joint (N·m or N); ``rate``: relative rotation/sliding coefficient per joint;
+    ``Mf``: generalized friction moment; ``Qf``: friction generalized forces;
+    ``iterations`` of the fixed point.
+    """
+
+    alpha: float
+    lam: np.ndarray
+    F: np.ndarray
+    rate: np.ndarray
+    Mf: float
+    Qf: np.ndarray
+    iterations: int
+
+
+class Kinetostatics:
+    """Reaction and friction solver for a compiled :class:`System`."""
+
+    def __init__(self, system: System) -> None:
+        self.sys = system
+        self.joints: list[JointFriction] = []
+        for j in system.mech.joints:
+            rows = system.joint_rows[j.name]
+            if isinstance(j, Revolute):
+                a = system.ext_index[j.a.split(".")[0]]
+                b = system.ext_index[j.b.split(".")[0]]
+                self.joints.append(JointFriction(
+                    j.name, "revolute", rows, j.mu,
+                    j.mu if j.mu_static is None else j.mu_static, j.pin_radius, 0.0,
+                    j.viscous, a, b))
+            elif isinstance(j, Prismatic):
+                g = system.ext_index[j.guide.split(".")[0]]
+                s = system.ext_index[j.slider.split(".")[0]]
+                n = math.hypot(*j.axis)
+                self.joints.append(JointFriction(
+                    j.name, "prismatic", rows, j.mu,
+                    j.mu if j.mu_static is None else j.mu_static, 0.0, j.length, j.viscous,
+                    g, s, system.point_index[j.slider], system.point_index[j.guide],
+                    (j.axis[0] / n, j.axis[1] / n)))
+        self.nj = len(self.joints)
+        rev = [k for k, jf in enumerate(self.joints) if jf.kind == "revolute"]
+        self._rev = (np.array(rev, dtype=int),
+                     np.array([self.joints[k].rows.start for k in rev], dtype=int),
+                     np.array([self.joints[k].rows.start + 1 for k in rev], dtype=int))
+        self._pri = [k for k, jf in enumerate(self.joints) if jf.kind == "prismatic"]
+        self.has_friction = any(jf.mu > 0 or jf.mu_static > 0 or jf.viscous > 0
+                                for jf in self.joints)
+
+    # ------------------------------------------------------------ geometry
+    def rates(self, ks: KinState) -> np.ndarray:
+        """Relative rotation (rad/rad) or sliding (m/rad) coefficient of every joint."""
+        s = self.sys
+        hr, hphi = s.ext_coeff(ks.h)
+        out = np.empty(self.nj)
+        for k, jf in enumerate(self.joints):
+            if jf.kind == "revolute":
+                out[k] = hphi[jf.b] - hphi[jf.a]
+            else:
+                _, phi = s.ext_pose(ks.q)
+                uG = rot(phi[jf.a]) @ np.array(jf.axis)
+                vs = s.point_velocity_coeff(ks.rel, ks.h, np.array([jf.p_slider]))[0]
+                # velocity of the guide's material point under the slider
+                dg = ks.P[jf.p_slider] - s.ext_pose(ks.q)[0][jf.a]
+                vg = hr[jf.a] + perp(dg) * hphi[jf.a]
+                out[k] = float(uG @ (vs - vg))
+        return out
+
+    def reactions(self, lam: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """Per joint: revolute → force on body b from body a (N, global x/y);
+        prismatic → (normal force on the slider N, moment N·m)."""
+        return [(jf.name, lam[jf.rows]) for jf in self.joints]
+
+    def normal_loads(self, lam: np.ndarray) -> np.ndarray:
+        """The load that friction acts on, per joint: |R| (revolute, N) or the sum of
+        the edge loads |F₁| + |F₂| (prismatic, N)."""
+        out = np.empty(self.nj)
+        for k, jf in enumerate(self.joints):
+            r = lam[jf.rows]
+            if jf.kind == "revolute":
+                out[k] = math.hypot(r[0], r[1])
+            else:
+                N, Mz = abs(r[0]), abs(r[1])
+                out[k] = max(N, 2.0 * Mz / jf.length) if jf.length > 0 else N
+        return out
+
+    def _friction_forces(self, ks: KinState, F: np.ndarray, sgn: np.ndarray) -> np.ndarray:
+        """Generalized forces (body coordinates) of friction magnitudes F acting against
+        the relative motion whose sign per joint is ``sgn``."""
+        s = self.sys
+        nb = s.nb
+        Qb = np.zeros((nb + 1 + len(s.fixed), 3))
+        r, phi = s.ext_pose(ks.q)
+        for k, jf in enumerate(self.joints):
+            if F[k] == 0.0 or sgn[k] == 0.0:
+                continue
+            f = -sgn[k] * F[k]
+            if jf.kind == "revolute":
+                Qb[jf.b, 2] += f
+                Qb[jf.a, 2] -= f
+            else:
+                uG = rot(phi[jf.a]) @ np.array(jf.axis)
+                Fv = f * uG
+                Ps = ks.P[jf.p_slider]
+                Qb[jf.b, :2] += Fv
+                Qb[jf.b, 2] += cross(ks.rel[jf.p_slider], Fv)
+                Qb[jf.a, :2] -= Fv
+                Qb[jf.a, 2] -= cross(Ps - r[jf.a], Fv)
+        return Qb[:nb].ravel()
+
+    # ------------------------------------------------------------- solving
+    def multipliers(self, ks: KinState, Q: np.ndarray, alpha: float, omega: float) -> np.ndarray:
+        """[λ; μ] = J⁻ᵀ (Q − M_b (h θ'' + h' θ'²))."""
+        qdd = ks.h * alpha + ks.hp * (omega * omega)
+        assert ks.Jinv is not None
+        return ks.Jinv.T @ (Q - self.sys.mass_diag * qdd)
+
+    def _loads_and_grad(self, lam: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normal loads per joint and their derivative with respect to F (lam = λ0 + L F)."""
+        loads = np.empty(self.nj)
+        grad = np.zeros((self.nj, self.nj))
+        ri, r0, r1 = self._rev
+        if len(ri):
+            x, y = lam[r0], lam[r1]
+            m = np.hypot(x, y)
+            loads[ri] = m
+            safe = np.where(m > 0, m, 1.0)
+            grad[ri] = (x[:, None] * L[r0] + y[:, None] * L[r1]) / safe[:, None] * (m > 0)[:, None]
+        for k in self._pri:
+            jf = self.joints[k]
+            N, Mz = lam[jf.rows]
+            Lr = L[jf.rows]
+            if jf.length > 0 and 2.0 * abs(Mz) / jf.length > abs(N):
+                loads[k] = 2.0 * abs(Mz) / jf.length
+                grad[k] = 2.0 * math.copysign(1.0, Mz) * Lr[1] / jf.length
+            else:
+                loads[k] = abs(N)
+                grad[k] = math.copysign(1.0, N) * Lr[0] if N != 0 else 0.0
+        return loads, grad
+
+    def solve(self, ks: KinState, fe: ForceEval, I: float, C: float, omega: float,
+              direction: float, *, alpha: float | None = None, static: bool = False,
+              lagged_F: np.ndarray | None = None, tol: float = 1e-13,
+              maxit: int = 50) -> KinetoState:
+        """Consistent θ'', multipliers and friction at one state.
+
+        ``direction``: sign of the motion θ' (used when θ' = 0); friction opposes the
+        relative motion of each joint, sign(rate·direction).  ``alpha`` given: inverse
+        dynamics (θ'' prescribed; then μ ≠ 0 is the drive's reaction).  ``static``: use
+        the static coefficients (stick check).  ``lagged_F``: friction magnitudes held
+        from an earlier step (the paper's scheme); no iteration then.
+
+        Friction enters linearly for given magnitudes F: Q_f = G F, so θ'' and the
+        multipliers are affine in F, λ = λ₀ + L F, and the consistency condition
+        F = μ ρ |R(λ₀ + L F)| + viscous is solved by Newton's method in the few
+        unknowns F (fixed-point iteration as a fall-back).
+        """
+        rate = self.rates(ks)
+        sgn = np.sign(rate * direction)
+        nj = self.nj
+        G = np.empty((self.sys.nq, nj))
+        for k in range(nj):
+            e = np.zeros(nj)
+            e[k] = 1.0
+            G[:, k] = self._friction_forces(ks, e, sgn)
+        hG = ks.h @ G
+        assert ks.Jinv is not None
+        JT = ks.Jinv.T
+        mb = self.sys.mass_diag
+        if alpha is None:
+            a0 = (fe.M - C * omega * omega) / I
+            L = JT @ (G - np.outer(mb * ks.h, hG) / I)
+        else:
+            a0 = alpha
+            L = JT @ G
+        lam0 = JT @ (fe.Q - mb * (ks.h * a0 + ks.hp * (omega * omega)))
+        if lagged_F is not None:
+            F = np.asarray(lagged_F, float).copy()
+            it = 0
+        else:
+            mu = np.array([jf.mu_static if static else jf.mu for jf in self.joints])
+            rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.joints])
+            visc = np.array([jf.viscous for jf in self.joints]) * np.abs(rate * omega)
+            k_ = mu * rad
+            F = k_ * self._loads_and_grad(lam0, L)[0] + visc
+            scale = 1.0 + float(np.max(np.abs(fe.Q), initial=0.0))
+            ok = False
+            for it in range(1, maxit + 1):  # noqa: B007 - reported
+                loads, grad = self._loads_and_grad(lam0 + L @ F, L)
+                res = F - (k_ * loads + visc)
+                if np.max(np.abs(res), initial=0.0) <= tol * (1.0 + np.max(F, initial=0.0)):
+                    ok = True
+                    break
+                Jn = np.eye(nj) - k_[:, None] * grad
+                try:
+                    step = np.linalg.solve(Jn, res)
+                except np.linalg.LinAlgError:
+                    step = res  # fixed-point step
+                F = F - step
+                if not np.all(np.isfinite(F)) or np.max(np.abs(F), initial=0.0) > 1e8 * scale:
+                    break
+            if not ok or np.any(-tol * scale > F):
+                raise SimulationError(
+                    f"operation {self.sys.op.name!r}: joint friction has no consistent solution "
+                    f"at θ = {ks.theta:.6g} (the friction loads grow without bound): the "
+                    "mechanism self-locks (friction lock near a toggle); lower the friction "
+                    "coefficients or pin radii, or move the dead centre")
+            F = np.maximum(F, 0.0)
+        Qf = G @ F
+        Mf = float(hG @ F)
+        a = a0 + Mf / I if alpha is None else alpha
+        lam = lam0 + L @ F
+        return KinetoState(a, lam, F, rate, Mf, Qf, it)
+
+    def stick_check(self, ks: KinState, fe: ForceEval) -> tuple[bool, float, float]:
+        """At rest: does static friction hold the mechanism?
+
+        Returns (sticks, |M| drive moment without friction, static friction capacity
+        Σ F_j |rate_j|), both in N·m (or N); the deficit is capacity − |M|.
+        """
+        M = fe.M
+        if M == 0.0:
+            return True, 0.0, 0.0
+        d = math.copysign(1.0, M)
+        if not self.has_friction:
+            return False, abs(M), 0.0
+        # hypothesis: at rest (θ'' = 0); friction opposes the tendency d
+        st = self.solve(ks, fe, 1.0, 0.0, 0.0, d, alpha=0.0, static=True)
+        cap = float(np.sum(st.F * np.abs(st.rate)))
+        return abs(M) <= cap, abs(M), cap
