@@ -90,21 +90,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"kinetic    max {summary['kinetic_energy_max_J']:.6g} J, "
           f"end {summary['kinetic_energy_end_J']:.6g} J")
     print(f"energy     released {res.energy_released:.6g} J, friction "
-          f"{summary['friction_loss_J']['total']:.6g} J, dampers {summary['damper_loss_J']:.6g} J")
+          f"{summary['friction_loss_J']['total']:.6g} J, impacts {summary['impact_loss_J']:.6g} J"
+          f", dampers {summary['damper_loss_J']:.6g} J")
     if summary["friction_loss_J"]["total"] > 0:
         per = ", ".join(f"{k} {v:.4g}" for k, v in summary["friction_loss_J"].items()
                         if k != "total")
         print(f"friction   per joint (J): {per}")
-    print(f"closure    residual of the energy books {res.closure_residual_rel:.3e} (relative); "
-          f"mechanical energy drift {res.energy_drift_rel:.3e}")
+    conservative = (summary["friction_loss_J"]["total"] == 0 and summary["impacts"] == 0
+                    and summary["damper_loss_J"] == 0)
+    print(f"closure    residual of the energy books {res.closure_residual_rel:.3e} (relative)"
+          + (f"; mechanical energy drift {res.energy_drift_rel:.3e}" if conservative else ""))
     if res.output and res.output in res.channels:
         y = res.channels[res.output]
         unit = "deg" if res.output.endswith("angle") else "mm"
         k = math.degrees(1) if unit == "deg" else 1e3
         print(f"output     {res.output}: {y[0] * k:.4f} -> {y[-1] * k:.4f} {unit}")
     for e in res.events:
-        print(f"event      {e.kind:<7} {e.name:<28} t = {e.t * 1e3:9.4f} ms  "
-              f"theta = {_fmt_theta(e.theta, u)}")
+        extra = f"  {e.detail}" if e.kind in ("impact", "stuck", "stalled") else ""
+        print(f"event      {e.kind:<8} {e.name:<24} t = {e.t * 1e3:9.4f} ms  "
+              f"theta = {_fmt_theta(e.theta, u)}{extra}")
     for d in dcs:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
     for lk in dyn.path.limits.values():

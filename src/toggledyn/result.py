@@ -25,10 +25,13 @@ class Event:
     theta: float
     omega: float
     detail: str = ""
+    data: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "name": self.name, "t_s": self.t, "theta": self.theta,
-                "omega": self.omega, "detail": self.detail}
+        out = {"kind": self.kind, "name": self.name, "t_s": self.t, "theta": self.theta,
+               "omega": self.omega, "detail": self.detail}
+        out.update(self.data)
+        return out
 
 
 @dataclass(frozen=True)
@@ -42,7 +45,11 @@ class SimulationResult:
       ``body.NAME.omega`` (rad/s), ``body.NAME.kinetic`` (J);
     * ``spring.NAME.length`` (m or rad), ``spring.NAME.force`` (N or N·m);
     * ``energy.kinetic``, ``energy.potential``, ``energy.dissipated`` (dampers),
-      ``energy.total`` (sum of the three), J;
+      ``energy.total`` (kinetic + potential), ``energy.friction``, ``energy.impact``,
+      ``energy.closure`` (change of the energy books, ≈ 0), J;
+    * ``reaction.JOINT.x|y|magnitude`` (revolute, force on body b from body a, N),
+      ``reaction.JOINT.normal|moment|magnitude`` (prismatic, N and N·m),
+      ``friction.JOINT.load`` (N·m or N), ``friction.JOINT.energy`` (J);
     * ``I``, ``C``, ``M`` — the generalized quantities along the motion.
     """
 
@@ -97,6 +104,11 @@ class SimulationResult:
         return float(np.max(np.abs(self.channels["energy.closure"])) / self._energy_scale())
 
     @property
+    def impacts(self) -> list[Event]:
+        """Every impact on a hard stop, in time order (speeds, loss, Rayleigh split)."""
+        return [e for e in self.events if e.kind == "impact"]
+
+    @property
     def friction_loss(self) -> dict[str, float]:
         """Friction loss per joint and ``total`` at the end, J (the paper's eq. 7)."""
         out = {j: float(self.channels[f"friction.{j}.energy"][-1]) for j in self.joints}
@@ -133,6 +145,8 @@ class SimulationResult:
             "energy_released_J": self.energy_released,
             "friction_loss_J": self.friction_loss,
             "damper_loss_J": float(self.channels["energy.dissipated"][-1]),
+            "impact_loss_J": float(self.channels["energy.impact"][-1]),
+            "impacts": len(self.impacts),
             "closure_residual_rel": self.closure_residual_rel,
             "events": [e.as_dict() for e in self.events],
             "settings": self.settings,

@@ -37,8 +37,15 @@ from scipy.optimize import brentq
 from toggledyn.dynamics.generalized import Dynamics
 from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError, SimulationError
-from toggledyn.model.elements import Mechanism, Operation, Prismatic, Spring, StopCondition
-from toggledyn.outputs import Channel, evaluate, parse_output
+from toggledyn.model.elements import (
+    HardStop,
+    Mechanism,
+    Operation,
+    Prismatic,
+    Spring,
+    StopCondition,
+)
+from toggledyn.outputs import Channel, coefficient, evaluate, parse_output
 from toggledyn.result import Event, SimulationResult
 
 FrictionScheme = Literal["off", "coupled", "lagged"]
@@ -94,6 +101,7 @@ class _Phase:
     ts: np.ndarray | None = None  # RK4 samples
     ys: np.ndarray | None = None
     F: np.ndarray | None = None  # lagged friction magnitudes per RK4 sample
+    e_impact: float = 0.0  # impact losses before this phase, J
 
 
 @dataclass
@@ -171,13 +179,41 @@ def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Conditio
     for direction, lim in dyn.path.limits.items():
         out.append(_Condition(f"lockup at theta={lim.theta:.6g}", "lockup",
                               lambda th, om, L=lim.theta: th - L, direction, True))
+    for hs in dyn.mech.hard_stops:
+        gap = _stop_gap(dyn, hs)
+        out.append(_Condition(hs.name, "impact", lambda th, om, gap=gap: gap(th)[0], -1, True))
     return out
 
 
-def _kinks(dyn: Dynamics) -> list[_Condition]:
-    """Where the force law has a kink (a spring engaging, a table break point): the
-    adaptive integrator restarts there instead of stepping across the discontinuity."""
+def _stop_gap(dyn: Dynamics, hs: HardStop) -> Callable[[float], tuple[float, float]]:
+    """(gap, d gap/dθ) of a hard stop: ≥ 0 in the allowed region."""
+    ch = parse_output(dyn.mech, hs.output, f"hard stop {hs.name}")
+    sign, limit = (1.0, hs.min) if hs.min is not None else (-1.0, hs.max)
+    assert limit is not None
+
+    def gap(theta: float) -> tuple[float, float]:
+        ks = dyn.path.state(theta)
+        if ch.kind == "theta":
+            return sign * (theta - limit), sign
+        fe = dyn.forces.evaluate(ks, 0.0) if ch.kind == "spring" else None
+        return (sign * (evaluate(ch, dyn.system, ks, 0.0, fe) - limit),
+                sign * coefficient(ch, dyn.system, ks))
+    return gap
+
+
+def _kinks(dyn: Dynamics, kin: Kinetostatics | None = None) -> list[_Condition]:
+    """Where the force law has a kink (a spring engaging, a table break point, a joint's
+    relative motion reversing so that its friction flips): the adaptive integrator
+    restarts there instead of stepping across the discontinuity."""
     out: list[_Condition] = []
+    if kin is not None:
+        for k, jf in enumerate(kin.joints):
+            if jf.mu == 0 and jf.mu_static == 0:
+                continue
+
+            def rate(theta: float, omega: float, k: int = k) -> float:
+                return float(kin.rates(dyn.path.state(theta))[k])
+            out.append(_Condition(f"kink joint {jf.name} reverses", "kink", rate, 0, True))
     for f, extra in dyn.forces.items:
         if not isinstance(f, Spring):
             continue
@@ -258,13 +294,39 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
          stops: Sequence[StopCondition], max_phases: int):  # type: ignore[no-untyped-def]
     dyn = model.dyn
     conds = _conditions(dyn, stops)
-    kinks = _kinks(dyn) if isinstance(integ, Adaptive) else []
+    kinks = (_kinks(dyn, model.kin if model.friction != "off" else None)
+             if isinstance(integ, Adaptive) else [])
+    stops_by_name = {hs.name: hs for hs in dyn.mech.hard_stops}
+    gaps = {hs.name: _stop_gap(dyn, hs) for hs in dyn.mech.hard_stops}
     t, y = 0.0, np.zeros(model.ny)
     y[0], y[1] = th0, om0
     events: list[Event] = []
     phases: list[_Phase] = []
+    impacts: list[Event] = []
+    sides: dict[str, float] = {}
+    for name, gap in gaps.items():
+        g0 = gap(th0)[0]
+        if g0 < -1e-12 * max(1.0, dyn.path.scale):
+            raise ModelError(f"the start θ0 = {th0:.6g} lies beyond the stop (gap {g0:.3g}); "
+                             "start inside the allowed range", f"hard stop {name}")
+        if g0 <= 1e-12 * max(1.0, dyn.path.scale):
+            sides[name] = 1.0  # starting on the stop: only a motion into it is an impact
     status, msg = "t_end", f"reached t_end = {tf:g} s"
     for _ in range(max_phases):
+        if y[1] == 0.0:
+            g = dyn.at(float(y[0]), 0.0)
+            resting = [n for n, s in sides.items() if s > 0 and n in gaps and abs(
+                gaps[n](float(y[0]))[0]) <= 1e-9 * max(1.0, dyn.path.scale)]
+            pushing = [n for n in resting if gaps[n](float(y[0]))[1] * g.M < 0]
+            if pushing:
+                n = pushing[0]
+                events.append(Event("rest", f"rests on {n}", t, float(y[0]), 0.0,
+                                    "held against the stop by the net moment"))
+                status, msg = "rest", f"comes to rest on stop {n} at t = {t:.6g} s"
+                if not phases:
+                    phases.append(_Phase(t, t, 1.0, ts=np.array([t]), ys=y[:, None].copy(),
+                                         F=np.zeros((model.nj, 1))))
+                break
         if model.friction != "off" and y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
             sticks, Mabs, cap = model.kin.stick_check(g.ks, g.forces)
@@ -274,7 +336,9 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                           f"torque deficit {deficit:.6g}")
                 first = not phases
                 kind = "stuck" if first else "stalled"
-                events.append(Event(kind, kind, t, float(y[0]), 0.0, detail))
+                events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+                                    {"drive_moment": Mabs, "static_capacity": cap,
+                                     "deficit": deficit}))
                 status = kind
                 msg = (f"{'does not start' if first else 'stalled and sticks'} at "
                        f"theta = {y[0]:.6g}: {detail}")
@@ -283,26 +347,55 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                                          F=np.zeros((model.nj, 1))))
                 break
             model.direction = math.copysign(1.0, g.M)
+            sides["stall"] = model.direction
+            if events and events[-1].kind == "stall":
+                last = events[-1]
+                events[-1] = Event("reversal", "reversal", last.t, last.theta, 0.0,
+                                   "theta' reached zero and the net moment exceeds static "
+                                   "friction: the motion reverses")
         elif y[1] != 0.0:
             model.direction = math.copysign(1.0, y[1])
+        elif model.friction == "off":
+            g = dyn.at(float(y[0]), 0.0)
+            model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
         phase_conds = list(conds)
         if model.friction != "off":
             d = model.direction
-            phase_conds.append(_Condition("stall", "stall", lambda th, om: om,
-                                          -int(d), True))
+            phase_conds.append(_Condition("stall", "stall", lambda th, om: om, -int(d), True))
         if isinstance(integ, Adaptive):
-            ph, evs, end = _phase_adaptive(model, integ, t, y, tf, phase_conds, kinks)
+            ph, evs, end = _phase_adaptive(model, integ, t, y, tf, phase_conds, kinks, sides)
         else:
-            ph, evs, end = _phase_rk4(model, integ, t, y, tf, phase_conds)
+            ph, evs, end = _phase_rk4(model, integ, t, y, tf, phase_conds, sides)
+        ph.e_impact = sum(e.data["loss_J"] for e in impacts)
         phases.append(ph)
         events += evs
         t, y = end.t, end.y.copy()
+        sides = {}
         if end.kind == "stall":
             y[1] = 0.0
             events.append(Event("stall", "stall", t, float(y[0]), 0.0,
-                                "theta' reached zero; static friction check follows"))
+                                "theta' reached zero and static friction holds"))
             if t >= tf:
                 break
+            continue
+        if end.kind == "impact":
+            hs = stops_by_name[end.label]
+            ev = _impact(dyn, hs, gaps[hs.name], t, y)
+            if abs(ev.data["gap_speed_after"]) < hs.rest_speed:
+                # chattering ended: this impact is taken as plastic, the rest speed lost
+                ev = _impact(dyn, hs, gaps[hs.name], t, y, restitution=0.0)
+            impacts.append(ev)
+            events.append(ev)
+            y[1] = ev.data["omega_after"]
+            sides[hs.name] = 1.0
+            if abs(ev.data["gap_speed_after"]) < hs.rest_speed:
+                y[1] = 0.0  # chattering ended: resting contact (checked at the loop top)
+            if t >= tf:
+                break
+            # the state just after the jump, as a sample of its own
+            phases.append(_Phase(t, t, model.direction, ts=np.array([t]), ys=y[:, None].copy(),
+                                 F=model.F_lag[:, None].copy(),
+                                 e_impact=sum(e.data["loss_J"] for e in impacts)))
             continue
         if end.kind == "t_end":
             events.append(Event("t_end", "t_end", t, float(y[0]), float(y[1])))
@@ -311,14 +404,44 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             status, msg = end.kind, f"stopped by {end.label} at t = {t:.6g} s"
         break
     else:
-        status, msg = "max_phases", (f"ended after {max_phases} stall/restart phases at "
+        status, msg = "max_phases", (f"ended after {max_phases} stall/impact/restart phases at "
                                      f"t = {t:.6g} s (a decaying oscillation)")
     events.sort(key=lambda e: e.t)
     return phases, events, status, msg
 
 
+def _impact(dyn: Dynamics, hs: HardStop, gap: Callable[[float], tuple[float, float]],
+            t: float, y: np.ndarray, restitution: float | None = None) -> Event:
+    """Velocity jump and energy loss of an impact on a hard stop (generalized eq. 10)."""
+    theta, w_in = float(y[0]), float(y[1])
+    _, gp = gap(theta)
+    I = dyn.I(theta)
+    e = hs.restitution if restitution is None else restitution
+    w_out = -e * w_in
+    e_in = 0.5 * I * w_in * w_in
+    loss = 0.5 * I * (w_in * w_in - w_out * w_out)
+    v_in = gp * w_in
+    data = {"omega_before": w_in, "omega_after": w_out, "gap_speed_before": v_in,
+            "gap_speed_after": gp * w_out, "kinetic_before_J": e_in, "loss_J": loss,
+            "restitution": e, "generalized_inertia": I}
+    detail = f"loss {loss:.6g} J"
+    if hs.wave_speed is not None:
+        is_angle = hs.output.endswith(".angle") or (
+            hs.output.startswith("joint.") and dyn.mech.joint(hs.output.split(".")[1]).__class__
+            .__name__ == "Revolute")
+        speed = abs(v_in) * (hs.radius or 0.0) if is_angle else abs(v_in)
+        if not is_angle or hs.radius:
+            frac = min(1.0, (speed / hs.wave_speed) / 50.0)
+            e_vib = min(loss, frac * e_in)
+            data.update({"contact_speed_m_s": speed, "rayleigh_fraction": frac,
+                         "vibration_J": e_vib, "deformation_J": loss - e_vib})
+            detail += f" (vibration {e_vib:.3g} J, deformation {loss - e_vib:.6g} J)"
+    return Event("impact", hs.name, t, theta, w_in, detail, data)
+
+
 def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf: float,
-                    conds: list[_Condition], kinks: list[_Condition]):  # type: ignore[no-untyped-def]
+                    conds: list[_Condition], kinks: list[_Condition],
+                    sides: dict[str, float]):  # type: ignore[no-untyped-def]
     if opt.method not in ("DOP853", "RK45", "Radau", "LSODA", "BDF", "RK23"):
         raise ModelError(f"unknown adaptive method {opt.method!r}; use DOP853, RK45 or Radau")
     allc = conds + kinks
@@ -331,8 +454,8 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
         evfns = []
         for i, c in enumerate(allc):
             side = just_fired.get(i, 0.0)
-            if c.kind == "stall" and t_start == t0 and y[1] == 0.0:
-                side = float(model.direction)  # leaving rest: θ' has the phase's sign
+            if t_start == t0 and c.label in sides:
+                side = sides[c.label]  # leaving a stop or rest: start on the allowed side
 
             def ev(t: float, yy: np.ndarray, c: _Condition = c, side: float = side,
                    ts: float = t_start) -> float:
@@ -400,7 +523,7 @@ def _hermite(t0: float, t1: float, y0: float, y1: float, d0: float, d1: float,
 
 
 def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
-               conds: list[_Condition]):  # type: ignore[no-untyped-def]
+               conds: list[_Condition], sides: dict[str, float]):  # type: ignore[no-untyped-def]
     f = model.rhs
     dt = opt.dt if opt.dt is not None else model.dyn.op.t_end / 2000.0
     if not dt > 0:
@@ -409,9 +532,9 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
     k1 = f(t, y)
     ts, ys, Fs = [t], [y.copy()], [model.F_lag.copy()]
     gvals = [c.fn(y[0], y[1]) for c in conds]
-    for i, c in enumerate(conds):  # leaving rest: θ' starts with the phase's sign
-        if c.kind == "stall" and y[1] == 0.0:
-            gvals[i] = model.direction * 1e-300
+    for i, c in enumerate(conds):  # leaving a stop or rest: start on the allowed side
+        if c.label in sides:
+            gvals[i] = sides[c.label] * 1e-300
     events: list[Event] = []
     end = None
     while end is None:
@@ -474,8 +597,12 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
 
 
 def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # type: ignore[no-untyped-def]
-    """(t, y, direction, F_lag or None) of the stored samples, phase by phase."""
-    t_all, y_all, d_all, F_all = [], [], [], []
+    """(t, y, direction, F_lag or None, impact energy) of the stored samples, by phase.
+
+    A phase's first sample repeats the previous phase's last one and is dropped, except
+    after an impact, where the two samples at the same time show the velocity jump.
+    """
+    t_all, y_all, d_all, F_all, e_all = [], [], [], [], []
     t_final = phases[-1].t1
     for k, ph in enumerate(phases):
         if ph.dense is not None:
@@ -486,7 +613,8 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
             F = None
         else:
             ts, ys, F = ph.ts, ph.ys, ph.F
-        if k > 0 and len(t_all) and len(ts) and ts[0] <= t_all[-1][-1]:
+        if (k > 0 and len(ts) and ts[0] <= t_all[-1][-1]
+                and np.allclose(ys[:2, 0], y_all[-1][:2, -1], rtol=1e-9, atol=1e-12)):
             ts, ys = ts[1:], ys[:, 1:]  # the restart sample is the previous phase's last
             if F is not None:
                 F = F[:, 1:]
@@ -494,7 +622,8 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
         y_all.append(ys)
         d_all.append(np.full(len(ts), ph.direction))
         F_all.append(F)
-    return t_all, y_all, d_all, F_all
+        e_all.append(np.full(len(ts), ph.e_impact))
+    return t_all, y_all, d_all, F_all, e_all
 
 
 def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list[Event],
@@ -502,7 +631,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     dyn = model.dyn
     sys = dyn.system
     kin = model.kin
-    t_parts, y_parts, d_parts, F_parts = _samples(phases, integ, events)
+    t_parts, y_parts, d_parts, F_parts, e_parts = _samples(phases, integ, events)
     ts = np.concatenate(t_parts)
     ys = np.concatenate(y_parts, axis=1)
     dirs = np.concatenate(d_parts)
@@ -529,6 +658,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
               "energy.potential", "energy.total", "energy.dissipated", "energy.friction",
               "energy.closure"):
         ch[k] = np.zeros(n)
+    ch["energy.impact"] = np.concatenate(e_parts)
     out_ch = parse_output(dyn.mech, dyn.op.output) if dyn.op.output else None
     if out_ch is not None and dyn.op.output not in ch:
         ch[dyn.op.output] = np.empty(n)
@@ -578,7 +708,8 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         ch["energy.friction"][i] = float(np.sum(ys[3:, i]))
         if out_ch is not None:
             ch[out_ch.name][i] = evaluate(out_ch, sys, ks, om, g.forces)
-    E = ch["energy.total"] + ch["energy.dissipated"] + ch["energy.friction"]
+    E = (ch["energy.total"] + ch["energy.dissipated"] + ch["energy.friction"]
+         + ch["energy.impact"])
     ch["energy.closure"] = E - E[0]
     unit = "m" if isinstance(dyn.system.driver, Prismatic) else "rad"
     settings: dict[str, object] = {"integrator": integ.name, "friction": model.friction}

@@ -109,6 +109,13 @@ class Kinetostatics:
                      np.array([self.joints[k].rows.start for k in rev], dtype=int),
                      np.array([self.joints[k].rows.start + 1 for k in rev], dtype=int))
         self._pri = [k for k, jf in enumerate(self.joints) if jf.kind == "prismatic"]
+        self._rev_a = np.array([self.joints[k].a for k in rev], dtype=int)
+        self._rev_b = np.array([self.joints[k].b for k in rev], dtype=int)
+        self._mu = np.array([jf.mu for jf in self.joints])
+        self._mu_s = np.array([jf.mu_static for jf in self.joints])
+        self._rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.joints])
+        self._visc = np.array([jf.viscous for jf in self.joints])
+        self._F_last: np.ndarray | None = None  # warm start of the friction Newton solve
         self.has_friction = any(jf.mu > 0 or jf.mu_static > 0 or jf.viscous > 0
                                 for jf in self.joints)
 
@@ -148,6 +155,29 @@ class Kinetostatics:
                 N, Mz = abs(r[0]), abs(r[1])
                 out[k] = max(N, 2.0 * Mz / jf.length) if jf.length > 0 else N
         return out
+
+    def _unit_wrenches(self, ks: KinState) -> np.ndarray:
+        """Generalized forces (nq × n_joints) of a unit friction action at each joint:
+        +1 N·m on body b and −1 N·m on body a (revolute); +1 N along the guide axis on
+        the slider and −1 N on the guide at the same point (prismatic)."""
+        s = self.sys
+        nb = s.nb
+        W = np.zeros((self.nj, nb + 1 + len(s.fixed), 3))
+        ri = self._rev[0]
+        if len(ri):
+            W[ri, self._rev_b, 2] = 1.0
+            W[ri, self._rev_a, 2] = -1.0
+        if self._pri:
+            r, phi = s.ext_pose(ks.q)
+            for k in self._pri:
+                jf = self.joints[k]
+                uG = rot(phi[jf.a]) @ np.array(jf.axis)
+                Ps = ks.P[jf.p_slider]
+                W[k, jf.b, :2] += uG
+                W[k, jf.b, 2] += cross(ks.rel[jf.p_slider], uG)
+                W[k, jf.a, :2] -= uG
+                W[k, jf.a, 2] -= cross(Ps - r[jf.a], uG)
+        return W[:, :nb].reshape(self.nj, -1).T
 
     def _friction_forces(self, ks: KinState, F: np.ndarray, sgn: np.ndarray) -> np.ndarray:
         """Generalized forces (body coordinates) of friction magnitudes F acting against
@@ -223,11 +253,7 @@ class Kinetostatics:
         rate = self.rates(ks)
         sgn = np.sign(rate * direction)
         nj = self.nj
-        G = np.empty((self.sys.nq, nj))
-        for k in range(nj):
-            e = np.zeros(nj)
-            e[k] = 1.0
-            G[:, k] = self._friction_forces(ks, e, sgn)
+        G = self._unit_wrenches(ks) * (-sgn)
         hG = ks.h @ G
         assert ks.Jinv is not None
         JT = ks.Jinv.T
@@ -243,11 +269,12 @@ class Kinetostatics:
             F = np.asarray(lagged_F, float).copy()
             it = 0
         else:
-            mu = np.array([jf.mu_static if static else jf.mu for jf in self.joints])
-            rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.joints])
-            visc = np.array([jf.viscous for jf in self.joints]) * np.abs(rate * omega)
-            k_ = mu * rad
-            F = k_ * self._loads_and_grad(lam0, L)[0] + visc
+            visc = self._visc * np.abs(rate * omega)
+            k_ = (self._mu_s if static else self._mu) * self._rad
+            if self._F_last is not None and not static:
+                F = self._F_last
+            else:
+                F = k_ * self._loads_and_grad(lam0, L)[0] + visc
             scale = 1.0 + float(np.max(np.abs(fe.Q), initial=0.0))
             ok = False
             for it in range(1, maxit + 1):  # noqa: B007 - reported
@@ -271,6 +298,8 @@ class Kinetostatics:
                     "mechanism self-locks (friction lock near a toggle); lower the friction "
                     "coefficients or pin radii, or move the dead centre")
             F = np.maximum(F, 0.0)
+            if not static:
+                self._F_last = F
         Qf = G @ F
         Mf = float(hG @ F)
         a = a0 + Mf / I if alpha is None else alpha

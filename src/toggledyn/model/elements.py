@@ -201,6 +201,31 @@ ForceElement = Spring | TorsionSpring | Force | Torque | Damper | RotaryDamper
 
 
 @dataclass(frozen=True)
+class HardStop:
+    """A rigid stop on a channel (the toggle-pin stop, an open-position buffer).
+
+    The channel ``output`` (``"theta"``, ``"joint.NAME.coordinate"``,
+    ``"point.BODY.POINT.x"``, ``"spring.NAME.length"``, ...) may not go below ``min`` or
+    above ``max`` (give one).  At an impact the generalized velocity reverses with the
+    coefficient of ``restitution`` e (0 = no rebound, 1 = elastic); the loss is
+    ½ I(θ)(θ'₋² − θ'₊²).  When the rebound speed falls below ``rest_speed`` (in the
+    channel's unit per second) the mechanism comes to rest on the stop (chattering is
+    ended).  ``wave_speed`` (m/s), when given, splits the loss by Rayleigh's estimate
+    (the paper's eq. 9) into elastic vibration and deformation; for an angular channel
+    ``radius`` (m) converts the angular speed at impact into a contact speed.
+    """
+
+    name: str
+    output: str
+    min: float | None = None
+    max: float | None = None
+    restitution: float = 0.0
+    rest_speed: float = 1e-4
+    wave_speed: float | None = None
+    radius: float | None = None
+
+
+@dataclass(frozen=True)
 class StopCondition:
     """Ends (or only marks, with ``terminal=False``) an integration when ``output``
     crosses ``value``.
@@ -257,6 +282,7 @@ class Mechanism:
     ground: Mapping[str, Vec2] = field(default_factory=dict)
     forces: tuple[ForceElement, ...] = ()
     operations: tuple[Operation, ...] = ()
+    hard_stops: tuple[HardStop, ...] = ()
     gravity: Vec2 = (0.0, 0.0)
     description: str = ""
 
@@ -266,6 +292,7 @@ class Mechanism:
         object.__setattr__(self, "joints", tuple(self.joints))
         object.__setattr__(self, "forces", tuple(self.forces))
         object.__setattr__(self, "operations", tuple(self.operations))
+        object.__setattr__(self, "hard_stops", tuple(self.hard_stops))
         object.__setattr__(self, "gravity", (float(self.gravity[0]), float(self.gravity[1])))
         from toggledyn.model.validation import check_mechanism
 

@@ -19,6 +19,7 @@ from toggledyn.model.elements import (
     Damper,
     Force,
     ForceElement,
+    HardStop,
     Joint,
     Mechanism,
     Operation,
@@ -35,7 +36,8 @@ from toggledyn.model.units import to_si
 SCHEMA_VERSION = 1
 
 _TOP_KEYS = {"schema_version", "name", "description", "gravity", "ground", "bodies", "joints",
-             "springs", "torsion_springs", "loads", "dampers", "rotary_dampers", "operations"}
+             "springs", "torsion_springs", "loads", "dampers", "rotary_dampers", "operations",
+             "hard_stops"}
 
 
 def _keys(table: Mapping[str, Any], allowed: set[str], required: set[str], where: str) -> None:
@@ -201,6 +203,28 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
                                    to_si(s["damping"], "rotational_damping", w + ".damping")))
 
     joint_kinds = {j.name: j for j in joints}
+    hard_stops = []
+    for hname, h in data.get("hard_stops", {}).items():
+        w = f"hard_stops.{hname}"
+        _keys(h, {"output", "min", "max", "restitution", "rest_speed", "wave_speed", "radius"},
+              {"output"}, w)
+        out = _str(h["output"], w + ".output")
+        dim = _channel_dimension(out, "angle", "angular_velocity", forces, joint_kinds)
+        coord_dim = dim
+        if out == "theta":
+            raise ModelError("a hard stop on 'theta' depends on the operation; name the "
+                             "joint instead: output = 'joint.NAME.coordinate'", w + ".output")
+        hard_stops.append(HardStop(
+            hname, out,
+            min=to_si(h["min"], coord_dim, w + ".min") if "min" in h else None,
+            max=to_si(h["max"], coord_dim, w + ".max") if "max" in h else None,
+            restitution=to_si(h.get("restitution", 0.0), "dimensionless", w + ".restitution"),
+            rest_speed=to_si(h["rest_speed"], "velocity" if dim == "length" else
+                             "angular_velocity", w + ".rest_speed") if "rest_speed" in h
+            else 1e-4,
+            wave_speed=to_si(h["wave_speed"], "velocity", w + ".wave_speed")
+            if "wave_speed" in h else None,
+            radius=to_si(h["radius"], "length", w + ".radius") if "radius" in h else None))
     operations = []
     for k, o in enumerate(data.get("operations", [])):
         w = f"operations[{k}]"
@@ -235,6 +259,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
 
     return Mechanism(name=name, bodies=tuple(bodies), joints=tuple(joints), ground=ground,
                      forces=tuple(forces), operations=tuple(operations), gravity=gravity,  # type: ignore[arg-type]
+                     hard_stops=tuple(hard_stops),
                      description=str(data.get("description", "")))
 
 

@@ -201,6 +201,26 @@ def check_mechanism(mech: Mechanism) -> None:
         else:
             raise ModelError(f"unknown force element type {type(f).__name__}", where)
 
+    from toggledyn.outputs import parse_output
+
+    for hs in mech.hard_stops:
+        where = f"hard stop {hs.name}"
+        if hs.name in seen:
+            raise ModelError(f"duplicate name {hs.name!r}", where)
+        ch = parse_output(mech, hs.output, f"{where}.output")
+        if ch.kind == "omega" or (ch.kind == "spring" and ch.args[1] == "force"):
+            raise ModelError("a stop must act on a position channel (theta, a joint "
+                             "coordinate, a point coordinate, a body angle or a spring length)",
+                             where)
+        if (hs.min is None) == (hs.max is None):
+            raise ModelError("give exactly one of min and max", where)
+        if not 0.0 <= hs.restitution <= 1.0:
+            raise ModelError(f"restitution must be in [0, 1], got {hs.restitution!r}", where)
+        if hs.rest_speed <= 0:
+            raise ModelError("rest_speed must be > 0", where)
+        if hs.wave_speed is not None and hs.wave_speed <= 0:
+            raise ModelError("wave_speed must be > 0 m/s", where)
+
     op_names: set[str] = set()
     for op in mech.operations:
         where = f"operation {op.name}"
@@ -219,8 +239,6 @@ def check_mechanism(mech: Mechanism) -> None:
         for lb in op.locked:
             if lb not in bodies:
                 raise ModelError(f"locked body {lb!r} is not a body of the model", where)
-        from toggledyn.outputs import parse_output
-
         if op.output is not None:
             parse_output(mech, op.output, f"{where}.output")
         for s in op.stops:
