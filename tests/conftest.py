@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import tomllib
 from collections.abc import Callable
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import pytest
@@ -19,7 +19,7 @@ import toggledyn as td
 EXAMPLES: tuple[str, ...] = ("fourbar-toggle", "slider-crank-toggle")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _parsed(name: str) -> dict[str, Any]:
     return tomllib.loads(td.example_path(name).read_text(encoding="utf-8"))
 

@@ -227,10 +227,17 @@ def _add_examples(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
 
 
+def _validate_command() -> Command:
+    from toggledyn.validate.cli import add_validate_arguments, cmd_validate
+
+    return cmd_validate, add_validate_arguments
+
+
 COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
     "run": (cmd_run, _add_run),
     "torque": (cmd_torque, _add_torque),
+    "validate": _validate_command(),
 }
 
 

@@ -30,7 +30,8 @@ def test_unknown_body_in_point_reference(fourbar_dict: Model) -> None:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
     assert "joint B" in msg            # the element
-    assert "'coupl'" in msg and "unknown body" in msg
+    assert "'coupl'" in msg
+    assert "unknown body" in msg
     assert "bodies are: coupler, crank, rocker" in msg   # the hint
 
 
@@ -40,7 +41,8 @@ def test_unknown_point(fourbar_dict: Model) -> None:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
     assert "joint C" in msg
-    assert "'X'" in msg and "'coupler'" in msg
+    assert "'X'" in msg
+    assert "'coupler'" in msg
     assert "its points are: B, C" in msg
 
 
@@ -49,7 +51,8 @@ def test_unknown_ground_point_in_spring(fourbar_dict: Model) -> None:
     with pytest.raises(td.ModelError) as exc:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
-    assert "drive" in msg and "'Q'" in msg
+    assert "drive" in msg
+    assert "'Q'" in msg
     assert "ground points are: A, D, S" in msg
 
 
@@ -58,7 +61,9 @@ def test_malformed_point_reference(fourbar_dict: Model) -> None:
     with pytest.raises(td.ModelError) as exc:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
-    assert "joint B" in msg and "'crankB'" in msg and "body.point" in msg
+    assert "joint B" in msg
+    assert "'crankB'" in msg
+    assert "body.point" in msg
 
 
 def test_duplicate_name_body_and_joint(fourbar_dict: Model) -> None:
@@ -68,7 +73,8 @@ def test_duplicate_name_body_and_joint(fourbar_dict: Model) -> None:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
     assert "duplicate name 'crank'" in msg
-    assert "joint crank" in msg and "already used by a body" in msg
+    assert "joint crank" in msg
+    assert "already used by a body" in msg
     assert "must be unique" in msg
 
 
@@ -103,7 +109,8 @@ def test_negative_inertia(fourbar_dict: Model) -> None:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
     assert "body coupler" in msg
-    assert "inertia must be >= 0" in msg and "-6.2e-05" in msg
+    assert "inertia must be >= 0" in msg
+    assert "-6.2e-05" in msg
 
 
 def test_negative_stiffness(fourbar_dict: Model) -> None:
@@ -135,7 +142,8 @@ def test_mobility_too_low_with_an_extra_joint(fourbar_dict: Model) -> None:
     assert "operation snap" in msg
     assert "Grübler count gives -1" in msg
     assert "Jacobian rank gives 1" in msg
-    assert "remove a joint" in msg and "redundant" in msg
+    assert "remove a joint" in msg
+    assert "redundant" in msg
 
 
 def test_does_not_assemble_coupler_too_short(fourbar_dict: Model) -> None:
@@ -148,9 +156,12 @@ def test_does_not_assemble_coupler_too_short(fourbar_dict: Model) -> None:
     assert "operation 'snap'" in msg
     assert "does not assemble" in msg
     m = re.search(r"residual ([0-9.eE+-]+)", msg)
-    assert m is not None and float(m.group(1)) > 1e-3
-    assert exc.value.residual is not None and exc.value.residual > 1e-3
-    assert exc.value.joint in ("B", "C") and f"'{exc.value.joint}'" in msg
+    assert m is not None
+    assert float(m.group(1)) > 1e-3
+    assert exc.value.residual is not None
+    assert exc.value.residual > 1e-3
+    assert exc.value.joint in ("B", "C")
+    assert f"'{exc.value.joint}'" in msg
     assert "check the joint points and body poses" in msg
 
 
@@ -174,7 +185,8 @@ def test_length_given_for_a_mass(fourbar_dict: Model) -> None:
         td.model_from_dict(fourbar_dict)
     msg = str(exc.value)
     assert "bodies.crank.mass" in msg
-    assert "mass is expected" in msg and "[length]" in msg
+    assert "mass is expected" in msg
+    assert "[length]" in msg
     assert "e.g. '0.4 kg'" in msg
     assert isinstance(exc.value, td.ModelError)  # UnitError is a ModelError
 
@@ -204,7 +216,8 @@ def test_unknown_key_typo(fourbar_dict: Model) -> None:
     msg = str(exc.value)
     assert "springs.drive" in msg
     assert "unknown key(s) stifness" in msg
-    assert "allowed:" in msg and "stiffness" in msg.split("allowed:")[1]
+    assert "allowed:" in msg
+    assert "stiffness" in msg.split("allowed:")[1]
 
 
 def test_unknown_key_in_body_and_top_level(fourbar_dict: Model) -> None:

@@ -131,9 +131,9 @@ def test_h_and_hp_match_finite_differences(case: tuple[str, td.Dynamics, np.ndar
 
 
 def test_C_is_half_dI_dtheta(case: tuple[str, td.Dynamics, np.ndarray, float]) -> None:
-    """C(θ) = ½ dI/dθ.  Reference: fourth-order central difference of I(θ); tolerance 1e-7 relative to
-    |C| + |I|/ℓ (ℓ = 1 rad for a revolute coordinate, 0.1 m — the mechanism size — for a
-    prismatic one)."""
+    """C(θ) = ½ dI/dθ.  Reference: fourth-order central difference of I(θ); tolerance
+    1e-7 relative to |C| + |I|/ℓ (ℓ = 1 rad for a revolute coordinate, 0.1 m — the
+    mechanism size — for a prismatic one)."""
     name, dyn, thetas, eps = case
     ell = 1.0 if dyn.system.drive_kind == "revolute" else 0.1
     worst = 0.0
@@ -204,3 +204,20 @@ def test_state_does_not_depend_on_query_order() -> None:
     qb = {float(t): b.path.state(float(t)).q for t in thetas[::-1]}
     for t in qa:
         np.testing.assert_allclose(qa[t], qb[t], rtol=0, atol=1e-14)
+
+
+def test_preloads_resolve_to_the_given_force(
+        load_example_dict: Callable[[str], dict[str, Any]]) -> None:
+    """At the start of the first operation a spring given by its preload carries exactly
+    that force: the table spring 5 N tension, the torsion spring 0.1 N·m (positive =
+    tending to increase φ_rel).  Reference: the values in the model; tolerance 1e-12."""
+    mech = all_elements_fourbar(load_example_dict)
+    dyn = td.Dynamics(mech)
+    el = dyn.at(mech.operation().theta0).forces.elements
+    assert el["table"].force == pytest.approx(5.0, rel=1e-12)
+    assert el["rock"].force == pytest.approx(0.1, rel=1e-12)
+    # the compression spring (k = 2 kN/m, free length 110 mm, gap 3 mm) pushes with
+    # k·(L0 − gap − L) when shorter than L0 − gap (tension negative)
+    L = el["stop"].length
+    assert L < 0.107
+    assert el["stop"].force == pytest.approx(-2000.0 * (0.110 - 0.003 - L), rel=1e-12)

@@ -14,10 +14,11 @@ EXAMPLES = ("fourbar-toggle", "slider-crank-toggle")
 
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_examples_conserve_energy(name: str, record_property: pytest.RecordProperty) -> None:
-    """Both bundled examples are frictionless and undamped.  Reference: conservation of
-    kinetic + potential energy (theory); tolerance: energy_drift_rel
-    (max |E − E0| / max kinetic energy) ≤ 1e-9 with the default Adaptive integrator."""
-    res = td.simulate(td.load_model(name))
+    """Both bundled examples are undamped, and conservative with joint friction switched
+    off (their pins carry mu = 0.15 otherwise).  Reference: conservation of kinetic +
+    potential energy (theory); tolerance: energy_drift_rel (max |E − E0| / energy
+    converted) ≤ 1e-9 with the default Adaptive integrator."""
+    res = td.simulate(td.load_model(name), friction="off")
     drift = res.energy_drift_rel
     print(f"\n[{name}] energy_drift_rel = {drift:.3e} (status {res.status}, "
           f"t_end {res.t_end:.5f} s, max T {np.max(res['energy.kinetic']):.4g} J)")
@@ -28,12 +29,29 @@ def test_examples_conserve_energy(name: str, record_property: pytest.RecordPrope
 
 
 @pytest.mark.parametrize("name", EXAMPLES)
+def test_examples_with_friction_close_the_energy_books(
+        name: str, record_property: pytest.RecordProperty) -> None:
+    """With the examples' Coulomb joint friction (default scheme): mechanical energy is
+    lost, and the loss is exactly the integrated friction work.  Reference: the energy
+    balance ΔT + ΔV + E_friction = 0 (theory); tolerance closure_residual_rel ≤ 1e-9, and
+    the drift of T + V itself is far above that (friction really acts)."""
+    res = td.simulate(td.load_model(name))
+    print(f"\n[{name}] with friction: closure_residual_rel = {res.closure_residual_rel:.3e}, "
+          f"friction loss {res.friction_loss['total']:.4g} J, "
+          f"energy_drift_rel = {res.energy_drift_rel:.3g}")
+    record_property("closure_residual_rel", res.closure_residual_rel)
+    assert res.friction_loss["total"] > 0
+    assert res.energy_drift_rel > 1e-3
+    assert res.closure_residual_rel <= 1e-9
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
 def test_kinetic_energy_channel_matches_body_velocities(name: str) -> None:
     """energy.kinetic = ½ I θ'² must equal Σ ½ mᵢ (vxᵢ² + vyᵢ²) + ½ Jᵢ ωᵢ² recomputed here
     from the body velocity channels and the masses/inertias declared in the model
     (eq. 6 vs eq. 2).  Tolerance 1e-12 relative to max kinetic energy."""
     mech = td.load_model(name)
-    res = td.simulate(mech, integrator=td.Adaptive(n_out=101))
+    res = td.simulate(mech, integrator=td.Adaptive(n_out=101), friction="off")
     T = np.zeros_like(res.t)
     for b in mech.bodies:
         vx, vy, om = res[f"body.{b.name}.vx"], res[f"body.{b.name}.vy"], res[f"body.{b.name}.omega"]
@@ -60,17 +78,19 @@ ORDER_CASES = [
 @pytest.mark.parametrize(("name", "t_end", "dts"), ORDER_CASES)
 def test_rk4_observed_order(name: str, t_end: float, dts: tuple[float, float, float],
                             record_property: pytest.RecordProperty) -> None:
-    """RK4 at dt, dt/2, dt/4 to a fixed end time, no stop events.  Reference: θ(t_end) of
+    """RK4 at dt, dt/2, dt/4 to a fixed end time, no stop events, friction off (Coulomb
+    friction flipping sign is a discontinuity that lowers the order).  Reference: θ(t_end) of
     an Adaptive DOP853 run with rtol 1e-13, atol 1e-14 (theory: global error ∝ dt⁴).
     Tolerance: observed orders log2(e₁/e₂), log2(e₂/e₃) in (3.7, 4.3)."""
     mech = td.load_model(name)
     ref = td.simulate(mech, integrator=td.Adaptive(rtol=1e-13, atol=1e-14), stops=(),
-                      t_end=t_end)
+                      t_end=t_end, friction="off")
     assert ref.status == "t_end"
     assert ref.t_end == pytest.approx(t_end, abs=1e-15)
     errors = []
     for dt in dts:
-        res = td.simulate(mech, integrator=td.RK4(dt=dt), stops=(), t_end=t_end)
+        res = td.simulate(mech, integrator=td.RK4(dt=dt), stops=(), t_end=t_end,
+                          friction="off")
         assert res.status == "t_end"
         assert res.t_end == pytest.approx(t_end, abs=1e-12)
         errors.append(abs(float(res.theta[-1] - ref.theta[-1])))
@@ -115,9 +135,43 @@ def test_rotor_generalized_inertia_parallel_axis() -> None:
     dyn = td.Dynamics(rotor())
     for th in np.linspace(-2.0, 2.0, 9):
         g = dyn.at(float(th))
-        assert g.I == pytest.approx(I_PIVOT, rel=1e-14)
-        assert g.C == pytest.approx(0.0, abs=1e-18)
-        assert g.M == pytest.approx(-K * th, rel=1e-14, abs=1e-16)
+        inertia, damping, moment = g.I, g.C, g.M
+        assert inertia == pytest.approx(I_PIVOT, rel=1e-14)
+        assert damping == pytest.approx(0.0, abs=1e-18)
+        assert moment == pytest.approx(-K * th, rel=1e-14, abs=1e-16)
+
+
+def test_rotor_generalized_moment_of_loads_closed_form() -> None:
+    """One body on a pivot, CG at distance d on its x axis, point P at distance p on it.
+    Virtual work by hand, with body angle θ:
+    gravity (0, −g):  M = −m g d cos θ;
+    force (fx, fy) at P: M = p (fy cos θ − fx sin θ);
+    torque τ: M = τ;
+    linear spring k, free length L0, from ground G = (gx, gy) to P:
+    L = |P − G|, M = −k (L − L0) dL/dθ, dL/dθ = ((P − G) · dP/dθ) / L,
+    dP/dθ = p (−sin θ, cos θ).  Tolerance 1e-12 relative to the largest term."""
+    g, p, fx, fy, tau = 9.81, 0.05, 1.5, -2.0, 0.03
+    k, L0, G = 400.0, 0.02, (0.06, 0.04)
+    mech = td.Mechanism(
+        name="loaded-rotor",
+        bodies=(td.Body("disk", MASS, J, cg=(D_CG, 0.0), points={"O": (0, 0), "P": (p, 0)}),),
+        joints=(td.Revolute("pivot", "ground.O", "disk.O"),),
+        ground={"O": (0.0, 0.0), "G": G},
+        forces=(td.Force("push", "disk.P", fx=fx, fy=fy), td.Torque("motor", "disk", tau),
+                td.Spring("sp", "ground.G", "disk.P", stiffness=k, free_length=L0)),
+        gravity=(0.0, -g),
+        operations=(td.Operation("swing", "pivot", theta0=0.3),),
+    )
+    dyn = td.Dynamics(mech)
+    for th in np.linspace(-3.0, 3.0, 13):
+        c, s = math.cos(th), math.sin(th)
+        P = np.array([p * c, p * s])
+        dP = np.array([-p * s, p * c])
+        L = float(np.linalg.norm(P - np.array(G)))
+        M_ref = (-MASS * g * D_CG * c + p * (fy * c - fx * s) + tau
+                 - k * (L - L0) * float((P - np.array(G)) @ dP) / L)
+        scale = MASS * g * D_CG + p * math.hypot(fx, fy) + tau + k * abs(L - L0) * p
+        assert abs(dyn.M(float(th)) - M_ref) <= 1e-12 * scale
 
 
 @pytest.mark.parametrize("cg_offset", [0.0, D_CG])

@@ -124,7 +124,8 @@ def test_slider_velocity_and_acceleration_coefficients(crank_driven: td.Dynamics
         e1.append(abs(ks.h[SLIDER_X] - cf.xp))
         e2.append(abs(ks.hp[SLIDER_X] - cf.xpp))
         # the slider neither moves vertically nor rotates
-        assert abs(ks.h[SLIDER_Y]) < 1e-13 and abs(ks.h[SLIDER_Y + 1]) < 1e-13
+        assert abs(ks.h[SLIDER_Y]) < 1e-13
+        assert abs(ks.h[SLIDER_Y + 1]) < 1e-13
     print(f"\n[slider-crank] max |dx/dθ err| = {max(e1):.3e} m/rad, "
           f"max |d²x/dθ² err| = {max(e2):.3e} m/rad²")
     assert max(e1) <= 1e-12

@@ -85,9 +85,12 @@ class Dynamics:
         m = self.system.mass_diag
         return float(np.dot(m, ks.h * ks.h)), float(np.dot(m, ks.h * ks.hp))
 
-    def at(self, theta: float, omega: float = 0.0) -> Generalized:
-        """All generalized quantities at θ (rad or m) and θ' (rad/s or m/s)."""
-        ks = self.path.state(theta)
+    def at(self, theta: float, omega: float = 0.0, clamp: bool = False) -> Generalized:
+        """All generalized quantities at θ (rad or m) and θ' (rad/s or m/s).
+
+        ``clamp``: beyond a known lock-up use the configuration at the lock-up (see
+        :meth:`Path.state`)."""
+        ks = self.path.state(theta, clamp=clamp)
         I, C = self.inertia_terms(ks)
         fe = self.forces.evaluate(ks, omega)
         if not I > 0:

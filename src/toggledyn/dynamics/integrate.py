@@ -124,10 +124,14 @@ class _Model:
         self.ny = 3 + (self.nj if self.friction != "off" else 0)
         self.direction = 1.0
         self.F_lag = np.zeros(self.nj)
+        self.clamped = False  # set when a trial state lay past a known lock-up
 
     def evaluate(self, theta: float, omega: float, direction: float | None = None):  # type: ignore[no-untyped-def]
-        """(Generalized, KinetoState | None) at a state."""
-        g = self.dyn.at(theta, omega)
+        """(Generalized, KinetoState | None) at a state (clamped beyond a known lock-up)."""
+        for d, lim in self.dyn.path.limits.items():
+            if d * (theta - lim.theta) >= 0:
+                self.clamped = True
+        g = self.dyn.at(theta, omega, clamp=True)
         if self.friction == "off":
             return g, None
         d = self.direction if direction is None else direction
@@ -176,9 +180,12 @@ def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Conditio
 
         out.append(_Condition(s.label, "stop" if s.terminal else "mark", fn, s.direction,
                               s.terminal))
+    margin = 1e-7 * (1.0 if dyn.system.drive_kind == "revolute" else dyn.path.scale)
     for direction, lim in dyn.path.limits.items():
+        # just short of the limit: there h → ∞ and the motion creeps into the fold
         out.append(_Condition(f"lockup at theta={lim.theta:.6g}", "lockup",
-                              lambda th, om, L=lim.theta: th - L, direction, True))
+                              lambda th, om, L=lim.theta - direction * margin: th - L,
+                              direction, True))
     for hs in dyn.mech.hard_stops:
         gap = _stop_gap(dyn, hs)
         out.append(_Condition(hs.name, "impact", lambda th, om, gap=gap: gap(th)[0], -1, True))
@@ -274,9 +281,12 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     if not tf > 0:
         raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
     stops = op.stops if stops is None else tuple(stops)
-    span = math.pi if dyn.system.drive_kind == "revolute" else 2.0 * dyn.path.scale
-    dyn.path.scan(th0 - span, th0 + span)  # lock-ups near the start become events
-
+    # look ahead for a lock-up in the direction the motion starts (others are found when
+    # a trial stage reaches them, and the run is repeated with them as events)
+    d0 = om0 if om0 != 0 else dyn.at(th0, 0.0).M
+    if d0 != 0:
+        span = 0.5 * math.pi if dyn.system.drive_kind == "revolute" else dyn.path.scale
+        dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
     for attempt in range(4):
         model = _Model(dyn, friction)
         try:
@@ -542,15 +552,33 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
             end = _PhaseEnd(t, y, "t_end", "t_end")
             break
         h = min(dt, tf - t)
-        k2 = f(t + h / 2, y + h / 2 * k1)
-        k3 = f(t + h / 2, y + h / 2 * k2)
-        k4 = f(t + h, y + h * k3)
-        y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # near a known lock-up h → ∞ and a fixed step cannot follow the creep into the
+        # fold: shorten the step while it would travel more than half the distance left
+        for d_, lim in model.dyn.path.limits.items():
+            left = d_ * (lim.theta - y[0])
+            while 0 <= left < 2.0 * (abs(y[1]) * h + 0.5 * abs(k1[1]) * h * h) \
+                    and h > 1e-9 * dt:
+                h *= 0.5
+        while True:
+            model.clamped = False
+            k2 = f(t + h / 2, y + h / 2 * k1)
+            k3 = f(t + h / 2, y + h / 2 * k2)
+            k4 = f(t + h, y + h * k3)
+            y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            k1n = f(t + h, y1)
+            if not model.clamped:
+                break
+            # a stage reached past a known lock-up: creep up to it with shorter steps
+            h *= 0.5
+            if h < 1e-9 * dt:
+                break
+        if model.clamped:
+            end = _PhaseEnd(t, y, "lockup", next(c.label for c in conds if c.kind == "lockup"))
+            break
         if not np.all(np.isfinite(y1)):
             raise SimulationError(f"operation {model.dyn.op.name!r}: RK4 state became "
                                   f"non-finite at t = {t + h:.6g} s; reduce dt")
         t1 = t + h
-        k1n = f(t1, y1)
         first: tuple[float, np.ndarray, _Condition] | None = None
         for i, c in enumerate(conds):
             g1 = c.fn(y1[0], y1[1])
@@ -688,7 +716,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
             ch[f"spring.{s}.force"][i] = est.force
         loads = kin.normal_loads(st.lam)
         for k, jf in enumerate(kin.joints):
-            r = st.lam[jf.rows]
+            r = kin.reaction(jf, st.lam)
             if jf.kind == "revolute":
                 ch[f"reaction.{jf.name}.x"][i], ch[f"reaction.{jf.name}.y"][i] = r
             else:

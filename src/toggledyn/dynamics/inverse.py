@@ -93,7 +93,7 @@ def inverse_dynamics(dyn: Dynamics, theta: np.ndarray, omega: np.ndarray, alpha:
         tmx[i] = -lam[-1]
         mf[i] = st.Mf
         for jf in kin.joints:
-            reac[jf.name][i] = st.lam[jf.rows]
+            reac[jf.name][i] = kin.reaction(jf, st.lam)
     unit = "rad" if dyn.system.drive_kind == "revolute" else "m"
     return InverseResult(theta, omega, alpha, tvw, tmx, mf, reac, unit)
 

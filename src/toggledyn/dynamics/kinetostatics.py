@@ -86,6 +86,8 @@ class Kinetostatics:
         self.sys = system
         self.joints: list[JointFriction] = []
         for j in system.mech.joints:
+            if j.name not in system.joint_rows:
+                continue  # both ends fixed: the joint does not act on the motion
             rows = system.joint_rows[j.name]
             if isinstance(j, Revolute):
                 a = system.ext_index[j.a.split(".")[0]]
@@ -138,10 +140,18 @@ class Kinetostatics:
                 out[k] = float(uG @ (vs - vg))
         return out
 
+    @staticmethod
+    def reaction(jf: JointFriction, lam: np.ndarray) -> np.ndarray:
+        """The reported reaction of joint ``jf`` from the multipliers: revolute → force on
+        body b from body a (N, global x/y); prismatic → (normal force on the slider along
+        the guide normal, N; couple on the slider, N·m).  The prismatic multipliers are the
+        negatives of those (the constraint force on the slider is −Φ_qᵀλ)."""
+        r = lam[jf.rows]
+        return r if jf.kind == "revolute" else -r
+
     def reactions(self, lam: np.ndarray) -> list[tuple[str, np.ndarray]]:
-        """Per joint: revolute → force on body b from body a (N, global x/y);
-        prismatic → (normal force on the slider N, moment N·m)."""
-        return [(jf.name, lam[jf.rows]) for jf in self.joints]
+        """Per joint, :meth:`reaction`."""
+        return [(jf.name, self.reaction(jf, lam)) for jf in self.joints]
 
     def normal_loads(self, lam: np.ndarray) -> np.ndarray:
         """The load that friction acts on, per joint: |R| (revolute, N) or the sum of
@@ -251,13 +261,18 @@ class Kinetostatics:
         unknowns F (fixed-point iteration as a fall-back).
         """
         rate = self.rates(ks)
+        assert ks.Jinv is not None
+        JT = ks.Jinv.T
+        mb = self.sys.mass_diag
+        if lagged_F is not None and not np.any(lagged_F):
+            # no friction acts: one product gives the multipliers
+            a = (fe.M - C * omega * omega) / I if alpha is None else alpha
+            lam = JT @ (fe.Q - mb * (ks.h * a + ks.hp * (omega * omega)))
+            return KinetoState(a, lam, np.zeros(self.nj), rate, 0.0, np.zeros(self.sys.nq), 0)
         sgn = np.sign(rate * direction)
         nj = self.nj
         G = self._unit_wrenches(ks) * (-sgn)
         hG = ks.h @ G
-        assert ks.Jinv is not None
-        JT = ks.Jinv.T
-        mb = self.sys.mass_diag
         if alpha is None:
             a0 = (fe.M - C * omega * omega) / I
             L = JT @ (G - np.outer(mb * ks.h, hG) / I)

@@ -30,6 +30,7 @@ class Lockup:
     theta: float
     direction: int
     reason: str
+    state: KinState | None = None  # the last assembled configuration before the lock-up
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,7 @@ class Path:
                     self.limits[direction] = Lockup(
                         last.theta, direction,
                         "the constraint Jacobian becomes singular (no assembly beyond this "
-                        "coordinate on the current branch)")
+                        "coordinate on the current branch)", last)
                     break
             if new is None:
                 continue
@@ -243,6 +244,18 @@ class Path:
             return None
         return ks
 
+    def _insert_anchor(self, ks: KinState) -> None:
+        """Keep a solved state as an anchor (in θ order on its side)."""
+        if ks.theta >= self.theta0:
+            keys, side, x = self._up_t, self._up, ks.theta
+        else:
+            keys, side, x = self._down_t, self._down, -ks.theta
+        i = bisect.bisect_left(keys, x)
+        if i < len(keys) and keys[i] == x:
+            return
+        keys.insert(i, x)
+        side.insert(i, ks)
+
     def _nearest(self, theta: float) -> KinState:
         if theta >= self.theta0:
             self._extend(+1, theta)
@@ -257,13 +270,19 @@ class Path:
         return min((side[k] for k in cands), key=lambda a: abs(a.theta - theta))
 
     # -------------------------------------------------------------- public
-    def state(self, theta: float) -> KinState:
+    def state(self, theta: float, clamp: bool = False) -> KinState:
         """Configuration and kinematic coefficients at coordinate ``theta``.
 
-        Raises :class:`LockupError` when ``theta`` lies beyond a lock-up of the branch.
+        Raises :class:`LockupError` when ``theta`` lies beyond a lock-up of the branch;
+        with ``clamp`` a θ beyond a *known* lock-up gets the configuration at the lock-up
+        instead (integrators use this for trial stages past a lock-up event).
         """
         if not math.isfinite(theta):
             raise AssemblyError(f"coordinate is not finite ({theta!r})", theta=theta)
+        if clamp:
+            for direction, lim in self.limits.items():
+                if direction * (theta - lim.theta) >= 0 and lim.state is not None:
+                    return lim.state
         a = self._nearest(theta)
         d = theta - a.theta
         if d == 0.0:
@@ -274,16 +293,43 @@ class Path:
                     f"operation {self.sys.op.name!r}: θ = {theta:.9g} lies beyond the lock-up "
                     f"at θ = {lim.theta:.9g}", theta=lim.theta)
         pred = a.q + a.h * d + 0.5 * a.hp * d * d
-        q, ok, res, pre = self._newton(pred, theta, 12, False)
-        if not ok:
-            # near a lock-up the last half step may not converge: refine by anchors
-            ks = self._try_step(a, d)
-            if ks is None:
+        q, ok, _, pre = self._newton(pred, theta, 12, False)
+        if ok:
+            try:
+                ks = self._complete(theta, q, pre)
+            except LockupError:
+                ks = None
+            if ks is not None and math.copysign(1.0, ks.detJ) == math.copysign(1.0, a.detJ):
+                return ks
+        # near a lock-up the predictor is poor: walk there in shrinking sub-steps
+        return self._walk(a, theta)
+
+    def _walk(self, a: KinState, theta: float) -> KinState:
+        """Continue from anchor ``a`` to ``theta`` in sub-steps that halve on failure; if
+        the walk stalls, the branch ends there: record the lock-up and raise."""
+        cur = a
+        direction = 1 if theta > a.theta else -1
+        d = abs(theta - a.theta)
+        while abs(theta - cur.theta) > 0.0:
+            d = min(d, abs(theta - cur.theta))
+            nxt = self._try_step(cur, direction * d)
+            if nxt is not None:
+                cur = nxt
+                self._insert_anchor(cur)
+                d *= 2.0
+                continue
+            d *= 0.5
+            if d < 1e-7 * self.step:
+                lim = self.limits.get(direction)
+                if lim is None or direction * (cur.theta - lim.theta) < 0:
+                    self.limits[direction] = Lockup(
+                        cur.theta, direction,
+                        "the constraint Jacobian becomes singular (no assembly beyond this "
+                        "coordinate on the current branch)", cur)
                 raise LockupError(
-                    f"operation {self.sys.op.name!r}: no assembly at θ = {theta:.9g} "
-                    f"(residual {res:.3g}); lock-up near θ = {a.theta:.9g}", theta=a.theta)
-            return ks
-        return self._complete(theta, q, pre)
+                    f"operation {self.sys.op.name!r}: no assembly at θ = {theta:.9g}; the "
+                    f"branch locks up at θ = {cur.theta:.9g}", theta=cur.theta)
+        return cur
 
     def scan(self, lo: float, hi: float) -> list[KinState]:
         """All anchors between ``lo`` and ``hi`` (extending up to a lock-up), ordered by θ."""

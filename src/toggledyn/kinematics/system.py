@@ -204,6 +204,9 @@ class System:
         self.pri_names: list[str] = []
         for j in self.mech.joints:
             where = f"joint {j.name}"
+            ends = (j.a, j.b) if isinstance(j, Revolute) else (j.guide, j.slider)
+            if all(self.ext_index.get(e.split(".")[0], 0) >= self.nb for e in ends):
+                continue  # both ends fixed (ground or locked): no constraint on the motion
             if isinstance(j, Revolute):
                 rev_a.append(self.add_point(j.a, where))
                 rev_b.append(self.add_point(j.b, where))

@@ -84,6 +84,10 @@ def to_si(value: Any, dimension: str, where: str) -> float:
     elif isinstance(value, str):
         ureg = registry()
         text = value.strip()
+        try:  # a bare number written as text is SI, like a plain number
+            return to_si(float(text), dimension, where)
+        except ValueError:
+            pass
         try:
             q = ureg.Quantity(text)
         except Exception as exc:  # pint raises several exception types for bad text
