@@ -201,20 +201,7 @@ def test_every_element_type_matches_exudyn() -> None:
     Exudyn; tolerances as for the examples (1e-5 rad, 0.05 % of peak)."""
     from toggledyn.validate import cases, compare
 
-    mech = td.load_model("fourbar-toggle")
-    latch = td.Body("latch", 0.1, 1e-5, points={"P": (0.01, 0.0)}, pose=(0.02, 0.09, 0.3))
-    forces = (*mech.forces,
-              td.Force("push", "coupler.C", fx=-2.0, fy=1.0),
-              td.Torque("motor", "rocker", -0.05, reaction="crank"),
-              td.Damper("dash", "ground.S", "rocker.C", 0.5),
-              td.RotaryDamper("rd", "B", 1e-4),
-              td.TorsionSpring("ts", "D", 0.2, preload=0.02),
-              td.Spring("tab", "latch.P", "coupler.B", preload=5.0, mode="tension",
-                        table=((0.0, 0.0), (0.01, 3.0), (0.03, 12.0))),
-              td.Spring("lin", "latch.cg", "rocker.C", stiffness=100.0, free_length=0.05),
-              td.Torque("held", "latch", 1.0, reaction="crank"))
-    op = replace(mech.operations[0], locked=("latch",))
-    every = replace(mech, bodies=(*mech.bodies, latch), forces=forces, operations=(op,))
+    every = cases.every_element_fourbar()
     c = compare(every, step=STEP)
     _report("every element", "Exudyn", c.max_angle_diff_rad, TOL_ANGLE, "rad")
     assert c.max_angle_diff_rad <= TOL_ANGLE

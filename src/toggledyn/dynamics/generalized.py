@@ -90,7 +90,11 @@ class Dynamics:
 
         ``clamp``: beyond a known lock-up use the configuration at the lock-up (see
         :meth:`Path.state`)."""
-        ks = self.path.state(theta, clamp=clamp)
+        return self.at_state(self.path.state(theta, clamp=clamp), omega)
+
+    def at_state(self, ks: KinState, omega: float = 0.0) -> Generalized:
+        """:meth:`at` for an already solved kinematic state."""
+        theta = ks.theta
         I, C = self.inertia_terms(ks)
         fe = self.forces.evaluate(ks, omega)
         if not I > 0:

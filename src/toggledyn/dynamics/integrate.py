@@ -691,9 +691,10 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     if out_ch is not None and dyn.op.output not in ch:
         ch[dyn.op.output] = np.empty(n)
     alpha = np.empty(n)
+    kss = dyn.path.states(ys[0])
     for i in range(n):
-        th, om = float(ys[0, i]), float(ys[1, i])
-        g = dyn.at(th, om)
+        om = float(ys[1, i])
+        g = dyn.at_state(kss[i], om)
         ks = g.ks
         if model.friction == "off":
             st = kin.solve(ks, g.forces, g.I, g.C, om, dirs[i], lagged_F=np.zeros(kin.nj))

@@ -331,6 +331,33 @@ class Path:
                     f"branch locks up at θ = {cur.theta:.9g}", theta=cur.theta)
         return cur
 
+    def states(self, thetas: np.ndarray) -> list[KinState]:
+        """:meth:`state` for many θ at once (one vectorized Newton solve); states whose
+        solve does not converge on the branch are redone one by one."""
+        from toggledyn.kinematics.batch import BatchKinematics
+
+        thetas = np.asarray(thetas, float)
+        if len(thetas) < 4:
+            return [self.state(float(t)) for t in thetas]
+        if not hasattr(self, "_batch"):
+            self._batch = BatchKinematics(self.sys)
+        anchors = [self._nearest(float(t)) for t in thetas]
+        d = thetas - np.array([a.theta for a in anchors])
+        pred = (np.array([a.q for a in anchors]) + np.array([a.h for a in anchors]) * d[:, None]
+                + 0.5 * np.array([a.hp for a in anchors]) * (d * d)[:, None])
+        good, q, h, hp, P, rel, det, Jinv = self._batch.solve(thetas, pred, self.tol)
+        sign_a = np.sign([a.detJ for a in anchors])
+        out: list[KinState] = []
+        for i, t in enumerate(thetas):
+            if d[i] == 0.0:
+                out.append(anchors[i])
+            elif good[i] and np.sign(det[i]) == sign_a[i]:
+                out.append(KinState(float(t), q[i], h[i], hp[i], P[i], rel[i], float(det[i]),
+                                    Jinv[i]))
+            else:
+                out.append(self.state(float(t)))
+        return out
+
     def scan(self, lo: float, hi: float) -> list[KinState]:
         """All anchors between ``lo`` and ``hi`` (extending up to a lock-up), ordered by θ."""
         for direction, target in ((+1, hi), (-1, lo)):
