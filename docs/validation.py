@@ -260,8 +260,8 @@ def main() -> None:
         "reactions from the joints' Lagrange multipliers (revolute: "
         "`SensorObject(OutputVariableType.Force)`, prismatic: the algebraic coordinates).",
         "* Reaction conventions: revolute = force on body b from body a (global x, y, N); "
-        "prismatic = toggledyn's multipliers (normal force and couple the slider exerts on "
-        "the guide).", ""]
+        "prismatic = normal force (along the guide normal) and couple on the slider "
+        "from the guide.", ""]
     examples_frictionless(lines)
     examples_richardson(lines)
     friction(lines)

@@ -70,6 +70,10 @@ def cmd_run(args: argparse.Namespace) -> int:
                                 "kind": d.kind} for d in dcs]
     summary["lockups"] = [{"theta": lk.theta, "direction": lk.direction, "reason": lk.reason}
                           for lk in dyn.path.limits.values()]
+    from toggledyn.energy import ledger
+
+    book = ledger(res, mech)
+    summary["ledger"] = book.as_dict()
     if args.csv:
         res.to_csv(args.csv)
     if args.plot:
@@ -100,6 +104,15 @@ def cmd_run(args: argparse.Namespace) -> int:
                     and summary["damper_loss_J"] == 0)
     print(f"closure    residual of the energy books {res.closure_residual_rel:.3e} (relative)"
           + (f"; mechanical energy drift {res.energy_drift_rel:.3e}" if conservative else ""))
+    print("ledger     energy released (+) / stored (−) by element, J:")
+    for k, v in book.released.items():
+        print(f"             {k:<24} {v:+.6g}")
+    print(f"             kinetic energy at end    {sum(book.kinetic_end.values()):.6g} "
+          f"(start {book.kinetic_start:.6g})")
+    for k, v in book.impacts.items():
+        print(f"             impacts on {k:<13} {v:.6g}")
+    print(f"             residual                 {book.residual:.3g} "
+          f"({book.residual_rel:.2e} relative)")
     if res.output and res.output in res.channels:
         y = res.channels[res.output]
         unit = "deg" if res.output.endswith("angle") else "mm"

@@ -223,14 +223,18 @@ class ForceSet:
                 F = np.array([f.fx, f.fy])
                 Qb[pb[ip], :2] += F
                 Qb[pb[ip], 2] += cross(rel[ip], F)
-                V -= float(F @ P[ip])
+                pot = -float(F @ P[ip])
+                V += pot
+                elements[f.name] = ElementState(0.0, 0.0, float(np.hypot(*F)), pot)
             elif isinstance(f, Torque):
                 bi, br = extra
                 Qb[bi, 2] += f.torque
-                V -= f.torque * float(phi[bi])
+                pot = -f.torque * float(phi[bi])
                 if br is not None:
                     Qb[br, 2] -= f.torque
-                    V += f.torque * float(phi[br])
+                    pot += f.torque * float(phi[br])
+                V += pot
+                elements[f.name] = ElementState(0.0, 0.0, f.torque, pot)
         Vg = 0.0
         if self.gravity.any():
             Qb[:nb, :2] += s.mass[:, None] * self.gravity

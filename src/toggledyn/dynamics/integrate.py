@@ -675,6 +675,10 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     for s in dyn.forces.spring_names:
         ch[f"spring.{s}.length"] = np.empty(n)
         ch[f"spring.{s}.force"] = np.empty(n)
+    element_names = [f.name for f, _ in dyn.forces.items]
+    for name in element_names:
+        ch[f"energy.element.{name}"] = np.zeros(n)
+    ch["energy.gravity"] = np.zeros(n)
     for jf in kin.joints:
         comps = ("x", "y", "magnitude") if jf.kind == "revolute" else ("normal", "moment",
                                                                         "magnitude")
@@ -726,6 +730,11 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
             ch[f"friction.{jf.name}.load"][i] = st.F[k]
             if model.ny > 3:
                 ch[f"friction.{jf.name}.energy"][i] = ys[3 + k, i]
+        for name in element_names:
+            est = g.forces.elements.get(name)
+            if est is not None:
+                ch[f"energy.element.{name}"][i] = est.potential
+        ch["energy.gravity"][i] = g.forces.gravity_potential
         T = 0.5 * g.I * om * om
         ch["I"][i], ch["C"][i], ch["M"][i] = g.I, g.C, g.M
         ch["M_friction"][i] = st.Mf

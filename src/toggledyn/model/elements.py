@@ -135,6 +135,7 @@ class Spring:
     mode: SpringMode = "both"
     gap: float = 0.0
     table: tuple[tuple[float, float], ...] | None = None
+    role: str = ""
 
 
 @dataclass(frozen=True)

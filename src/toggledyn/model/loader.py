@@ -148,8 +148,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
     forces: list[ForceElement] = []
     for sname, s in data.get("springs", {}).items():
         w = f"springs.{sname}"
-        _keys(s, {"a", "b", "stiffness", "free_length", "preload", "mode", "gap", "table"},
-              {"a", "b"}, w)
+        _keys(s, {"a", "b", "stiffness", "free_length", "preload", "mode", "gap", "table",
+                  "role"}, {"a", "b"}, w)
         table = None
         if "table" in s:
             rows = s["table"]
@@ -166,7 +166,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             if "free_length" in s else None,
             preload=to_si(s["preload"], "force", w + ".preload") if "preload" in s else None,
             mode=s.get("mode", "both"), gap=to_si(s.get("gap", 0.0), "length", w + ".gap"),
-            table=table))
+            table=table, role=str(s.get("role", ""))))
     for tname, s in data.get("torsion_springs", {}).items():
         w = f"torsion_springs.{tname}"
         _keys(s, {"joint", "stiffness", "free_angle", "preload"}, {"joint", "stiffness"}, w)

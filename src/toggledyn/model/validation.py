@@ -154,6 +154,9 @@ def check_mechanism(mech: Mechanism) -> None:
                     f"mode must be 'both', 'tension' or 'compression', got {f.mode!r}", where)
             if f.gap < 0:
                 raise ModelError(f"gap must be >= 0 m, got {f.gap!r}", where)
+            if f.role not in ("", "closing", "opening", "contact"):
+                raise ModelError(f"role must be 'closing', 'opening', 'contact' or empty, got "
+                                 f"{f.role!r}", where)
             if (f.free_length is None) == (f.preload is None):
                 raise ModelError("give exactly one of free_length and preload", where)
             if f.free_length is not None and f.free_length < 0:
