@@ -50,7 +50,7 @@ def test_table2_margin_through_the_ledger_arithmetic() -> None:
         e1, e2, 6.08, e5, 2.32, E4_given=ke + pin).E7, 35.97, 15.68, 10.16, 0.31, 3.30)
     assert e7lo <= 6.53 <= e7hi
     literal = PaperBooks(35.97, 15.68, 6.08, 3.30, 2.01 + 0.31)
-    assert literal.E4 == pytest.approx(6.08 + 2.32)
+    assert pytest.approx(6.08 + 2.32) == literal.E4
     assert literal.margin_pct == pytest.approx(100 * (35.97 - 8.40 - 3.30 - 15.68) / 35.97)
     assert not (literal.margin_pct - 1 <= 18.15 <= literal.margin_pct + 1)
 
@@ -59,7 +59,7 @@ def test_eq5_efficiency_is_not_table2() -> None:
     """Eq. 5, (E₂ + E₃ + E₇)/E₁, with the printed E₇ = 6.53 J gives 78.6 %, not Table 2's
     60.47 %: the paper's formula and its table disagree (hand value 28.29/35.97)."""
     b = PaperBooks(35.97, 15.68, 6.08, 3.30, 2.32, E4_given=35.97 - 6.53 - 3.30 - 15.68)
-    assert b.E7 == pytest.approx(6.53)
+    assert pytest.approx(6.53) == b.E7
     assert b.efficiency_eq5_pct == pytest.approx(100 * (15.68 + 6.08 + 6.53) / 35.97)
     assert abs(b.efficiency_eq5_pct - 60.47) > 10
 
