@@ -2,9 +2,9 @@
 
 Run:  python benchmarks/bench_simulate.py [--repeat N]
 
-Prints, per example and integrator, the median and spread of N runs, the cost split
-into set-up (compile + assembly) and integration, and the number of right-hand-side
-evaluations.  Timings are wall-clock on a shared machine: compare ratios measured in
+Prints, per example and case (integrator and tolerance; friction off or coupled), the
+median and spread of N runs, and the set-up (compile + assembly) alone.  Timings are
+wall-clock on a shared machine: compare ratios measured in
 the same run, not absolute numbers across machines.
 """
 
@@ -30,20 +30,23 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
-    print(f"{'example':<22} {'integrator':<18} {'median ms':>10} {'min ms':>8} {'max ms':>8}")
+    print(f"{'example':<22} {'case':<22} {'median ms':>10} {'min ms':>8} {'max ms':>8}")
+    loose = td.Adaptive(rtol=1e-8, atol=1e-10)
     for name in td.example_names():
         mech = td.load_model(name)
         cases = {
             "setup": lambda m=mech: td.Dynamics(m),
-            "adaptive(1e-11)": lambda m=mech: td.simulate(m),
-            "adaptive(1e-8)": lambda m=mech: td.simulate(m, integrator=td.Adaptive(rtol=1e-8,
-                                                                                    atol=1e-10)),
-            "rk4(t_end/2000)": lambda m=mech: td.simulate(m, integrator=td.RK4()),
+            "adaptive(1e-11) off": lambda m=mech: td.simulate(m, friction="off"),
+            "adaptive(1e-8) off": lambda m=mech: td.simulate(m, integrator=loose,
+                                                              friction="off"),
+            "adaptive(1e-11) fric": lambda m=mech: td.simulate(m),
+            "adaptive(1e-8) fric": lambda m=mech: td.simulate(m, integrator=loose),
+            "rk4(t_end/2000) fric": lambda m=mech: td.simulate(m, integrator=td.RK4()),
         }
         for label, fn in cases.items():
             fn()  # warm-up
             ts = _time(fn, args.repeat)
-            print(f"{name:<22} {label:<18} {statistics.median(ts) * 1e3:10.1f} "
+            print(f"{name:<22} {label:<22} {statistics.median(ts) * 1e3:10.1f} "
                   f"{min(ts) * 1e3:8.1f} {max(ts) * 1e3:8.1f}")
 
 

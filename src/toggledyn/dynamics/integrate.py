@@ -219,7 +219,7 @@ def _kinks(dyn: Dynamics, kin: Kinetostatics | None = None) -> list[_Condition]:
                 continue
 
             def rate(theta: float, omega: float, k: int = k) -> float:
-                return float(kin.rates(dyn.path.state(theta))[k])
+                return float(kin.rates(dyn.path.state(theta, clamp=True))[k])
             out.append(_Condition(f"kink joint {jf.name} reverses", "kink", rate, 0, True))
     for f, extra in dyn.forces.items:
         if not isinstance(f, Spring):
@@ -238,9 +238,10 @@ def _kinks(dyn: Dynamics, kin: Kinetostatics | None = None) -> list[_Condition]:
         elif law is not None:
             marks += [L0 + x for x in law.x]
         for Lk in marks:
-            def fn(theta: float, omega: float, name: str = f.name, Lk: float = Lk) -> float:
-                ks = dyn.path.state(theta)
-                return dyn.forces.evaluate(ks, omega).elements[name].length - Lk
+            def fn(theta: float, omega: float, ia: int = extra[0], ib: int = extra[1],
+                   Lk: float = Lk) -> float:
+                P = dyn.path.state(theta, clamp=True).P
+                return math.hypot(*(P[ib] - P[ia])) - Lk
             out.append(_Condition(f"kink spring.{f.name}.length={Lk:.6g}", "kink", fn, 0, True))
     return out
 
@@ -532,6 +533,19 @@ def _hermite(t0: float, t1: float, y0: float, y1: float, d0: float, d1: float,
             + (-2 * s**3 + 3 * s**2) * y1 + (s**3 - s**2) * h * d1)
 
 
+def _crossing(g: Callable[[float], float], t0: float, t1: float, g1: float) -> float:
+    """Time in [t0, t1] where g crosses to the sign of g1 (the last crossing on the
+    step's interpolant; t0 when g already has that sign there, e.g. leaving a stop)."""
+    if g(t0) * g1 < 0:
+        return float(brentq(g, t0, t1, xtol=1e-15))
+    ts = np.linspace(t0, t1, 17)
+    vals = [g(float(x)) for x in ts]
+    for k in range(len(ts) - 1, 0, -1):
+        if vals[k - 1] * g1 < 0 <= vals[k] * g1:
+            return float(brentq(g, ts[k - 1], ts[k], xtol=1e-15))
+    return t0
+
+
 def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
                conds: list[_Condition], sides: dict[str, float]):  # type: ignore[no-untyped-def]
     f = model.rhs
@@ -595,8 +609,8 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
                 out[1] = _hermite(t, t1, y[1], y1[1], k1[1], k1n[1], tt)
                 return out
 
-            te = brentq(lambda tt, c=c, interp=interp: c.fn(*interp(tt)[:2]), t, t1,
-                        xtol=1e-15) if g0 != 0.0 else t
+            te = _crossing(lambda tt, c=c, interp=interp: c.fn(*interp(tt)[:2]), t, t1,
+                           g1)
             ye = interp(te)
             if c.kind == "mark":
                 events.append(Event(c.kind, c.label, te, float(ye[0]), float(ye[1])))

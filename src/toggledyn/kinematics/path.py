@@ -74,6 +74,9 @@ class Path:
         self._up_t: list[float] = [a0.theta]
         self._down_t: list[float] = [-a0.theta]
         self.branch_sign = math.copysign(1.0, a0.detJ)
+        # the last states asked for: the integrator's event functions and right-hand side
+        # ask for the same θ several times per step
+        self._memo: dict[float, KinState] = {}
 
     # --------------------------------------------------------------- checks
     def _check_mobility(self, guess: np.ndarray | None) -> None:
@@ -283,6 +286,17 @@ class Path:
             for direction, lim in self.limits.items():
                 if direction * (theta - lim.theta) >= 0 and lim.state is not None:
                     return lim.state
+        memo = self._memo
+        hit = memo.get(theta)
+        if hit is not None:
+            return hit
+        ks = self._solve_state(theta)
+        if len(memo) >= 32:
+            memo.pop(next(iter(memo)))
+        memo[theta] = ks
+        return ks
+
+    def _solve_state(self, theta: float) -> KinState:
         a = self._nearest(theta)
         d = theta - a.theta
         if d == 0.0:
