@@ -124,12 +124,27 @@ class Dynamics:
         return 0.5 * omega * omega * np.sum(m * hb * hb, axis=1)
 
     def grid(self, thetas: np.ndarray, omega: float = 0.0) -> dict[str, np.ndarray]:
-        """I, C, M (and the potential energy V) on a grid of θ values."""
+        """A table of the operation over a grid of θ values (the kinematics solved for
+        the whole grid at once, :meth:`Path.states`).
+
+        Returns arrays (first axis θ): ``theta``; ``I``, ``C``, ``M`` (at θ' = ``omega``)
+        and the potential energy ``V`` (J); ``q``, ``h``, ``hp`` — the coordinates and
+        their first and second kinematic coefficients, shape (n, nq), the per-design
+        table that later evaluations can interpolate.
+        """
         thetas = np.asarray(thetas, float)
-        out = {k: np.empty(len(thetas)) for k in ("theta", "I", "C", "M", "V")}
-        for k, th in enumerate(thetas):
-            g = self.at(float(th), omega)
-            out["theta"][k] = th
-            out["I"][k], out["C"][k], out["M"][k] = g.I, g.C, g.M
-            out["V"][k] = g.forces.potential
+        states = self.path.states(thetas)
+        n = len(thetas)
+        out = {k: np.empty(n) for k in ("theta", "I", "C", "M", "V")}
+        out["theta"][:] = thetas
+        out["q"] = np.array([ks.q for ks in states])
+        out["h"] = np.array([ks.h for ks in states])
+        out["hp"] = np.array([ks.hp for ks in states])
+        m = self.system.mass_diag
+        out["I"][:] = np.sum(m * out["h"] ** 2, axis=1)
+        out["C"][:] = np.sum(m * out["h"] * out["hp"], axis=1)
+        for k, ks in enumerate(states):
+            fe = self.forces.evaluate(ks, omega)
+            out["M"][k] = fe.M
+            out["V"][k] = fe.potential
         return out
