@@ -149,10 +149,6 @@ class Kinetostatics:
         r = lam[jf.rows]
         return r if jf.kind == "revolute" else -r
 
-    def reactions(self, lam: np.ndarray) -> list[tuple[str, np.ndarray]]:
-        """Per joint, :meth:`reaction`."""
-        return [(jf.name, self.reaction(jf, lam)) for jf in self.joints]
-
     def normal_loads(self, lam: np.ndarray) -> np.ndarray:
         """The load that friction acts on, per joint: |R| (revolute, N) or the sum of
         the edge loads |F₁| + |F₂| (prismatic, N)."""
@@ -188,30 +184,6 @@ class Kinetostatics:
                 W[k, jf.a, :2] -= uG
                 W[k, jf.a, 2] -= cross(Ps - r[jf.a], uG)
         return W[:, :nb].reshape(self.nj, -1).T
-
-    def _friction_forces(self, ks: KinState, F: np.ndarray, sgn: np.ndarray) -> np.ndarray:
-        """Generalized forces (body coordinates) of friction magnitudes F acting against
-        the relative motion whose sign per joint is ``sgn``."""
-        s = self.sys
-        nb = s.nb
-        Qb = np.zeros((nb + 1 + len(s.fixed), 3))
-        r, phi = s.ext_pose(ks.q)
-        for k, jf in enumerate(self.joints):
-            if F[k] == 0.0 or sgn[k] == 0.0:
-                continue
-            f = -sgn[k] * F[k]
-            if jf.kind == "revolute":
-                Qb[jf.b, 2] += f
-                Qb[jf.a, 2] -= f
-            else:
-                uG = rot(phi[jf.a]) @ np.array(jf.axis)
-                Fv = f * uG
-                Ps = ks.P[jf.p_slider]
-                Qb[jf.b, :2] += Fv
-                Qb[jf.b, 2] += cross(ks.rel[jf.p_slider], Fv)
-                Qb[jf.a, :2] -= Fv
-                Qb[jf.a, 2] -= cross(Ps - r[jf.a], Fv)
-        return Qb[:nb].ravel()
 
     # ------------------------------------------------------------- solving
     def multipliers(self, ks: KinState, Q: np.ndarray, alpha: float, omega: float) -> np.ndarray:
@@ -267,7 +239,7 @@ class Kinetostatics:
         if lagged_F is not None and not np.any(lagged_F):
             # no friction acts: one product gives the multipliers
             a = (fe.M - C * omega * omega) / I if alpha is None else alpha
-            lam = JT @ (fe.Q - mb * (ks.h * a + ks.hp * (omega * omega)))
+            lam = self.multipliers(ks, fe.Q, a, omega)
             return KinetoState(a, lam, np.zeros(self.nj), rate, 0.0, np.zeros(self.sys.nq), 0)
         sgn = np.sign(rate * direction)
         nj = self.nj

@@ -73,7 +73,6 @@ class Path:
         self._down: list[KinState] = [a0]
         self._up_t: list[float] = [a0.theta]
         self._down_t: list[float] = [-a0.theta]
-        self.branch_sign = math.copysign(1.0, a0.detJ)
         # the last states asked for: the integrator's event functions and right-hand side
         # ask for the same θ several times per step
         self._memo: dict[float, KinState] = {}

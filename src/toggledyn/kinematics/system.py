@@ -188,15 +188,6 @@ class System:
         hr, hphi = self.ext_coeff(h)
         return hr[pb] + perp(rl) * hphi[pb][:, None]
 
-    def point_accel_coeff(self, rel: np.ndarray, h: np.ndarray, hp: np.ndarray,
-                          idx: np.ndarray | None = None) -> np.ndarray:
-        """d²P/dθ² of indexed points, m/rad²."""
-        pb = self._pb if idx is None else self._pb[idx]
-        rl = rel if idx is None else rel[idx]
-        _, hphi = self.ext_coeff(h)
-        hpr, hpphi = self.ext_coeff(hp)
-        return hpr[pb] + perp(rl) * hpphi[pb][:, None] - rl * (hphi[pb] ** 2)[:, None]
-
     # ------------------------------------------------------------- constraints
     def _compile_joints(self) -> None:
         rev_a, rev_b, pri = [], [], []
@@ -253,12 +244,6 @@ class System:
             k = self.pri_names.index(j.name)
             self.drive_kind = "prismatic"
             self.drive_prismatic = self.pri[k]
-        self.drive_scale = 1.0
-
-    def residual(self, q: np.ndarray, theta: float) -> np.ndarray:
-        """Φ(q) stacked with the driving constraint θ(q) − θ (m and rad)."""
-        P, _rel = self.points(q)
-        return np.concatenate([self._phi(q, P), [self.coordinate(q, P) - theta]])
 
     def _phi(self, q: np.ndarray, P: np.ndarray) -> np.ndarray:
         out = np.empty(self.n_constraints)
