@@ -165,8 +165,12 @@ class SimulationResult:
         return pd.DataFrame(data).set_index("t")
 
     def to_csv(self, path: str) -> None:
-        """Write all series to CSV (SI units; column names as in :attr:`channels`)."""
-        self.to_dataframe().to_csv(path)
+        """Write all series to CSV (SI units; column names as in :attr:`channels`); the
+        file appears only when complete."""
+        from toggledyn.fileio import atomic_write
+
+        df = self.to_dataframe()
+        atomic_write(path, df.to_csv)
 
     def plot(self, ax: Any = None, **kw: Any) -> Any:
         """θ(t) and output travel; see :func:`toggledyn.report.plots.plot_motion`."""

@@ -131,3 +131,35 @@ def test_sanity_of_subprocess_check() -> None:
     """The check above can fail: importing pandas is seen."""
     pytest.importorskip("pandas")
     assert _imported_after("import pandas")["pandas"] is True
+
+
+def test_interrupted_write_keeps_the_previous_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A write interrupted halfway leaves an existing file untouched and no temporary
+    file behind; a completed write has the usual permissions."""
+    import os
+
+    import pytest
+
+    from toggledyn.fileio import atomic_write
+
+    target = tmp_path / "out.csv"
+    target.write_text("previous\n")
+
+    def broken(tmp: str) -> None:
+        with open(tmp, "w") as fh:
+            fh.write("half a fi")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(target, broken)
+    assert target.read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+    def complete(tmp: str) -> None:
+        with open(tmp, "w") as fh:
+            fh.write("new\n")
+
+    atomic_write(target, complete)
+    assert target.read_text() == "new\n"
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (target.stat().st_mode & 0o777) == (0o666 & ~mask)

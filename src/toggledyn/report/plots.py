@@ -72,10 +72,18 @@ def plot_motion(result: SimulationResult, ax: Any = None, output: str | None = N
 
 
 def save(fig: Any, path: str) -> None:
-    """Write a figure to ``path`` (format from the suffix) and close it."""
+    """Write a figure to ``path`` (format from the suffix; the file appears only when
+    complete) and close it."""
+    from pathlib import Path
+
+    from toggledyn.fileio import atomic_write
+
     plt = _pyplot()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=fmt))
+    finally:
+        plt.close(fig)
 
 
 def plot_torque(inv: Any, direction: float = 1.0, ax: Any = None) -> Any:
