@@ -80,6 +80,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         from toggledyn.report.plots import plot_motion, save
 
         save(plot_motion(res), args.plot)
+    cmp = None
+    if args.measured:
+        from toggledyn.measured import compare_curve, load_curve
+
+        channel = args.measured_channel or res.output or "theta"
+        quantity = "angle" if channel.endswith("angle") or (
+            channel == "theta" and res.coordinate_unit == "rad") else "length"
+        curve = load_curve(args.measured, quantity=quantity)
+        cmp = compare_curve(res, curve, channel, align=args.align,
+                            event_time_measured=None if args.align_time is None
+                            else args.align_time * 1e-3)
+        summary["measured"] = cmp.as_dict()
+        if args.measured_plot:
+            from toggledyn.report.plots import plot_curve_comparison, save
+
+            save(plot_curve_comparison(cmp), args.measured_plot)
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
         return 0
@@ -126,6 +142,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
     for lk in dyn.path.limits.values():
         print(f"lock-up    at theta = {_fmt_theta(lk.theta, u)} ({lk.reason})")
+    if cmp is not None:
+        k, unit = (math.degrees(1), "deg") if cmp.channel.endswith("angle") or (
+            cmp.channel == "theta" and u == "rad") else (1e3, "mm")
+        print(f"measured   {cmp.channel} vs {args.measured}: RMS {cmp.rms * k:.4g} {unit}, "
+              f"max {cmp.max_abs * k:.4g} {unit} at t = {cmp.t_at_max * 1e3:.3f} ms "
+              f"({len(cmp.t)} samples, aligned at {args.align})")
     if args.plot:
         print(f"plot       {args.plot}")
     if args.csv:
@@ -155,6 +177,16 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write θ(t) and output travel")
     p.add_argument("--csv", metavar="FILE.csv", help="write all time series (SI)")
+    p.add_argument("--measured", metavar="CURVE.csv",
+                   help="a measured curve (time, travel; units in the header such as "
+                   "'t [ms]', 'travel [mm]') to compare with the operation's output")
+    p.add_argument("--measured-channel", default=None,
+                   help="channel to compare (default: the operation's output)")
+    p.add_argument("--align", default="release",
+                   help="align at 'release' (default) or at the named event")
+    p.add_argument("--align-time", type=float, default=None,
+                   help="measured time of the --align event, ms")
+    p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
 
 
 def cmd_torque(args: argparse.Namespace) -> int:

@@ -103,3 +103,23 @@ def plot_torque(inv: Any, direction: float = 1.0, ax: Any = None) -> Any:
     ax.legend()
     ax.grid(True, alpha=0.3)
     return fig
+
+
+def plot_curve_comparison(cmp: Any, ax: Any = None) -> Any:
+    """Simulated against measured travel (a CurveComparison), against time in ms."""
+    plt = _pyplot()
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    else:
+        fig = ax.figure
+    y_m, u = _display(cmp.channel, cmp.measured, "rad")
+    y_s, _ = _display(cmp.channel, cmp.simulated, "rad")
+    ax.plot(cmp.t * 1e3, y_m, "o", ms=3, label="measured")
+    ax.plot(cmp.t * 1e3, y_s, "-", label="simulated")
+    ax.set_xlabel("t [ms]")
+    ax.set_ylabel(f"{cmp.channel} [{u}]" if u else cmp.channel)
+    (rms, mx), _ = _display(cmp.channel, np.array([cmp.rms, cmp.max_abs]), "rad")
+    ax.set_title(f"RMS {rms:.3g} {u}, max {mx:.3g} {u}")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    return fig
