@@ -100,6 +100,22 @@ def evaluate(ch: Channel, sys: System, ks: KinState, omega: float,
     raise ValueError(ch.kind)  # pragma: no cover
 
 
+def evaluator(ch: Channel, sys: System) -> Any:
+    """A function (ks, omega, fe) → value of ``ch``, with its look-ups done once."""
+    if ch.kind == "point":
+        from toggledyn.kinematics.system import rot
+
+        body, point, what = ch.args
+        bi, loc = sys.local_point(f"{body}.{point}", ch.name)
+        comp = 0 if what == "x" else 1
+
+        def point_value(ks: KinState, omega: float, fe: ForceEval | None = None) -> float:
+            r, phi = sys.ext_pose(ks.q)
+            return float(r[bi, comp] + (rot(phi[bi]) @ loc)[comp])
+        return point_value
+    return lambda ks, omega, fe=None: evaluate(ch, sys, ks, omega, fe)
+
+
 def joint_coordinate(sys: System, joint: str, ks: KinState) -> tuple[float, float]:
     """(value, d value/dθ) of a joint's relative coordinate (rad or m)."""
     j = sys.mech.joint(joint)

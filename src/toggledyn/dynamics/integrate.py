@@ -36,6 +36,7 @@ from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
 from toggledyn.dynamics.kinetostatics import Kinetostatics
+from toggledyn.dynamics.table import EomTable, tabulable
 from toggledyn.errors import LockupError, ModelError, SimulationError
 from toggledyn.model.elements import (
     HardStop,
@@ -45,7 +46,7 @@ from toggledyn.model.elements import (
     Spring,
     StopCondition,
 )
-from toggledyn.outputs import Channel, coefficient, evaluate, parse_output
+from toggledyn.outputs import Channel, coefficient, evaluate, evaluator, parse_output
 from toggledyn.result import Event, SimulationResult
 
 FrictionScheme = Literal["off", "coupled", "lagged"]
@@ -67,7 +68,10 @@ class Adaptive:
 
     ``method``: ``"DOP853"`` (default), ``"RK45"`` or ``"Radau"``; ``rtol``/``atol``
     tolerances; ``max_step`` s; ``n_out`` evenly spaced output samples (event times are
-    added).
+    added).  ``table_step`` (rad, or m for a sliding coordinate): integrate a tabulated
+    equation of motion with this node spacing (:mod:`toggledyn.dynamics.table`) when the
+    operation is conservative — much faster, to about 1e-10 relative at 0.5°
+    (``math.radians(0.5)``); ignored when friction or dampers act.
     """
 
     method: str = "DOP853"
@@ -75,6 +79,7 @@ class Adaptive:
     atol: float = 1e-13
     max_step: float = math.inf
     n_out: int = 401
+    table_step: float | None = None
     name: str = field(default="adaptive", init=False)
 
 
@@ -115,7 +120,8 @@ class _PhaseEnd:
 class _Model:
     """The right-hand side and bookkeeping shared by both integrators."""
 
-    def __init__(self, dyn: Dynamics, friction: FrictionScheme) -> None:
+    def __init__(self, dyn: Dynamics, friction: FrictionScheme,
+                 table_step: float | None = None) -> None:
         self.dyn = dyn
         self.kin = Kinetostatics(dyn.system)
         self.friction = friction if self.kin.has_friction else "off"
@@ -125,6 +131,9 @@ class _Model:
         self.direction = 1.0
         self.F_lag = np.zeros(self.nj)
         self.clamped = False  # set when a trial state lay past a known lock-up
+        self.table: EomTable | None = None
+        if table_step is not None and tabulable(dyn, self.friction != "off"):
+            self.table = EomTable(dyn, table_step)
 
     def evaluate(self, theta: float, omega: float, direction: float | None = None):  # type: ignore[no-untyped-def]
         """(Generalized, KinetoState | None) at a state (clamped beyond a known lock-up)."""
@@ -140,6 +149,24 @@ class _Model:
         return g, st
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        if self.table is not None:
+            theta = float(y[0])
+            for d, lim in self.dyn.path.limits.items():
+                if d * (theta - lim.theta) >= 0:
+                    self.clamped = True
+                    theta = lim.theta
+            try:
+                I, C, M, _ = self.table(theta)
+            except LockupError:
+                self.clamped = True
+                return self._rhs_exact(t, y)
+            out = np.zeros(self.ny)
+            out[0] = y[1]
+            out[1] = (M - C * y[1] * y[1]) / I
+            return out
+        return self._rhs_exact(t, y)
+
+    def _rhs_exact(self, t: float, y: np.ndarray) -> np.ndarray:
         g, st = self.evaluate(float(y[0]), float(y[1]))
         out = np.zeros(self.ny)
         out[0] = y[1]
@@ -289,7 +316,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         span = 0.5 * math.pi if dyn.system.drive_kind == "revolute" else dyn.path.scale
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
     for attempt in range(4):
-        model = _Model(dyn, friction)
+        model = _Model(dyn, friction, getattr(integrator, "table_step", None))
         try:
             phases, events, status, msg = _run(model, integrator, th0, om0, tf, stops,
                                                max_phases)
@@ -706,6 +733,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         ch[k] = np.zeros(n)
     ch["energy.impact"] = np.concatenate(e_parts)
     out_ch = parse_output(dyn.mech, dyn.op.output) if dyn.op.output else None
+    out_fn = evaluator(out_ch, sys) if out_ch is not None else None
     if out_ch is not None and dyn.op.output not in ch:
         ch[dyn.op.output] = np.empty(n)
     alpha = np.empty(n)
@@ -758,8 +786,8 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         ch["energy.total"][i] = T + g.forces.potential
         ch["energy.dissipated"][i] = ys[2, i]
         ch["energy.friction"][i] = float(np.sum(ys[3:, i]))
-        if out_ch is not None:
-            ch[out_ch.name][i] = evaluate(out_ch, sys, ks, om, g.forces)
+        if out_ch is not None and out_fn is not None:
+            ch[out_ch.name][i] = out_fn(ks, om, g.forces)
     E = (ch["energy.total"] + ch["energy.dissipated"] + ch["energy.friction"]
          + ch["energy.impact"])
     ch["energy.closure"] = E - E[0]
