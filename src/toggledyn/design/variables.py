@@ -1,0 +1,204 @@
+"""Design variables addressed by a path into the model, and model variants.
+
+A path names one number of a :class:`~toggledyn.model.elements.Mechanism` the way a
+model file spells it:
+
+* ``bodies.crank.mass``, ``bodies.crank.inertia``, ``bodies.crank.cg[0]``,
+  ``bodies.crank.points.B[1]``, ``bodies.crank.pose[2]``;
+* ``ground.S[0]``;
+* ``joints.A.pin_radius``, ``joints.A.mu``, ``joints.guide.length``;
+* ``springs.drive.stiffness`` (also ``free_length``, ``preload``, ``gap``),
+  ``torsion_springs.handle_spring.stiffness``, ``loads.push.fx``,
+  ``dampers.d.damping``, ``hard_stops.handle_stop.restitution``;
+* ``operations.snap.theta0`` (also ``omega0``, ``t_end``, ``offset``);
+* ``gravity[1]``.
+
+:func:`variant` returns a new, validated mechanism with some of them changed; the
+original is never modified (descriptions are frozen).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import (
+    Damper,
+    Force,
+    Mechanism,
+    RotaryDamper,
+    Spring,
+    Torque,
+    TorsionSpring,
+)
+from toggledyn.model.units import to_si
+
+_PATH = re.compile(r"^([a-z_]+)"                      # table
+                   r"(?:\.([A-Za-z0-9_\-]+))?"          # element name
+                   r"(?:\.([a-z_][a-z0-9_]*))?"          # field
+                   r"(?:\.([A-Za-z0-9_\-]+))?"          # point name
+                   r"(?:\[(\d)\])?$")                    # component
+
+_FORCE_TABLES: dict[str, tuple[type, ...]] = {
+    "springs": (Spring,), "torsion_springs": (TorsionSpring,), "loads": (Force, Torque),
+    "dampers": (Damper,), "rotary_dampers": (RotaryDamper,)}
+
+#: the unit dimension of each field, for values given with units
+_DIMENSIONS = {
+    "mass": "mass", "inertia": "inertia", "cg": "length", "points": "length",
+    "pin_radius": "length", "mu": "dimensionless", "mu_static": "dimensionless",
+    "length": "length", "stiffness": "stiffness", "free_length": "length",
+    "preload": "force", "gap": "length", "fx": "force", "fy": "force", "torque": "torque",
+    "damping": "damping", "restitution": "dimensionless", "rest_speed": "velocity",
+    "wave_speed": "velocity", "radius": "length", "t_end": "time",
+    "free_angle": "angle", "gravity": "acceleration", "ground": "length"}
+
+
+@dataclass(frozen=True)
+class DesignVariable:
+    """A design variable: a model ``path``, its bounds (SI), and a display ``unit``."""
+
+    path: str
+    lower: float
+    upper: float
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.lower < self.upper:
+            raise ModelError(f"lower bound {self.lower!r} must be below upper {self.upper!r}",
+                             f"design variable {self.path}")
+
+
+def _split(path: str) -> tuple[str, str | None, str | None, str | None, int | None]:
+    m = _PATH.match(path)
+    if not m:
+        raise ModelError(f"cannot read the path {path!r}; write e.g. 'springs.drive.stiffness'"
+                         " or 'bodies.crank.points.B[0]'", "design variable")
+    table, name, fld, sub, idx = m.groups()
+    return table, name, fld, sub, (int(idx) if idx is not None else None)
+
+
+def _element(mech: Mechanism, table: str, name: str | None, path: str) -> Any:
+    items: tuple[Any, ...]
+    if table == "bodies":
+        items = mech.bodies
+    elif table == "joints":
+        items = mech.joints
+    elif table in _FORCE_TABLES:
+        items = tuple(f for f in mech.forces if isinstance(f, _FORCE_TABLES[table]))
+    elif table == "hard_stops":
+        items = mech.hard_stops
+    elif table == "operations":
+        items = mech.operations
+    else:
+        raise ModelError(f"unknown table {table!r} in {path!r}", "design variable")
+    for it in items:
+        if it.name == name:
+            return it
+    known = ", ".join(it.name for it in items) or "none"
+    raise ModelError(f"no {table} element named {name!r} in {path!r}; there are: {known}",
+                     "design variable")
+
+
+def _check_field(obj: Any, fld: str | None, path: str) -> str:
+    names = {f.name for f in fields(obj)}
+    if fld is None or fld not in names or fld == "name":
+        raise ModelError(f"{path!r}: {type(obj).__name__} has no numeric field {fld!r}; "
+                         f"fields: {', '.join(sorted(names - {'name'}))}", "design variable")
+    return fld
+
+
+def get_value(mech: Mechanism, path: str) -> float:
+    """The current value (SI) of the number at ``path``."""
+    table, name, fld, sub, idx = _split(path)
+    if table == "gravity":
+        return float(mech.gravity[idx if idx is not None else 1])
+    if table == "ground":
+        if name not in mech.ground or idx is None:
+            raise ModelError(f"{path!r}: give a ground point and a component, e.g. "
+                             "'ground.S[0]'", "design variable")
+        return float(mech.ground[name][idx])
+    obj = _element(mech, table, name, path)
+    fld = _check_field(obj, fld, path)
+    val = getattr(obj, fld)
+    if fld == "points":
+        if sub is None or sub not in val or idx is None:
+            raise ModelError(f"{path!r}: write points.NAME[i]", "design variable")
+        return float(val[sub][idx])
+    if isinstance(val, tuple):
+        if idx is None:
+            raise ModelError(f"{path!r}: {fld} is a vector; add a component such as [0]",
+                             "design variable")
+        return float(val[idx])
+    if val is None:
+        raise ModelError(f"{path!r} is not set in this model", "design variable")
+    return float(val)
+
+
+def _with(obj: Any, fld: str, sub: str | None, idx: int | None, value: float, path: str) -> Any:
+    cur = getattr(obj, fld)
+    if fld == "points":
+        pts = dict(cur)
+        p = list(pts[sub])
+        p[idx] = value  # type: ignore[index]
+        pts[sub] = tuple(p)  # type: ignore[index]
+        return replace(obj, points=pts)
+    if isinstance(cur, tuple):
+        v = list(cur)
+        v[idx] = value  # type: ignore[index]
+        return replace(obj, **{fld: tuple(v)})
+    return replace(obj, **{fld: value})
+
+
+def variant(mech: Mechanism, changes: Mapping[str, Any]) -> Mechanism:
+    """A new mechanism with the numbers at the given paths replaced.
+
+    Values are SI numbers or strings with units (``"1.2 kN/m"``).  The result is
+    validated like any model; ``mech`` is unchanged.
+    """
+    out = mech
+    for path, raw in changes.items():
+        table, name, fld, sub, idx = _split(path)
+        get_value(out, path)  # checks the path and its component
+        dim = _DIMENSIONS.get(fld or table, "dimensionless")
+        if table == "operations" and fld in ("theta0", "omega0", "offset"):
+            from toggledyn.model.elements import Prismatic
+
+            sliding = isinstance(out.joint(_element(out, table, name, path).coordinate),
+                                 Prismatic)
+            dim = {("theta0", False): "angle", ("offset", False): "angle",
+                   ("omega0", False): "angular_velocity", ("theta0", True): "length",
+                   ("offset", True): "length", ("omega0", True): "velocity"}[(fld, sliding)]
+        if table in ("bodies",) and fld == "pose":
+            dim = "angle" if idx == 2 else "length"
+        value = to_si(raw, dim, f"design variable {path}")
+        if table == "gravity":
+            g = list(out.gravity)
+            g[idx if idx is not None else 1] = value
+            out = replace(out, gravity=tuple(g))
+            continue
+        if table == "ground":
+            ground = dict(out.ground)
+            p = list(ground[name])  # type: ignore[index]
+            p[idx] = value  # type: ignore[index]
+            ground[name] = tuple(p)  # type: ignore[index]
+            out = replace(out, ground=ground)
+            continue
+        obj = _element(out, table, name, path)
+        new = _with(obj, fld, sub, idx, value, path)  # type: ignore[arg-type]
+        if table == "bodies":
+            out = replace(out, bodies=tuple(new if b is obj else b for b in out.bodies))
+        elif table == "joints":
+            out = replace(out, joints=tuple(new if j is obj else j for j in out.joints))
+        elif table == "hard_stops":
+            out = replace(out, hard_stops=tuple(new if h is obj else h
+                                                for h in out.hard_stops))
+        elif table == "operations":
+            out = replace(out, operations=tuple(new if o is obj else o
+                                                for o in out.operations))
+        else:
+            out = replace(out, forces=tuple(new if f is obj else f for f in out.forces))
+    return out
