@@ -50,6 +50,8 @@ class SimulationResult:
     * ``reaction.JOINT.x|y|magnitude`` (revolute, force on body b from body a, N),
       ``reaction.JOINT.normal|moment|magnitude`` (prismatic, N and N·m),
       ``friction.JOINT.load`` (N·m or N), ``friction.JOINT.energy`` (J);
+    * ``latch.BODY.fx|fy|moment|magnitude`` — the wrench the latch exerts to hold each
+      locked body (N, N·m about its CG);
     * ``I``, ``C``, ``M`` — the generalized quantities along the motion.
     """
 

@@ -103,6 +103,7 @@ class ForceEval:
     power_loss: float
     elements: dict[str, ElementState] = field(default_factory=dict)
     gravity_potential: float = 0.0
+    Q_locked: np.ndarray | None = None  # applied wrench (Fx, Fy, Mz about CG) per locked body
 
 
 class ForceSet:
@@ -241,7 +242,7 @@ class ForceSet:
             Vg = -float(np.sum(s.mass * (r[:nb] @ self.gravity)))
         Q = Qb[:nb].ravel()
         M = float(ks.h @ Q)
-        return ForceEval(Q, M, V + Vg, loss, elements, Vg)
+        return ForceEval(Q, M, V + Vg, loss, elements, Vg, Qb[nb + 1:].copy())
 
 
 def resolve_free_lengths(mech: Mechanism, first_state: KinState,

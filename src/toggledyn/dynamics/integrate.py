@@ -727,6 +727,9 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
             ch[f"reaction.{jf.name}.{c}"] = np.empty(n)
         ch[f"friction.{jf.name}.load"] = np.zeros(n)
         ch[f"friction.{jf.name}.energy"] = np.zeros(n)
+    for b in sys.fixed:
+        for c in ("fx", "fy", "moment", "magnitude"):
+            ch[f"latch.{b.name}.{c}"] = np.zeros(n)
     for k in ("I", "C", "M", "M_friction", "drive_reaction", "energy.kinetic",
               "energy.potential", "energy.total", "energy.dissipated", "energy.friction",
               "energy.closure"):
@@ -761,6 +764,11 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
             est = g.forces.elements[s]
             ch[f"spring.{s}.length"][i] = est.length
             ch[f"spring.{s}.force"][i] = est.force
+        if sys.fixed:
+            for bname, W in kin.latch_loads(ks, g.forces, st.lam).items():
+                ch[f"latch.{bname}.fx"][i], ch[f"latch.{bname}.fy"][i] = W[0], W[1]
+                ch[f"latch.{bname}.moment"][i] = W[2]
+                ch[f"latch.{bname}.magnitude"][i] = math.hypot(W[0], W[1])
         loads = kin.normal_loads(st.lam)
         for k, jf in enumerate(kin.joints):
             r = kin.reaction(jf, st.lam)

@@ -149,6 +149,39 @@ class Kinetostatics:
         r = lam[jf.rows]
         return r if jf.kind == "revolute" else -r
 
+    def latch_loads(self, ks: KinState, fe: ForceEval, lam: np.ndarray) -> dict[str, np.ndarray]:
+        """The wrench (Fx N, Fy N, Mz N·m about the body's CG) the latch must exert to hold
+        each locked body: minus the sum of the joint forces, force elements and weight
+        acting on it."""
+        s = self.sys
+        out: dict[str, np.ndarray] = {}
+        for k, body in enumerate(s.fixed):
+            ext = s.nb + 1 + k
+            W = np.zeros(3) if fe.Q_locked is None else fe.Q_locked[k].copy()
+            W[:2] += body.mass * np.asarray(s.mech.gravity)
+            r_cg = s.r_fixed[1 + k]
+            for jf in self.joints:
+                if ext not in (jf.a, jf.b):
+                    continue
+                j = s.mech.joint(jf.name)
+                r = self.reaction(jf, lam)
+                if jf.kind == "revolute":
+                    F = r if jf.b == ext else -r  # force on b from a is r
+                    ref = j.b if jf.b == ext else j.a  # type: ignore[union-attr]
+                    arm = ks.P[s.point_index[ref]] - r_cg
+                    W[:2] += F
+                    W[2] += cross(arm, F)
+                else:
+                    _, phi = s.ext_pose(ks.q)
+                    n = perp(rot(phi[jf.a]) @ np.array(jf.axis))
+                    F_s, M_s = r[0] * n, r[1]  # on the slider
+                    sign = 1.0 if jf.b == ext else -1.0  # the guide takes the opposite
+                    arm = ks.P[jf.p_slider] - r_cg
+                    W[:2] += sign * F_s
+                    W[2] += sign * (cross(arm, F_s) + M_s)
+            out[body.name] = -W
+        return out
+
     def normal_loads(self, lam: np.ndarray) -> np.ndarray:
         """The load that friction acts on, per joint: |R| (revolute, N) or the sum of
         the edge loads |F₁| + |F₂| (prismatic, N)."""
