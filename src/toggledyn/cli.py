@@ -138,6 +138,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         extra = f"  {e.detail}" if e.kind in ("impact", "stuck", "stalled") else ""
         print(f"event      {e.kind:<8} {e.name:<24} t = {e.t * 1e3:9.4f} ms  "
               f"theta = {_fmt_theta(e.theta, u)}{extra}")
+    for b in dyn.system.fixed:
+        mag = res.channels[f"latch.{b.name}.magnitude"]
+        k = int(max(range(len(mag)), key=lambda i: mag[i]))
+        print(f"latch      {b.name} held with up to {mag[k]:.6g} N (at t = {res.t[k] * 1e3:.3f} ms)"
+              f", moment {res.channels[f'latch.{b.name}.moment'][k]:.6g} N*m about its CG")
     for d in dcs:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
     for lk in dyn.path.limits.values():
