@@ -142,6 +142,29 @@ class ForceSet:
             self.items.append((f, extra))
         self.gravity = np.array(mech.gravity, float)
 
+    def kink_lengths(self, free_lengths: dict[str, float]) -> list[tuple[str, int, int, float]]:
+        """(spring, point index a, point index b, length m) at every length where a
+        spring's law changes slope: engagement of a tension/compression spring (free
+        length ± gap) and the break points of a force-deflection table."""
+        out = []
+        for f, extra in self.items:
+            if not isinstance(f, Spring):
+                continue
+            L0, law = free_lengths[f.name], extra[3]
+            lengths: list[float] = []
+            if f.mode == "tension":
+                lengths.append(L0 + f.gap)
+                if law is not None:
+                    lengths += [L0 + f.gap + x for x in law.x if x > 0]
+            elif f.mode == "compression":
+                lengths.append(L0 - f.gap)
+                if law is not None:
+                    lengths += [L0 - f.gap - x for x in law.x if x > 0]
+            elif law is not None:
+                lengths += [L0 + x for x in law.x]
+            out += [(f.name, extra[0], extra[1], Lk) for Lk in lengths]
+        return out
+
     # ---------------------------------------------------------------- spring law
     @staticmethod
     def spring_force(f: Spring, law: PiecewiseLinear | None, delta: float) -> tuple[float, float,

@@ -43,7 +43,6 @@ from toggledyn.model.elements import (
     Mechanism,
     Operation,
     Prismatic,
-    Spring,
     StopCondition,
 )
 from toggledyn.outputs import Channel, coefficient, evaluate, evaluator, parse_output
@@ -248,28 +247,11 @@ def _kinks(dyn: Dynamics, kin: Kinetostatics | None = None) -> list[_Condition]:
             def rate(theta: float, omega: float, k: int = k) -> float:
                 return float(kin.rates(dyn.path.state(theta, clamp=True))[k])
             out.append(_Condition(f"kink joint {jf.name} reverses", "kink", rate, 0, True))
-    for f, extra in dyn.forces.items:
-        if not isinstance(f, Spring):
-            continue
-        law = extra[3]
-        L0 = dyn.free_lengths[f.name]
-        marks: list[float] = []
-        if f.mode == "tension":
-            marks.append(L0 + f.gap)
-            if law is not None:
-                marks += [L0 + f.gap + x for x in law.x if x > 0]
-        elif f.mode == "compression":
-            marks.append(L0 - f.gap)
-            if law is not None:
-                marks += [L0 - f.gap - x for x in law.x if x > 0]
-        elif law is not None:
-            marks += [L0 + x for x in law.x]
-        for Lk in marks:
-            def fn(theta: float, omega: float, ia: int = extra[0], ib: int = extra[1],
-                   Lk: float = Lk) -> float:
-                P = dyn.path.state(theta, clamp=True).P
-                return math.hypot(*(P[ib] - P[ia])) - Lk
-            out.append(_Condition(f"kink spring.{f.name}.length={Lk:.6g}", "kink", fn, 0, True))
+    for name, ia, ib, Lk in dyn.forces.kink_lengths(dyn.free_lengths):
+        def fn(theta: float, omega: float, ia: int = ia, ib: int = ib, Lk: float = Lk) -> float:
+            P = dyn.path.state(theta, clamp=True).P
+            return math.hypot(*(P[ib] - P[ia])) - Lk
+        out.append(_Condition(f"kink spring.{name}.length={Lk:.6g}", "kink", fn, 0, True))
     return out
 
 

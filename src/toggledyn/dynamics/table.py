@@ -30,7 +30,7 @@ from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
 from toggledyn.errors import LockupError
-from toggledyn.model.elements import Damper, RotaryDamper, Spring
+from toggledyn.model.elements import Damper, RotaryDamper
 
 
 @dataclass
@@ -79,34 +79,12 @@ class EomTable:
         self.pieces: list[_Piece] = []
         self.starts: list[float] = []
         self.lo = self.hi = dyn.theta0
-        self._kinks = self._kink_lengths()
+        self._kinks = dyn.forces.kink_lengths(dyn.free_lengths)
         self._ends: dict[int, tuple[float, float, float, float, float]] = {}
         node = self._node(dyn.theta0)
         self._ends = {+1: node, -1: node}
 
     # ------------------------------------------------------------ building
-    def _kink_lengths(self) -> list[tuple[str, int, int, float]]:
-        """(spring, point a, point b, length) where a spring law changes slope."""
-        dyn = self.dyn
-        out = []
-        for f, extra in dyn.forces.items:
-            if not isinstance(f, Spring):
-                continue
-            L0, law = dyn.free_lengths[f.name], extra[3]
-            lengths: list[float] = []
-            if f.mode == "tension":
-                lengths.append(L0 + f.gap)
-                if law is not None:
-                    lengths += [L0 + f.gap + x for x in law.x if x > 0]
-            elif f.mode == "compression":
-                lengths.append(L0 - f.gap)
-                if law is not None:
-                    lengths += [L0 - f.gap - x for x in law.x if x > 0]
-            elif law is not None:
-                lengths += [L0 + x for x in law.x]
-            out += [(f.name, extra[0], extra[1], Lk) for Lk in lengths]
-        return out
-
     def _node(self, theta: float, side: float = 0.0) -> tuple[float, float, float, float, float]:
         """(θ, I, I', V, V') at θ, exact; ``side`` ±1 takes V' from just that side of a
         kink."""
