@@ -143,10 +143,11 @@ def test_more_friction_is_slower_and_loses_more_energy(name: str) -> None:
     stop strictly grows and the kinetic energy at the stop strictly falls with μ ∈ {0,
     0.05, 0.1, 0.2, 0.3}; and kinetic energy + friction loss at the stop equals the
     frictionless kinetic energy at the stop to 1e-6 relative (energy books across runs;
-    adaptive rtol 1e-8 to keep the five runs fast — the differences between successive
-    μ are > 1 %)."""
+    adaptive rtol 1e-10: at 1e-8 one of the slider-crank runs closes only to 1.3e-6,
+    from the stiff workpiece spring's stretch, while 1e-7 and 1e-9 give 8e-8 and 1.5e-8 —
+    the books are as exact as the integration)."""
     runs = [td.simulate(_with_mu(name, mu), friction="coupled",
-                        integrator=td.Adaptive(rtol=1e-8, atol=1e-10, n_out=11))
+                        integrator=td.Adaptive(rtol=1e-10, atol=1e-12, n_out=11))
             for mu in MUS]
     t_stop = [r.t_end for r in runs]
     ke = [float(r["energy.kinetic"][-1]) for r in runs]

@@ -35,7 +35,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
-from toggledyn.dynamics.kinetostatics import Kinetostatics
+from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
 from toggledyn.errors import LockupError, ModelError, SimulationError
 from toggledyn.model.elements import (
@@ -234,12 +234,14 @@ def _stop_gap(dyn: Dynamics, hs: HardStop) -> Callable[[float], tuple[float, flo
     return gap
 
 
-def _kinks(dyn: Dynamics, kin: Kinetostatics | None = None) -> list[_Condition]:
+def _kinks(dyn: Dynamics, model: _Model | None = None) -> list[_Condition]:
     """Where the force law has a kink (a spring engaging, a table break point, a joint's
-    relative motion reversing so that its friction flips): the adaptive integrator
-    restarts there instead of stepping across the discontinuity."""
+    relative motion reversing so that its friction flips, a slider's normal force
+    changing sign or its edge loads changing regime): the adaptive integrator restarts
+    there instead of stepping across the discontinuity."""
     out: list[_Condition] = []
-    if kin is not None:
+    if model is not None:
+        kin = model.kin
         for k, jf in enumerate(kin.joints):
             if jf.mu == 0 and jf.mu_static == 0:
                 continue
@@ -247,6 +249,23 @@ def _kinks(dyn: Dynamics, kin: Kinetostatics | None = None) -> list[_Condition]:
             def rate(theta: float, omega: float, k: int = k) -> float:
                 return float(kin.rates(dyn.path.state(theta, clamp=True))[k])
             out.append(_Condition(f"kink joint {jf.name} reverses", "kink", rate, 0, True))
+            if jf.kind != "prismatic":
+                continue
+
+            def normal(theta: float, omega: float, jf: JointFriction = jf) -> float:
+                return float(kin.reaction(jf, model.evaluate(theta, omega)[1].lam)[0])
+            out.append(_Condition(f"kink joint {jf.name} normal force", "kink", normal, 0,
+                                  True))
+            if jf.length > 0:
+                # the edge-load regime changes where |N| = 2|M|/ℓ; as a difference of two
+                # magnitudes it only touches zero when both vanish, so it is written with
+                # the signs that make it cross: N² − (2M/ℓ)² changes sign there
+                def regime(theta: float, omega: float, jf: JointFriction = jf) -> float:
+                    N, Mz = kin.reaction(jf, model.evaluate(theta, omega)[1].lam)
+                    m2 = 2.0 * Mz / jf.length
+                    return float((N - m2) * (N + m2)) if m2 != 0.0 else 1.0
+                out.append(_Condition(f"kink joint {jf.name} edge loads", "kink", regime, 0,
+                                      True))
     for name, ia, ib, Lk in dyn.forces.kink_lengths(dyn.free_lengths):
         def fn(theta: float, omega: float, ia: int = ia, ib: int = ib, Lk: float = Lk) -> float:
             P = dyn.path.state(theta, clamp=True).P
@@ -314,7 +333,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
          stops: Sequence[StopCondition], max_phases: int):  # type: ignore[no-untyped-def]
     dyn = model.dyn
     conds = _conditions(dyn, stops)
-    kinks = (_kinks(dyn, model.kin if model.friction != "off" else None)
+    kinks = (_kinks(dyn, model if model.friction != "off" else None)
              if isinstance(integ, Adaptive) else [])
     stops_by_name = {hs.name: hs for hs in dyn.mech.hard_stops}
     gaps = {hs.name: _stop_gap(dyn, hs) for hs in dyn.mech.hard_stops}
@@ -510,9 +529,19 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
         if c.kind != "kink":
             end = _PhaseEnd(te, ye.copy(), c.kind, c.label)
             break
+        # restart on the far side of this kink and of every other kink crossed at the
+        # same instant (several coincide at a dead centre: a joint's rotation reverses
+        # where a slider's normal force changes sign)
         k = max(0, sol.y.shape[1] - 2)
-        g_prev = c.fn(float(sol.y[0, k]), float(sol.y[1, k]))
-        just_fired = {i: -math.copysign(1.0, g_prev) if g_prev != 0 else 1.0}
+        just_fired = {}
+        for jdx, cj in enumerate(allc):
+            if cj.kind != "kink":
+                continue
+            g_prev = cj.fn(float(sol.y[0, k]), float(sol.y[1, k]))
+            g_now = cj.fn(float(ye[0]), float(ye[1]))
+            if jdx == i or (g_prev != 0 and (g_now * g_prev <= 0
+                                             or abs(g_now) <= 1e-6 * abs(g_prev))):
+                just_fired[jdx] = -math.copysign(1.0, g_prev) if g_prev != 0 else 1.0
         t_start, y = te, ye.copy()
     else:  # pragma: no cover - a defence against chattering kinks
         raise SimulationError(
