@@ -26,7 +26,7 @@ THETAS = np.radians([0.0, 29.0, 60.0, 100.0, 125.0])  # crank angles, one branch
 _BASE = td.load_model("fourbar-toggle")
 _NO_GRAVITY = dataclasses.replace(_BASE, gravity=(0.0, 0.0))
 
-PROFILE = settings(max_examples=20, deadline=None)
+PROFILE = settings(max_examples=20, deadline=None, derandomize=True, database=None)
 
 
 def _rot(alpha: float, p: tuple[float, float]) -> tuple[float, float]:
