@@ -184,10 +184,7 @@ class _Model:
         g = self.dyn.at(float(y[0]), float(y[1]))
         st = self.kin.solve(g.ks, g.forces, g.I, g.C, float(y[1]), self.direction,
                             lagged_F=self.F_lag)
-        mu = np.array([jf.mu for jf in self.kin.joints])
-        rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.kin.joints])
-        visc = np.array([jf.viscous for jf in self.kin.joints]) * np.abs(st.rate * y[1])
-        self.F_lag = mu * rad * self.kin.normal_loads(st.lam) + visc
+        self.F_lag = self.kin.friction_magnitudes(st.lam, st.rate, float(y[1]))
 
 
 def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Condition]:

@@ -182,6 +182,13 @@ class Kinetostatics:
             out[body.name] = -W
         return out
 
+    def friction_magnitudes(self, lam: np.ndarray, rate: np.ndarray,
+                            omega: float) -> np.ndarray:
+        """Kinetic friction per joint from the multipliers ``lam``: μ r_pin |R| (N·m) or
+        μ (|F₁| + |F₂|) (N), plus the viscous term at the joint's relative rate."""
+        return (self._mu * self._rad * self.normal_loads(lam)
+                + self._visc * np.abs(rate * omega))
+
     def normal_loads(self, lam: np.ndarray) -> np.ndarray:
         """The load that friction acts on, per joint: |R| (revolute, N) or the sum of
         the edge loads |F₁| + |F₂| (prismatic, N)."""

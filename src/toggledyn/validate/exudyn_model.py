@@ -306,8 +306,7 @@ class ExudynModel:
             self.sides[b.name] = _Side(b.name, True, node, obj, np.array(b.cg, float),
                                        float(q[2]), b.pose)
             self.free_names.append(b.name)
-        self._pos_markers: dict[str, int] = {}
-        self._rigid_markers: dict[str, int] = {}
+        self._markers: dict[tuple[str, str], int] = {}
         self._coord_markers: dict[str, int] = {}
         self.sensors: dict[str, tuple[int, Callable[[np.ndarray], np.ndarray]]] = {}
         self.joint_objects: dict[str, int] = {}
@@ -352,21 +351,23 @@ class ExudynModel:
         g = self._fixed_global(side, p)
         return self.ground, [float(g[0]), float(g[1]), 0.0]
 
+    def _marker(self, ref: str, kind: str) -> int:
+        """A body marker of ``kind`` (``"MarkerBodyPosition"`` or ``"MarkerBodyRigid"``)
+        at ``"body.point"``, created once."""
+        key = (kind, ref)
+        if key not in self._markers:
+            body, loc = self._local(ref)
+            self._markers[key] = self.mbs.AddMarker(
+                getattr(self.ii, kind)(bodyNumber=body, localPosition=loc))
+        return self._markers[key]
+
     def position_marker(self, ref: str) -> int:
         """A MarkerBodyPosition at ``"body.point"`` (created once)."""
-        if ref not in self._pos_markers:
-            body, loc = self._local(ref)
-            self._pos_markers[ref] = self.mbs.AddMarker(
-                self.ii.MarkerBodyPosition(bodyNumber=body, localPosition=loc))
-        return self._pos_markers[ref]
+        return self._marker(ref, "MarkerBodyPosition")
 
     def rigid_marker(self, ref: str) -> int:
         """A MarkerBodyRigid at ``"body.point"`` (created once)."""
-        if ref not in self._rigid_markers:
-            body, loc = self._local(ref)
-            self._rigid_markers[ref] = self.mbs.AddMarker(
-                self.ii.MarkerBodyRigid(bodyNumber=body, localPosition=loc))
-        return self._rigid_markers[ref]
+        return self._marker(ref, "MarkerBodyRigid")
 
     def _angle_marker(self, side: _Side) -> tuple[int, float]:
         """Coordinate marker of a side's rotation and the constant angle it omits (rad)."""
