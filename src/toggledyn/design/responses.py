@@ -1,0 +1,233 @@
+"""Responses of one design: the numbers a design study reads from a simulation.
+
+This is the seam between the design studies (:mod:`toggledyn.design.study`) and the
+simulation engine.  A study only ever calls :func:`compute_responses` and reads the
+:data:`RESPONSES` registry (name → unit, description) to validate the names in a study
+file, and :data:`OPTIONS` to validate its ``[simulation]`` table.
+
+Every response is a float in SI units (s, m, rad, N, J; ``%`` where the name says so);
+yes/no responses are 0.0 / 1.0; a response that is not defined for a run (no touch,
+no closing spring) is NaN.
+
+The implementation here is *provisional*: it reads the single-operation
+:class:`~toggledyn.result.SimulationResult` and its energy ledger.  The breaker
+responses (latched, closing time to touch, contact speed, wipe, margins, ...) replace
+it once breaker operations exist; the interface stays.
+
+:func:`scale_closing_energy` is the closing-energy knob of the minimum-energy study.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import Mechanism, Spring, TorsionSpring
+
+#: name → (unit, description) of every response :func:`compute_responses` knows
+RESPONSES: dict[str, tuple[str, str]] = {
+    "closed": ("", "1 if the operation ends at rest on a hard stop or at a stop condition "
+               "(status 'rest' or 'stop'), else 0"),
+    "t_final_s": ("s", "time at which the simulation ended"),
+    "theta_final": ("rad", "final generalized coordinate (rad, or m for a sliding one)"),
+    "omega_final": ("rad/s", "final generalized speed θ' (rad/s, or m/s)"),
+    "energy_released_J": ("J", "energy released by springs, loads and gravity, V(0) − V(end)"),
+    "closing_spring_energy_J": ("J", "energy released by the closing spring(s) over the "
+                                "operation (role 'closing', or the springs named by the "
+                                "option closing_springs); NaN without one"),
+    "kinetic_energy_max_J": ("J", "largest kinetic energy reached"),
+    "friction_loss_J": ("J", "total joint-friction loss"),
+    "impact_loss_J": ("J", "total energy lost in impacts on hard stops"),
+    "impacts": ("", "number of impacts on hard stops"),
+    "closure_residual_rel": ("", "residual of the energy books, relative"),
+    "peak_reaction_N": ("N", "largest joint-reaction magnitude over the motion (all joints)"),
+    "energy_margin_pct": ("%", "the paper's energy margin E7/E1 (needs closing-role springs); "
+                          "NaN without"),
+}
+
+#: simulation options a study's ``[simulation]`` table may set: name → (dimension, help);
+#: the dimension is a :data:`toggledyn.model.units.DIMENSIONS` name, or ``"text"``
+OPTIONS: dict[str, tuple[str, str]] = {
+    "friction": ("text", "'coupled' (default), 'lagged' (RK4 only) or 'off'"),
+    "method": ("text", "'adaptive' (default, DOP853 with events) or 'rk4'"),
+    "dt": ("time", "RK4 time step (s)"),
+    "rtol": ("dimensionless", "relative tolerance of the adaptive integrator"),
+    "t_end": ("time", "end time overriding the operation's (s)"),
+}
+
+#: options a study sets by itself (not from ``[simulation]``)
+INTERNAL_OPTIONS: dict[str, str] = {
+    "closing_springs": "names of the springs whose release is closing_spring_energy_J "
+                       "(default: springs with role 'closing')",
+}
+
+_MODES = ("preload", "stiffness", "force")
+
+
+def _integrator(options: Mapping[str, Any]) -> Any:
+    import toggledyn as td
+
+    method = options.get("method", "adaptive")
+    if method == "rk4":
+        return td.RK4(dt=float(options.get("dt", 1e-5)))
+    if method != "adaptive":
+        raise ModelError(f"method must be 'adaptive' or 'rk4', got {method!r}", "simulation")
+    kw: dict[str, float] = {}
+    if options.get("rtol") is not None:
+        kw["rtol"] = float(options["rtol"])
+        kw["atol"] = float(options["rtol"]) * 1e-2
+    return td.Adaptive(**kw)
+
+
+def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[str],
+                      options: Mapping[str, Any]) -> dict[str, float]:
+    """Simulate ``operation`` of ``mech`` (default: its first) and return the named
+    responses (SI floats; yes/no as 0.0/1.0; NaN where undefined).
+
+    ``options``: keys of :data:`OPTIONS` (friction scheme, integrator, end time) and of
+    :data:`INTERNAL_OPTIONS`.  Raises :class:`~toggledyn.errors.ModelError` for an
+    unknown response name and any :class:`~toggledyn.errors.ToggledynError` the
+    simulation raises.
+    """
+    import toggledyn as td
+    from toggledyn.energy import ledger
+
+    unknown = [n for n in names if n not in RESPONSES]
+    if unknown:
+        raise ModelError(f"unknown response(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(RESPONSES)}", "responses")
+    t_end = options.get("t_end")
+    res = td.simulate(mech, operation, integrator=_integrator(options),
+                      friction=options.get("friction", "coupled"),
+                      t_end=None if t_end is None else float(t_end))
+    out: dict[str, float] = {}
+    book = None
+    for name in names:
+        if name == "closed":
+            v = 1.0 if res.status in ("rest", "stop") else 0.0
+        elif name == "t_final_s":
+            v = res.t_end
+        elif name == "theta_final":
+            v = float(res.theta[-1])
+        elif name == "omega_final":
+            v = float(res.omega[-1])
+        elif name == "energy_released_J":
+            v = res.energy_released
+        elif name == "kinetic_energy_max_J":
+            v = float(np.max(res.channels["energy.kinetic"]))
+        elif name == "friction_loss_J":
+            v = res.friction_loss["total"]
+        elif name == "impact_loss_J":
+            v = float(res.channels["energy.impact"][-1])
+        elif name == "impacts":
+            v = float(len(res.impacts))
+        elif name == "closure_residual_rel":
+            v = res.closure_residual_rel
+        elif name == "peak_reaction_N":
+            peaks = [float(np.max(np.abs(a))) for k, a in res.channels.items()
+                     if k.startswith("reaction.") and k.endswith(".magnitude")]
+            v = max(peaks) if peaks else math.nan
+        elif name == "closing_spring_energy_J":
+            book = book or ledger(res, mech)
+            springs = options.get("closing_springs")
+            if springs:
+                v = sum(book.released.get(s, 0.0) for s in springs)
+            else:
+                has = any(r == "closing" for r in book.roles.values())
+                v = book.by_role("closing") if has else math.nan
+        elif name == "energy_margin_pct":
+            book = book or ledger(res, mech)
+            v = book.paper().margin_pct if book.by_role("closing") > 0 else math.nan
+        else:  # pragma: no cover - guarded above
+            raise AssertionError(name)
+        out[name] = float(v)
+    return out
+
+
+def closing_springs(mech: Mechanism, names: Sequence[str] | None = None
+                    ) -> list[Spring | TorsionSpring]:
+    """The closing springs of ``mech``: those named (springs or torsion springs), or by
+    default every :class:`Spring` with ``role == "closing"``."""
+    if names is None:
+        found: list[Spring | TorsionSpring] = [
+            f for f in mech.forces if isinstance(f, Spring) and f.role == "closing"]
+        if not found:
+            raise ModelError("the model has no closing spring: give a spring role = "
+                             "'closing' in the model file, or name the springs to scale "
+                             "(springs = [...] in the study)", mech.name)
+        return found
+    out: list[Spring | TorsionSpring] = []
+    elastic = {f.name: f for f in mech.forces if isinstance(f, Spring | TorsionSpring)}
+    for n in names:
+        if n not in elastic:
+            raise ModelError(f"no spring or torsion spring named {n!r}; the model has: "
+                             f"{', '.join(elastic) or 'none'}", mech.name)
+        out.append(elastic[n])
+    if not out:
+        raise ModelError("the list of closing springs is empty", mech.name)
+    return out
+
+
+def _table_name(f: Spring | TorsionSpring) -> str:
+    return f"{'springs' if isinstance(f, Spring) else 'torsion_springs'}.{f.name}"
+
+
+def scale_closing_energy(mech: Mechanism, factor: float, mode: str = "preload",
+                         springs: Sequence[str] | None = None) -> Mechanism:
+    """A variant of ``mech`` whose closing springs are scaled by ``factor`` (> 0).
+
+    ``mode``:
+
+    * ``"preload"`` — multiply each spring's preload (N, or N·m for a torsion spring),
+      keeping its stiffness: the spring must be defined by ``preload``;
+    * ``"stiffness"`` — multiply the stiffness (and a force table's forces), keeping
+      ``free_length`` / ``free_angle`` or ``preload``;
+    * ``"force"`` — multiply stiffness and preload (and a table): the whole force law
+      scales, so the stored energy does too.
+
+    ``springs``: names of the springs (or torsion springs) to scale; default every
+    spring with ``role = "closing"``.  Raises :class:`ModelError` naming the spring when
+    the mode does not apply to it, and when the model has no closing spring.
+    """
+    if mode not in _MODES:
+        raise ModelError(f"mode must be one of {', '.join(_MODES)}, got {mode!r}",
+                         "closing-energy scaling")
+    if not (isinstance(factor, int | float) and math.isfinite(factor) and factor > 0):
+        raise ModelError(f"the scale factor must be a finite number > 0, got {factor!r}",
+                         "closing-energy scaling")
+    targets = closing_springs(mech, springs)
+    new: dict[str, Any] = {}
+    for f in targets:
+        changes: dict[str, Any] = {}
+        if mode == "preload":
+            if f.preload is None:
+                by = "free_length" if isinstance(f, Spring) else "free_angle"
+                raise ModelError(f"is defined by {by}, not preload, so its preload cannot "
+                                 "be scaled; use mode 'stiffness' or 'force', or give the "
+                                 "spring a preload in the model", _table_name(f))
+            changes["preload"] = f.preload * factor
+        else:
+            changes["stiffness"] = f.stiffness * factor
+            if isinstance(f, Spring) and f.table is not None:
+                changes["table"] = tuple((d, F * factor) for d, F in f.table)
+            if mode == "force" and f.preload is not None:
+                changes["preload"] = f.preload * factor
+        new[id(f)] = replace(f, **changes)
+    return replace(mech, forces=tuple(new.get(id(f), f) for f in mech.forces))
+
+
+def scale_friction(mech: Mechanism, factor: float) -> Mechanism:
+    """A variant of ``mech`` with every joint's friction coefficients (``mu`` and
+    ``mu_static``) multiplied by ``factor`` (≥ 0): friction growing over life."""
+    if not (isinstance(factor, int | float) and math.isfinite(factor) and factor >= 0):
+        raise ModelError(f"the friction factor must be a finite number >= 0, got {factor!r}",
+                         "friction scaling")
+    joints = tuple(replace(j, mu=j.mu * factor,
+                           mu_static=None if j.mu_static is None else j.mu_static * factor)
+                   for j in mech.joints)
+    return replace(mech, joints=joints)

@@ -1,0 +1,271 @@
+"""Plots of design studies (matplotlib, Agg backend; imported only when plotting).
+
+* :func:`plot_sweep` — response curves against a 1-D sweep, heat maps over a 2-D grid,
+  scatter panels for Latin-hypercube samples or more variables;
+* :func:`plot_tornado` — normalized sensitivities, one tornado per response;
+* :func:`plot_histograms` — Monte Carlo distributions of responses;
+* :func:`plot_convergence` — objective and constraint violation over an optimization;
+* :func:`plot_bracket` — the evaluations of a minimum-energy search;
+* :func:`save_study_plots` — every plot of a result into a directory (files appear only
+  when complete).
+
+Plot functions return the figure and never call ``show()``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from toggledyn.fileio import atomic_write
+
+if TYPE_CHECKING:
+    from toggledyn.design.study import StudyResult, Variable
+
+
+def _pyplot() -> Any:
+    import contextlib
+
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        with contextlib.suppress(Exception):  # a backend the user fixed stays
+            matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig: Any, path: str | Path) -> None:
+    """Write ``fig`` to ``path`` (format from the suffix; the file appears only when
+    complete) and close it."""
+    plt = _pyplot()
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=fmt))
+    finally:
+        plt.close(fig)
+
+
+def _resp_label(result: StudyResult, name: str) -> str:
+    unit = result.study.registry.get(name, ("", ""))[0]
+    return f"{name} [{unit}]" if unit else name
+
+
+def _grid(n: int) -> tuple[int, int]:
+    cols = min(3, n)
+    return math.ceil(n / cols), cols
+
+
+def _values(result: StudyResult, v: Variable) -> np.ndarray:
+    return np.array([v.display(r.inputs[v.path]) for r in result.records])
+
+
+def _resp(result: StudyResult, name: str) -> np.ndarray:
+    return np.array([r.get(name) for r in result.records])
+
+
+def plot_sweep(result: StudyResult) -> Any:
+    """Responses of a sweep: curves (1 variable), heat maps (2-variable grid), or
+    scatter panels response × variable (Latin hypercube, more variables)."""
+    plt = _pyplot()
+    study = result.study
+    names = list(study.responses)
+    vs = study.variables
+    shape = result.summary.get("grid_shape")
+    if len(vs) == 1:
+        rows, cols = _grid(len(names))
+        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False,
+                                 layout="constrained")
+        x = _values(result, vs[0])
+        order = np.argsort(x)
+        for ax, name in zip(axes.flat, names, strict=False):
+            y = _resp(result, name)
+            ax.plot(x[order], y[order], "o-", ms=3)
+            ax.set_xlabel(vs[0].label)
+            ax.set_ylabel(_resp_label(result, name))
+            ax.grid(True, alpha=0.3)
+        for ax in list(axes.flat)[len(names):]:
+            ax.set_visible(False)
+    elif len(vs) == 2 and shape and len(shape) == 2 and len(result.records) == shape[0] * shape[1]:
+        rows, cols = _grid(len(names))
+        fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False,
+                                 layout="constrained")
+        x = _values(result, vs[0]).reshape(shape)
+        y = _values(result, vs[1]).reshape(shape)
+        for ax, name in zip(axes.flat, names, strict=False):
+            z = _resp(result, name).reshape(shape)
+            mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(z), shading="nearest")
+            fig.colorbar(mesh, ax=ax, label=_resp_label(result, name))
+            ax.set_xlabel(vs[0].label)
+            ax.set_ylabel(vs[1].label)
+        for ax in list(axes.flat)[len(names):]:
+            ax.set_visible(False)
+    else:
+        fig, axes = plt.subplots(len(names), len(vs), figsize=(3.2 * len(vs), 2.6 * len(names)),
+                                 squeeze=False, layout="constrained")
+        for i, name in enumerate(names):
+            y = _resp(result, name)
+            for j, v in enumerate(vs):
+                ax = axes[i, j]
+                ax.plot(_values(result, v), y, ".", ms=3)
+                if i == len(names) - 1:
+                    ax.set_xlabel(v.label)
+                if j == 0:
+                    ax.set_ylabel(_resp_label(result, name))
+    fig.suptitle(f"{study.name} — sweep ({result.summary.get('method', '')})")
+    return fig
+
+
+def plot_tornado(result: StudyResult) -> Any:
+    """One tornado chart per response: the normalized sensitivity (∂r/∂x)·(x/r) of the
+    response to every variable, largest on top."""
+    plt = _pyplot()
+    study = result.study
+    norm: dict[str, dict[str, float]] = result.summary["normalized"]
+    names = list(norm)
+    rows, cols = _grid(len(names))
+    nv = len(study.variables)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 0.45 * nv * rows + 1.6 * rows),
+                             squeeze=False, layout="constrained")
+    for ax, name in zip(axes.flat, names, strict=False):
+        items = sorted(norm[name].items(), key=lambda kv: abs(kv[1])
+                       if math.isfinite(kv[1]) else -1.0)
+        labels = [k for k, _ in items]
+        vals = np.array([v if math.isfinite(v) else 0.0 for _, v in items])
+        colors = ["C3" if v < 0 else "C0" for v in vals]
+        ax.barh(range(len(vals)), vals, color=colors)
+        ax.set_yticks(range(len(vals)), labels, fontsize=8)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("normalized sensitivity (∂r/∂x)·(x/r)")
+        ax.grid(True, axis="x", alpha=0.3)
+    for ax in list(axes.flat)[len(names):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{study.name} — sensitivities (relative step "
+                 f"{result.summary['relative_step']:g})")
+    return fig
+
+
+def plot_histograms(result: StudyResult, names: list[str] | None = None,
+                    bins: int | str = "auto") -> Any:
+    """Histograms of Monte Carlo responses (successful evaluations, finite values)."""
+    plt = _pyplot()
+    names = names or list(result.summary.get("histograms") or result.study.responses)
+    rows, cols = _grid(max(1, len(names)))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False,
+                             layout="constrained")
+    for ax, name in zip(axes.flat, names, strict=False):
+        y = _resp(result, name)
+        y = y[np.isfinite(y)]
+        if y.size:
+            ax.hist(y, bins=bins if np.ptp(y) > 0 else 1, color="C0", alpha=0.8)
+            stats = result.summary.get("statistics", {}).get(name, {})
+            if "p05" in stats:
+                for q in ("p05", "p50", "p95"):
+                    ax.axvline(stats[q], color="k", lw=0.8, ls="--" if q != "p50" else "-")
+        ax.set_xlabel(_resp_label(result, name))
+        ax.set_ylabel("samples")
+    for ax in list(axes.flat)[len(names):]:
+        ax.set_visible(False)
+    s = result.summary
+    ci = s.get("ci", [math.nan, math.nan])
+    fig.suptitle(f"{result.study.name} — {s.get('samples', 0)} samples, P(fail) = "
+                 f"{s.get('p_fail', math.nan):.4g} [{ci[0]:.3g}, {ci[1]:.3g}] "
+                 f"({100 * s.get('confidence', 0.95):.0f} %)")
+    return fig
+
+
+def plot_convergence(result: StudyResult) -> Any:
+    """Objective of every evaluated design (feasible / infeasible) with the best feasible
+    so far, and the constraint violation at each optimizer iteration."""
+    plt = _pyplot()
+    s = result.summary
+    obj = s["objective"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=False, layout="constrained")
+    vals = np.array([r.get(obj) for r in result.records])
+    cons = result.study.config["constraints"]
+    ftol = result.study.config["feasibility_tol"]
+    feas = np.array([r.ok and all(m >= -ftol for c in cons for m in c.margins(r.get(c.response)))
+                     for r in result.records], dtype=bool)
+    k = np.arange(1, len(vals) + 1)
+    ax1.plot(k[feas], vals[feas], "o", ms=3, color="C0", label="feasible")
+    ax1.plot(k[~feas], vals[~feas], "x", ms=4, color="C3", label="infeasible")
+    sign = 1.0 if s["sense"] == "min" else -1.0
+    best = np.full(len(vals), np.nan)
+    cur = math.inf
+    for i, (v, f) in enumerate(zip(vals, feas, strict=True)):
+        if f and math.isfinite(v) and sign * v < cur:
+            cur = sign * v
+        best[i] = sign * cur if math.isfinite(cur) else np.nan
+    ax1.plot(k, best, "-", color="k", lw=1, label="best feasible")
+    ax1.set_xlabel("evaluation")
+    ax1.set_ylabel(_resp_label(result, obj))
+    ax1.legend(fontsize=8)
+    ax1.grid(True, alpha=0.3)
+    hist = s.get("history", [])
+    if hist:
+        it = [h["iteration"] for h in hist]
+        ax2.plot(it, [h["objective"] for h in hist], "o-", ms=3, color="C0")
+        ax2.set_ylabel(_resp_label(result, obj), color="C0")
+        ax3 = ax2.twinx()
+        ax3.semilogy(it, [max(h["max_violation"], 1e-16) for h in hist], "s--", ms=3,
+                     color="C3")
+        ax3.set_ylabel("max constraint violation (normalized)", color="C3")
+    ax2.set_xlabel("optimizer iteration")
+    ax2.grid(True, alpha=0.3)
+    fig.suptitle(f"{result.study.name} — {s['method']} ({s['sense']} {obj})")
+    return fig
+
+
+def plot_bracket(result: StudyResult) -> Any:
+    """The closing-energy factors a minimum-energy search evaluated, success or failure,
+    and the final bracket."""
+    plt = _pyplot()
+    s = result.summary
+    fig, ax = plt.subplots(figsize=(7, 3), layout="constrained")
+    ev = s["evaluations"]
+    x = np.array([e["factor"] for e in ev])
+    ok = np.array([e["success"] for e in ev], dtype=bool)
+    order = np.arange(1, len(x) + 1)
+    ax.plot(x[ok], order[ok], "o", color="C2", label="succeeds")
+    ax.plot(x[~ok], order[~ok], "x", color="C3", label="fails")
+    lo, hi = s["factor_bracket"]
+    ax.axvspan(lo, hi, color="C1", alpha=0.3, label=f"bracket [{lo:.5g}, {hi:.5g}]")
+    ax.set_xlabel(f"closing-energy factor ({s['mode']})")
+    ax.set_ylabel("evaluation")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{result.study.name} — least closing energy")
+    return fig
+
+
+def save_study_plots(result: StudyResult, directory: str | Path) -> list[Path]:
+    """Write the plots of ``result`` (by kind) as PNG files into ``directory``; returns
+    their paths.  An incomplete result gets the plots its finished designs allow."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    kind = result.study.kind
+    s = result.summary
+    figs: list[tuple[str, Any]] = []
+    if not result.records:
+        return []
+    if kind == "sweep":
+        figs.append(("sweep", plot_sweep(result)))
+    elif kind == "sensitivity" and "normalized" in s:
+        figs.append(("tornado", plot_tornado(result)))
+    elif kind == "montecarlo" and "statistics" in s:
+        figs.append(("histograms", plot_histograms(result)))
+    elif kind == "optimize" and "objective" in s:
+        figs.append(("convergence", plot_convergence(result)))
+    elif kind == "minimum-energy" and "evaluations" in s:
+        figs.append(("bracket", plot_bracket(result)))
+    out = []
+    for tag, fig in figs:
+        p = d / f"{result.study.name}-{tag}.png"
+        save(fig, p)
+        out.append(p)
+    return out
