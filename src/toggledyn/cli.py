@@ -283,11 +283,20 @@ def _validate_command() -> Command:
     return cmd_validate, add_validate_arguments
 
 
+def _breaker_commands() -> dict[str, Command]:
+    from toggledyn.breaker.cli import add_breaker_arguments, cmd_close, cmd_open, cmd_sequence
+
+    return {"close": (cmd_close, add_breaker_arguments),
+            "open": (cmd_open, add_breaker_arguments),
+            "sequence": (cmd_sequence, lambda p: add_breaker_arguments(p, sequence=True))}
+
+
 COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
     "run": (cmd_run, _add_run),
     "torque": (cmd_torque, _add_torque),
     "validate": _validate_command(),
+    **_breaker_commands(),
 }
 
 
@@ -302,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=(fn.__doc__ or "").strip().splitlines()[0])
         add(p)
         p.set_defaults(func=fn)
+    from toggledyn.study_cli import add_study_parser
+
+    add_study_parser(sub)
     return parser
 
 

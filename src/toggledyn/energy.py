@@ -84,7 +84,8 @@ class Ledger:
     ``released``: element name (and ``"gravity"``) → energy released from start to end
     (negative = stored); ``kinetic_end``: body → kinetic energy at the end, and
     ``kinetic_start`` in total; ``friction``: joint → loss; ``impacts``: stop → loss;
-    ``dampers``: total damper loss; ``residual``: released − (ΔT + losses), and
+    ``dampers``: total damper loss; ``contacts``: contact → energy dissipated in a
+    compliant contact; ``residual``: released − (ΔT + losses), and
     ``residual_rel`` relative to the energy released; ``roles``: element → role.
     """
 
@@ -95,6 +96,7 @@ class Ledger:
     impacts: dict[str, float]
     dampers: float
     roles: dict[str, str] = field(default_factory=dict)
+    contacts: dict[str, float] = field(default_factory=dict)
 
     @property
     def total_released(self) -> float:
@@ -102,7 +104,8 @@ class Ledger:
 
     @property
     def total_losses(self) -> float:
-        return sum(self.friction.values()) + sum(self.impacts.values()) + self.dampers
+        return (sum(self.friction.values()) + sum(self.impacts.values()) + self.dampers
+                + sum(self.contacts.values()))
 
     @property
     def residual(self) -> float:
@@ -121,17 +124,19 @@ class Ledger:
 
     def paper(self) -> PaperBooks:
         """The paper's books from this ledger: E₁ closing springs' release, E₂ / E₃ the
-        energy stored in opening / contact springs, E₅ friction, E₆ impacts."""
+        energy stored in opening / contact springs, E₅ friction, E₆ every impact's loss
+        (hard-stop impacts and the energy dissipated in compliant contacts)."""
         return PaperBooks(E1=self.by_role("closing"), E2=-self.by_role("opening"),
                           E3=-self.by_role("contact"), E5=sum(self.friction.values()),
-                          E6=sum(self.impacts.values()))
+                          E6=sum(self.impacts.values()) + sum(self.contacts.values()))
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "released_J": dict(self.released), "total_released_J": self.total_released,
             "kinetic_start_J": self.kinetic_start, "kinetic_end_J": dict(self.kinetic_end),
             "friction_J": dict(self.friction), "impacts_J": dict(self.impacts),
-            "dampers_J": self.dampers, "residual_J": self.residual,
+            "dampers_J": self.dampers, "contacts_J": dict(self.contacts),
+            "residual_J": self.residual,
             "closure_residual_rel": self.residual_rel}
         if any(self.roles.values()) and self.by_role("closing") > 0:
             out["paper"] = self.paper().as_dict()
@@ -156,5 +161,8 @@ def ledger(result: SimulationResult, mech: Mechanism) -> Ledger:
         impacts[e.name] = impacts.get(e.name, 0.0) + float(e.data.get("loss_J", 0.0))
     friction = {k: v for k, v in result.friction_loss.items() if k != "total"}
     roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
+    contacts = {k.split(".")[1]: float(v[-1] - v[0]) for k, v in ch.items()
+                if k.startswith("contact.") and k.endswith(".dissipated")}
     return Ledger(released, float(ch["energy.kinetic"][0]), kin_end, friction, impacts,
-                  float(ch["energy.dissipated"][-1]), roles)
+                  float(ch["energy.dissipated"][-1] - ch["energy.dissipated"][0]), roles,
+                  contacts)

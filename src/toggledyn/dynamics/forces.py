@@ -10,6 +10,7 @@ power it dissipates (W), so that energy books can be closed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -272,19 +273,29 @@ def resolve_free_lengths(mech: Mechanism, first_state: KinState,
                          system: System) -> dict[str, float]:
     """Free lengths (m) and free angles (rad) of every spring, from its ``free_length``
     or from its ``preload`` at ``first_state`` (the start of the first operation)."""
-    out: dict[str, float] = {}
-    _P, _ = first_state.P, first_state.rel
     _, phi = system.ext_pose(first_state.q)
+
+    def point(ref: str) -> np.ndarray:
+        Pn, _ = system.points(first_state.q)
+        return Pn[system.add_point(ref, ref)]
+
+    def angle(body: str) -> float:
+        return float(phi[system.ext_index[body]])
+    return free_lengths_from(mech, point, angle)
+
+
+def free_lengths_from(mech: Mechanism, point: Callable[[str], np.ndarray],
+                      angle: Callable[[str], float]) -> dict[str, float]:
+    """:func:`resolve_free_lengths` given the start position (m) of any point
+    ``"body.point"`` and the start angle (rad) of any body."""
+    out: dict[str, float] = {}
     for f in mech.forces:
         where = f"spring {f.name}"
         if isinstance(f, Spring):
             if f.free_length is not None:
                 out[f.name] = f.free_length
                 continue
-            ia = system.add_point(f.a, where)
-            ib = system.add_point(f.b, where)
-            Pn, _ = system.points(first_state.q)
-            L = float(np.linalg.norm(Pn[ib] - Pn[ia]))
+            L = float(np.linalg.norm(point(f.b) - point(f.a)))
             pre = float(f.preload or 0.0)
             law = PiecewiseLinear(f.table) if f.table else None
             if f.mode == "both":
@@ -302,7 +313,6 @@ def resolve_free_lengths(mech: Mechanism, first_state: KinState,
                 out[f.name] = f.free_angle
                 continue
             j = mech.joint(f.joint)
-            ba = system.ext_index[j.a.split(".")[0]]
-            bb = system.ext_index[j.b.split(".")[0]]
-            out[f.name] = float(phi[bb] - phi[ba]) + float(f.preload or 0.0) / f.stiffness
+            rel = angle(j.b.split(".")[0]) - angle(j.a.split(".")[0])
+            out[f.name] = rel + float(f.preload or 0.0) / f.stiffness
     return out

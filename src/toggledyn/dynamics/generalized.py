@@ -54,16 +54,21 @@ class Dynamics:
         the springs' free lengths or preloads at the start of the model's first
         operation.
     theta0: assemble at this coordinate instead of the operation's ``theta0``.
+    extra_points: further points ``"body.point"`` to carry in every kinematic state
+        (those of coupling elements evaluated by :mod:`toggledyn.dynamics.coupled`).
     """
 
     def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
                  free_lengths: dict[str, float] | None = None,
-                 theta0: float | None = None, guess: np.ndarray | None = None) -> None:
+                 theta0: float | None = None, guess: np.ndarray | None = None,
+                 extra_points: tuple[str, ...] = ()) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.mech = mech
         self.op = op
         self.system = System(mech, op)
         ForceSet(self.system, {})  # registers the force elements' points
+        for ref in extra_points:  # points of elements evaluated outside (couplings)
+            self.system.add_point(ref, ref)
         self.system.sealed = True
         self.theta0 = op.theta0 if theta0 is None else float(theta0)
         self.path = Path(self.system, self.theta0, guess=guess)

@@ -299,6 +299,28 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                          "integrator; use integrator=RK4(dt=...) or friction='coupled'")
     if not isinstance(integrator, RK4 | Adaptive):
         raise ModelError(f"unknown integrator {integrator!r}; use RK4 or Adaptive")
+    if dynamics is None:
+        from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled, simulate_coupled
+
+        op_ = operation if isinstance(operation, Operation) else mech.operation(operation)
+        if needs_coupled(mech, op_):
+            if not isinstance(integrator, Adaptive):
+                raise ModelError("an operation with contacts or several assemblies runs with "
+                                 "the adaptive integrator only; use integrator=Adaptive()",
+                                 f"operation {op_.name}")
+            if friction == "lagged":
+                raise ModelError("the lagged friction scheme needs one assembly without "
+                                 "contacts; use friction='coupled'", f"operation {op_.name}")
+            default = Adaptive()
+            cs = CoupledSettings(
+                method=integrator.method,
+                rtol=integrator.rtol if integrator.rtol != default.rtol else 1e-9,
+                atol=integrator.atol if integrator.atol != default.atol else 1e-12,
+                max_step=integrator.max_step, n_out=max(integrator.n_out, 801))
+            th = {op_.coordinate: float(theta0)} if theta0 is not None else None
+            om = {op_.coordinate: float(omega0)} if omega0 is not None else None
+            return simulate_coupled(mech, op_, settings=cs, friction=friction, t_end=t_end,
+                                    stops=stops, theta0s=th, omega0s=om)
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
     th0 = op.theta0 if theta0 is None else float(theta0)

@@ -214,6 +214,9 @@ class HardStop:
     ended).  ``wave_speed`` (m/s), when given, splits the loss by Rayleigh's estimate
     (the paper's eq. 9) into elastic vibration and deformation; for an angular channel
     ``radius`` (m) converts the angular speed at impact into a contact speed.
+    A ``latch`` acts only once the channel has come into the allowed range (a catch
+    that drops in behind the moving part): until then it is passed freely; its
+    arming is the event "latched".
     """
 
     name: str
@@ -224,6 +227,54 @@ class HardStop:
     rest_speed: float = 1e-4
     wave_speed: float | None = None
     radius: float | None = None
+    latch: bool = False
+
+
+ContactLaw = Literal["hunt-crossley", "lankarani-nikravesh", "flores"]
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A compliant unilateral contact between two points (``"body.point"``, either may
+    be on ground or on a body of another assembly).
+
+    The gap is ``axis · (P_b − P_a) − clearance`` when ``axis`` (a global unit
+    direction) is given, else the distance ``|P_b − P_a| − clearance`` (two round
+    bodies).  While the gap δ is negative (penetration δ = −gap) the contact pushes
+    b along +axis (apart) and a the opposite way with
+
+        F = k δⁿ (1 + χ δ'/v⁻),   F ≥ 0,
+
+    ``k`` = ``stiffness`` (N/mⁿ), ``n`` = ``exponent`` (1.5 Hertz, 1 linear), v⁻ the
+    approach speed at touch (at least ``rest_speed`` m/s: the law is singular as v⁻ → 0,
+    and a resting contact would be damped without bound) and χ from the coefficient of
+    ``restitution`` e by the chosen ``law``: Hunt–Crossley 3(1−e)/2,
+    Lankarani–Nikravesh 3(1−e²)/4, Flores 8(1−e)/(5e) (best for low e).
+    """
+
+    name: str
+    a: str
+    b: str
+    stiffness: float
+    exponent: float = 1.5
+    restitution: float = 0.5
+    law: ContactLaw = "flores"
+    axis: Vec2 | None = None
+    clearance: float = 0.0
+    rest_speed: float = 0.1
+
+
+@dataclass(frozen=True)
+class AssemblyStart:
+    """The coordinate and start state of a further one-degree-of-freedom assembly of
+    an operation (a moving contact on its guide, say): ``coordinate`` a joint of that
+    assembly; ``theta0`` (rad or m) or None to start in static equilibrium under the
+    forces acting at the start; ``omega0`` its rate."""
+
+    coordinate: str
+    theta0: float | None = None
+    omega0: float = 0.0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -259,6 +310,12 @@ class Operation:
     with θ' = ``omega0`` and runs to ``t_end`` s or a terminal stop condition.
     ``output`` names the channel that is the operation's useful motion (e.g.
     ``"body.rocker.angle"`` or ``"point.plunger.C.x"``), shown as "output travel".
+    ``assemblies`` gives the coordinates of further one-DOF assemblies moving in the
+    same operation, coupled to the first only by force elements and contacts (a
+    moving contact on its own guide); an assembly of one body on one joint needs no
+    entry.  ``start`` (in a sequence): ``"previous"`` starts from the state the
+    previous operation left, ``"declared"`` from ``theta0`` after a *return* (the
+    charging motor and the latch reset bring the linkage back; their work is booked).
     """
 
     name: str
@@ -271,6 +328,32 @@ class Operation:
     stops: tuple[StopCondition, ...] = ()
     description: str = ""
     output: str | None = None
+    assemblies: tuple[AssemblyStart, ...] = ()
+    start: Literal["previous", "declared"] = "previous"
+
+
+@dataclass(frozen=True)
+class Pole:
+    """One moving contact of a breaker: ``travel`` the channel of its position (m,
+    e.g. ``"joint.pole_guide.coordinate"``), increasing towards closed; ``touch`` the
+    contact or hard stop whose engagement is contact touch."""
+
+    name: str
+    travel: str
+    touch: str
+
+
+@dataclass(frozen=True)
+class Breaker:
+    """What makes a mechanism a circuit breaker: its poles, its closing and opening
+    operations and the travel windows (m, as travel from the open position) over which
+    average closing and opening speeds are taken (None: 10 %–90 % of the stroke)."""
+
+    poles: tuple[Pole, ...]
+    closing: str | None = None
+    opening: str | None = None
+    closing_window: tuple[float, float] | None = None
+    opening_window: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -286,6 +369,8 @@ class Mechanism:
     hard_stops: tuple[HardStop, ...] = ()
     gravity: Vec2 = (0.0, 0.0)
     description: str = ""
+    contacts: tuple[Contact, ...] = ()
+    breaker: Breaker | None = None
 
     def __post_init__(self) -> None:
         _freeze_points(self, "ground")
@@ -294,6 +379,7 @@ class Mechanism:
         object.__setattr__(self, "forces", tuple(self.forces))
         object.__setattr__(self, "operations", tuple(self.operations))
         object.__setattr__(self, "hard_stops", tuple(self.hard_stops))
+        object.__setattr__(self, "contacts", tuple(self.contacts))
         object.__setattr__(self, "gravity", (float(self.gravity[0]), float(self.gravity[1])))
         from toggledyn.model.validation import check_mechanism
 

@@ -15,7 +15,10 @@ from typing import Any
 
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import (
+    AssemblyStart,
     Body,
+    Breaker,
+    Contact,
     Damper,
     Force,
     ForceElement,
@@ -23,6 +26,7 @@ from toggledyn.model.elements import (
     Joint,
     Mechanism,
     Operation,
+    Pole,
     Prismatic,
     Revolute,
     RotaryDamper,
@@ -37,7 +41,7 @@ SCHEMA_VERSION = 1
 
 _TOP_KEYS = {"schema_version", "name", "description", "gravity", "ground", "bodies", "joints",
              "springs", "torsion_springs", "loads", "dampers", "rotary_dampers", "operations",
-             "hard_stops"}
+             "hard_stops", "contacts", "breaker"}
 
 
 def _keys(table: Mapping[str, Any], allowed: set[str], required: set[str], where: str) -> None:
@@ -206,8 +210,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
     hard_stops = []
     for hname, h in data.get("hard_stops", {}).items():
         w = f"hard_stops.{hname}"
-        _keys(h, {"output", "min", "max", "restitution", "rest_speed", "wave_speed", "radius"},
-              {"output"}, w)
+        _keys(h, {"output", "min", "max", "restitution", "rest_speed", "wave_speed", "radius",
+                  "latch"}, {"output"}, w)
         out = _str(h["output"], w + ".output")
         dim = _channel_dimension(out, "angle", "angular_velocity", forces, joint_kinds)
         coord_dim = dim
@@ -224,12 +228,29 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             else 1e-4,
             wave_speed=to_si(h["wave_speed"], "velocity", w + ".wave_speed")
             if "wave_speed" in h else None,
-            radius=to_si(h["radius"], "length", w + ".radius") if "radius" in h else None))
+            radius=to_si(h["radius"], "length", w + ".radius") if "radius" in h else None,
+            latch=_bool(h.get("latch", False), w + ".latch")))
+    contacts = []
+    for cname, c in data.get("contacts", {}).items():
+        w = f"contacts.{cname}"
+        _keys(c, {"a", "b", "stiffness", "exponent", "restitution", "law", "axis", "clearance",
+                  "rest_speed"}, {"a", "b", "stiffness"}, w)
+        n = float(c.get("exponent", 1.5))
+        contacts.append(Contact(
+            cname, _str(c["a"], w + ".a"), _str(c["b"], w + ".b"),
+            stiffness=_contact_stiffness(c["stiffness"], n, w + ".stiffness"), exponent=n,
+            restitution=to_si(c.get("restitution", 0.5), "dimensionless", w + ".restitution"),
+            law=c.get("law", "flores"),
+            axis=tuple(float(v) for v in _vec(c["axis"], "dimensionless", w + ".axis"))  # type: ignore[arg-type]
+            if "axis" in c else None,
+            clearance=to_si(c.get("clearance", 0.0), "length", w + ".clearance"),
+            rest_speed=to_si(c.get("rest_speed", 0.1), "velocity", w + ".rest_speed")))
     operations = []
     for k, o in enumerate(data.get("operations", [])):
         w = f"operations[{k}]"
         _keys(o, {"name", "coordinate", "theta0", "omega0", "t_end", "offset", "locked", "stops",
-                  "description", "output"}, {"name", "coordinate", "theta0"}, w)
+                  "description", "output", "assemblies", "start"},
+              {"name", "coordinate", "theta0"}, w)
         w = f"operations.{o['name']}"
         coord = _str(o["coordinate"], w + ".coordinate")
         if coord not in joint_kinds:
@@ -247,6 +268,20 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
                            ws + ".value"),
                 direction=int(st.get("direction", 0)), terminal=bool(st.get("terminal", True)),
                 name=st.get("name")))
+        assemblies = []
+        for i, a in enumerate(o.get("assemblies", [])):
+            wa = f"{w}.assemblies[{i}]"
+            _keys(a, {"coordinate", "theta0", "omega0", "offset"}, {"coordinate"}, wa)
+            ac = _str(a["coordinate"], wa + ".coordinate")
+            if ac not in joint_kinds:
+                raise ModelError(f"coordinate must name a joint, got {ac!r}", wa + ".coordinate")
+            alin = isinstance(joint_kinds[ac], Prismatic)
+            adim, avdim = ("length", "velocity") if alin else ("angle", "angular_velocity")
+            t0 = a.get("theta0", "equilibrium")
+            assemblies.append(AssemblyStart(
+                ac, None if t0 == "equilibrium" else to_si(t0, adim, wa + ".theta0"),
+                omega0=to_si(a.get("omega0", 0.0), avdim, wa + ".omega0"),
+                offset=to_si(a.get("offset", 0.0), adim, wa + ".offset")))
         operations.append(Operation(
             name=str(o["name"]), coordinate=coord,
             theta0=to_si(o["theta0"], cdim, w + ".theta0"),
@@ -255,12 +290,56 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             offset=to_si(o.get("offset", 0.0), cdim, w + ".offset"),
             locked=tuple(o.get("locked", ())), stops=tuple(stops),
             description=str(o.get("description", "")),
-            output=_str(o["output"], w + ".output") if "output" in o else None))
+            output=_str(o["output"], w + ".output") if "output" in o else None,
+            assemblies=tuple(assemblies), start=o.get("start", "previous")))
+    breaker = _breaker(data["breaker"]) if "breaker" in data else None
 
     return Mechanism(name=name, bodies=tuple(bodies), joints=tuple(joints), ground=ground,
                      forces=tuple(forces), operations=tuple(operations), gravity=gravity,  # type: ignore[arg-type]
-                     hard_stops=tuple(hard_stops),
+                     hard_stops=tuple(hard_stops), contacts=tuple(contacts), breaker=breaker,
                      description=str(data.get("description", "")))
+
+
+def _bool(value: Any, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise ModelError(f"expected true or false, got {value!r}", where)
+    return value
+
+
+def _contact_stiffness(value: Any, n: float, where: str) -> float:
+    """Contact stiffness in N/m^n: a number (SI) or a string with units of N/m^n."""
+    if isinstance(value, str):
+        from toggledyn.model.units import registry
+
+        try:
+            q = registry().Quantity(value)
+            return float(q.to(f"N / m ** {n}").magnitude)
+        except Exception as exc:
+            raise ModelError(f"cannot read {value!r} as a stiffness in N/m^{n:g}: {exc}",
+                             where) from None
+    return to_si(value, "dimensionless", where)
+
+
+def _breaker(b: Any) -> Breaker:
+    w = "breaker"
+    if not isinstance(b, Mapping):
+        raise ModelError("breaker must be a table", w)
+    _keys(b, {"poles", "closing", "opening", "closing_window", "opening_window"}, {"poles"}, w)
+    poles = []
+    for pname, p in b["poles"].items():
+        wp = f"{w}.poles.{pname}"
+        _keys(p, {"travel", "touch"}, {"travel", "touch"}, wp)
+        poles.append(Pole(pname, _str(p["travel"], wp + ".travel"),
+                          _str(p["touch"], wp + ".touch")))
+
+    def window(key: str) -> tuple[float, float] | None:
+        if key not in b:
+            return None
+        v = _vec(b[key], "length", f"{w}.{key}")
+        return (v[0], v[1])
+    return Breaker(tuple(poles), closing=b.get("closing"), opening=b.get("opening"),
+                   closing_window=window("closing_window"),
+                   opening_window=window("opening_window"))
 
 
 def _bad_row(where: str, k: int) -> tuple[float, float]:

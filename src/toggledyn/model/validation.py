@@ -224,6 +224,37 @@ def check_mechanism(mech: Mechanism) -> None:
         if hs.wave_speed is not None and hs.wave_speed <= 0:
             raise ModelError("wave_speed must be > 0 m/s", where)
 
+    for c in mech.contacts:
+        where = f"contact {c.name}"
+        if c.name in seen or "." in c.name:
+            raise ModelError(f"duplicate or malformed name {c.name!r} (names are unique and "
+                             "contain no '.')", where)
+        seen[c.name] = "contact"
+        check_point(mech, c.a, where + ".a")
+        check_point(mech, c.b, where + ".b")
+        for v in (c.stiffness, c.exponent, c.restitution, c.clearance, c.rest_speed):
+            _finite(v, where)
+        if not c.stiffness > 0:
+            raise ModelError(f"stiffness must be > 0 N/m^n, got {c.stiffness!r}", where)
+        if not 1.0 <= c.exponent <= 3.0:
+            raise ModelError(f"exponent must be in [1, 3] (1.5 for Hertz), got {c.exponent!r}",
+                             where)
+        if c.law not in ("hunt-crossley", "lankarani-nikravesh", "flores"):
+            raise ModelError(f"law must be 'hunt-crossley', 'lankarani-nikravesh' or 'flores', "
+                             f"got {c.law!r}", where)
+        lo = 0.0 if c.law != "flores" else 1e-3
+        if not lo <= c.restitution <= 1.0:
+            raise ModelError(f"restitution must be in [{lo:g}, 1] for the {c.law} law, got "
+                             f"{c.restitution!r}" + ("; for a plastic touch use a hard stop "
+                                                    "with restitution 0" if lo else ""), where)
+        if c.rest_speed <= 0:
+            raise ModelError("rest_speed must be > 0 m/s", where)
+        if c.axis is not None:
+            n = math.hypot(*c.axis)
+            if not abs(n - 1.0) < 1e-9:
+                raise ModelError(f"axis must be a unit vector, got {c.axis!r} (length {n:.6g})",
+                                 where)
+
     op_names: set[str] = set()
     for op in mech.operations:
         where = f"operation {op.name}"
@@ -248,3 +279,35 @@ def check_mechanism(mech: Mechanism) -> None:
             parse_output(mech, s.output, f"{where}.stops")
             if s.direction not in (-1, 0, 1):
                 raise ModelError("stop direction must be -1, 0 or +1", where)
+        for a in op.assemblies:
+            if a.coordinate not in joints:
+                raise ModelError(f"assembly coordinate must name a joint, got "
+                                 f"{a.coordinate!r}", where + ".assemblies")
+            for v in (a.omega0, a.offset) + ((a.theta0,) if a.theta0 is not None else ()):
+                _finite(v, where + ".assemblies")
+        if op.start not in ("previous", "declared"):
+            raise ModelError(f"start must be 'previous' or 'declared', got {op.start!r}", where)
+    if mech.breaker is not None:
+        br = mech.breaker
+        where = "breaker"
+        if not br.poles:
+            raise ModelError("a breaker needs at least one pole", where)
+        touch_names = {c.name for c in mech.contacts} | {h.name for h in mech.hard_stops}
+        for pole in br.poles:
+            ch = parse_output(mech, pole.travel, f"{where}.poles.{pole.name}.travel")
+            if ch.kind in ("omega", "theta"):
+                raise ModelError("travel must be a position channel of the moving contact, "
+                                 "e.g. 'joint.NAME.coordinate'", f"{where}.poles.{pole.name}")
+            if pole.touch not in touch_names:
+                raise ModelError(f"touch must name a contact or hard stop, got {pole.touch!r}; "
+                                 f"there are: {', '.join(sorted(touch_names)) or 'none'}",
+                                 f"{where}.poles.{pole.name}.touch")
+        for label, opname in (("closing", br.closing), ("opening", br.opening)):
+            if opname is not None and opname not in op_names:
+                raise ModelError(f"{label} operation {opname!r} is not an operation of the "
+                                 f"model; operations: {', '.join(sorted(op_names))}", where)
+        for label, win in (("closing_window", br.closing_window),
+                           ("opening_window", br.opening_window)):
+            if win is not None and not (win[0] < win[1]):
+                raise ModelError(f"{label} must be [from, to] with from < to (m of travel), "
+                                 f"got {win!r}", where)

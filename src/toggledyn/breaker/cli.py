@@ -1,0 +1,233 @@
+"""``toggledyn close|open|sequence``: breaker operations with results and energy books."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from toggledyn.breaker.results import BreakerResults
+
+
+def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) -> None:
+    p.add_argument("model", help="model file (TOML) or bundled example name")
+    if sequence:
+        p.add_argument("sequence", help="operations joined by '-', e.g. O-C-O")
+    p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
+    p.add_argument("--rtol", type=float, default=None, help="integrator tolerance (1e-9)")
+    p.add_argument("--t-end", type=float, default=None, help="end time in s")
+    p.add_argument("--margin", action="store_true",
+                   help="also bracket the dynamic margin (closing only; a dozen simulations)")
+    p.add_argument("--margin-tol", type=float, default=0.01,
+                   help="bracket width of the preload factor (default 0.01)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--plot", metavar="DIR", help="write travel, speed, energy and Sankey plots")
+    p.add_argument("--csv", metavar="FILE.csv", help="write every channel over time")
+
+
+def _fmt(v: float, scale: float = 1.0, nd: int = 3) -> str:
+    return "—" if v is None or not math.isfinite(v) else f"{v * scale:.{nd}f}"
+
+
+def format_results(b: BreakerResults) -> str:
+    """The results and ledger as text tables like the paper's Tables 1 and 2."""
+    lines = [f"operation {b.operation} ({b.kind})   status: {b.status}"]
+    if b.kind == "closing":
+        lines += [f"  closed: {'yes' if b.closed else 'NO'}   latched: "
+                  f"{'yes' if b.latched else 'NO'}",
+                  f"  closing time (release → touch)  {_fmt(b.closing_time_s, 1e3, 2)} ms"
+                  f"   pole spread {_fmt(b.pole_spread_s, 1e3, 3)} ms",
+                  f"  time to latched                 {_fmt(b.time_to_latched_s, 1e3, 2)} ms",
+                  f"  contact speed at touch          {_fmt(b.contact_speed_at_touch_m_s)} m/s",
+                  f"  average speed {_fmt(b.window_m[0], 1e3, 1)}–{_fmt(b.window_m[1], 1e3, 1)}"
+                  f" mm        {_fmt(b.average_speed_m_s)} m/s",
+                  f"  wipe at the end                 {_fmt(b.wipe_m, 1e3, 3)} mm",
+                  f"  contact force at the end        {_fmt(b.contact_force_N, 1, 0)} N"
+                  " (least pole)",
+                  f"  overtravel                      {_fmt(b.overtravel_m, 1e3, 3)} mm",
+                  f"  bounces                         {b.bounce_count}, lasting "
+                  f"{_fmt(b.bounce_duration_s, 1e3, 3)} ms"]
+    else:
+        lines += [f"  opening time (release → separation) {_fmt(b.opening_time_s, 1e3, 2)} ms",
+                  f"  speed at separation             {_fmt(b.speed_at_separation_m_s)} m/s",
+                  f"  average speed {_fmt(b.window_m[0], 1e3, 1)}–{_fmt(b.window_m[1], 1e3, 1)}"
+                  f" mm        {_fmt(b.opening_speed_m_s)} m/s",
+                  f"  overtravel past open            {_fmt(b.overtravel_m, 1e3, 3)} mm"]
+    if b.peak_reactions_N:
+        j, v = max(b.peak_reactions_N.items(), key=lambda kv: kv[1])
+        lines.append(f"  peak joint reaction             {v:.0f} N (joint {j})")
+    if math.isfinite(b.latch_load_peak_N):
+        lines.append(f"  peak latch load                 {b.latch_load_peak_N:.0f} N")
+    L = b.ledger
+    if L is not None:
+        lines.append("  energy ledger (J)")
+        for k, v in L.released.items():
+            role = L.roles.get(k, "")
+            lines.append(f"    released by {k:<16} {v:10.4f}  {role}")
+        for k, v in L.friction.items():
+            if v:
+                lines.append(f"    friction at {k:<16} {v:10.4f}")
+        for k, v in L.impacts.items():
+            lines.append(f"    impacts on {k:<17} {v:10.4f}")
+        for k, v in L.contacts.items():
+            if v:
+                lines.append(f"    dissipated in contact {k:<7} {v:10.4f}")
+        if L.dampers:
+            lines.append(f"    dampers                      {L.dampers:10.4f}")
+        lines.append(f"    kinetic at the end           {sum(L.kinetic_end.values()):10.4f}")
+        lines.append(f"    closure residual             {L.residual:10.3g}  "
+                     f"(relative {L.residual_rel:.2e})")
+        if L.by_role("closing") > 0:
+            p = L.paper()
+            lines += ["  the paper's books (Tables 1 and 2)",
+                      f"    E1 released by closing spring   {p.E1:9.3f} J",
+                      f"    E2 stored in opening springs    {p.E2:9.3f} J",
+                      f"    E3 stored in contact springs    {p.E3:9.3f} J",
+                      f"    E4 = E3 + E6                    {p.E4:9.3f} J",
+                      f"    E5 friction                     {p.E5:9.3f} J",
+                      f"    E6 impacts and contacts         {p.E6:9.3f} J",
+                      f"    E7 energy margin (paper)        {p.E7:9.3f} J = {p.margin_pct:.2f} %",
+                      f"    efficiency by eq. 5             {p.efficiency_eq5_pct:9.2f} %",
+                      f"    Table 2's ratio (E2+E3)/E1      {p.efficiency_table2_pct:9.2f} %"]
+    if b.dynamic_margin_bracket is not None:
+        lo, hi = b.dynamic_margin_bracket
+        lines.append(f"  dynamic margin                  {b.dynamic_margin_pct:.2f} % of the "
+                     f"closing spring's energy (closes at preload ×{hi:.4f}, fails at ×{lo:.4f})")
+    return "\n".join(lines)
+
+
+def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
+    from toggledyn.report.breaker_plots import (
+        plot_energy_stack,
+        plot_sankey,
+        plot_speed,
+        plot_travel,
+        save_figure,
+    )
+
+    d = Path(out)
+    br = mech.breaker
+    from toggledyn.breaker.results import _speed, open_positions
+
+    xo = open_positions(mech)
+    travel = {p.name: r[p.travel] - xo[p.name] for p in br.poles}
+    speed = {p.name: _speed(r, p.travel) for p in br.poles}
+    evs = [(e.t, f"{e.kind} {e.name}") for e in r.events
+           if e.kind in ("touch", "separation", "latched", "rest") and (
+               e.kind != "touch" or e.name in {p.touch for p in br.poles})][:12]
+    files = [save_figure(plot_travel(r.t, travel, evs, title=f"{mech.name}: {b.operation}"),
+                         d / f"{b.operation}-travel.png"),
+             save_figure(plot_speed(r.t, speed, evs, title=f"{mech.name}: {b.operation}"),
+                         d / f"{b.operation}-speed.png")]
+    ch = r.channels
+    terms: dict[str, Any] = {"kinetic": ch["energy.kinetic"]}
+    import numpy as np
+
+    for role in ("opening", "contact"):
+        names = [k for k, v in (b.ledger.roles if b.ledger else {}).items() if v == role]
+        if names:
+            s = sum(ch[f"energy.element.{n}"] - ch[f"energy.element.{n}"][0] for n in names)
+            terms[f"stored in {role} springs"] = np.clip(s, 0, None)
+    terms["friction"] = ch["energy.friction"]
+    terms["impacts"] = ch["energy.impact"]
+    terms["contacts"] = ch["energy.contact"]
+    terms["dampers"] = ch["energy.dissipated"] - ch["energy.dissipated"][0]
+    rel = None
+    if b.ledger is not None and b.ledger.by_role("closing") > 0:
+        names = [k for k, v in b.ledger.roles.items() if v == "closing"]
+        rel = sum(ch[f"energy.element.{n}"][0] - ch[f"energy.element.{n}"] for n in names)
+    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation),
+                             d / f"{b.operation}-energy.png"))
+    if b.ledger is not None and b.ledger.by_role("closing") > 0:
+        p = b.ledger.paper()
+        L = b.ledger
+        flows = {"E2 opening springs": p.E2, "E3 contact springs": p.E3,
+                 "E5 friction": p.E5, "E6 impacts": sum(L.impacts.values()),
+                 "E6 contacts": sum(L.contacts.values()), "dampers": L.dampers,
+                 "kinetic at end": sum(L.kinetic_end.values())}
+        other = {k: -v for k, v in L.released.items() if L.roles.get(k) not in (
+            "closing", "opening", "contact") and abs(v) > 1e-12}
+        flows.update({f"stored in {k}": v for k, v in other.items()})
+        files.append(save_figure(plot_sankey("E1 closing spring", p.E1, flows,
+                                             title=f"{mech.name}: energy distribution"),
+                                 d / f"{b.operation}-sankey.png"))
+    return files
+
+
+def _settings(args: argparse.Namespace) -> Any:
+    from toggledyn.dynamics.coupled import CoupledSettings
+
+    kw: dict[str, Any] = {}
+    if args.rtol is not None:
+        kw.update(rtol=args.rtol, atol=args.rtol * 1e-3)
+    return CoupledSettings(**kw)
+
+
+def _run_one(args: argparse.Namespace, which: str) -> int:
+    import toggledyn as td
+    from toggledyn.breaker.results import breaker_of, breaker_results
+    from toggledyn.dynamics.coupled import simulate_coupled
+
+    mech = td.load_model(args.model)
+    br = breaker_of(mech)
+    opname = br.closing if which == "closing" else br.opening
+    if opname is None:
+        from toggledyn.errors import ModelError
+
+        raise ModelError(f"the [breaker] table names no {which} operation", mech.name)
+    r = simulate_coupled(mech, opname, settings=_settings(args), friction=args.friction,
+                         t_end=args.t_end)
+    b = breaker_results(r, mech, kind=which)
+    if args.margin and which == "closing":
+        from dataclasses import replace
+
+        from toggledyn.breaker.margin import dynamic_margin
+
+        dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b)
+        b = replace(b, dynamic_margin_pct=dm.margin_pct,
+                    dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
+    if args.csv:
+        r.to_csv(args.csv)
+    files = _plots(b, r, mech, args.plot) if args.plot else []
+    if args.json:
+        d = b.as_dict()
+        d.update({"model": mech.name, "dynamic_margin_pct": d.get("dynamic_margin_pct"),
+                  "plots": [str(f) for f in files]})
+        print(json.dumps(d, indent=2))
+        return 0
+    print(f"model {mech.name}   friction: {args.friction}")
+    print(format_results(b))
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def cmd_close(args: argparse.Namespace) -> int:
+    """Close a breaker model: closing time, touch speed, wipe, bounce, ledger, margins."""
+    return _run_one(args, "closing")
+
+
+def cmd_open(args: argparse.Namespace) -> int:
+    """Open a breaker model: opening time, speed at separation, ledger."""
+    return _run_one(args, "opening")
+
+
+def cmd_sequence(args: argparse.Namespace) -> int:
+    """Run an operating sequence such as O-C-O back to back."""
+    import toggledyn as td
+    from toggledyn.breaker.sequence import run_sequence
+
+    mech = td.load_model(args.model)
+    sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args))
+    if args.json:
+        print(json.dumps({"model": mech.name, "sequence": args.sequence, **sq.as_dict()},
+                         indent=2))
+        return 0
+    for s in sq.steps:
+        print(f"--- {s.letter}: {format_results(s.breaker)}")
+        if s.return_work_J:
+            print(f"  return before this operation (recharge, latch reset): "
+                  f"{s.return_work_J:.4f} J of work done on the springs")
+    return 0

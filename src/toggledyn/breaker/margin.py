@@ -1,0 +1,101 @@
+"""The dynamic energy margin: how much closing-spring energy the design can lose (to
+relaxation, wear, friction growing over life) and still close and latch.
+
+The closing springs' preload (or stiffness, or both) is scaled by a factor s; the
+least s at which the closing operation still closes and latches is bracketed by
+bisection, and the margin is the fraction of the spring's *available* energy (its
+release from the open, charged state to the latched state) that can be removed:
+1 − E_avail(s_ok)/E_avail(1), with s_ok the bracket's upper (closing) end — the
+conservative side.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from toggledyn.breaker.results import BreakerResults, breaker_of, breaker_results, open_positions
+from toggledyn.design.responses import scale_closing_energy
+from toggledyn.design.search import Bracket, bracket_boundary
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import Mechanism, Spring
+
+
+@dataclass(frozen=True)
+class DynamicMargin:
+    """Result of :func:`dynamic_margin` (energies in J, factors dimensionless)."""
+
+    bracket: Bracket
+    mode: str
+    available_nominal_J: float
+    available_at_boundary_J: float
+    margin_pct: float
+
+    def as_dict(self) -> dict[str, object]:
+        return {"factor_fails": self.bracket.lo_fails, "factor_closes": self.bracket.hi_ok,
+                "tolerance": self.bracket.tol, "mode": self.mode,
+                "available_nominal_J": self.available_nominal_J,
+                "available_at_boundary_J": self.available_at_boundary_J,
+                "dynamic_margin_pct": self.margin_pct,
+                "evaluations": [[s, ok] for s, ok in self.bracket.evaluations]}
+
+
+def available_energy(mech: Mechanism, operation: str, theta_latched: float) -> float:
+    """Energy (J) the closing-role springs release from the start of ``operation`` to the
+    primary coordinate ``theta_latched`` (the other assemblies settled at the start)."""
+    from toggledyn.dynamics.coupled import CoupledOperation
+
+    co = CoupledOperation(mech, operation, friction="off")
+    names = [f.name for f in mech.forces if isinstance(f, Spring) and f.role == "closing"]
+    if not names:
+        raise ModelError("the model has no spring with role 'closing'", mech.name)
+
+    def pot(th: np.ndarray) -> float:
+        ev = co.evaluate(th, np.zeros(co.n), friction=False)
+        return sum(a.fe.elements[n].potential for a in ev.asm for n in names
+                   if n in a.fe.elements) + sum(
+            ev.couplings[n][3] for n in names if n in ev.couplings)
+    th1 = co.theta0.copy()
+    th1[0] = theta_latched
+    return pot(co.theta0) - pot(th1)
+
+
+def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float = 0.3,
+                   tol: float = 0.01, mode: str = "preload",
+                   nominal: BreakerResults | None = None,
+                   simulate: Callable[[Mechanism, str], object] | None = None
+                   ) -> DynamicMargin:
+    """Bracket the least closing-spring scale factor at which the closing operation
+    closes and latches (within ``tol``, between ``lower`` and 1) and the margin.
+
+    ``simulate(mech, operation)`` returns a result (default :func:`toggledyn.simulate`
+    with ``friction``); ``nominal`` the already computed results of the unscaled design.
+    """
+    import toggledyn as td
+
+    br = breaker_of(mech)
+    op = br.closing or mech.operations[0].name
+    sim = simulate or (lambda m, o: td.simulate(m, o, friction=friction))
+    x_open = open_positions(mech)
+    latched_theta: list[float] = []
+
+    def closes(s: float) -> bool:
+        m = scale_closing_energy(mech, s, mode) if s != 1.0 else mech
+        r = sim(m, op)
+        res = breaker_results(r, m, x_open=x_open, kind="closing")  # type: ignore[arg-type]
+        if s == 1.0 and res.latched:
+            latched_theta.append(float(r.theta[-1]))  # type: ignore[attr-defined]
+        return res.closed and res.latched
+
+    if nominal is not None and not (nominal.closed and nominal.latched):
+        raise ModelError("the nominal design does not close and latch: it has no margin",
+                         mech.name)
+    b = bracket_boundary(closes, lower, 1.0, tol)
+    if not latched_theta:
+        raise ModelError("the nominal design did not latch", mech.name)
+    e1 = available_energy(mech, op, latched_theta[0])
+    m_ok = scale_closing_energy(mech, b.hi_ok, mode)
+    e_ok = available_energy(m_ok, op, latched_theta[0])
+    return DynamicMargin(b, mode, e1, e_ok, 100.0 * (1.0 - e_ok / e1))

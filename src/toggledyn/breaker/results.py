@@ -1,0 +1,298 @@
+"""Breaker results in the field's vocabulary, read from a simulated operation.
+
+For a model with a ``[breaker]`` table (its poles: each moving contact's travel channel
+and the contact or stop whose engagement is *touch*):
+
+* closing: closing time (release → contact touch, the last pole), pole spread, time to
+  latched, contact speed at touch, average speed over a travel window, wipe (the
+  contact spring's compression after touch) and contact force at the end, overtravel,
+  bounce count and bounce duration (first touch → last re-touch);
+* opening: opening time (release → contact separation, the last pole), speed at
+  separation and over a travel window, overtravel past the open position;
+* both: peak joint reactions, peak latch load, the energy ledger and the paper's books.
+
+Travel is measured from the open position (the start of the model's closing
+operation), in m, positive towards closed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from toggledyn.energy import Ledger, ledger
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import Breaker, Mechanism, Pole, Spring
+from toggledyn.result import SimulationResult
+
+
+@dataclass(frozen=True)
+class PoleResult:
+    """One pole of one operation (SI units; NaN where not defined)."""
+
+    name: str
+    touch_time_s: float = math.nan
+    touch_speed_m_s: float = math.nan
+    average_speed_m_s: float = math.nan
+    wipe_m: float = math.nan
+    contact_force_N: float = math.nan
+    overtravel_m: float = math.nan
+    bounce_count: int = 0
+    bounce_duration_s: float = 0.0
+    separation_time_s: float = math.nan
+    separation_speed_m_s: float = math.nan
+    closed_at_end: bool = False
+
+
+@dataclass(frozen=True)
+class BreakerResults:
+    """The breaker results of one operation (``kind`` ``"closing"`` or ``"opening"``)."""
+
+    operation: str
+    kind: str
+    status: str
+    closed: bool
+    latched: bool
+    poles: tuple[PoleResult, ...]
+    closing_time_s: float = math.nan
+    pole_spread_s: float = math.nan
+    time_to_latched_s: float = math.nan
+    contact_speed_at_touch_m_s: float = math.nan
+    average_speed_m_s: float = math.nan
+    wipe_m: float = math.nan
+    contact_force_N: float = math.nan
+    overtravel_m: float = math.nan
+    bounce_count: int = 0
+    bounce_duration_s: float = 0.0
+    opening_time_s: float = math.nan
+    opening_speed_m_s: float = math.nan
+    speed_at_separation_m_s: float = math.nan
+    window_m: tuple[float, float] = (math.nan, math.nan)
+    peak_reactions_N: dict[str, float] = field(default_factory=dict)
+    latch_load_peak_N: float = math.nan
+    closure_residual_rel: float = math.nan
+    ledger: Ledger | None = None
+    dynamic_margin_pct: float = math.nan
+    dynamic_margin_bracket: tuple[float, float] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (NaN → None)."""
+        d = asdict(self)
+        d["poles"] = [asdict(p) for p in self.poles]
+        d["ledger"] = self.ledger.as_dict() if self.ledger is not None else None
+        paper = d["ledger"].get("paper") if d["ledger"] else None
+        d["energy_margin_pct"] = paper["energy_margin_pct"] if paper else None
+        d["efficiency_eq5_pct"] = paper["efficiency_eq5_pct"] if paper else None
+        d["efficiency_table2_pct"] = paper["efficiency_table2_pct"] if paper else None
+        return _clean(d)
+
+
+def _clean(o: Any) -> Any:
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_clean(v) for v in o]
+    if isinstance(o, float | np.floating):
+        return None if not math.isfinite(float(o)) else float(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def breaker_of(mech: Mechanism) -> Breaker:
+    """The model's ``[breaker]`` table, with a clear error when it has none."""
+    if mech.breaker is None:
+        raise ModelError("the model has no [breaker] table: declare its poles (travel channel "
+                         "and touch contact) to get breaker results", mech.name)
+    return mech.breaker
+
+
+def open_positions(mech: Mechanism) -> dict[str, float]:
+    """Travel channel value of each pole in the open position: at the start of the
+    closing operation (its assemblies settled in equilibrium)."""
+    from toggledyn.dynamics.coupled import CoupledOperation
+
+    br = breaker_of(mech)
+    op = br.closing or mech.operations[0].name
+    co = CoupledOperation(mech, op, friction="off")
+    out = {}
+    for p in br.poles:
+        out[p.name] = _channel_at(co, p.travel, co.theta0)
+    return out
+
+
+def _channel_at(co: Any, name: str, thetas: np.ndarray) -> float:
+    from toggledyn.dynamics.coupled import _channel_bodies
+    from toggledyn.outputs import evaluate, parse_output
+
+    bodies = _channel_bodies(co.mech, name)
+    k = next((co.owner[b] for b in bodies if b in co.owner), 0)
+    d = co.dyn[k]
+    ch = parse_output(co.mech, name)
+    ks = d.path.state(float(thetas[k]))
+    fe = d.forces.evaluate(ks, 0.0) if ch.kind == "spring" else None
+    return float(evaluate(ch, d.system, ks, 0.0, fe))
+
+
+def _crossing_time(t: np.ndarray, x: np.ndarray, level: float) -> float:
+    """First time the samples x(t) reach ``level`` (rising), linearly interpolated."""
+    idx = np.nonzero(x >= level)[0]
+    if not len(idx):
+        return math.nan
+    i = int(idx[0])
+    if i == 0:
+        return float(t[0])
+    x0, x1 = x[i - 1], x[i]
+    return float(t[i - 1] + (level - x0) / (x1 - x0) * (t[i] - t[i - 1])) if x1 != x0 else float(
+        t[i])
+
+
+def _speed(result: SimulationResult, channel: str) -> np.ndarray:
+    """d(channel)/dt (m/s): the assembly's rate for a joint coordinate, else by finite
+    differences over distinct sample times."""
+    parts = channel.split(".")
+    key = f"assembly.{parts[1]}.omega" if parts[0] == "joint" else ""
+    if key in result.channels:
+        return result[key]
+    t, x = result.t, result[channel]
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    if keep.sum() < 3:
+        return np.zeros_like(t)
+    v = np.gradient(x[keep], t[keep])
+    return np.interp(t, t[keep], v)
+
+
+def _contact_springs(mech: Mechanism, pole: Pole) -> list[Spring]:
+    from toggledyn.dynamics.coupled import _channel_bodies
+
+    bodies = _channel_bodies(mech, pole.travel)
+    return [f for f in mech.forces if isinstance(f, Spring) and f.role == "contact"
+            and ({f.a.split(".")[0], f.b.split(".")[0]} & bodies)]
+
+
+def breaker_results(result: SimulationResult, mech: Mechanism, *,
+                    x_open: dict[str, float] | None = None,
+                    kind: str | None = None) -> BreakerResults:
+    """Breaker results of a simulated closing or opening of ``mech``.
+
+    ``x_open``: open position of each pole's travel channel (default: computed by
+    :func:`open_positions`); ``kind``: ``"closing"`` or ``"opening"`` (default from the
+    ``[breaker]`` table's operation names, else from the direction of travel)."""
+    br = breaker_of(mech)
+    if x_open is None:
+        x_open = open_positions(mech)
+    if kind is None:
+        if result.operation == br.closing:
+            kind = "closing"
+        elif result.operation == br.opening:
+            kind = "opening"
+        else:
+            p0 = br.poles[0]
+            x = result[p0.travel]
+            kind = "closing" if x[-1] >= x[0] else "opening"
+    t = result.t
+    ev = result.events
+    poles: list[PoleResult] = []
+    for p in br.poles:
+        if p.travel not in result.channels:
+            raise ModelError(f"the result has no channel {p.travel!r} (pole {p.name}); "
+                             "simulate the model with its [breaker] table", "breaker")
+        x = result[p.travel] - x_open[p.name]  # travel from open, m
+        v = _speed(result, p.travel)
+        touches = [e for e in ev if e.name == p.touch and e.kind in ("touch", "impact")]
+        seps = [e for e in ev if e.name == p.touch and e.kind in ("separation", "release")]
+        is_contact = any(c.name == p.touch for c in mech.contacts)
+        if is_contact:
+            F_end = float(result[f"contact.{p.touch}.force"][-1])
+            closed_end = F_end > 0.0
+        else:
+            last = max((e for e in ev if e.name == p.touch or e.name.endswith(p.touch)),
+                       key=lambda e: e.t, default=None)
+            closed_end = bool(last is not None and last.kind in ("impact", "rest"))
+            F_end = math.nan
+        springs = _contact_springs(mech, p)
+        if kind == "closing":
+            t_touch = touches[0].t if touches else math.nan
+            v_touch = math.nan
+            if touches:
+                d = touches[0].data
+                v_touch = float(d.get("approach_speed_m_s", abs(d.get("gap_speed_before", 0.0))))
+            gap = float(np.interp(t_touch, t, x)) if touches else float(np.max(x))
+            w0, w1 = br.closing_window or (0.1 * gap, 0.9 * gap)
+            ta, tb = _crossing_time(t, x, w0), _crossing_time(t, x, w1)
+            avg = (w1 - w0) / (tb - ta) if tb > ta else math.nan
+            wipe = math.nan
+            if touches and springs:
+                L = result[f"spring.{springs[0].name}.length"]
+                wipe = float(np.interp(t_touch, t, L) - L[-1])
+            if math.isnan(F_end) and springs:
+                F_end = abs(float(result[f"spring.{springs[0].name}.force"][-1]))
+            after = [e for e in seps if touches and e.t > t_touch]
+            retouch = list(touches[1:])
+            bounce_dur = (retouch[-1].t - t_touch) if retouch and after else 0.0
+            over = float(np.max(x) - x[-1]) if touches else math.nan
+            poles.append(PoleResult(p.name, t_touch, v_touch, avg, wipe, F_end, over,
+                                    len(after), bounce_dur, closed_at_end=closed_end))
+        else:
+            closed_x = float(x[0])
+            trv = closed_x - x  # travel from the closed position towards open
+            t_sep = seps[0].t if seps else math.nan
+            v_sep = abs(float(np.interp(t_sep, t, v))) if seps else math.nan
+            stroke = closed_x
+            w0, w1 = br.opening_window or (0.1 * stroke, 0.9 * stroke)
+            ta, tb = _crossing_time(t, trv, w0), _crossing_time(t, trv, w1)
+            avg = (w1 - w0) / (tb - ta) if tb > ta else math.nan
+            over = float(-np.min(x)) if np.min(x) < 0 else 0.0
+            poles.append(PoleResult(p.name, average_speed_m_s=avg, overtravel_m=over,
+                                    separation_time_s=t_sep, separation_speed_m_s=v_sep,
+                                    closed_at_end=closed_end,
+                                    contact_force_N=F_end if closed_end else 0.0))
+    peaks = {k.split(".")[1]: float(np.max(v)) for k, v in result.channels.items()
+             if k.startswith("reaction.") and k.endswith(".magnitude")}
+    latch = [float(np.max(v)) for k, v in result.channels.items()
+             if k.startswith("latch.") and k.endswith(".magnitude")]
+    led = ledger(result, mech)
+    stuck = result.status in ("stuck", "stalled", "lockup")
+    closed = all(p.closed_at_end for p in poles) and not stuck
+    primary = result.settings.get("assemblies", [None])[0] if isinstance(
+        result.settings.get("assemblies"), list) else None
+    latched_ev = [e for e in ev if e.kind == "latched"]
+    rest_ev = [e for e in ev if e.kind == "rest" and e.data.get("assembly") == primary
+               and e.name.startswith("rests on")]
+    released = [e for e in ev if e.kind == "release" and e.data.get("assembly") == primary]
+    held_end = bool(rest_ev) and (not released or released[-1].t < rest_ev[-1].t)
+    latched = closed and (bool(latched_ev) or held_end) if kind == "closing" else False
+    t_latched = (latched_ev[0].t if latched_ev else rest_ev[-1].t) if latched else math.nan
+    common: dict[str, Any] = {
+        "operation": result.operation, "kind": kind, "status": result.status,
+        "closed": closed if kind == "closing" else all(p.closed_at_end for p in poles),
+        "latched": latched, "poles": tuple(poles), "peak_reactions_N": peaks,
+        "latch_load_peak_N": max(latch) if latch else math.nan,
+        "closure_residual_rel": led.residual_rel, "ledger": led}
+    if kind == "closing":
+        tt = [p.touch_time_s for p in poles]
+        w = br.closing_window or (math.nan, math.nan)
+        return BreakerResults(
+            **common, closing_time_s=max(tt) if all(map(math.isfinite, tt)) else math.nan,
+            pole_spread_s=(max(tt) - min(tt)) if all(map(math.isfinite, tt)) else math.nan,
+            time_to_latched_s=t_latched,
+            contact_speed_at_touch_m_s=float(np.mean([p.touch_speed_m_s for p in poles])),
+            average_speed_m_s=float(np.mean([p.average_speed_m_s for p in poles])),
+            wipe_m=min(p.wipe_m for p in poles), contact_force_N=min(
+                p.contact_force_N for p in poles),
+            overtravel_m=max(p.overtravel_m for p in poles),
+            bounce_count=max(p.bounce_count for p in poles),
+            bounce_duration_s=max(p.bounce_duration_s for p in poles), window_m=w)
+    ts = [p.separation_time_s for p in poles]
+    w = br.opening_window or (math.nan, math.nan)
+    return BreakerResults(
+        **common, opening_time_s=max(ts) if all(map(math.isfinite, ts)) else math.nan,
+        pole_spread_s=(max(ts) - min(ts)) if all(map(math.isfinite, ts)) else math.nan,
+        speed_at_separation_m_s=float(np.mean([p.separation_speed_m_s for p in poles])),
+        opening_speed_m_s=float(np.mean([p.average_speed_m_s for p in poles])),
+        overtravel_m=max(p.overtravel_m for p in poles), window_m=w)

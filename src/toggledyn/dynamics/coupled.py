@@ -1,0 +1,1167 @@
+"""Operations with several one-degree-of-freedom assemblies coupled by forces and contacts.
+
+A circuit breaker's closing is not one rigid chain: the linkage drives the moving
+contact of each pole through its contact spring, and each moving contact slides on its
+own guide, touches the fixed contact, bounces and is pressed home.  Here the bodies that
+move in an operation are split into *assemblies* — the connected groups of bodies
+joined by joints.  Each is a one-DOF mechanism with its own generalized coordinate θₖ
+and equation Iₖ θₖ'' + Cₖ θₖ'² = Mₖ (its own :class:`~toggledyn.dynamics.Dynamics`),
+and they act on one another only through *coupling elements*: springs and dampers whose
+two ends lie in different assemblies, and compliant :class:`~toggledyn.model.Contact`
+elements.  A coupling force F at a point P of assembly k adds F·∂P/∂θₖ to Mₖ and its
+wrench to the body loads used for the joint reactions and friction.
+
+Discrete events, each one assembly at a time:
+
+* impacts on hard stops (eq. 10 generalized: Δθₖ' by the restitution, loss
+  ½ Iₖ(θₖ'₋² − θₖ'₊²)); a rebound below the stop's rest speed ends chattering: the
+  assembly is *held* on the stop while the net moment pushes it there, and released
+  when it pulls away;
+* latches (hard stops that arm once passed);
+* compliant contacts engaging (the approach speed is kept for the damping law) and
+  separating; spring engagement points; friction kinks — all integrated up to, then
+  restarted (the force law is not smooth there);
+* stalls of an assembly with dry friction: static friction holds it (held until the
+  moment exceeds the static capacity) or the motion reverses;
+* lock-up (end of the run).
+
+The state is (θ₁…θₙ, θ₁'…θₙ', E_d, E_c,1…, E_f,1…): damper loss, each contact's
+dissipated energy and each joint's friction loss (J), integrated alongside so the books
+close.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+
+from toggledyn.dynamics.forces import ForceEval, ForceSet, free_lengths_from
+from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
+from toggledyn.errors import LockupError, ModelError, SimulationError
+from toggledyn.kinematics.system import KinState, cross
+from toggledyn.model.elements import (
+    GROUND,
+    Contact,
+    Damper,
+    Force,
+    HardStop,
+    Mechanism,
+    Operation,
+    Prismatic,
+    Revolute,
+    RotaryDamper,
+    Spring,
+    StopCondition,
+    Torque,
+    TorsionSpring,
+)
+from toggledyn.outputs import coefficient, evaluate, parse_output
+from toggledyn.result import Event, SimulationResult
+
+#: χ(e) of each contact damping law, F = k δⁿ (1 + χ δ'/v⁻)
+CONTACT_LAWS: dict[str, Callable[[float], float]] = {
+    "hunt-crossley": lambda e: 1.5 * (1.0 - e),
+    "lankarani-nikravesh": lambda e: 0.75 * (1.0 - e * e),
+    "flores": lambda e: 8.0 * (1.0 - e) / (5.0 * e),
+}
+
+
+def _joint_bodies(j: Revolute | Prismatic) -> tuple[str, str]:
+    ends = (j.a, j.b) if isinstance(j, Revolute) else (j.guide, j.slider)
+    return ends[0].split(".")[0], ends[1].split(".")[0]
+
+
+def _element_bodies(mech: Mechanism, f: object) -> set[str]:
+    if isinstance(f, Spring | Damper | Contact):
+        return {f.a.split(".")[0], f.b.split(".")[0]}
+    if isinstance(f, TorsionSpring | RotaryDamper):
+        return set(_joint_bodies(mech.joint(f.joint)))
+    if isinstance(f, Force):
+        return {f.point.split(".")[0]}
+    if isinstance(f, Torque):
+        return {f.body} | ({f.reaction} if f.reaction else set())
+    return set()  # pragma: no cover
+
+
+def _channel_bodies(mech: Mechanism, output: str) -> set[str]:
+    parts = output.split(".")
+    if parts[0] == "body":
+        return {parts[1]}
+    if parts[0] == "point":
+        return {parts[1]}
+    if parts[0] == "joint":
+        return set(_joint_bodies(mech.joint(parts[1])))
+    if parts[0] == "spring":
+        return _element_bodies(mech, mech.force(parts[1]))
+    return set()
+
+
+@dataclass(frozen=True)
+class Part:
+    """One assembly of an operation: its bodies, coordinate joint and start."""
+
+    coordinate: str
+    bodies: frozenset[str]
+    theta0: float | None
+    omega0: float
+    offset: float
+
+
+def partition(mech: Mechanism, op: Operation) -> list[Part]:
+    """The assemblies of operation ``op``: the first holds the operation's coordinate,
+    the others follow ``op.assemblies`` (an assembly of one body on one joint needs no
+    entry: its joint is its coordinate, and it starts in equilibrium)."""
+    locked = set(op.locked)
+    free = [b.name for b in mech.bodies if b.name not in locked]
+    parent = {b: b for b in free}
+
+    def find(b: str) -> str:
+        while parent[b] != b:
+            parent[b] = parent[parent[b]]
+            b = parent[b]
+        return b
+    for j in mech.joints:
+        ba, bb = _joint_bodies(j)
+        if ba in parent and bb in parent:
+            parent[find(ba)] = find(bb)
+    comps: dict[str, set[str]] = {}
+    for b in free:
+        comps.setdefault(find(b), set()).add(b)
+
+    def comp_of(joint: str, where: str) -> str:
+        moving = [b for b in _joint_bodies(mech.joint(joint)) if b in parent]
+        if not moving:
+            raise ModelError(f"joint {joint!r} joins two fixed bodies (ground or locked): it "
+                             "cannot be a coordinate", where)
+        return find(moving[0])
+    starts: dict[str, tuple[str, float | None, float, float]] = {}
+    primary = comp_of(op.coordinate, f"operation {op.name}")
+    starts[primary] = (op.coordinate, op.theta0, op.omega0, op.offset)
+    for a in op.assemblies:
+        c = comp_of(a.coordinate, f"operation {op.name}.assemblies")
+        if c in starts:
+            raise ModelError(f"joint {a.coordinate!r} belongs to an assembly that already has "
+                             f"the coordinate {starts[c][0]!r}", f"operation {op.name}")
+        starts[c] = (a.coordinate, a.theta0, a.omega0, a.offset)
+    parts = []
+    order = [primary] + [c for c in comps if c != primary]
+    for c in order:
+        if c not in starts:
+            joints = [j.name for j in mech.joints
+                      if any(b in comps[c] for b in _joint_bodies(j))]
+            if len(joints) != 1:
+                raise ModelError(
+                    f"the bodies {', '.join(sorted(comps[c]))} move as an assembly of their "
+                    f"own; name its coordinate in [[operations.assemblies]] (one of its "
+                    f"joints: {', '.join(joints)})", f"operation {op.name}")
+            starts[c] = (joints[0], None, 0.0, 0.0)
+        coord, th0, om0, off = starts[c]
+        parts.append(Part(coord, frozenset(comps[c]), th0, om0, off))
+    return parts
+
+
+@dataclass
+class _Coupling:
+    """A coupling element compiled against the assemblies: each end's assembly index
+    (−1: a fixed point) and point index in that assembly's system."""
+
+    element: Spring | Damper | Contact
+    ends: tuple[tuple[int, int], tuple[int, int]]
+    fixed: tuple[np.ndarray | None, np.ndarray | None]
+    free_length: float = 0.0
+    chi: float = 0.0
+
+
+@dataclass
+class AsmEval:
+    """One assembly at one instant: kinematic state, coupled forces, generalized
+    quantities and (with friction) the kinetostatic solution."""
+
+    ks: KinState
+    fe: ForceEval
+    I: float
+    C: float
+    alpha: float
+    st: KinetoState | None
+
+
+@dataclass
+class CoupledEval:
+    """The whole operation at one instant."""
+
+    asm: list[AsmEval]
+    couplings: dict[str, tuple[float, float, float, float, float]]  # gap/length, rate, force, V, P
+    potential: float
+    damper_power: float
+    contact_power: np.ndarray
+
+
+class CoupledOperation:
+    """An operation of ``mech`` compiled as coupled one-DOF assemblies.
+
+    ``free_lengths``: resolved spring free lengths (default: from the preloads at the
+    start of the model's first operation, with equilibrium starts solved);
+    ``theta0s``: start coordinates by coordinate joint name (override the operation's).
+    """
+
+    def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
+                 free_lengths: Mapping[str, float] | None = None,
+                 theta0s: Mapping[str, float] | None = None,
+                 friction: str = "coupled") -> None:
+        op = operation if isinstance(operation, Operation) else mech.operation(operation)
+        self.mech, self.op = mech, op
+        self.parts = partition(mech, op)
+        theta0s = dict(theta0s or {})
+        owner: dict[str, int] = {}
+        for k, p in enumerate(self.parts):
+            for b in p.bodies:
+                owner[b] = k
+        self.owner = owner
+        locked = set(op.locked)
+        # ---------------------------------------------- element ownership
+        internal: list[list[object]] = [[] for _ in self.parts]
+        self.couplings: list[_Coupling] = []
+        cross_elems: list[Spring | Damper | Contact] = []
+        for f in mech.forces:
+            ks_ = {owner[b] for b in _element_bodies(mech, f) if b in owner}
+            if len(ks_) <= 1:
+                internal[next(iter(ks_)) if ks_ else 0].append(f)
+            elif isinstance(f, Spring | Damper):
+                cross_elems.append(f)
+            else:
+                raise ModelError(f"{type(f).__name__} {f.name} acts between two assemblies "
+                                 f"({', '.join(self.parts[i].coordinate for i in sorted(ks_))})"
+                                 "; only springs, dampers and contacts can couple assemblies",
+                                 f"operation {op.name}")
+        cross_elems += list(mech.contacts)
+        stops: list[list[HardStop]] = [[] for _ in self.parts]
+        for hs in mech.hard_stops:
+            bs = {owner[b] for b in _channel_bodies(mech, hs.output) if b in owner}
+            if len(bs) > 1:
+                raise ModelError("a hard stop must act on a channel of one assembly",
+                                 f"hard stop {hs.name}")
+            if bs:
+                stops[next(iter(bs))].append(hs)
+        self.stops = stops
+        # points each assembly must carry for the couplings
+        extra: list[list[str]] = [[] for _ in self.parts]
+        for f in cross_elems:
+            for ref in (f.a, f.b):
+                b = ref.split(".")[0]
+                if b in owner:
+                    extra[owner[b]].append(ref)
+        # ---------------------------------------------- sub-mechanisms
+        locked_bodies = tuple(b for b in mech.bodies if b.name in locked)
+        self.dyn: list[Dynamics] = []
+        fl0 = dict(free_lengths) if free_lengths is not None else {}
+        for k, p in enumerate(self.parts):
+            bodies = tuple(b for b in mech.bodies if b.name in p.bodies) + locked_bodies
+            fixed_names = locked | {GROUND}
+            joints = tuple(j for j in mech.joints
+                           if any(b in p.bodies for b in _joint_bodies(j))
+                           or all(b in fixed_names for b in _joint_bodies(j)))
+            sub_op = Operation(op.name, p.coordinate, theta0=0.0, omega0=p.omega0,
+                               t_end=op.t_end, offset=p.offset, locked=tuple(sorted(locked)))
+            sub = Mechanism(f"{mech.name}[{p.coordinate}]", bodies, joints, ground=mech.ground,
+                            forces=tuple(internal[k]), operations=(sub_op,),  # type: ignore[arg-type]
+                            hard_stops=tuple(stops[k]), gravity=mech.gravity)
+            th = theta0s.get(p.coordinate, p.theta0)
+            if th is None:
+                from toggledyn.kinematics.system import System
+
+                s0 = System(sub, sub_op)
+                th = s0.coordinate(s0.drawn_q())
+            sub_op = replace(sub_op, theta0=float(th))
+            sub = replace(sub, operations=(sub_op,))
+            self.dyn.append(Dynamics(sub, sub_op, free_lengths={}, extra_points=tuple(extra[k])))
+        self.n = len(self.parts)
+        self.theta0 = np.array([d.op.theta0 for d in self.dyn])
+        self.omega0 = np.array([p.omega0 for p in self.parts])
+        self.equilibrium = [p.theta0 is None and p.coordinate not in theta0s
+                            for p in self.parts]
+        # fixed points (ground or locked bodies), positions in the global frame
+        fixed_sys = self.dyn[0].system
+
+        def fixed_point(ref: str) -> np.ndarray:
+            bi, s = fixed_sys.local_point(ref, ref)
+            if ref.split(".")[0] == GROUND:
+                return s
+            from toggledyn.kinematics.system import rot
+
+            k = bi - fixed_sys.nb
+            return fixed_sys.r_fixed[k] + rot(fixed_sys.phi_fixed[k]) @ s
+        for f in cross_elems:
+            ends, fixed = [], []
+            for ref in (f.a, f.b):
+                b = ref.split(".")[0]
+                if b in owner:
+                    k = owner[b]
+                    ends.append((k, self.dyn[k].system.point_index[ref]))
+                    fixed.append(None)
+                else:
+                    ends.append((-1, -1))
+                    fixed.append(fixed_point(ref))
+            chi = CONTACT_LAWS[f.law](f.restitution) if isinstance(f, Contact) else 0.0
+            self.couplings.append(_Coupling(f, (ends[0], ends[1]), (fixed[0], fixed[1]),
+                                            chi=chi))
+        self.contacts = [c for c in self.couplings if isinstance(c.element, Contact)]
+        self.v_in = np.array([c.element.rest_speed for c in self.contacts])
+        # ---------------------------------------------- friction
+        self.kin = [Kinetostatics(d.system) for d in self.dyn]
+        self.fric = [friction != "off" and kn.has_friction for kn in self.kin]
+        self.nj = [kn.nj for kn in self.kin]
+        self.joint_offset = np.concatenate([[0], np.cumsum(self.nj)]).astype(int)
+        self.nc = len(self.contacts)
+        self.ny = 2 * self.n + 1 + self.nc + int(self.joint_offset[-1])
+        self.direction = np.ones(self.n)
+        self.held = [False] * self.n
+        self._memo: dict[tuple, CoupledEval] = {}
+        # ---------------------------------------------- free lengths and start
+        self.scale = [1.0 if d.system.drive_kind == "revolute" else d.path.scale
+                      for d in self.dyn]
+        first = mech.operations[0] if mech.operations else op
+        first_is_op = first.name == op.name
+        if free_lengths is None:
+            if first_is_op:
+                fl0 = self._settle_free_lengths()
+            else:
+                fl0 = CoupledOperation(mech, first, friction="off").free_lengths
+        self.set_free_lengths(fl0)
+        if any(self.equilibrium) and not (free_lengths is None and first_is_op):
+            self.theta0 = self._equilibrium(self.theta0)
+
+    # ------------------------------------------------------------ set-up helpers
+    def set_free_lengths(self, fl: Mapping[str, float]) -> None:
+        """Use these spring free lengths (m) and free angles (rad)."""
+        self._memo = {}
+        self.free_lengths = dict(fl)
+        for d in self.dyn:
+            d.free_lengths = dict(fl)
+            d.forces = ForceSet(d.system, d.free_lengths)
+        for c in self.couplings:
+            if isinstance(c.element, Spring):
+                c.free_length = self.free_lengths.get(c.element.name, 0.0)
+
+    def _point_at(self, thetas: np.ndarray) -> Callable[[str], np.ndarray]:
+        states = [d.path.state(float(t)) for d, t in zip(self.dyn, thetas, strict=True)]
+
+        def point(ref: str) -> np.ndarray:
+            b = ref.split(".")[0]
+            k = self.owner.get(b, 0)
+            return self.dyn[k].system.point_state(ref, states[k])[0]
+        return point
+
+    def _angle_at(self, thetas: np.ndarray) -> Callable[[str], float]:
+        def angle(body: str) -> float:
+            if body == GROUND:
+                return 0.0
+            k = self.owner.get(body, 0)
+            d = self.dyn[k]
+            ks = d.path.state(float(thetas[k]))
+            _, phi = d.system.ext_pose(ks.q)
+            return float(phi[d.system.ext_index[body]])
+        return angle
+
+    def _settle_free_lengths(self) -> dict[str, float]:
+        """Free lengths from the preloads at the start, the equilibrium starts solved
+        with them (a fixed point: the preload is the force in the settled state)."""
+        thetas = self.theta0.copy()
+        fl = free_lengths_from(self.mech, self._point_at(thetas), self._angle_at(thetas))
+        if not any(self.equilibrium):
+            return fl
+        for _ in range(50):
+            self.set_free_lengths(fl)
+            thetas = self._equilibrium(thetas)
+            new = free_lengths_from(self.mech, self._point_at(thetas), self._angle_at(thetas))
+            change = max((abs(new[k] - fl[k]) for k in fl), default=0.0)
+            fl = new
+            if change < 1e-13:
+                break
+        self.theta0 = thetas
+        return fl
+
+    def _equilibrium(self, thetas: np.ndarray) -> np.ndarray:
+        """Static equilibrium of the assemblies that start in equilibrium, the others
+        held at their start."""
+        idx = [k for k in range(self.n) if self.equilibrium[k]]
+        if not idx:
+            return thetas
+        sc = np.array([self.scale[k] for k in idx])
+
+        def resid(x: np.ndarray) -> np.ndarray:
+            th = thetas.copy()
+            th[idx] = x * sc
+            ev = self.evaluate(th, np.zeros(self.n), friction=False)
+            return np.array([ev.asm[k].fe.M * self.scale[k] for k in idx])
+        sol = root(resid, thetas[idx] / sc, method="hybr", options={"xtol": 1e-14})
+        r = resid(sol.x)
+        ref = max(1.0, float(np.max(np.abs(resid(thetas[idx] / sc)))))
+        if not np.all(np.abs(r) <= 1e-8 * ref):
+            names = ", ".join(self.parts[k].coordinate for k in idx)
+            raise ModelError(f"no static equilibrium found for the assemblies on {names} at the "
+                             f"start (residual {np.max(np.abs(r)):.3g}); give their theta0 in "
+                             "[[operations.assemblies]]", f"operation {self.op.name}")
+        out = thetas.copy()
+        out[idx] = sol.x * sc
+        return out
+
+    # ------------------------------------------------------------ evaluation
+    def evaluate(self, thetas: np.ndarray, omegas: np.ndarray, *, friction: bool = True,
+                 clamp: bool = True, states: Sequence[KinState] | None = None) -> CoupledEval:
+        """Everything at one state: per-assembly kinematics, forces (internal and
+        coupled), θ'' (with friction when ``friction``) and the coupling elements'
+        gaps, rates, forces, potentials and dissipated powers."""
+        key = None
+        if states is None:
+            key = (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
+                   friction, clamp, self.direction.tobytes(), self.v_in.tobytes())
+            hit = self._memo.get(key)
+            if hit is not None:
+                return hit
+        ev = self._evaluate(thetas, omegas, friction, clamp, states)
+        if key is not None:
+            if len(self._memo) > 8:
+                self._memo.clear()
+            self._memo[key] = ev
+        return ev
+
+    def _evaluate(self, thetas: np.ndarray, omegas: np.ndarray, friction: bool, clamp: bool,
+                  states: Sequence[KinState] | None) -> CoupledEval:
+        kss = list(states) if states is not None else [
+            d.path.state(float(thetas[k]), clamp=clamp) for k, d in enumerate(self.dyn)]
+        fes = [d.forces.evaluate(kss[k], float(omegas[k])) for k, d in enumerate(self.dyn)]
+        Qx = [np.zeros(d.system.nq) for d in self.dyn]
+        V = sum(fe.potential for fe in fes)
+        Pd = sum(fe.power_loss for fe in fes)
+        Pc = np.zeros(self.nc)
+        cstates: dict[str, tuple[float, float, float, float, float]] = {}
+        ci = 0
+        for c in self.couplings:
+            pos, vel = [], []
+            for (k, ip), fx in zip(c.ends, c.fixed, strict=True):
+                if k < 0:
+                    assert fx is not None
+                    pos.append(fx)
+                    vel.append(np.zeros(2))
+                else:
+                    ks = kss[k]
+                    pos.append(ks.P[ip])
+                    sysk = self.dyn[k].system
+                    vel.append(sysk.point_velocity_coeff(ks.rel, ks.h, np.array([ip]))[0]
+                               * omegas[k])
+            d = pos[1] - pos[0]
+            dv = vel[1] - vel[0]
+            f = c.element
+            if isinstance(f, Contact):
+                if f.axis is not None:
+                    e = np.array(f.axis)
+                    gap = float(e @ d) - f.clearance
+                else:
+                    L = math.hypot(d[0], d[1])
+                    e = d / L if L > 0 else np.array([1.0, 0.0])
+                    gap = L - f.clearance
+                rate = float(e @ dv)
+                pen = -gap
+                F = pot = pw = 0.0
+                if pen > 0:
+                    kd = f.stiffness * pen ** f.exponent
+                    Fel = kd
+                    F = max(0.0, kd * (1.0 + c.chi * (-rate) / self.v_in[ci]))
+                    pot = f.stiffness * pen ** (f.exponent + 1.0) / (f.exponent + 1.0)
+                    pw = (F - Fel) * (-rate)  # ≥ 0: the part of F·δ' not stored
+                    pw = max(pw, 0.0)
+                V += pot
+                Pc[ci] = pw
+                ci += 1
+                Fb = F * e  # on b, along +e (apart); on a the opposite
+                cstates[f.name] = (gap, rate, F, pot, pw)
+            else:
+                L = math.hypot(d[0], d[1])
+                e = d / L
+                rate = float(e @ dv)
+                if isinstance(f, Spring):
+                    ften, _, pot = ForceSet.spring_force(f, None if not f.table else
+                                                         _law(f), L - c.free_length)
+                    V += pot
+                    pw = 0.0
+                else:
+                    ften = f.damping * rate
+                    pot, pw = 0.0, ften * rate
+                    Pd += pw
+                Fb = -ften * e  # tension pulls b towards a
+                cstates[f.name] = (L, rate, ften, pot, pw)
+            for (k, ip), sgn in zip(c.ends, (-1.0, 1.0), strict=True):
+                if k < 0:
+                    continue
+                ks = kss[k]
+                sysk = self.dyn[k].system
+                bi = int(sysk._pb[ip])
+                Fp = sgn * Fb
+                Qx[k][3 * bi:3 * bi + 2] += Fp
+                Qx[k][3 * bi + 2] += cross(ks.rel[ip], Fp)
+        out: list[AsmEval] = []
+        for k, d in enumerate(self.dyn):
+            ks, fe = kss[k], fes[k]
+            if Qx[k].any():
+                fe = replace(fe, Q=fe.Q + Qx[k], M=fe.M + float(ks.h @ Qx[k]))
+            I, C = d.inertia_terms(ks)
+            if not I > 0:
+                raise SimulationError(f"assembly {self.parts[k].coordinate}: generalized "
+                                      f"inertia {I:.3g} is not positive")
+            om = float(omegas[k])
+            st = None
+            if friction and self.fric[k]:
+                st = self.kin[k].solve(ks, fe, I, C, om, float(self.direction[k]))
+                alpha = st.alpha
+            else:
+                alpha = (fe.M - C * om * om) / I
+            out.append(AsmEval(ks, fe, I, C, alpha, st))
+        return CoupledEval(out, cstates, V, Pd, Pc)
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        n = self.n
+        ev = self.evaluate(y[:n], y[n:2 * n])
+        out = np.zeros(self.ny)
+        for k, a in enumerate(ev.asm):
+            if self.held[k]:
+                continue
+            out[k] = y[n + k]
+            out[n + k] = a.alpha
+            if a.st is not None:
+                j0 = 2 * n + 1 + self.nc + int(self.joint_offset[k])
+                out[j0:j0 + self.nj[k]] = a.st.F * np.abs(a.st.rate * y[n + k])
+        out[2 * n] = ev.damper_power
+        out[2 * n + 1:2 * n + 1 + self.nc] = ev.contact_power
+        return out
+
+
+_LAWS: dict[int, object] = {}
+
+
+def _law(f: Spring):  # type: ignore[no-untyped-def]
+    from toggledyn.dynamics.forces import PiecewiseLinear
+
+    key = id(f.table)
+    if key not in _LAWS:
+        _LAWS[key] = PiecewiseLinear(f.table)  # type: ignore[arg-type]
+    return _LAWS[key]
+
+
+# ====================================================================== integration
+@dataclass
+class _Cond:
+    label: str
+    kind: str  # impact | arm | lockup | stall | release | kink | touch | part | stop | mark
+    asm: int
+    fn: Callable[[np.ndarray], float]
+    direction: int
+    terminal: bool = True
+    name: str = ""
+
+
+@dataclass
+class _Piece:
+    t0: float
+    t1: float
+    sol: Callable[[np.ndarray], np.ndarray] | None
+    y0: np.ndarray
+    direction: np.ndarray
+    held: list[bool]
+    v_in: np.ndarray
+    e_impact: float
+
+
+@dataclass
+class CoupledSettings:
+    """Integration settings of a coupled operation (DOP853 by default)."""
+
+    method: str = "DOP853"
+    rtol: float = 1e-9
+    atol: float = 1e-12
+    max_step: float = math.inf
+    n_out: int = 801
+    max_events: int = 2000
+    extra: dict[str, object] = field(default_factory=dict)
+
+
+def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, *,
+                     settings: CoupledSettings | None = None, friction: str = "coupled",
+                     t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
+                     compiled: CoupledOperation | None = None,
+                     free_lengths: Mapping[str, float] | None = None,
+                     theta0s: Mapping[str, float] | None = None,
+                     omega0s: Mapping[str, float] | None = None) -> SimulationResult:
+    """Simulate one operation of a mechanism with several coupled assemblies or with
+    compliant contacts (see the module docstring).  Returns a
+    :class:`~toggledyn.result.SimulationResult` whose ``theta``/``omega`` are the first
+    assembly's and whose channels cover every body, joint, spring and contact."""
+    opt = settings or CoupledSettings()
+    if friction not in ("off", "coupled"):
+        raise ModelError(f"an operation with contacts or several assemblies takes friction "
+                         f"'coupled' or 'off', got {friction!r}")
+    co = compiled or CoupledOperation(mech, operation, free_lengths=free_lengths,
+                                      theta0s=theta0s, friction=friction)
+    op = co.op
+    tf = op.t_end if t_end is None else float(t_end)
+    if not tf > 0:
+        raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
+    stops = op.stops if stops is None else tuple(stops)
+    y0 = np.zeros(co.ny)
+    y0[:co.n] = co.theta0
+    y0[co.n:2 * co.n] = co.omega0
+    for k, om in (omega0s or {}).items():
+        y0[co.n + [p.coordinate for p in co.parts].index(k)] = om
+    for k, d in enumerate(co.dyn):
+        span = 0.5 * math.pi if d.system.drive_kind == "revolute" else d.path.scale
+        th = float(y0[k])
+        for lo, hi in ((th - span, th), (th, th + span)):
+            with contextlib.suppress(LockupError):
+                d.path.scan(lo, hi)
+    for attempt in range(4):
+        try:
+            pieces, events, status, msg = _run(co, opt, y0, tf, stops)
+            break
+        except LockupError:
+            if attempt == 3:
+                raise
+    return _record(co, opt, pieces, events, status, msg, tf, friction)
+
+
+def _gap_fn(co: CoupledOperation, k: int, hs: HardStop) -> Callable[[float], tuple[float, float]]:
+    d = co.dyn[k]
+    ch = parse_output(d.mech, hs.output, f"hard stop {hs.name}")
+    sign, limit = (1.0, hs.min) if hs.min is not None else (-1.0, hs.max)
+    assert limit is not None
+
+    def gap(theta: float) -> tuple[float, float]:
+        ks = d.path.state(theta, clamp=True)
+        fe = d.forces.evaluate(ks, 0.0) if ch.kind == "spring" else None
+        return (sign * (evaluate(ch, d.system, ks, 0.0, fe) - limit),
+                sign * coefficient(ch, d.system, ks))
+    return gap
+
+
+def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
+         stops: Sequence[StopCondition]):  # type: ignore[no-untyped-def]
+    n = co.n
+    gaps = {(k, hs.name): _gap_fn(co, k, hs) for k in range(n) for hs in co.stops[k]}
+    stop_of = {(k, hs.name): hs for k in range(n) for hs in co.stops[k]}
+    armed = {key: not hs.latch for key, hs in stop_of.items()}
+    held_on: dict[int, tuple[str, str]] = {}  # assembly → ("stop", name) | ("friction", "")
+    co.held = [False] * n
+    co.direction = np.ones(n)
+    t, y = 0.0, y0.copy()
+    # start: on a stop / latch state
+    for (k, name), g in gaps.items():
+        g0 = g(float(y[k]))[0]
+        tol = 1e-12 * max(1.0, co.scale[k])
+        if armed[(k, name)] and g0 < -tol:
+            raise ModelError(f"the start lies beyond the stop (gap {g0:.3g}); start inside "
+                             "the allowed range", f"hard stop {name}")
+        if not armed[(k, name)] and g0 >= 0:
+            armed[(k, name)] = True  # a latch already engaged at the start
+    ev0 = co.evaluate(y[:n], y[n:2 * n], friction=False)
+    for i, c in enumerate(co.contacts):
+        gap = ev0.couplings[c.element.name][0]
+        co.v_in[i] = c.element.rest_speed
+        del gap
+    # conditions --------------------------------------------------------------
+    conds: list[_Cond] = []
+    for (k, name), g in gaps.items():
+        conds.append(_Cond(name, "impact", k, lambda yy, g=g, k=k: g(float(yy[k]))[0], -1,
+                           name=name))
+        if stop_of[(k, name)].latch:
+            conds.append(_Cond(name, "arm", k, lambda yy, g=g, k=k: g(float(yy[k]))[0], 1,
+                               name=name))
+    for k, d in enumerate(co.dyn):
+        margin = 1e-7 * co.scale[k]
+        for direction, lim in d.path.limits.items():
+            conds.append(_Cond(f"lockup of {co.parts[k].coordinate} at {lim.theta:.6g}",
+                               "lockup", k,
+                               lambda yy, k=k, L=lim.theta - direction * margin: yy[k] - L,
+                               direction))
+        for name, ia, ib, Lk in d.forces.kink_lengths(d.free_lengths):
+            def kf(yy: np.ndarray, k: int = k, ia: int = ia, ib: int = ib, Lk: float = Lk,
+                   d: Dynamics = d) -> float:
+                P = d.path.state(float(yy[k]), clamp=True).P
+                return math.hypot(*(P[ib] - P[ia])) - Lk
+            conds.append(_Cond(f"kink spring.{name}", "kink", k, kf, 0))
+        if co.fric[k]:
+            kin = co.kin[k]
+            for jx, jf in enumerate(kin.joints):
+                if jf.mu == 0 and jf.mu_static == 0:
+                    continue
+
+                def rate(yy: np.ndarray, k: int = k, jx: int = jx, kin: Kinetostatics = kin,
+                         d: Dynamics = d) -> float:
+                    return float(kin.rates(d.path.state(float(yy[k]), clamp=True))[jx])
+                conds.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0))
+                if jf.kind == "prismatic":
+                    def normal(yy: np.ndarray, k: int = k, jf=jf, kin=kin) -> float:  # type: ignore[no-untyped-def]
+                        st = co.evaluate(yy[:n], yy[n:2 * n]).asm[k].st
+                        return float(kin.reaction(jf, st.lam)[0]) if st is not None else 1.0
+                    conds.append(_Cond(f"kink joint {jf.name} normal force", "kink", k,
+                                       normal, 0))
+            conds.append(_Cond("stall", "stall", k, lambda yy, k=k: yy[n + k], 0))
+    for c in co.couplings:
+        f = c.element
+        if isinstance(f, Contact):
+            def cg(yy: np.ndarray, name: str = f.name) -> float:
+                return co.evaluate(yy[:n], yy[n:2 * n], friction=False).couplings[name][0]
+            conds.append(_Cond(f.name, "touch", -1, cg, -1, name=f.name))
+            conds.append(_Cond(f.name, "part", -1, cg, 1, name=f.name))
+        elif isinstance(f, Spring) and f.mode != "both":
+            Lk = c.free_length + (f.gap if f.mode == "tension" else -f.gap)
+
+            def sk(yy: np.ndarray, name: str = f.name, Lk: float = Lk) -> float:
+                return co.evaluate(yy[:n], yy[n:2 * n], friction=False).couplings[name][0] - Lk
+            conds.append(_Cond(f"kink spring.{f.name}", "kink", -1, sk, 0))
+    for s in stops:
+        bodies = _channel_bodies(co.mech, s.output) if s.output not in ("theta", "omega") else set()
+        k = next((co.owner[b] for b in bodies if b in co.owner), 0)
+        d = co.dyn[k]
+        ch = parse_output(co.mech, s.output, "stop condition")
+
+        def sf(yy: np.ndarray, ch=ch, k: int = k, d: Dynamics = d, v: float = s.value) -> float:  # type: ignore[no-untyped-def]
+            if ch.kind == "theta":
+                return float(yy[0]) - v
+            if ch.kind == "omega":
+                return float(yy[n]) - v
+            ks = d.path.state(float(yy[k]), clamp=True)
+            fe = d.forces.evaluate(ks, float(yy[n + k])) if ch.kind == "spring" else None
+            return evaluate(ch, d.system, ks, float(yy[n + k]), fe) - v
+        conds.append(_Cond(s.label, "stop" if s.terminal else "mark", k, sf, s.direction,
+                           s.terminal))
+
+    def release_fn(k: int) -> Callable[[np.ndarray], float]:
+        kind, name = held_on[k]
+        if kind == "stop":
+            g = gaps[(k, name)]
+
+            def fn(yy: np.ndarray) -> float:
+                a = co.evaluate(yy[:n], yy[n:2 * n], friction=False).asm[k]
+                return g(float(yy[k]))[1] * a.fe.M
+            return fn
+
+        def fr(yy: np.ndarray) -> float:
+            a = co.evaluate(yy[:n], yy[n:2 * n], friction=False).asm[k]
+            _, Mabs, cap = co.kin[k].stick_check(a.ks, a.fe)
+            return Mabs - cap
+        return fr
+
+    events: list[Event] = []
+    pieces: list[_Piece] = []
+    e_impact = 0.0
+    status, msg = "t_end", f"reached t_end = {tf:g} s"
+    sides: dict[int, float] = {}  # condition index → side just after it fired
+    h_last = 0.0
+    for _ in range(opt.max_events):
+        # held assemblies at zero speed; stalled assemblies with friction ---------
+        for k in range(n):
+            if co.fric[k] and y[n + k] == 0.0 and not co.held[k]:
+                a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
+                sticks, Mabs, cap = co.kin[k].stick_check(a.ks, a.fe)
+                if sticks:
+                    co.held[k] = True
+                    held_on[k] = ("friction", "")
+                    first = t == 0.0
+                    kind = "stuck" if first else "stalled"
+                    events.append(Event(kind, f"{kind} {co.parts[k].coordinate}", t,
+                                        float(y[k]), 0.0,
+                                        f"drive moment {Mabs:.6g} <= static friction "
+                                        f"capacity {cap:.6g}",
+                                        {"assembly": co.parts[k].coordinate,
+                                         "drive_moment": Mabs, "static_capacity": cap,
+                                         "deficit": cap - Mabs}))
+                else:
+                    co.direction[k] = math.copysign(1.0, a.fe.M)
+            elif y[n + k] != 0.0:
+                co.direction[k] = math.copysign(1.0, y[n + k])
+        if all(co.held):
+            kinds = {held_on[k][0] for k in range(n)}
+            if "friction" in kinds and held_on[0][0] == "friction":
+                status = "stuck" if not pieces else "stalled"
+                msg = (f"{'does not start' if not pieces else 'stalled and sticks'}: static "
+                       f"friction holds {co.parts[0].coordinate} at t = {t:.6g} s")
+            else:
+                status = "rest"
+                msg = f"every assembly at rest at t = {t:.6g} s"
+            events.append(Event("rest", "rest", t, float(y[0]), 0.0, msg))
+            pieces.append(_Piece(t, t, None, y.copy(), co.direction.copy(), list(co.held),
+                                 co.v_in.copy(), e_impact))
+            break
+        active: list[_Cond] = []
+        for c in conds:
+            if c.asm >= 0 and co.held[c.asm] and c.kind not in ("stop", "mark"):
+                continue
+            if c.kind == "impact" and not armed[(c.asm, c.name)]:
+                continue
+            if c.kind == "arm" and armed[(c.asm, c.name)]:
+                continue
+            if c.kind == "stall" and co.held[c.asm]:
+                continue
+            active.append(c)
+        rel = [_Cond(f"release {co.parts[k].coordinate}", "release", k, release_fn(k), 1)
+               for k in range(n) if co.held[k]]
+        allc = active + rel
+        evfns = []
+        t_start = t
+        for c in allc:
+            if id(c) not in sides and c.kind in ("stall", "touch", "part", "impact", "arm"):
+                g0 = c.fn(y)
+                if g0 == 0.0:  # exactly on it at the start: only a later crossing counts
+                    sides[id(c)] = (float(co.direction[c.asm]) if c.kind == "stall"
+                                    else -float(c.direction) or 1.0)
+            side = sides.get(id(c), 0.0)
+
+            def ev(tt: float, yy: np.ndarray, c: _Cond = c, side: float = side,
+                   ts: float = t_start) -> float:
+                if side and tt <= ts:
+                    return side * 1e-300
+                return c.fn(yy)
+            ev.terminal = c.terminal  # type: ignore[attr-defined]
+            ev.direction = c.direction  # type: ignore[attr-defined]
+            evfns.append(ev)
+        # a restart continues with the last accepted step (scipy's first-step guess can
+        # overshoot far past the kinematic range right after an event)
+        max_step = min(opt.max_step, 0.02 * tf)
+        first = min(h_last, max_step, tf - t) if h_last else None
+        sol = solve_ivp(co.rhs, (t, tf), y, method=opt.method, rtol=opt.rtol, atol=opt.atol,
+                        max_step=max_step, first_step=first, events=evfns or None,
+                        dense_output=True)
+        if len(sol.t) > 2:
+            h_last = float(sol.t[-2] - sol.t[-3]) if len(sol.t) > 3 else float(
+                sol.t[-1] - sol.t[-2])
+        if sol.status == -1:
+            raise SimulationError(f"operation {co.op.name!r}: integration failed: {sol.message}")
+        t1 = float(sol.t[-1])
+        stopper: tuple[int, float, np.ndarray] | None = None
+        for i, (c, te, ye) in enumerate(zip(allc, sol.t_events or [], sol.y_events or [],
+                                            strict=False)):
+            for tt, yy in zip(te, ye, strict=False):
+                if c.kind == "mark" or (not c.terminal):
+                    events.append(Event("mark", c.label, float(tt), float(yy[0]),
+                                        float(yy[n])))
+                elif abs(float(tt) - t1) <= 1e-12 * max(1.0, t1) and (
+                        stopper is None or allc[stopper[0]].kind == "kink"):
+                    stopper = (i, float(tt), np.asarray(yy, float))
+        pieces.append(_Piece(t, t1, sol.sol, y.copy(), co.direction.copy(), list(co.held),
+                             co.v_in.copy(), e_impact))
+        if sol.status != 1 or stopper is None:
+            t, y = t1, sol.y[:, -1].copy()
+            events.append(Event("t_end", "t_end", t, float(y[0]), float(y[n])))
+            break
+        i, te, ye = stopper
+        t, y = te, ye.copy()
+        # every condition crossed at this instant fires (identical poles touch together);
+        # each starts on its far side at the restart
+        sides = {}
+        k_prev = max(0, sol.y.shape[1] - 2)
+        yprev = sol.y[:, k_prev]
+        fired: list[_Cond] = []
+        for cj in allc:
+            if cj.kind in ("mark", "stop", "lockup", "release") and cj is not allc[i]:
+                continue
+            g_prev = cj.fn(yprev)
+            g_now = cj.fn(y)
+            crossed = cj is allc[i] or (g_prev != 0 and (g_now * g_prev <= 0 or abs(g_now)
+                                                          <= 1e-6 * abs(g_prev)))
+            if not crossed:
+                continue
+            side = -math.copysign(1.0, g_prev) if g_prev != 0 else 1.0
+            if cj is allc[i]:
+                side = float(cj.direction) if cj.direction else side
+            elif cj.direction and side != cj.direction:
+                continue  # crossed the other way: not this condition's event
+            sides[id(cj)] = side
+            fired.append(cj)
+        ended = next((c for c in fired if c.kind in ("stop", "lockup")), None)
+        if ended is not None:
+            events.append(Event(ended.kind, ended.label, t, float(y[0]), float(y[n])))
+            status, msg = ended.kind, f"stopped by {ended.label} at t = {t:.6g} s"
+            break
+        order = {"impact": 0, "arm": 1, "release": 2, "stall": 3, "touch": 4, "part": 5}
+        fired.sort(key=lambda c: order.get(c.kind, 9))
+        impacted: set[int] = set()
+        for c in fired:
+            k = c.asm
+            if c.kind == "impact" and k not in impacted:
+                impacted.add(k)
+                hs = stop_of[(k, c.name)]
+                evi = _impact(co, k, hs, gaps[(k, c.name)], t, y)
+                if _settles(co, k, gaps[(k, c.name)], y, evi, hs, tf):
+                    evi = _impact(co, k, hs, gaps[(k, c.name)], t, y, restitution=0.0)
+                events.append(evi)
+                e_impact += evi.data["loss_J"]
+                y[n + k] = evi.data["omega_after"]
+                sides[id(c)] = 1.0
+                if abs(evi.data["gap_speed_after"]) < hs.rest_speed:
+                    y[n + k] = 0.0
+                    a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
+                    if gaps[(k, c.name)](float(y[k]))[1] * a.fe.M <= 0:
+                        co.held[k] = True
+                        held_on[k] = ("stop", c.name)
+                        events.append(Event("rest", f"rests on {c.name}", t, float(y[k]), 0.0,
+                                            f"{co.parts[k].coordinate} held against the stop",
+                                            {"assembly": co.parts[k].coordinate}))
+            elif c.kind == "arm":
+                armed[(k, c.name)] = True
+                sides.pop(id(c), None)
+                events.append(Event("latched", c.name, t, float(y[k]), float(y[n + k]),
+                                    f"latch {c.name} engaged",
+                                    {"assembly": co.parts[k].coordinate}))
+                for cj in conds:  # the stop now starts on its allowed side
+                    if cj.kind == "impact" and cj.name == c.name:
+                        sides[id(cj)] = 1.0
+            elif c.kind == "release" and co.held[k]:
+                co.held[k] = False
+                kind, name = held_on.pop(k)
+                a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
+                co.direction[k] = math.copysign(1.0, a.fe.M) if a.fe.M != 0 else 1.0
+                events.append(Event("release", f"leaves {name}" if kind == "stop"
+                                    else "breaks away", t, float(y[k]), 0.0,
+                                    f"{co.parts[k].coordinate} released",
+                                    {"assembly": co.parts[k].coordinate}))
+                if kind == "stop":
+                    for cj in conds:
+                        if cj.kind == "impact" and cj.name == name:
+                            sides[id(cj)] = 1.0
+            elif c.kind == "stall" and not co.held[k]:
+                y[n + k] = 0.0
+                events.append(Event("stall", f"stall {co.parts[k].coordinate}", t,
+                                    float(y[k]), 0.0, "the coordinate's rate reached zero",
+                                    {"assembly": co.parts[k].coordinate}))
+            elif c.kind == "touch":
+                ci = next(j for j, cc in enumerate(co.contacts) if cc.element.name == c.name)
+                cs = co.evaluate(y[:n], y[n:2 * n], friction=False).couplings[c.name]
+                co.v_in[ci] = max(abs(cs[1]), co.contacts[ci].element.rest_speed)
+                events.append(Event("touch", c.name, t, float(y[0]), float(y[n]),
+                                    f"contact {c.name} touches at {abs(cs[1]):.6g} m/s",
+                                    {"approach_speed_m_s": abs(cs[1])}))
+            elif c.kind == "part":
+                events.append(Event("separation", c.name, t, float(y[0]), float(y[n]),
+                                    f"contact {c.name} separates", {}))
+        if impacted:
+            pieces.append(_Piece(t, t, None, y.copy(), co.direction.copy(), list(co.held),
+                                 co.v_in.copy(), e_impact))
+    else:
+        status, msg = "max_events", (f"ended after {opt.max_events} events at t = {t:.6g} s "
+                                     "(a decaying oscillation)")
+    events.sort(key=lambda e: e.t)
+    return pieces, events, status, msg
+
+
+def _settles(co: CoupledOperation, k: int, gap: Callable[[float], tuple[float, float]],
+             y: np.ndarray, ev: Event, hs: HardStop, tf: float) -> bool:
+    """Whether the rebound of assembly k ends the chattering: its speed is below the
+    stop's rest speed, or the flight to the next impact (2 v⁺/a, with the acceleration
+    towards the stop just after the impact) is shorter than 1e-6 of the run (the
+    remaining bounces, a geometric series, would then add nothing to resolve)."""
+    v = float(ev.data["gap_speed_after"])
+    if abs(v) < hs.rest_speed:
+        return True
+    yy = y.copy()
+    yy[co.n + k] = float(ev.data["omega_after"])
+    a = co.evaluate(yy[:co.n], yy[co.n:2 * co.n]).asm[k]
+    acc = gap(float(y[k]))[1] * a.alpha
+    return acc < 0 and 2.0 * abs(v) / -acc < 1e-6 * tf
+
+
+def _impact(co: CoupledOperation, k: int, hs: HardStop,
+            gap: Callable[[float], tuple[float, float]], t: float, y: np.ndarray,
+            restitution: float | None = None) -> Event:
+    """Velocity jump of assembly k on a hard stop, its loss ½ Iₖ(θ'₋² − θ'₊²) and the
+    Rayleigh split (eq. 9) when the stop has a wave speed."""
+    n = co.n
+    theta, w_in = float(y[k]), float(y[n + k])
+    _, gp = gap(theta)
+    I = co.dyn[k].I(theta)
+    e = hs.restitution if restitution is None else restitution
+    w_out = -e * w_in
+    e_in = 0.5 * I * w_in * w_in
+    loss = 0.5 * I * (w_in * w_in - w_out * w_out)
+    v_in = gp * w_in
+    data: dict[str, object] = {
+        "assembly": co.parts[k].coordinate, "omega_before": w_in, "omega_after": w_out,
+        "gap_speed_before": v_in, "gap_speed_after": gp * w_out, "kinetic_before_J": e_in,
+        "loss_J": loss, "restitution": e, "generalized_inertia": I}
+    detail = f"loss {loss:.6g} J"
+    if hs.wave_speed is not None:
+        is_angle = parse_output(co.dyn[k].mech, hs.output).kind in ("body", "joint") and (
+            hs.output.endswith(".angle") or (
+                hs.output.startswith("joint.")
+                and isinstance(co.mech.joint(hs.output.split(".")[1]), Revolute)))
+        speed = abs(v_in) * (hs.radius or 0.0) if is_angle else abs(v_in)
+        if not is_angle or hs.radius:
+            frac = min(1.0, (speed / hs.wave_speed) / 50.0)
+            e_vib = min(loss, frac * e_in)
+            data.update({"contact_speed_m_s": speed, "rayleigh_fraction": frac,
+                         "vibration_J": e_vib, "deformation_J": loss - e_vib})
+            detail += f" (vibration {e_vib:.3g} J, deformation {loss - e_vib:.6g} J)"
+    return Event("impact", hs.name, t, float(y[0]), float(y[n]), detail, data)
+
+
+# ====================================================================== recording
+def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
+            events: list[Event], status: str, msg: str, tf: float,
+            friction: str) -> SimulationResult:
+    n = co.n
+    t_final = pieces[-1].t1
+    grid = np.linspace(0.0, t_final, max(2, opt.n_out))
+    ev_t = np.array([e.t for e in events])
+    rows_t: list[float] = []
+    rows_y: list[np.ndarray] = []
+    rows_p: list[_Piece] = []
+    for pc in pieces:
+        if pc.sol is None:
+            ts = np.array([pc.t0])
+            ys = pc.y0[:, None]
+        else:
+            sel = grid[(grid > pc.t0) & (grid < pc.t1)]
+            evs = ev_t[(ev_t > pc.t0) & (ev_t < pc.t1)]
+            ts = np.unique(np.concatenate([[pc.t0, pc.t1], sel, evs]))
+            ys = pc.sol(ts)
+            ys[:, 0] = pc.y0
+        for j, tt in enumerate(ts):
+            if rows_t and tt == rows_t[-1] and np.array_equal(ys[:, j], rows_y[-1]):
+                continue
+            rows_t.append(float(tt))
+            rows_y.append(ys[:, j].copy())
+            rows_p.append(pc)
+    ts = np.array(rows_t)
+    Y = np.array(rows_y).T
+    m = len(ts)
+    ch: dict[str, np.ndarray] = {}
+
+    def chan(name: str) -> np.ndarray:
+        if name not in ch:
+            ch[name] = np.zeros(m)
+        return ch[name]
+    alpha0 = np.zeros(m)
+    mech = co.mech
+    contact_names = [c.element.name for c in co.contacts]
+    for i in range(m):
+        pc = rows_p[i]
+        co.direction = pc.direction.copy()
+        co.v_in = pc.v_in.copy()
+        co.held = list(pc.held)
+        yy = Y[:, i]
+        ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off")
+        T_total = 0.0
+        for k, a in enumerate(ev.asm):
+            d = co.dyn[k]
+            sysk = d.system
+            om = 0.0 if pc.held[k] else float(yy[n + k])
+            coord = co.parts[k].coordinate
+            chan(f"assembly.{coord}.theta")[i] = yy[k]
+            chan(f"assembly.{coord}.omega")[i] = om
+            chan(f"assembly.{coord}.alpha")[i] = 0.0 if pc.held[k] else a.alpha
+            chan(f"assembly.{coord}.I")[i] = a.I
+            chan(f"assembly.{coord}.M")[i] = a.fe.M
+            qb = a.ks.q.reshape(-1, 3)
+            vb = (a.ks.h * om).reshape(-1, 3)
+            ke = d.kinetic_energy(a.ks, om)
+            T_total += float(np.sum(ke))
+            for j, b in enumerate(sysk.free):
+                for c_, v in zip(("x", "y", "angle"), qb[j], strict=True):
+                    chan(f"body.{b.name}.{c_}")[i] = v
+                for c_, v in zip(("vx", "vy", "omega"), vb[j], strict=True):
+                    chan(f"body.{b.name}.{c_}")[i] = v
+                chan(f"body.{b.name}.kinetic")[i] = ke[j]
+            for s in d.forces.spring_names:
+                est = a.fe.elements[s]
+                chan(f"spring.{s}.length")[i] = est.length
+                chan(f"spring.{s}.force")[i] = est.force
+            for name, est in a.fe.elements.items():
+                chan(f"energy.element.{name}")[i] = est.potential
+            chan("energy.gravity")[i] += a.fe.gravity_potential
+            kin = co.kin[k]
+            st = a.st
+            if st is None and kin.nj:
+                st = kin.solve(a.ks, a.fe, a.I, a.C, om, float(pc.direction[k]),
+                               lagged_F=np.zeros(kin.nj),
+                               alpha=0.0 if pc.held[k] else None)
+            if st is not None:
+                loads = kin.normal_loads(st.lam)
+                for jx, jf in enumerate(kin.joints):
+                    r = kin.reaction(jf, st.lam)
+                    if jf.kind == "revolute":
+                        chan(f"reaction.{jf.name}.x")[i], chan(f"reaction.{jf.name}.y")[i] = r
+                    else:
+                        chan(f"reaction.{jf.name}.normal")[i] = r[0]
+                        chan(f"reaction.{jf.name}.moment")[i] = r[1]
+                    chan(f"reaction.{jf.name}.magnitude")[i] = loads[jx]
+                    chan(f"friction.{jf.name}.load")[i] = st.F[jx] if a.st is not None else 0.0
+                    j0 = 2 * n + 1 + co.nc + int(co.joint_offset[k])
+                    chan(f"friction.{jf.name}.energy")[i] = yy[j0 + jx]
+                if k == 0 and sysk.fixed:
+                    for bname, W in kin.latch_loads(a.ks, a.fe, st.lam).items():
+                        chan(f"latch.{bname}.fx")[i], chan(f"latch.{bname}.fy")[i] = W[0], W[1]
+                        chan(f"latch.{bname}.moment")[i] = W[2]
+                        chan(f"latch.{bname}.magnitude")[i] = math.hypot(W[0], W[1])
+                if k == 0:
+                    chan("drive_reaction")[i] = st.lam[-1]
+                    chan("M_friction")[i] = st.Mf
+            if k == 0:
+                alpha0[i] = 0.0 if pc.held[k] else a.alpha
+                chan("I")[i], chan("C")[i], chan("M")[i] = a.I, a.C, a.fe.M
+        for name, (gap, _rate, F, pot, _pw) in ev.couplings.items():
+            f = next(c.element for c in co.couplings if c.element.name == name)
+            if isinstance(f, Contact):
+                chan(f"contact.{name}.gap")[i] = gap
+                chan(f"contact.{name}.force")[i] = F
+                chan(f"energy.element.{name}")[i] = pot
+            else:
+                chan(f"spring.{name}.length")[i] = gap
+                chan(f"spring.{name}.force")[i] = F
+                chan(f"energy.element.{name}")[i] = pot
+        for ci, name in enumerate(contact_names):
+            chan(f"contact.{name}.dissipated")[i] = yy[2 * n + 1 + ci]
+        chan("energy.kinetic")[i] = T_total
+        chan("energy.potential")[i] = ev.potential
+        chan("energy.total")[i] = T_total + ev.potential
+        chan("energy.dissipated")[i] = yy[2 * n]
+        chan("energy.contact")[i] = float(np.sum(yy[2 * n + 1:2 * n + 1 + co.nc]))
+        chan("energy.friction")[i] = float(np.sum(yy[2 * n + 1 + co.nc:]))
+        chan("energy.impact")[i] = pc.e_impact
+    wanted = [mech.operation(co.op.name).output] + (
+        [p.travel for p in mech.breaker.poles] if mech.breaker is not None else [])
+    for out in wanted:
+        if out is None or out in ch:
+            continue
+        bodies = _channel_bodies(mech, out)
+        k = next((co.owner[b] for b in bodies if b in co.owner), 0)
+        d = co.dyn[k]
+        chn = parse_output(mech, out)
+        vals = np.empty(m)
+        for i in range(m):
+            ks = d.path.state(float(Y[k, i]), clamp=True)
+            fe = d.forces.evaluate(ks, 0.0) if chn.kind == "spring" else None
+            vals[i] = evaluate(chn, d.system, ks, 0.0, fe)
+        ch[out] = vals
+    E = (ch["energy.total"] + ch["energy.dissipated"] + ch["energy.friction"]
+         + ch["energy.impact"] + ch["energy.contact"])
+    ch["energy.closure"] = E - E[0]
+    unit = "m" if isinstance(co.dyn[0].system.driver, Prismatic) else "rad"
+    settings: dict[str, object] = {"integrator": "coupled-" + opt.method.lower(),
+                                   "friction": friction, "rtol": opt.rtol, "atol": opt.atol,
+                                   "assemblies": [p.coordinate for p in co.parts],
+                                   "t_end_requested_s": tf}
+    joints = tuple(jf.name for kin in co.kin for jf in kin.joints)
+    return SimulationResult(
+        t=ts, theta=Y[0].copy(), omega=ch[f"assembly.{co.parts[0].coordinate}.omega"].copy(),
+        alpha=alpha0, channels=ch, events=tuple(events), success=True, message=msg,
+        status=status, settings=settings, model=mech.name, operation=co.op.name,
+        coordinate_unit=unit, output=mech.operation(co.op.name).output, joints=joints)
+
+
+def needs_coupled(mech: Mechanism, op: Operation) -> bool:
+    """Whether ``op`` needs the coupled engine: contacts, or more than one assembly."""
+    return bool(mech.contacts) or len(partition(mech, op)) > 1
