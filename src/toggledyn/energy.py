@@ -115,6 +115,7 @@ class Ledger:
     @property
     def residual_rel(self) -> float:
         scale = max(abs(self.total_released), sum(abs(v) for v in self.released.values()),
+                    self.kinetic_start, sum(self.kinetic_end.values()), self.total_losses,
                     1e-300)
         return abs(self.residual) / scale
 

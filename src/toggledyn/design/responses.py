@@ -50,6 +50,33 @@ RESPONSES: dict[str, tuple[str, str]] = {
                           "NaN without"),
 }
 
+#: breaker responses (models with a [breaker] table): name → (unit, description,
+#: attribute of :class:`toggledyn.breaker.results.BreakerResults`)
+BREAKER_RESPONSES: dict[str, tuple[str, str, str]] = {
+    "latched": ("", "1 if the closing closes every pole and latches", "latched"),
+    "breaker_closed": ("", "1 if every pole's contacts touch at the end", "closed"),
+    "closing_time_s": ("s", "release → contact touch (last pole)", "closing_time_s"),
+    "time_to_latched_s": ("s", "release → latched", "time_to_latched_s"),
+    "contact_speed_at_touch_m_s": ("m/s", "contact speed at touch (mean over poles)",
+                                   "contact_speed_at_touch_m_s"),
+    "average_speed_m_s": ("m/s", "average closing speed over the travel window",
+                          "average_speed_m_s"),
+    "wipe_m": ("m", "contact-spring compression after touch at the end (least pole)",
+               "wipe_m"),
+    "contact_force_N": ("N", "contact force at the end (least pole)", "contact_force_N"),
+    "bounce_count": ("", "contact bounces after the first touch (largest pole)",
+                     "bounce_count"),
+    "bounce_duration_s": ("s", "first touch → last re-touch", "bounce_duration_s"),
+    "opening_time_s": ("s", "release → contact separation (last pole)", "opening_time_s"),
+    "opening_speed_m_s": ("m/s", "average opening speed over the travel window",
+                          "opening_speed_m_s"),
+    "speed_at_separation_m_s": ("m/s", "contact speed at separation",
+                                "speed_at_separation_m_s"),
+    "latch_load_N": ("N", "largest latch load over the operation", "latch_load_peak_N"),
+    "efficiency_eq5_pct": ("%", "efficiency by the paper's eq. 5", ""),
+}
+RESPONSES.update({k: v[:2] for k, v in BREAKER_RESPONSES.items()})
+
 #: simulation options a study's ``[simulation]`` table may set: name → (dimension, help);
 #: the dimension is a :data:`toggledyn.model.units.DIMENSIONS` name, or ``"text"``
 OPTIONS: dict[str, tuple[str, str]] = {
@@ -107,7 +134,22 @@ def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[st
                       t_end=None if t_end is None else float(t_end))
     out: dict[str, float] = {}
     book = None
+    brk = None
     for name in names:
+        if name in BREAKER_RESPONSES:
+            from toggledyn.breaker.results import breaker_results
+
+            if brk is None:
+                brk = breaker_results(res, mech)
+            attr = BREAKER_RESPONSES[name][2]
+            if name == "efficiency_eq5_pct":
+                L = brk.ledger
+                v = (L.paper().efficiency_eq5_pct if L is not None and L.by_role("closing") > 0
+                     else math.nan)
+            else:
+                v = float(getattr(brk, attr))
+            out[name] = float(v)
+            continue
         if name == "closed":
             v = 1.0 if res.status in ("rest", "stop") else 0.0
         elif name == "t_final_s":
