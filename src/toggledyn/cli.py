@@ -58,18 +58,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     import toggledyn as td
 
     mech = _load(args.model)
-    dyn = td.Dynamics(mech, args.operation)
-    res = td.simulate(mech, dyn.op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn,
+    from toggledyn.dynamics.coupled import needs_coupled
+
+    op = mech.operation(args.operation)
+    # several assemblies or contacts: the coupled engine (no single path to scan)
+    dyn = None if needs_coupled(mech, op) else td.Dynamics(mech, args.operation)
+    res = td.simulate(mech, op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn,
                       friction=args.friction)
     lo, hi = float(min(res.theta)), float(max(res.theta))
     from toggledyn.outputs import dead_centres
 
-    dcs = dead_centres(dyn.path, lo, hi)
+    dcs = dead_centres(dyn.path, lo, hi) if dyn is not None else []
     summary = res.summary()
     summary["dead_centres"] = [{"output": d.output, "theta": d.theta, "value": d.value,
                                 "kind": d.kind} for d in dcs]
     summary["lockups"] = [{"theta": lk.theta, "direction": lk.direction, "reason": lk.reason}
-                          for lk in dyn.path.limits.values()]
+                          for lk in (dyn.path.limits.values() if dyn is not None else ())]
     from toggledyn.energy import ledger
 
     book = ledger(res, mech)
@@ -101,7 +105,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 0
     u = res.coordinate_unit
     print(f"model      {res.model}")
-    print(f"operation  {res.operation}  (coordinate: joint {dyn.op.coordinate})")
+    print(f"operation  {res.operation}  (coordinate: joint {op.coordinate})")
     print(f"integrator {res.settings['integrator']}  status: {res.status} — {res.message}")
     print(f"t_end      {res.t_end * 1e3:.4f} ms")
     print(f"theta      {_fmt_theta(res.theta[0], u)} -> {_fmt_theta(res.theta[-1], u)}")

@@ -49,7 +49,8 @@ def test_an_assembly_without_a_coordinate_is_named() -> None:
     mech = model_from_dict(d)
     with pytest.raises(ModelError) as exc:
         partition(mech, mech.operation("close"))
-    assert "pole1" in str(exc.value) and "operations.assemblies" in str(exc.value)
+    assert "pole1" in str(exc.value)
+    assert "operations.assemblies" in str(exc.value)
 
 
 def test_lagged_friction_is_refused_for_coupled_operations() -> None:

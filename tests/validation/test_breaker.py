@@ -34,7 +34,8 @@ def opening(mech: td.Mechanism):  # type: ignore[no-untyped-def]
 
 def test_closing_is_within_the_12kV_windows(closing) -> None:  # type: ignore[no-untyped-def]
     r, b = closing
-    assert b.closed and b.latched
+    assert b.closed
+    assert b.latched
     x_open = open_positions(td.load_model("vacuum-breaker"))["pole1"]
     gap = float(np.interp(b.poles[0].touch_time_s, r.t, r["joint.guide1.coordinate"])) - x_open
     assert 0.008 <= gap <= 0.012
@@ -47,7 +48,7 @@ def test_closing_is_within_the_12kV_windows(closing) -> None:  # type: ignore[no
 
 
 def test_opening_speed_window(opening) -> None:  # type: ignore[no-untyped-def]
-    r, b = opening
+    _, b = opening
     assert 1.0 <= b.opening_speed_m_s <= 1.6
     assert b.opening_time_s < 0.01
     assert b.ledger.residual_rel <= 1e-6
@@ -94,7 +95,8 @@ def test_dynamic_margin_bracket_holds(mech: td.Mechanism) -> None:
     bad = scale_closing_energy(mech, dm.bracket.lo_fails)
     b_ok = breaker_results(sim(ok, "close"), ok, x_open=xo, kind="closing")
     b_bad = breaker_results(sim(bad, "close"), bad, x_open=xo, kind="closing")
-    assert b_ok.closed and b_ok.latched
+    assert b_ok.closed
+    assert b_ok.latched
     assert not (b_bad.closed and b_bad.latched)
     assert 0.0 < dm.margin_pct < 60.0
     assert dm.available_at_boundary_J < dm.available_nominal_J
@@ -104,8 +106,10 @@ def test_o_c_o_sequence(mech: td.Mechanism) -> None:
     sq = run_sequence(mech, "O-C-O")
     o1, c, o2 = sq.steps
     assert [s.letter for s in sq.steps] == ["O", "C", "O"]
-    assert c.breaker.closed and c.breaker.latched
-    assert not o1.breaker.closed and not o2.breaker.closed
+    assert c.breaker.closed
+    assert c.breaker.latched
+    assert not o1.breaker.closed
+    assert not o2.breaker.closed
     for s in sq.steps:
         assert s.breaker.closure_residual_rel <= 1e-6
     # the second opening starts where the closing left the mechanism and ends where the
@@ -122,7 +126,8 @@ def test_o_c_o_sequence(mech: td.Mechanism) -> None:
     assert rel_o2 == pytest.approx(rel_o1, rel=2e-3)
     # return before C: its work is the spring-energy change from O1's end to C's start
     assert c.return_work_J == pytest.approx(c.start_potential_J - o1.end_potential_J)
-    assert math.isfinite(stored_c) and stored_c > 0
+    assert math.isfinite(stored_c)
+    assert stored_c > 0
 
 
 def test_ledger_closes_on_every_example() -> None:
@@ -130,3 +135,28 @@ def test_ledger_closes_on_every_example() -> None:
         mech = td.load_model(name)
         r = td.simulate(mech, friction="coupled")
         assert ledger(r, mech).residual_rel <= 1e-6, name
+
+
+def test_measured_travel_aligned_at_touch(closing, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A 'measured' curve made of the simulated travel, 0.1 mm high and recorded with its
+    own clock (touch at 25 ms instead of the simulation's time): aligned at touch, the
+    comparison reports an RMS and largest difference of 0.1 mm."""
+    import json
+
+    from toggledyn.cli import main
+
+    r, b = closing
+    mech = td.load_model("vacuum-breaker")
+    travel = r["joint.guide1.coordinate"] - open_positions(mech)["pole1"]
+    t_touch = b.poles[0].touch_time_s
+    keep = (r.t > 0.002) & (r.t < 0.012)  # before touch: a smooth stretch of the curve
+    shift = 0.025 - t_touch
+    rows = ["t [ms],travel [mm]"] + [f"{(t + shift) * 1e3:.9f},{(x + 1e-4) * 1e3:.9f}"
+                                     for t, x in zip(r.t[keep], travel[keep], strict=True)]
+    csv = tmp_path / "curve.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    assert main(["close", "vacuum-breaker", "--measured", str(csv), "--align", "touch",
+                 "--align-time", "25", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["measured"]["rms"] == pytest.approx(1e-4, rel=1e-3)
+    assert out["measured"]["max_abs"] == pytest.approx(1e-4, rel=1e-3)

@@ -115,7 +115,8 @@ def test_hunt_crossley_contact_restitution() -> None:
     mech = model_from_dict(data)
     r = td.simulate(mech, friction="off")
     kinds = [e.kind for e in r.events]
-    assert "touch" in kinds and "separation" in kinds
+    assert "touch" in kinds
+    assert "separation" in kinds
     sep = next(e for e in r.events if e.kind == "separation")
     v_out = float(np.interp(sep.t, r.t, r["assembly.g.omega"]))
     # Hunt–Crossley with a linear spring: the exit speed ratio is near e for small χ·v

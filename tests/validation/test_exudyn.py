@@ -46,7 +46,18 @@ def _report(label: str, reference: str, value: float, tol: float, unit: str = ""
           f"tolerance {tol:.1e} {unit}")
 
 
-@pytest.mark.parametrize("name", td.example_names())
+def _single_assembly_examples() -> list[str]:
+    from toggledyn.dynamics.coupled import needs_coupled
+
+    out = []
+    for n in td.example_names():
+        m = td.load_model(n)
+        if not needs_coupled(m, m.operation()):
+            out.append(n)
+    return out
+
+
+@pytest.mark.parametrize("name", _single_assembly_examples())
 def test_example_frictionless_matches_exudyn(name: str) -> None:
     """Every bundled example, frictionless, up to its first stop / impact (or t_end).
     Reference: Exudyn 1.13.6 at step <= 1e-5 s.  Tolerances: every body angle within

@@ -18,13 +18,22 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
     p.add_argument("--rtol", type=float, default=None, help="integrator tolerance (1e-9)")
     p.add_argument("--t-end", type=float, default=None, help="end time in s")
-    p.add_argument("--margin", action="store_true",
-                   help="also bracket the dynamic margin (closing only; a dozen simulations)")
+    p.add_argument("--no-margin", dest="margin", action="store_false",
+                   help="skip the dynamic margin (closing: bisecting the closing-spring "
+                        "preload takes about eight more simulations)")
     p.add_argument("--margin-tol", type=float, default=0.01,
                    help="bracket width of the preload factor (default 0.01)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--plot", metavar="DIR", help="write travel, speed, energy and Sankey plots")
     p.add_argument("--csv", metavar="FILE.csv", help="write every channel over time")
+    p.add_argument("--measured", metavar="CURVE.csv",
+                   help="compare the first pole's travel with a measured curve (time, travel;"
+                        " units in the header, travel from the open position)")
+    p.add_argument("--align", choices=("release", "touch", "separation"), default="release",
+                   help="align the measured curve at release (t = 0) or at an event")
+    p.add_argument("--align-time", type=float, default=None,
+                   help="time of that event in the measured curve, ms")
+    p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
 
 
 def _fmt(v: float, scale: float = 1.0, nd: int = 3) -> str:
@@ -188,6 +197,28 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
+    from toggledyn.breaker.results import open_positions
+
+    xo = open_positions(mech)
+    for p in br.poles:  # travel from the open position, m
+        r.channels[f"travel.{p.name}"] = r[p.travel] - xo[p.name]
+    cmp = None
+    if args.measured:
+        from toggledyn.measured import compare_curve, load_curve
+
+        curve = load_curve(args.measured, quantity="length")
+        align = args.align
+        if align != "release":
+            touch = br.poles[0].touch
+            align = next((e.name for e in r.events if e.kind == align and e.name == touch),
+                         align)
+        cmp = compare_curve(r, curve, f"travel.{br.poles[0].name}", align=align,
+                            event_time_measured=None if args.align_time is None
+                            else args.align_time * 1e-3)
+        if args.measured_plot:
+            from toggledyn.report.plots import plot_curve_comparison, save
+
+            save(plot_curve_comparison(cmp), args.measured_plot)
     if args.csv:
         r.to_csv(args.csv)
     files = _plots(b, r, mech, args.plot) if args.plot else []
@@ -195,10 +226,15 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         d = b.as_dict()
         d.update({"model": mech.name, "dynamic_margin_pct": d.get("dynamic_margin_pct"),
                   "plots": [str(f) for f in files]})
+        if cmp is not None:
+            d["measured"] = cmp.as_dict()
         print(json.dumps(d, indent=2))
         return 0
     print(f"model {mech.name}   friction: {args.friction}")
     print(format_results(b))
+    if cmp is not None:
+        print(f"  measured travel vs {args.measured}: RMS {cmp.rms * 1e3:.4g} mm, largest "
+              f"{cmp.max_abs * 1e3:.4g} mm (aligned at {args.align})")
     for f in files:
         print(f"wrote {f}")
     return 0

@@ -443,19 +443,22 @@ class CoupledOperation:
         Pc = np.zeros(self.nc)
         cstates: dict[str, tuple[float, float, float, float, float]] = {}
         ci = 0
+        vco: dict[int, np.ndarray] = {}  # point velocities of each assembly, m/s
+        zero2 = np.zeros(2)
         for c in self.couplings:
             pos, vel = [], []
             for (k, ip), fx in zip(c.ends, c.fixed, strict=True):
                 if k < 0:
                     assert fx is not None
                     pos.append(fx)
-                    vel.append(np.zeros(2))
+                    vel.append(zero2)
                 else:
                     ks = kss[k]
                     pos.append(ks.P[ip])
-                    sysk = self.dyn[k].system
-                    vel.append(sysk.point_velocity_coeff(ks.rel, ks.h, np.array([ip]))[0]
-                               * omegas[k])
+                    if k not in vco:
+                        vco[k] = self.dyn[k].system.point_velocity_coeff(ks.rel, ks.h) * \
+                            omegas[k]
+                    vel.append(vco[k][ip])
             d = pos[1] - pos[0]
             dv = vel[1] - vel[0]
             f = c.element

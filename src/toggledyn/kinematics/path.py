@@ -76,6 +76,16 @@ class Path:
         # the last states asked for: the integrator's event functions and right-hand side
         # ask for the same θ several times per step
         self._memo: dict[float, KinState] = {}
+        # one body sliding on a fixed straight guide: every state is the start state
+        # translated along the guide (q linear in θ, h constant, h' = 0) — exact, and
+        # no Newton solve (the moving contacts of a breaker)
+        s = system
+        self._translation = a0 if (
+            s.nb == 1 and s.drive_kind == "prismatic" and not len(s.rev_a)
+            and len(s.pri) == 1 and s.pri[0][2] >= s.nb
+            and not np.any(a0.hp) and a0.h[2] == 0.0) else None
+        if self._translation is not None:
+            self._dP = s.point_velocity_coeff(a0.rel, a0.h)
 
     # --------------------------------------------------------------- checks
     def _check_mobility(self, guess: np.ndarray | None) -> None:
@@ -296,6 +306,11 @@ class Path:
         return ks
 
     def _solve_state(self, theta: float) -> KinState:
+        if self._translation is not None:
+            a0 = self._translation
+            d = theta - a0.theta
+            return KinState(theta, a0.q + a0.h * d, a0.h, a0.hp, a0.P + self._dP * d, a0.rel,
+                            a0.detJ, a0.Jinv)
         a = self._nearest(theta)
         d = theta - a.theta
         if d == 0.0:

@@ -243,6 +243,15 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
         raise ModelError(f"t_end must be a positive number of seconds, got {t_end!r}")
     if not exudyn_available():
         raise ModelError("the validation needs Exudyn: pip install 'toggledyn[validate]'")
+    from toggledyn.dynamics.coupled import needs_coupled
+
+    op_ = operation if isinstance(operation, Operation) else mech.operation(operation)
+    if needs_coupled(mech, op_):
+        raise ModelError("the Exudyn comparison covers one-assembly operations without "
+                         "compliant contacts; this operation has several assemblies or "
+                         "contacts (validated against closed forms and the one-assembly "
+                         "engine instead, tests/validation/test_coupled.py)",
+                         f"operation {op_.name}")
     dyn = td.Dynamics(mech, operation)
     op = dyn.op
     integ = td.Adaptive(rtol=rtol, atol=rtol * 1e-2, n_out=n_out)
