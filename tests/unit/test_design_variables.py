@@ -78,3 +78,19 @@ def test_bad_paths_and_values(changes: dict[str, object], match: str) -> None:
 def test_design_variable_bounds() -> None:
     with pytest.raises(td.ModelError, match="lower bound"):
         DesignVariable("springs.drive.stiffness", 600.0, 400.0)
+
+
+def test_variant_units_follow_the_element_kind() -> None:
+    """Torsion-spring stiffness in N·m/rad, a stop limit on an angle in deg, a contact."""
+    import math
+
+    import toggledyn as td
+    from toggledyn.design.variables import get_value, variant
+
+    m = td.load_model("toggle-clamp")
+    m2 = variant(m, {"torsion_springs.handle_spring.stiffness": "2 N*m/rad",
+                     "hard_stops.handle_stop.min": "5 deg"})
+    assert get_value(m2, "torsion_springs.handle_spring.stiffness") == 2.0
+    assert m2.hard_stops[0].min == math.radians(5.0)
+    b = variant(td.load_model("vacuum-breaker"), {"contacts.fixed1.restitution": 0.5})
+    assert get_value(b, "contacts.fixed1.restitution") == 0.5

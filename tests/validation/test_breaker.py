@@ -138,9 +138,9 @@ def test_ledger_closes_on_every_example() -> None:
 
 
 def test_measured_travel_aligned_at_touch(closing, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    """A 'measured' curve made of the simulated travel, 0.1 mm high and recorded with its
-    own clock (touch at 25 ms instead of the simulation's time): aligned at touch, the
-    comparison reports an RMS and largest difference of 0.1 mm."""
+    """A 'measured' curve made of the simulated travel plus a known ripple (zero at
+    release), recorded with its own clock (touch at 25 ms instead of the simulation's
+    time): aligned at touch, the comparison reports the ripple's RMS and peak."""
     import json
 
     from toggledyn.cli import main
@@ -149,14 +149,18 @@ def test_measured_travel_aligned_at_touch(closing, tmp_path, capsys) -> None:  #
     mech = td.load_model("vacuum-breaker")
     travel = r["joint.guide1.coordinate"] - open_positions(mech)["pole1"]
     t_touch = b.poles[0].touch_time_s
-    keep = (r.t > 0.002) & (r.t < 0.012)  # before touch: a smooth stretch of the curve
+    keep = r.t < 0.012  # release to shortly before touch: a smooth stretch of the curve
+    t, x = r.t[keep], travel[keep]
+    ripple = 5e-5 * np.sin(2 * np.pi * t / 0.004)
     shift = 0.025 - t_touch
-    rows = ["t [ms],travel [mm]"] + [f"{(t + shift) * 1e3:.9f},{(x + 1e-4) * 1e3:.9f}"
-                                     for t, x in zip(r.t[keep], travel[keep], strict=True)]
+    rows = ["t [ms],travel [mm]"] + [f"{(tt + shift) * 1e3:.12f},{(xx + dd) * 1e3:.12f}"
+                                     for tt, xx, dd in zip(t, x, ripple, strict=True)]
     csv = tmp_path / "curve.csv"
     csv.write_text("\n".join(rows) + "\n")
-    assert main(["close", "vacuum-breaker", "--measured", str(csv), "--align", "touch",
-                 "--align-time", "25", "--json"]) == 0
+    assert main(["close", "vacuum-breaker", "--no-margin", "--measured", str(csv),
+                 "--align", "touch", "--align-time", "25", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["measured"]["rms"] == pytest.approx(1e-4, rel=1e-3)
-    assert out["measured"]["max_abs"] == pytest.approx(1e-4, rel=1e-3)
+    assert out["measured"]["rms"] == pytest.approx(float(np.sqrt(np.mean(ripple ** 2))),
+                                                   rel=1e-4)
+    assert out["measured"]["max_abs"] == pytest.approx(float(np.max(np.abs(ripple))),
+                                                       rel=1e-4)

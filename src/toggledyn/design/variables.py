@@ -10,6 +10,8 @@ model file spells it:
 * ``springs.drive.stiffness`` (also ``free_length``, ``preload``, ``gap``),
   ``torsion_springs.handle_spring.stiffness``, ``loads.push.fx``,
   ``dampers.d.damping``, ``hard_stops.handle_stop.restitution``;
+* ``contacts.fixed1.stiffness`` (also ``restitution``, ``exponent``, ``clearance``; a
+  contact stiffness is taken in SI, N/mⁿ);
 * ``operations.snap.theta0`` (also ``omega0``, ``t_end``, ``offset``);
 * ``gravity[1]``.
 
@@ -91,6 +93,8 @@ def _element(mech: Mechanism, table: str, name: str | None, path: str) -> Any:
         items = tuple(f for f in mech.forces if isinstance(f, _FORCE_TABLES[table]))
     elif table == "hard_stops":
         items = mech.hard_stops
+    elif table == "contacts":
+        items = mech.contacts
     elif table == "operations":
         items = mech.operations
     else:
@@ -174,6 +178,21 @@ def variant(mech: Mechanism, changes: Mapping[str, Any]) -> Mechanism:
                    ("offset", True): "length", ("omega0", True): "velocity"}[(fld, sliding)]
         if table in ("bodies",) and fld == "pose":
             dim = "angle" if idx == 2 else "length"
+        if table == "torsion_springs":
+            dim = {"stiffness": "rotational_stiffness", "preload": "torque",
+                   "free_angle": "angle"}.get(fld or "", dim)
+        if table == "rotary_dampers" and fld == "damping":
+            dim = "rotational_damping"
+        if table == "hard_stops" and fld in ("min", "max", "rest_speed"):
+            from toggledyn.model.loader import _channel_dimension
+
+            hs = _element(out, table, name, path)
+            cdim = _channel_dimension(hs.output, "angle", "angular_velocity",
+                                      list(out.forces), {j.name: j for j in out.joints})
+            dim = cdim if fld != "rest_speed" else (
+                "velocity" if cdim == "length" else "angular_velocity")
+        if table == "contacts" and fld in ("clearance",):
+            dim = "length"
         value = to_si(raw, dim, f"design variable {path}")
         if table == "gravity":
             g = list(out.gravity)
@@ -196,6 +215,8 @@ def variant(mech: Mechanism, changes: Mapping[str, Any]) -> Mechanism:
         elif table == "hard_stops":
             out = replace(out, hard_stops=tuple(new if h is obj else h
                                                 for h in out.hard_stops))
+        elif table == "contacts":
+            out = replace(out, contacts=tuple(new if c is obj else c for c in out.contacts))
         elif table == "operations":
             out = replace(out, operations=tuple(new if o is obj else o
                                                 for o in out.operations))
