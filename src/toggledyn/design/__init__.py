@@ -1,5 +1,11 @@
-"""Design studies: design variables addressed by path, and model variants."""
+"""Design studies: variables addressed by path, model variants, responses, and the
+study runner (sweep, sensitivity, optimize, minimum-energy, Monte Carlo)."""
 
+from toggledyn.design.responses import RESPONSES, compute_responses, scale_closing_energy
+from toggledyn.design.search import Bracket, bracket_boundary
+from toggledyn.design.study import load_study, run_study, study_from_dict
 from toggledyn.design.variables import DesignVariable, get_value, variant
 
-__all__ = ["DesignVariable", "get_value", "variant"]
+__all__ = ["RESPONSES", "Bracket", "DesignVariable", "bracket_boundary", "compute_responses",
+           "get_value", "load_study", "run_study", "scale_closing_energy", "study_from_dict",
+           "variant"]

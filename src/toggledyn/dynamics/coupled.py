@@ -35,7 +35,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -591,7 +591,6 @@ class CoupledSettings:
     max_step: float = math.inf
     n_out: int = 801
     max_events: int = 2000
-    extra: dict[str, object] = field(default_factory=dict)
 
 
 def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, *,
@@ -670,11 +669,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                              "the allowed range", f"hard stop {name}")
         if not armed[(k, name)] and g0 >= 0:
             armed[(k, name)] = True  # a latch already engaged at the start
-    ev0 = co.evaluate(y[:n], y[n:2 * n], friction=False)
-    for i, c in enumerate(co.contacts):
-        gap = ev0.couplings[c.element.name][0]
-        co.v_in[i] = c.element.rest_speed
-        del gap
+    # contacts engaged at the start damp with their rest speed as approach speed
+    co.v_in = np.array([c.element.rest_speed for c in co.contacts])
     # conditions --------------------------------------------------------------
     conds: list[_Cond] = []
     for (k, name), g in gaps.items():
