@@ -545,14 +545,17 @@ class CoupledOperation:
         return out
 
 
-_LAWS: dict[int, object] = {}
+_LAWS: dict[tuple, object] = {}
 
 
 def _law(f: Spring):  # type: ignore[no-untyped-def]
+    """The piecewise-linear law of a tabulated coupling spring (cached by its table)."""
     from toggledyn.dynamics.forces import PiecewiseLinear
 
-    key = id(f.table)
+    key = tuple(f.table or ())
     if key not in _LAWS:
+        if len(_LAWS) > 256:
+            _LAWS.clear()
         _LAWS[key] = PiecewiseLinear(f.table)  # type: ignore[arg-type]
     return _LAWS[key]
 
@@ -761,9 +764,12 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
     status, msg = "t_end", f"reached t_end = {tf:g} s"
     sides: dict[int, float] = {}  # condition index → side just after it fired
     h_last = 0.0
+    released_now: set[int] = set()
     for _ in range(opt.max_events):
         # held assemblies at zero speed; stalled assemblies with friction ---------
         for k in range(n):
+            if k in released_now:  # it broke away: the moment exceeds static friction
+                continue
             if co.fric[k] and y[n + k] == 0.0 and not co.held[k]:
                 a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
                 sticks, Mabs, cap = co.kin[k].stick_check(a.ks, a.fe)
@@ -783,6 +789,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                     co.direction[k] = math.copysign(1.0, a.fe.M)
             elif y[n + k] != 0.0:
                 co.direction[k] = math.copysign(1.0, y[n + k])
+        released_now = set()
         if all(co.held):
             kinds = {held_on[k][0] for k in range(n)}
             if "friction" in kinds and held_on[0][0] == "friction":
@@ -921,6 +928,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                         sides[id(cj)] = 1.0
             elif c.kind == "release" and co.held[k]:
                 co.held[k] = False
+                released_now.add(k)
                 kind, name = held_on.pop(k)
                 a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
                 co.direction[k] = math.copysign(1.0, a.fe.M) if a.fe.M != 0 else 1.0
