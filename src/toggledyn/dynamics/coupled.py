@@ -43,6 +43,7 @@ from scipy.optimize import root
 
 from toggledyn.dynamics.forces import ForceEval, ForceSet, free_lengths_from
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
 from toggledyn.errors import LockupError, ModelError, SimulationError
 from toggledyn.kinematics.system import KinState, cross
@@ -999,19 +1000,9 @@ def _impact(co: CoupledOperation, k: int, hs: HardStop,
         "assembly": co.parts[k].coordinate, "omega_before": w_in, "omega_after": w_out,
         "gap_speed_before": v_in, "gap_speed_after": gp * w_out, "kinetic_before_J": e_in,
         "loss_J": loss, "restitution": e, "generalized_inertia": I}
-    detail = f"loss {loss:.6g} J"
-    if hs.wave_speed is not None:
-        is_angle = parse_output(co.dyn[k].mech, hs.output).kind in ("body", "joint") and (
-            hs.output.endswith(".angle") or (
-                hs.output.startswith("joint.")
-                and isinstance(co.mech.joint(hs.output.split(".")[1]), Revolute)))
-        speed = abs(v_in) * (hs.radius or 0.0) if is_angle else abs(v_in)
-        if not is_angle or hs.radius:
-            frac = min(1.0, (speed / hs.wave_speed) / 50.0)
-            e_vib = min(loss, frac * e_in)
-            data.update({"contact_speed_m_s": speed, "rayleigh_fraction": frac,
-                         "vibration_J": e_vib, "deformation_J": loss - e_vib})
-            detail += f" (vibration {e_vib:.3g} J, deformation {loss - e_vib:.6g} J)"
+    extra, text = rayleigh_split(co.mech, hs, v_in, e_in, loss)
+    data.update(extra)
+    detail = f"loss {loss:.6g} J" + text
     return Event("impact", hs.name, t, float(y[0]), float(y[n]), detail, data)
 
 

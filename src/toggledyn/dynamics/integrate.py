@@ -35,6 +35,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
 from toggledyn.errors import LockupError, ModelError, SimulationError
@@ -482,18 +483,9 @@ def _impact(dyn: Dynamics, hs: HardStop, gap: Callable[[float], tuple[float, flo
     data = {"omega_before": w_in, "omega_after": w_out, "gap_speed_before": v_in,
             "gap_speed_after": gp * w_out, "kinetic_before_J": e_in, "loss_J": loss,
             "restitution": e, "generalized_inertia": I}
-    detail = f"loss {loss:.6g} J"
-    if hs.wave_speed is not None:
-        is_angle = hs.output.endswith(".angle") or (
-            hs.output.startswith("joint.") and dyn.mech.joint(hs.output.split(".")[1]).__class__
-            .__name__ == "Revolute")
-        speed = abs(v_in) * (hs.radius or 0.0) if is_angle else abs(v_in)
-        if not is_angle or hs.radius:
-            frac = min(1.0, (speed / hs.wave_speed) / 50.0)
-            e_vib = min(loss, frac * e_in)
-            data.update({"contact_speed_m_s": speed, "rayleigh_fraction": frac,
-                         "vibration_J": e_vib, "deformation_J": loss - e_vib})
-            detail += f" (vibration {e_vib:.3g} J, deformation {loss - e_vib:.6g} J)"
+    extra, text = rayleigh_split(dyn.mech, hs, v_in, e_in, loss)
+    data.update(extra)
+    detail = f"loss {loss:.6g} J" + text
     return Event("impact", hs.name, t, theta, w_in, detail, data)
 
 
