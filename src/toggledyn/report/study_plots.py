@@ -20,34 +20,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from toggledyn.fileio import atomic_write
+from toggledyn.report.plots import _pyplot
+from toggledyn.report.plots import save as _save
 
 if TYPE_CHECKING:
     from toggledyn.design.study import StudyResult, Variable
 
 
-def _pyplot() -> Any:
-    import contextlib
-
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        with contextlib.suppress(Exception):  # a backend the user fixed stays
-            matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def save(fig: Any, path: str | Path) -> None:
-    """Write ``fig`` to ``path`` (format from the suffix; the file appears only when
-    complete) and close it."""
-    plt = _pyplot()
-    fmt = Path(path).suffix.lstrip(".") or "png"
-    try:
-        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=fmt))
-    finally:
-        plt.close(fig)
+    """Write a figure atomically and close it (:func:`toggledyn.report.plots.save`)."""
+    _save(fig, str(path))
 
 
 def _resp_label(result: StudyResult, name: str) -> str:
