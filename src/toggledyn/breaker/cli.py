@@ -118,10 +118,9 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
 
     d = Path(out)
     br = mech.breaker
-    from toggledyn.breaker.results import _speed, open_positions
+    from toggledyn.breaker.results import _speed
 
-    xo = open_positions(mech)
-    travel = {p.name: r[p.travel] - xo[p.name] for p in br.poles}
+    travel = {p.name: r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
     speed = {p.name: _speed(r, p.travel) for p in br.poles}
     evs = [(e.t, f"{e.kind} {e.name}") for e in r.events
            if e.kind in ("touch", "separation", "latched", "rest") and (
@@ -188,18 +187,21 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         raise ModelError(f"the [breaker] table names no {which} operation", mech.name)
     r = simulate_coupled(mech, opname, settings=_settings(args), friction=args.friction,
                          t_end=args.t_end)
-    b = breaker_results(r, mech, kind=which)
+    from toggledyn.breaker.results import open_positions
+
+    xo = open_positions(mech)
+    b = breaker_results(r, mech, x_open=xo, kind=which)
     if args.margin and which == "closing":
         from dataclasses import replace
 
         from toggledyn.breaker.margin import dynamic_margin
 
-        dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b)
+        # the nominal run is the bracket's upper end when it used the default settings
+        same = args.rtol is None and args.t_end is None
+        dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b,
+                            nominal_result=r if same else None, x_open=xo)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
-    from toggledyn.breaker.results import open_positions
-
-    xo = open_positions(mech)
     for p in br.poles:  # travel from the open position, m
         r.channels[f"travel.{p.name}"] = r[p.travel] - xo[p.name]
     cmp = None

@@ -21,6 +21,7 @@ from toggledyn.design.responses import scale_closing_energy
 from toggledyn.design.search import Bracket, bracket_boundary
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism, Spring
+from toggledyn.result import SimulationResult
 
 
 @dataclass(frozen=True)
@@ -65,26 +66,30 @@ def available_energy(mech: Mechanism, operation: str, theta_latched: float) -> f
 def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float = 0.3,
                    tol: float = 0.01, mode: str = "preload",
                    nominal: BreakerResults | None = None,
+                   nominal_result: SimulationResult | None = None,
+                   x_open: dict[str, float] | None = None,
                    simulate: Callable[[Mechanism, str], object] | None = None
                    ) -> DynamicMargin:
     """Bracket the least closing-spring scale factor at which the closing operation
     closes and latches (within ``tol``, between ``lower`` and 1) and the margin.
 
     ``simulate(mech, operation)`` returns a result (default :func:`toggledyn.simulate`
-    with ``friction``); ``nominal`` the already computed results of the unscaled design.
+    with ``friction``); ``nominal`` the already computed breaker results of the unscaled
+    design and ``nominal_result`` its simulation (reused for the factor 1 when given: it
+    must come from the same ``simulate``); ``x_open`` the poles' open positions.
     """
     import toggledyn as td
 
     br = breaker_of(mech)
     op = br.closing or mech.operations[0].name
     sim = simulate or (lambda m, o: td.simulate(m, o, friction=friction))
-    x_open = open_positions(mech)
+    xo = x_open if x_open is not None else open_positions(mech)
     latched_theta: list[float] = []
 
     def closes(s: float) -> bool:
         m = scale_closing_energy(mech, s, mode) if s != 1.0 else mech
-        r = sim(m, op)
-        res = breaker_results(r, m, x_open=x_open, kind="closing")  # type: ignore[arg-type]
+        r = nominal_result if s == 1.0 and nominal_result is not None else sim(m, op)
+        res = breaker_results(r, m, x_open=xo, kind="closing")  # type: ignore[arg-type]
         if s == 1.0 and res.latched:
             latched_theta.append(float(r.theta[-1]))  # type: ignore[attr-defined]
         return res.closed and res.latched
