@@ -51,6 +51,7 @@ class StudyRunError(ToggledynError, RuntimeError):
 Evaluator = Callable[[Mapping[str, float]], Mapping[str, float]]
 
 _MODELS: dict[str, Mechanism] = {}
+_COUPLED: dict[tuple[str, str | None], bool] = {}
 
 
 def cached_model(text: str, name: str) -> Mechanism:
@@ -91,15 +92,25 @@ def apply_design(mech: Mechanism, design: Mapping[str, float], *,
     if unknown:
         raise ModelError(f"unknown pseudo-variable(s) {', '.join(unknown)}; known: "
                          f"{', '.join(PSEUDO_VARIABLES)}", "design")
-    out = variant(mech, paths) if paths else mech
+    from dataclasses import replace
+
+    from toggledyn.model.elements import _DEFER_CHECK
+
     springs = None if closing_springs is None else list(closing_springs)
-    if "@friction" in design:
-        out = scale_friction(out, float(design["@friction"]))
-    if "@relaxation" in design:
-        out = scale_closing_energy(out, float(design["@relaxation"]), relaxation_mode, springs)
-    if "@closing_energy" in design:
-        out = scale_closing_energy(out, float(design["@closing_energy"]), closing_mode, springs)
-    return out
+    token = _DEFER_CHECK.set(True)  # validate the finished variant once, not each step
+    try:
+        out = variant(mech, paths) if paths else mech
+        if "@friction" in design:
+            out = scale_friction(out, float(design["@friction"]))
+        if "@relaxation" in design:
+            out = scale_closing_energy(out, float(design["@relaxation"]), relaxation_mode,
+                                       springs)
+        if "@closing_energy" in design:
+            out = scale_closing_energy(out, float(design["@closing_energy"]), closing_mode,
+                                       springs)
+    finally:
+        _DEFER_CHECK.reset(token)
+    return out if out is mech else replace(out)
 
 
 @dataclass(frozen=True)
@@ -133,13 +144,41 @@ class ModelEvaluator:
                             relaxation_mode=self.relaxation_mode,
                             closing_springs=self.closing_springs)
 
+    def _coupled(self) -> bool:
+        """Whether the model's operation needs the coupled engine (contacts or several
+        assemblies): there ``engine = "auto"`` takes the tabulated engine, elsewhere the
+        single-assembly engine, which is fast already."""
+        key = (hashlib.sha256(self.model_text.encode()).hexdigest(), self.operation)
+        hit = _COUPLED.get(key)
+        if hit is None:
+            from toggledyn.dynamics.coupled import needs_coupled
+
+            mech = cached_model(self.model_text, self.model_name)
+            op = mech.operation(self.operation) if self.operation else mech.operations[0]
+            hit = _COUPLED[key] = needs_coupled(mech, op)
+        return hit
+
     def __call__(self, design: Mapping[str, float]) -> dict[str, float]:
         from toggledyn.design.responses import compute_responses
 
         opts = dict(self.options)
         if self.closing_springs is not None:
             opts["closing_springs"] = list(self.closing_springs)
-        return compute_responses(self.mechanism(design), self.operation, self.responses, opts)
+        engine = opts.pop("engine", "auto")
+        mech = self.mechanism(design)
+        if engine == "tabulated" or (engine == "auto" and self._coupled()):
+            from toggledyn.design.fast import tabulated_responses
+
+            out = tabulated_responses(mech, self.operation, self.responses, opts,
+                                      text=self.model_text,
+                                      base=cached_model(self.model_text, self.model_name))
+            if out is not None:
+                return out
+            if engine == "tabulated":
+                raise ModelError("the tabulated engine cannot evaluate this design (its "
+                                 "geometry, a response or an option needs the coupled engine); "
+                                 "set engine = 'auto' or 'coupled' in [simulation]", "study")
+        return compute_responses(mech, self.operation, self.responses, opts)
 
 
 @dataclass(frozen=True)

@@ -85,6 +85,9 @@ OPTIONS: dict[str, tuple[str, str]] = {
     "dt": ("time", "RK4 time step (s)"),
     "rtol": ("dimensionless", "relative tolerance of the adaptive integrator"),
     "t_end": ("time", "end time overriding the operation's (s)"),
+    "engine": ("text", "'auto' (default: operations that need the coupled engine run on "
+               "the tabulated engine where it applies), 'tabulated' (any model; an error "
+               "where it does not apply) or 'coupled' (the reference engines only)"),
 }
 
 #: options a study sets by itself (not from ``[simulation]``)

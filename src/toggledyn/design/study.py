@@ -652,6 +652,9 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
                 f"{where}: simulation.friction")
     if "method" in simulation:
         _choice(simulation["method"], ("adaptive", "rk4"), f"{where}: simulation.method")
+    if "engine" in simulation:
+        _choice(simulation["engine"], ("auto", "tabulated", "coupled"),
+                f"{where}: simulation.engine")
 
     # closing springs
     closing = data.get("closing", {})

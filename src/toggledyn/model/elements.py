@@ -19,10 +19,15 @@ Point references are strings ``"body.point"``; ground points are ``"ground.NAME"
 
 from __future__ import annotations
 
+import contextvars
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
+
+#: set while a variant is built in several steps (see design.execute.apply_design)
+_DEFER_CHECK: contextvars.ContextVar[bool] = contextvars.ContextVar("defer_check",
+                                                                 default=False)
 
 GROUND = "ground"
 
@@ -381,6 +386,8 @@ class Mechanism:
         object.__setattr__(self, "hard_stops", tuple(self.hard_stops))
         object.__setattr__(self, "contacts", tuple(self.contacts))
         object.__setattr__(self, "gravity", (float(self.gravity[0]), float(self.gravity[1])))
+        if _DEFER_CHECK.get():
+            return  # a variant being built in steps: the caller checks the last one
         from toggledyn.model.validation import check_mechanism
 
         check_mechanism(self)

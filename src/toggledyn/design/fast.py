@@ -1,0 +1,304 @@
+"""Design responses from the tabulated engine (:mod:`toggledyn.dynamics.tabulated`).
+
+A study evaluates thousands of variants of one model that differ only in force laws,
+friction and stops.  :func:`tabulated_responses` computes the responses of such a
+variant from the tabulated engine, with the same definitions as
+:func:`toggledyn.design.responses.compute_responses` and
+:func:`toggledyn.breaker.results.breaker_results` (the window crossings, touch and
+separation instants are located exactly as events instead of being interpolated on
+the 801 recorded samples).  :data:`SUPPORTED` lists the responses it computes; a study
+that asks for another one, or a design the engine cannot tabulate (another geometry,
+a coordinate beyond the tables), is evaluated with the coupled engine instead.
+
+The tables are built once per process and model (:func:`tabulated_for`), in about a
+second; the compiled kernel is cached on disk by numba.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError
+from toggledyn.energy import Ledger
+from toggledyn.model.elements import Mechanism, Spring
+
+#: responses the tabulated engine computes
+SUPPORTED: frozenset[str] = frozenset({
+    "closed", "t_final_s", "theta_final", "omega_final", "energy_released_J",
+    "closing_spring_energy_J", "kinetic_energy_max_J", "friction_loss_J", "impact_loss_J",
+    "impacts", "closure_residual_rel", "energy_margin_pct",
+    "latched", "breaker_closed", "closing_time_s", "time_to_latched_s",
+    "contact_speed_at_touch_m_s", "average_speed_m_s", "wipe_m", "contact_force_N",
+    "bounce_count", "bounce_duration_s", "opening_time_s", "opening_speed_m_s",
+    "speed_at_separation_m_s", "efficiency_eq5_pct",
+})
+
+#: default tolerances of the tabulated engine in studies (relative, absolute)
+RTOL, ATOL = 1e-5, 1e-8
+
+_TABS: dict[tuple, TabulatedOperation | TabulationError] = {}
+
+
+def _kind(mech: Mechanism, op: str) -> str | None:
+    br = mech.breaker
+    if br is None:
+        return None
+    if op == br.closing:
+        return "closing"
+    if op == br.opening:
+        return "opening"
+    return None
+
+
+def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "coupled",
+                  rtol: float = RTOL, text: str | None = None) -> TabulatedOperation:
+    """The tabulated operation of ``mech`` (built once per process; ``text`` — the
+    model file's text — keys the cache, else the model's name).  Raises
+    :class:`TabulationError` when the model cannot be tabulated."""
+    op = operation or mech.operations[0].name
+    key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), op, friction, rtol)
+    hit = _TABS.get(key)
+    if hit is None:
+        marks: list[tuple[str, float, int]] = []
+        kind = _kind(mech, op)
+        br = mech.breaker
+        if br is not None and kind is not None:
+            win = br.closing_window if kind == "closing" else br.opening_window
+            if win is not None:
+                sgn = 1 if kind == "closing" else -1
+                for p in br.poles:
+                    marks += [(p.travel, sgn * win[0], sgn), (p.travel, sgn * win[1], sgn)]
+        try:
+            hit = TabulatedOperation(mech, op, friction=friction, rtol=rtol,
+                                     atol=rtol * ATOL / RTOL, marks=tuple(marks))
+        except TabulationError as exc:
+            hit = exc
+        if len(_TABS) >= 8:
+            _TABS.clear()
+        _TABS[key] = hit
+    if isinstance(hit, TabulationError):
+        raise hit
+    return hit
+
+
+def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
+    """The energy ledger of a tabulated run (the same books as
+    :func:`toggledyn.energy.ledger`)."""
+    s, e = run.start, run.end
+    released: dict[str, float] = {}
+    for i, f in enumerate(tab.e_list):
+        released[f.name] = float(s["e_pot"][i] - e["e_pot"][i])
+    for i, f in enumerate(tab.r_list):
+        released[f.name] = float(s["r_pot"][i] - e["r_pot"][i])
+    for i, c in enumerate(tab.c_list):
+        released[c.name] = float(s["c_pot"][i] - e["c_pot"][i])
+    g = float(np.sum(s["vg"]) - np.sum(e["vg"]))
+    if g != 0.0:
+        released["gravity"] = g
+    n, nc = tab.n, len(tab.c_list)
+    y = run.y_final
+    friction = {jf.name: float(y[2 * n + 1 + nc + j]) for j, (_, jf) in enumerate(tab.j_list)}
+    impacts: dict[str, float] = {}
+    for kind, name, _t, _y, v in run.events:
+        if kind == "impact":
+            impacts[name] = impacts.get(name, 0.0) + v
+    contacts = {c.name: float(y[2 * n + 1 + i]) for i, c in enumerate(tab.c_list)}
+    roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
+    return Ledger(released, float(sum(s["kinetic"].values())), dict(e["kinetic"]), friction,
+                  impacts, float(y[2 * n]), roles, contacts)
+
+
+def _pole_springs(tab: TabulatedOperation, mech: Mechanism, travel: str) -> list[int]:
+    from toggledyn.dynamics.coupled import _channel_bodies
+
+    bodies = _channel_bodies(mech, travel)
+    return [i for i, f in enumerate(tab.e_list) if isinstance(f, Spring) and f.role == "contact"
+            and ({f.a.split(".")[0], f.b.split(".")[0]} & bodies)]
+
+
+def breaker_numbers(tab: TabulatedOperation, run: TabRun, mech: Mechanism,
+                    kind: str) -> dict[str, float]:
+    """The breaker results of a tabulated run, by response name."""
+    br = mech.breaker
+    assert br is not None
+    ev = run.events
+    cnames = [c.name for c in tab.c_list]
+    poles: list[dict[str, float]] = []
+    wk = tab.work()
+    wk.v_in[:] = run.end["v_in"]
+    for p in br.poles:
+        touches = [x for x in ev if x[1] == p.touch and x[0] in ("touch", "impact")]
+        seps = [x for x in ev if x[1] == p.touch and x[0] == "separation"]
+        if p.touch in cnames:
+            F_end = float(run.end["c_force"][cnames.index(p.touch)])
+            closed_end = F_end > 0.0
+        else:
+            last = max((x for x in ev if x[1] == p.touch or x[1].endswith(p.touch)),
+                       key=lambda x: x[2], default=None)
+            closed_end = bool(last is not None and last[0] in ("impact", "rest"))
+            F_end = math.nan
+        springs = _pole_springs(tab, mech, p.travel)
+        marks = {x[1]: x[2] for x in ev if x[0] == "mark" and x[1].startswith(p.travel + "@")}
+        row: dict[str, float] = {"closed_end": float(closed_end)}
+        win = br.closing_window if kind == "closing" else br.opening_window
+        sgn = 1.0 if kind == "closing" else -1.0
+        avg = math.nan
+        if win is not None:
+            ta = marks.get(f"{p.travel}@{sgn * win[0]:.9g}", math.nan)
+            tb = marks.get(f"{p.travel}@{sgn * win[1]:.9g}", math.nan)
+            avg = (win[1] - win[0]) / (tb - ta) if tb > ta else math.nan
+        row["avg"] = avg
+        if kind == "closing":
+            t_touch = touches[0][2] if touches else math.nan
+            v_touch = touches[0][4] if touches and touches[0][0] == "touch" else math.nan
+            wipe = math.nan
+            if touches and springs:
+                at = tab.report(run.params, wk, touches[0][3])
+                wipe = float(at["e_len"][springs[0]] - run.end["e_len"][springs[0]])
+            if math.isnan(F_end) and springs:
+                F_end = abs(float(run.end["e_force"][springs[0]]))
+            after = [x for x in seps if touches and x[2] > t_touch]
+            retouch = touches[1:]
+            row.update(t_touch=t_touch, v_touch=v_touch, wipe=wipe, F_end=F_end,
+                       bounces=float(len(after)),
+                       bounce_dur=(retouch[-1][2] - t_touch) if retouch and after else 0.0)
+        else:
+            t_sep = seps[0][2] if seps else math.nan
+            v_sep = abs(tab.channel(p.travel, seps[0][3])[1]) if seps else math.nan
+            row.update(t_sep=t_sep, v_sep=v_sep)
+        poles.append(row)
+    stuck = run.status in ("stuck", "stalled", "lockup")
+    closed_all = all(r["closed_end"] for r in poles)
+    out: dict[str, float] = {}
+    if kind == "closing":
+        closed = closed_all and not stuck
+        primary = 0
+        rest = [x for x in ev if x[0] == "rest" and x[1].startswith("rests on ")
+                and _stop_asm(tab, x[1][len("rests on "):]) == primary]
+        rel = [x for x in ev if x[0] == "release" and x[1].startswith("leaves ")
+               and _stop_asm(tab, x[1][len("leaves "):]) == primary]
+        latched_ev = [x for x in ev if x[0] == "latched"]
+        held_end = bool(rest) and (not rel or rel[-1][2] < rest[-1][2])
+        latched = closed and (bool(latched_ev) or held_end)
+        tt = [r["t_touch"] for r in poles]
+        out.update(
+            latched=float(latched), breaker_closed=float(closed),
+            closing_time_s=max(tt) if all(map(math.isfinite, tt)) else math.nan,
+            time_to_latched_s=((latched_ev[0][2] if latched_ev else rest[-1][2])
+                               if latched else math.nan),
+            contact_speed_at_touch_m_s=float(np.mean([r["v_touch"] for r in poles])),
+            average_speed_m_s=float(np.mean([r["avg"] for r in poles])),
+            wipe_m=min(r["wipe"] for r in poles),
+            contact_force_N=min(r["F_end"] for r in poles),
+            bounce_count=max(r["bounces"] for r in poles),
+            bounce_duration_s=max(r["bounce_dur"] for r in poles))
+    else:
+        ts = [r["t_sep"] for r in poles]
+        out.update(
+            latched=0.0, breaker_closed=float(closed_all),
+            opening_time_s=max(ts) if all(map(math.isfinite, ts)) else math.nan,
+            speed_at_separation_m_s=float(np.mean([r["v_sep"] for r in poles])),
+            opening_speed_m_s=float(np.mean([r["avg"] for r in poles])))
+    return out
+
+
+def _stop_asm(tab: TabulatedOperation, name: str) -> int:
+    return next((k for k, hs in tab.s_list if hs.name == name), -1)
+
+
+def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[str],
+                        options: Mapping[str, Any], *, text: str | None = None,
+                        base: Mechanism | None = None) -> dict[str, float] | None:
+    """The named responses of design ``mech`` from the tabulated engine, or None when
+    this design or these responses need the coupled engine (see the module docstring).
+    ``base``: the model the tables are built from (default ``mech``)."""
+    if any(nm not in SUPPORTED for nm in names):
+        return None
+    if options.get("method", "adaptive") != "adaptive" or (options.get("t_end") is not None \
+            and not float(options["t_end"]) > 0):
+        return None
+    friction = options.get("friction", "coupled")
+    if friction not in ("coupled", "off"):
+        return None
+    rtol = float(options.get("rtol") or RTOL)
+    src = base if base is not None else mech
+    op = operation or src.operations[0].name
+    try:
+        tab = tabulated_for(src, op, friction=friction, rtol=rtol, text=text)
+        t_end = options.get("t_end")
+        p = tab.start(mech, t_end=None if t_end is None else float(t_end))
+    except TabulationError:
+        return None
+    run = tab.run(p)
+    if run.status in ("range", "max_steps", "failed", "max_events"):
+        return None
+    if run.status == "selflock":
+        from toggledyn.errors import SimulationError
+
+        raise SimulationError(f"operation {op!r}: joint friction has no consistent solution "
+                              "(the mechanism self-locks); lower the friction coefficients "
+                              "or pin radii, or move the dead centre")
+    if run.status == "start":
+        from toggledyn.errors import ModelError
+
+        raise ModelError("the start lies beyond a hard stop; start inside the allowed range",
+                         f"operation {op}")
+    book = ledger_of(tab, run, mech)
+    kind = _kind(mech, op)
+    brk = breaker_numbers(tab, run, mech, kind) if kind is not None and any(
+        nm in _BREAKER for nm in names) else {}
+    out: dict[str, float] = {}
+    n = tab.n
+    for name in names:
+        if name in _BREAKER:
+            if kind is None:
+                return None
+            if name == "efficiency_eq5_pct":
+                v = (book.paper().efficiency_eq5_pct if book.by_role("closing") > 0
+                     else math.nan)
+            else:
+                v = brk.get(name, math.nan)
+        elif name == "closed":
+            v = 1.0 if run.status in ("rest", "stop") else 0.0
+        elif name == "t_final_s":
+            v = run.t_final
+        elif name == "theta_final":
+            v = float(run.y_final[0])
+        elif name == "omega_final":
+            v = 0.0 if run.end["held"][0] else float(run.y_final[n])
+        elif name == "energy_released_J":
+            v = book.total_released
+        elif name == "closing_spring_energy_J":
+            springs = options.get("closing_springs")
+            if springs:
+                v = sum(book.released.get(s, 0.0) for s in springs)
+            else:
+                has = any(r == "closing" for r in book.roles.values())
+                v = book.by_role("closing") if has else math.nan
+        elif name == "kinetic_energy_max_J":
+            v = run.kinetic_max
+        elif name == "friction_loss_J":
+            v = sum(book.friction.values())
+        elif name == "impact_loss_J":
+            v = sum(book.impacts.values())
+        elif name == "impacts":
+            v = float(sum(1 for x in run.events if x[0] == "impact"))
+        elif name == "closure_residual_rel":
+            v = book.residual_rel
+        elif name == "energy_margin_pct":
+            v = book.paper().margin_pct if book.by_role("closing") > 0 else math.nan
+        else:  # pragma: no cover - SUPPORTED guards
+            return None
+        out[name] = float(v)
+    return out
+
+
+_BREAKER = {"latched", "breaker_closed", "closing_time_s", "time_to_latched_s",
+            "contact_speed_at_touch_m_s", "average_speed_m_s", "wipe_m", "contact_force_N",
+            "bounce_count", "bounce_duration_s", "opening_time_s", "opening_speed_m_s",
+            "speed_at_separation_m_s", "efficiency_eq5_pct"}

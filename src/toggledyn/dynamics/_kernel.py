@@ -1,0 +1,1177 @@
+"""Compiled kernel of the tabulated coupled engine (:mod:`toggledyn.dynamics.tabulated`).
+
+Everything here is plain numbers and arrays, compiled by numba: the coupled equations
+of motion of the assemblies from their tabulated kinematic coefficients (cubic splines
+in each assembly's coordinate), the force laws of springs, dampers, torsion springs and
+compliant contacts, Coulomb joint friction from the tabulated reaction maps, and an
+adaptive Dormand–Prince 5(4) integrator with event location (impacts, latches, rest on a
+stop and release, friction stall and stick, contact touch and separation, travel marks,
+lock-up).  The physics and the event rules are those of
+:mod:`toggledyn.dynamics.coupled`; this module only makes them fast.
+
+Units: SI throughout (m, rad, s, N, N·m, J).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+#: the compiled model shared by every design (geometry, tables, topology)
+#: (counts; first rows of each block in MI/MF; MI int table, MF float table, spline
+#: coefficients).  Blocks and their columns: see :data:`BLOCKS`.
+Model = namedtuple("Model", [
+    "n", "nc", "nj", "ny", "ne", "nr", "ns", "nl", "nmk", "nch", "np_",
+    "ra", "rp", "re", "rr", "rc", "rs", "rj", "rl", "rk", "rh",
+    "MI", "MF", "coef",
+])
+
+#: row block → (int columns, float columns) of :class:`Model`'s tables (one model array
+#: per field would cost a reference-count update per field on every call)
+BLOCKS = {
+    "ra": (("tab_off", "tab_nint", "tab_ncol", "ncol_rhs", "col_I", "col_C", "col_Vg",
+            "col_Mg", "nlam", "lam_off", "col_Lg", "col_La", "col_Lw", "fric", "ncol_nofric",
+            "j_first", "j_end"),
+           ("tab_lo", "tab_h")),
+    "rp": (("p_asm", "p_col", "p_lam"), ("p_fix_x", "p_fix_y")),
+    "re": (("e_kind", "e_mode", "e_pa", "e_pb"), ()),
+    "rr": (("r_kind", "r_asm", "r_col", "r_lam"), ("r_const",)),
+    "rc": (("c_pa", "c_pb", "c_hasaxis"), ("c_axis_x", "c_axis_y")),
+    "rs": (("s_asm", "s_col"), ()),
+    "rj": (("j_asm", "j_col", "j_row", "j_kind", "j_G"), ()),
+    "rl": (("l_asm", "l_dir"), ("l_theta",)),
+    "rk": (("ch_asm", "ch_col"), ()),
+    "rh": (("mk_ch", "mk_dir"), ("mk_level",)),
+}
+
+#: the parameters of one design (force laws, friction, stops, start, settings)
+Params = namedtuple("Params", [
+    "e_par", "r_par", "c_par", "j_par", "s_par", "theta0", "omega0", "tf",
+    "rtol", "atol", "max_events", "max_steps",
+])
+
+# event kinds recorded by the kernel
+EV_IMPACT, EV_LATCHED, EV_REST, EV_RELEASE, EV_STALL, EV_STUCK = 0, 1, 2, 3, 4, 5
+EV_TOUCH, EV_SEPARATION, EV_MARK, EV_LOCKUP, EV_TEND, EV_BREAKAWAY = 6, 7, 8, 9, 10, 11
+EV_STALLED = 12
+# run status
+ST_TEND, ST_REST, ST_LOCKUP, ST_STUCK, ST_STALLED, ST_MAXEV = 0, 1, 2, 3, 4, 5
+ST_RANGE, ST_SELFLOCK, ST_START, ST_MAXSTEP, ST_FAILED = 6, 7, 8, 9, 10
+# condition kinds
+C_IMPACT, C_ARM, C_LOCKUP, C_STALL, C_TOUCH, C_PART, C_MARK, C_RELEASE = 0, 1, 2, 3, 4, 5, 6, 7
+
+MAX_EV = 512
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, fastmath=True)
+def interp(m, k, theta, ncol, out):
+    """Columns 0..ncol-1 of assembly k's table at theta into out[k, :]; False when
+    theta lies outside the tabulated range."""
+    h = m.MF[m.ra + k, 1]
+    x = (theta - m.MF[m.ra + k, 0]) / h
+    nint = m.MI[m.ra + k, 1]
+    ok = True
+    if not (x >= 0.0 and x <= nint):
+        ok = False
+    i = math.floor(x) if ok else 0
+    if i >= nint:
+        i = nint - 1
+    if i < 0:
+        i = 0
+    dx = theta - (m.MF[m.ra + k, 0] + i * h)
+    nc = m.MI[m.ra + k, 2]
+    base = m.MI[m.ra + k, 0] + i * 4 * nc
+    c = m.coef
+    for j in range(ncol):
+        out[k, j] = ((c[base + j] * dx + c[base + nc + j]) * dx
+                     + c[base + 2 * nc + j]) * dx + c[base + 3 * nc + j]
+    return ok
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _point(m, vals, ip, omega):
+    """Position, velocity (m, m/s) and dP/dθ of point ip."""
+    k = m.MI[m.rp + ip, 0]
+    if k < 0:
+        return m.MF[m.rp + ip, 0], m.MF[m.rp + ip, 1], 0.0, 0.0, 0.0, 0.0
+    c = m.MI[m.rp + ip, 1]
+    dx, dy = vals[k, c + 2], vals[k, c + 3]
+    return vals[k, c], vals[k, c + 1], dx * omega[k], dy * omega[k], dx, dy
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _apply(m, vals, ip, fx, fy, Mg, fp):
+    """A force (fx, fy) N at point ip: its generalized moment, and the point's net
+    force (for the reaction maps, applied once per point)."""
+    k = m.MI[m.rp + ip, 0]
+    if k < 0:
+        return
+    c = m.MI[m.rp + ip, 1]
+    Mg[k] += fx * vals[k, c + 2] + fy * vals[k, c + 3]
+    fp[2 * ip] += fx
+    fp[2 * ip + 1] += fy
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def spring_law(mode, k, L0, gap, delta_len):
+    """(tension N, potential J) of a linear spring at length L (delta_len = L − L0)."""
+    if mode == 0:
+        x = delta_len
+        return k * x, 0.5 * k * x * x
+    if mode == 1:
+        x = delta_len - gap
+        if x <= 0.0:
+            return 0.0, 0.0
+        return k * x, 0.5 * k * x * x
+    x = -delta_len - gap
+    if x <= 0.0:
+        return 0.0, 0.0
+    return -k * x, 0.5 * k * x * x
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def forces(m, p, w, y, friction, want_lam):
+    """Everything at state y: generalized moments Mg (with the coupling forces), θ''
+    per assembly (alpha; with friction when ``friction``), multipliers lam, friction
+    magnitudes F, contact dissipation powers Pc; returns (potential J, damper power W,
+    status: 0 ok, 1 outside the tables, 2 friction self-lock)."""
+    held, direction, v_in, vals, Mg, lamQ = w.held, w.direction, w.v_in, w.vals, w.Mg, w.lamQ
+    lam, F, Flast, alpha, Ivec, Pc, out_power = w.lam, w.F, w.Flast, w.alpha, w.Ivec, w.Pc, w.pw
+    fp = w.fp
+    for i in range(fp.shape[0]):
+        fp[i] = 0.0
+    n = m.n
+    omega = y[n:2 * n]
+    status = 0
+    for k in range(n):
+        ncol = m.MI[m.ra + k, 3] if want_lam else m.MI[m.ra + k, 14]
+        if not interp(m, k, y[k], ncol, vals):
+            status = 1
+        Mg[k] = vals[k, m.MI[m.ra + k, 7]]
+        Ivec[k] = vals[k, m.MI[m.ra + k, 4]]
+    V = 0.0
+    for k in range(n):
+        V += vals[k, m.MI[m.ra + k, 6]]
+    nl = lamQ.shape[0]
+    for r in range(nl):
+        lamQ[r] = 0.0
+    for k in range(n):
+        if want_lam and m.MI[m.ra + k, 13] and m.MI[m.ra + k, 10] >= 0:
+            off = m.MI[m.ra + k, 9]
+            for r in range(m.MI[m.ra + k, 8]):
+                lamQ[off + r] = vals[k, m.MI[m.ra + k, 10] + r]
+    Pd = 0.0
+    # two-point springs and dampers
+    for e in range(m.ne):
+        xa, ya, vxa, vya, _, _ = _point(m, vals, m.MI[m.re + e, 2], omega)
+        xb, yb, vxb, vyb, _, _ = _point(m, vals, m.MI[m.re + e, 3], omega)
+        dx, dy = xb - xa, yb - ya
+        L = math.sqrt(dx * dx + dy * dy)
+        ex, ey = dx / L, dy / L
+        rate = ex * (vxb - vxa) + ey * (vyb - vya)
+        if m.MI[m.re + e, 0] == 0:
+            ften, pot = spring_law(m.MI[m.re + e, 1], p.e_par[e, 0], p.e_par[e, 1], p.e_par[e, 2],
+                                   L - p.e_par[e, 1])
+            V += pot
+        else:
+            ften = p.e_par[e, 3] * rate
+            Pd += ften * rate
+        # tension pulls b towards a: force on a along +e, on b along -e
+        _apply(m, vals, m.MI[m.re + e, 2], ften * ex, ften * ey, Mg, fp)
+        _apply(m, vals, m.MI[m.re + e, 3], -ften * ex, -ften * ey, Mg, fp)
+    # torsion springs and rotary dampers on joints
+    for r_ in range(m.nr):
+        k = m.MI[m.rr + r_, 1]
+        if k < 0:
+            ang, rc = m.MF[m.rr + r_, 0], 0.0
+        else:
+            ang, rc = vals[k, m.MI[m.rr + r_, 2]], vals[k, m.MI[m.rr + r_, 2] + 1]
+        if m.MI[m.rr + r_, 0] == 0:
+            d = ang - p.r_par[r_, 1]
+            tau = -p.r_par[r_, 0] * d
+            V += 0.5 * p.r_par[r_, 0] * d * d
+        else:
+            wr = rc * omega[k] if k >= 0 else 0.0
+            tau = -p.r_par[r_, 2] * wr
+            Pd += -tau * wr
+        if k >= 0:
+            Mg[k] += tau * rc
+            cl = m.MI[m.rr + r_, 3]
+            if cl >= 0 and want_lam:
+                off = m.MI[m.ra + k, 9]
+                for r in range(m.MI[m.ra + k, 8]):
+                    lamQ[off + r] += tau * vals[k, cl + r]
+    # compliant contacts
+    for c in range(m.nc):
+        xa, ya, vxa, vya, _, _ = _point(m, vals, m.MI[m.rc + c, 0], omega)
+        xb, yb, vxb, vyb, _, _ = _point(m, vals, m.MI[m.rc + c, 1], omega)
+        dx, dy = xb - xa, yb - ya
+        if m.MI[m.rc + c, 2]:
+            ex, ey = m.MF[m.rc + c, 0], m.MF[m.rc + c, 1]
+            gap = ex * dx + ey * dy - p.c_par[c, 3]
+        else:
+            L = math.sqrt(dx * dx + dy * dy)
+            if L > 0:
+                ex, ey = dx / L, dy / L
+            else:
+                ex, ey = 1.0, 0.0
+            gap = L - p.c_par[c, 3]
+        rate = ex * (vxb - vxa) + ey * (vyb - vya)
+        pen = -gap
+        Fc = 0.0
+        pw = 0.0
+        if pen > 0:
+            kk, ne, chi = p.c_par[c, 0], p.c_par[c, 1], p.c_par[c, 2]
+            kd = kk * (pen if ne == 1.0 else pen ** ne)
+            Fc = kd * (1.0 + chi * (-rate) / v_in[c])
+            if Fc < 0.0:
+                Fc = 0.0
+            V += kd * pen / (ne + 1.0)
+            pw = (Fc - kd) * (-rate)
+            if pw < 0.0:
+                pw = 0.0
+        Pc[c] = pw
+        _apply(m, vals, m.MI[m.rc + c, 0], -Fc * ex, -Fc * ey, Mg, fp)
+        _apply(m, vals, m.MI[m.rc + c, 1], Fc * ex, Fc * ey, Mg, fp)
+    if want_lam:  # the net force at each point through its reaction map
+        for ip in range(m.np_):
+            k = m.MI[m.rp + ip, 0]
+            cl = m.MI[m.rp + ip, 2]
+            if k < 0 or cl < 0:
+                continue
+            fx, fy = fp[2 * ip], fp[2 * ip + 1]
+            if fx == 0.0 and fy == 0.0:
+                continue
+            off = m.MI[m.ra + k, 9]
+            nlk = m.MI[m.ra + k, 8]
+            for r in range(nlk):
+                lamQ[off + r] += fx * vals[k, cl + r] + fy * vals[k, cl + nlk + r]
+    # accelerations (with friction: the consistent Coulomb loads by fixed point)
+    for k in range(n):
+        I = Ivec[k]
+        C = vals[k, m.MI[m.ra + k, 5]]
+        om = omega[k]
+        a0 = (Mg[k] - C * om * om) / I
+        alpha[k] = a0
+        if not (friction and m.MI[m.ra + k, 13]) or held[k]:
+            continue
+        off = m.MI[m.ra + k, 9]
+        nlk = m.MI[m.ra + k, 8]
+        cLa, cLw = m.MI[m.ra + k, 11], m.MI[m.ra + k, 12]
+        j0, j1 = m.MI[m.ra + k, 15], m.MI[m.ra + k, 16]
+        sgn = w.sg
+        for j in range(j0, j1):  # friction opposes each joint's relative motion
+            rt = vals[k, m.MI[m.rj + j, 1]]
+            s_ = rt * direction[k]
+            sgn[j] = -1.0 if s_ > 0 else (1.0 if s_ < 0 else 0.0)
+        om2 = om * om
+        it = 0
+        while True:
+            it += 1
+            Mf = 0.0
+            for j in range(j0, j1):
+                Mf += vals[k, m.MI[m.rj + j, 1]] * sgn[j] * Flast[j]
+            a = a0 + Mf / I
+            for r in range(nlk):
+                lam[off + r] = lamQ[off + r] + vals[k, cLa + r] * a + vals[k, cLw + r] * om2
+            for j in range(j0, j1):
+                fs = sgn[j] * Flast[j]
+                if fs != 0.0:
+                    cg = m.MI[m.rj + j, 4]
+                    for r in range(nlk):
+                        lam[off + r] += vals[k, cg + r] * fs
+            dmax = 0.0
+            fmax = 0.0
+            for j in range(j0, j1):
+                row = off + m.MI[m.rj + j, 2]
+                if m.MI[m.rj + j, 3] == 0:
+                    load = math.sqrt(lam[row] * lam[row] + lam[row + 1] * lam[row + 1])
+                else:
+                    load = abs(lam[row])
+                    ln = p.j_par[j, 4]
+                    if ln > 0:
+                        lm = 2.0 * abs(lam[row + 1]) / ln
+                        if lm > load:
+                            load = lm
+                Fn = p.j_par[j, 0] * p.j_par[j, 2] * load
+                if p.j_par[j, 3] != 0.0:
+                    Fn += p.j_par[j, 3] * abs(vals[k, m.MI[m.rj + j, 1]] * om)
+                dd = abs(Fn - Flast[j])
+                if dd > dmax:
+                    dmax = dd
+                if Fn > fmax:
+                    fmax = Fn
+                Flast[j] = Fn
+            if dmax <= 1e-10 * (1.0 + fmax):
+                break
+            if it > 200 or fmax > 1e12:
+                status = 2
+                break
+        # final consistent acceleration with the converged loads
+        Mf = 0.0
+        for j in range(j0, j1):
+            Mf += vals[k, m.MI[m.rj + j, 1]] * sgn[j] * Flast[j]
+            F[j] = Flast[j]
+        alpha[k] = a0 + Mf / I
+    for k in range(n):
+        if held[k]:
+            alpha[k] = 0.0
+    out_power[0] = Pd
+    out_power[1] = V
+    return V, status
+
+
+Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
+                           "pw", "held", "direction", "v_in", "mk_base", "fp", "sg"])
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def rhs(m, p, w, y, dy, friction):
+    """dy/dt at y; returns the forces' status (0 ok)."""
+    st = forces(m, p, w, y, friction, friction)[1]
+    n = m.n
+    for i in range(dy.shape[0]):
+        dy[i] = 0.0
+    for k in range(n):
+        if w.held[k]:
+            continue
+        dy[k] = y[n + k]
+        dy[n + k] = w.alpha[k]
+    dy[2 * n] = w.pw[0]
+    for c in range(m.nc):
+        dy[2 * n + 1 + c] = w.Pc[c]
+    if friction:
+        for j in range(m.nj):
+            k = m.MI[m.rj + j, 0]
+            if m.MI[m.ra + k, 13] and not w.held[k]:
+                dy[2 * n + 1 + m.nc + j] = w.F[j] * abs(w.vals[k, m.MI[m.rj + j, 1]] * y[n + k])
+    return st
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def moment_nofric(m, p, w, y, k):
+    """Generalized moment of assembly k at y without friction (N·m or N)."""
+    forces(m, p, w, y, False, False)
+    return w.Mg[k]
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def stick_check(m, p, w, y, k):
+    """(sticks, |M|, static capacity) of assembly k at rest at y."""
+    forces(m, p, w, y, False, True)
+    M = w.Mg[k]
+    if M == 0.0:
+        return True, 0.0, 0.0
+    d = 1.0 if M > 0 else -1.0
+    if not m.MI[m.ra + k, 13]:
+        return False, abs(M), 0.0
+    off = m.MI[m.ra + k, 9]
+    nlk = m.MI[m.ra + k, 8]
+    # at rest (θ'' = 0, θ' = 0) with friction opposing the tendency d, static coefficients
+    Fs = np.zeros(m.nj)
+    for _it in range(300):
+        for r in range(nlk):
+            w.lam[off + r] = w.lamQ[off + r]
+        for j in range(m.nj):
+            if m.MI[m.rj + j, 0] != k:
+                continue
+            rt = w.vals[k, m.MI[m.rj + j, 1]]
+            s = rt * d
+            sg = -1.0 if s > 0 else (1.0 if s < 0 else 0.0)
+            if sg != 0.0 and Fs[j] != 0.0:
+                for r in range(nlk):
+                    w.lam[off + r] += w.vals[k, m.MI[m.rj + j, 4] + r] * sg * Fs[j]
+        dmax = 0.0
+        fmax = 0.0
+        for j in range(m.nj):
+            if m.MI[m.rj + j, 0] != k:
+                continue
+            row = off + m.MI[m.rj + j, 2]
+            if m.MI[m.rj + j, 3] == 0:
+                load = math.sqrt(w.lam[row] ** 2 + w.lam[row + 1] ** 2)
+            else:
+                load = abs(w.lam[row])
+                ln = p.j_par[j, 4]
+                if ln > 0:
+                    lm = 2.0 * abs(w.lam[row + 1]) / ln
+                    if lm > load:
+                        load = lm
+            Fn = p.j_par[j, 1] * p.j_par[j, 2] * load
+            dd = abs(Fn - Fs[j])
+            if dd > dmax:
+                dmax = dd
+            if Fn > fmax:
+                fmax = Fn
+            Fs[j] = Fn
+        if dmax <= 1e-12 * (1.0 + fmax):
+            break
+    cap = 0.0
+    for j in range(m.nj):
+        if m.MI[m.rj + j, 0] == k:
+            cap += Fs[j] * abs(w.vals[k, m.MI[m.rj + j, 1]])
+    return abs(M) <= cap, abs(M), cap
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def refresh(m, p, w, y):
+    """Bring the tables (w.vals) and the frictionless moments (w.Mg) up to state y."""
+    forces(m, p, w, y, False, False)
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def cond_value(m, p, w, y, kind, idx, k):
+    """Value of one event condition at y; w.vals and w.Mg must be current for y (the
+    last right-hand side evaluated, or :func:`refresh`)."""
+    n = m.n
+    if kind in (C_IMPACT, C_ARM):
+        return w.vals[k, m.MI[m.rs + idx, 1]] - p.s_par[idx, 3]
+    if kind == C_LOCKUP:
+        return y[k] - m.MF[m.rl + idx, 0]
+    if kind == C_STALL:
+        return y[n + k]
+    if kind in (C_TOUCH, C_PART):
+        return contact_gap_vals(m, p, w.vals, y, idx)[0]
+    if kind == C_MARK:
+        ch = m.MI[m.rh + idx, 0]
+        kk = m.MI[m.rk + ch, 0]
+        return w.vals[kk, m.MI[m.rk + ch, 1]] - w.mk_base[idx] - m.MF[m.rh + idx, 0]
+    # release of a held assembly: idx = the stop it rests on, or -1 (held by friction)
+    if idx >= 0:
+        return w.vals[k, m.MI[m.rs + idx, 1] + 1] * w.Mg[k]
+    _sticks, Mabs, cap = stick_check(m, p, w, y, k)
+    refresh(m, p, w, y)
+    return Mabs - cap
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
+    """:func:`cond_value` of every active condition at y into out (w current for y),
+    in one call: conditions are checked after every step."""
+    n = m.n
+    vals = w.vals
+    for i in range(ckind.shape[0]):
+        if not active[i]:
+            continue
+        kind, idx, k = ckind[i], cidx[i], casm[i]
+        if kind in (C_IMPACT, C_ARM):
+            out[i] = vals[k, m.MI[m.rs + idx, 1]] - p.s_par[idx, 3]
+        elif kind == C_LOCKUP:
+            out[i] = y[k] - m.MF[m.rl + idx, 0]
+        elif kind == C_STALL:
+            out[i] = y[n + k]
+        elif kind in (C_TOUCH, C_PART):
+            pa, pb = m.MI[m.rc + idx, 0], m.MI[m.rc + idx, 1]
+            ka, kb = m.MI[m.rp + pa, 0], m.MI[m.rp + pb, 0]
+            if ka < 0:
+                xa, ya = m.MF[m.rp + pa, 0], m.MF[m.rp + pa, 1]
+            else:
+                cc = m.MI[m.rp + pa, 1]
+                xa, ya = vals[ka, cc], vals[ka, cc + 1]
+            if kb < 0:
+                xb, yb = m.MF[m.rp + pb, 0], m.MF[m.rp + pb, 1]
+            else:
+                cc = m.MI[m.rp + pb, 1]
+                xb, yb = vals[kb, cc], vals[kb, cc + 1]
+            dx, dy = xb - xa, yb - ya
+            if m.MI[m.rc + idx, 2]:
+                out[i] = m.MF[m.rc + idx, 0] * dx + m.MF[m.rc + idx, 1] * dy - p.c_par[idx, 3]
+            else:
+                out[i] = math.sqrt(dx * dx + dy * dy) - p.c_par[idx, 3]
+        elif kind == C_MARK:
+            ch = m.MI[m.rh + idx, 0]
+            kk = m.MI[m.rk + ch, 0]
+            out[i] = vals[kk, m.MI[m.rk + ch, 1]] - w.mk_base[idx] - m.MF[m.rh + idx, 0]
+        elif idx >= 0:
+            out[i] = vals[k, m.MI[m.rs + idx, 1] + 1] * w.Mg[k]
+        else:
+            _sticks, Mabs, cap = stick_check(m, p, w, y, k)
+            refresh(m, p, w, y)
+            out[i] = Mabs - cap
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def contact_gap_vals(m, p, vals, y, c):
+    """(gap m, rate m/s) of contact c at y, the tables in vals current for y."""
+    n = m.n
+    omega = y[n:2 * n]
+    xa, ya, vxa, vya, _, _ = _point(m, vals, m.MI[m.rc + c, 0], omega)
+    xb, yb, vxb, vyb, _, _ = _point(m, vals, m.MI[m.rc + c, 1], omega)
+    dx, dy = xb - xa, yb - ya
+    if m.MI[m.rc + c, 2]:
+        ex, ey = m.MF[m.rc + c, 0], m.MF[m.rc + c, 1]
+        gap = ex * dx + ey * dy - p.c_par[c, 3]
+    else:
+        L = math.sqrt(dx * dx + dy * dy)
+        ex, ey = (dx / L, dy / L) if L > 0 else (1.0, 0.0)
+        gap = L - p.c_par[c, 3]
+    return gap, ex * (vxb - vxa) + ey * (vyb - vya)
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def contact_gap(m, p, w, y, c):
+    """(gap m, rate m/s) of contact c at y."""
+    for k in range(m.n):
+        interp(m, k, y[k], m.MI[m.ra + k, 3], w.vals)
+    return contact_gap_vals(m, p, w.vals, y, c)
+
+
+# Dormand–Prince 5(4) tableau
+A21 = 1 / 5
+A31, A32 = 3 / 40, 9 / 40
+A41, A42, A43 = 44 / 45, -56 / 15, 32 / 9
+A51, A52, A53, A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+A61, A62, A63, A64, A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+B1, B3, B4, B5, B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+E1, E3, E4, E5, E6, E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525,
+                          -1 / 40)
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def _hermite(y0, f0, y1, f1, h, s, out):
+    """Cubic Hermite interpolant on a step of length h at fraction s."""
+    s2 = s * s
+    s3 = s2 * s
+    h00 = 2 * s3 - 3 * s2 + 1
+    h10 = s3 - 2 * s2 + s
+    h01 = -2 * s3 + 3 * s2
+    h11 = s3 - s2
+    for i in range(out.shape[0]):
+        out[i] = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i]
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
+    """Integrate one operation of one design.
+
+    Fills the event log (kind, index, t, state, value) and ``track`` (0: largest kinetic
+    energy J, 1: largest |energy closure| J, 2: total energy at the start J, 3 + j:
+    largest load of friction joint j N); returns (status, number of events, t_final,
+    final state, accepted steps)."""
+    n = m.n
+    ny = m.ny
+    nc = m.nc
+    y = np.zeros(ny)
+    for k in range(n):
+        y[k] = p.theta0[k]
+        y[n + k] = p.omega0[k]
+        w.held[k] = False
+        w.direction[k] = 1.0
+    for c in range(nc):
+        w.v_in[c] = p.c_par[c, 4]
+    for j in range(m.nj):
+        w.Flast[j] = 0.0
+    ns = m.ns
+    armed = np.zeros(ns, np.bool_)
+    held_stop = np.full(n, -2)  # -2 free, -1 held by friction, s ≥ 0 held on stop s
+    nev = 0
+    # ---- conditions
+    nl = m.nl
+    nmk = m.nmk
+    ncond = 2 * ns + nl + n + 2 * nc + nmk + n
+    ckind = np.zeros(ncond, np.int64)
+    cidx = np.zeros(ncond, np.int64)
+    casm = np.zeros(ncond, np.int64)
+    cdir = np.zeros(ncond, np.int64)
+    q = 0
+    for s in range(ns):
+        ckind[q], cidx[q], casm[q], cdir[q] = C_IMPACT, s, m.MI[m.rs + s, 0], -1
+        q += 1
+        ckind[q], cidx[q], casm[q], cdir[q] = C_ARM, s, m.MI[m.rs + s, 0], 1
+        q += 1
+    for li in range(nl):
+        ckind[q], cidx[q], casm[q], cdir[q] = C_LOCKUP, li, m.MI[m.rl + li, 0], m.MI[m.rl + li, 1]
+        q += 1
+    for k in range(n):
+        ckind[q], cidx[q], casm[q], cdir[q] = C_STALL, k, k, 0
+        q += 1
+    for c in range(nc):
+        ckind[q], cidx[q], casm[q], cdir[q] = C_TOUCH, c, -1, -1
+        q += 1
+        ckind[q], cidx[q], casm[q], cdir[q] = C_PART, c, -1, 1
+        q += 1
+    for i in range(nmk):
+        ckind[q], cidx[q], casm[q], cdir[q] = C_MARK, i, -1, m.MI[m.rh + i, 1]
+        q += 1
+    for k in range(n):
+        ckind[q], cidx[q], casm[q], cdir[q] = C_RELEASE, -1, k, 1
+        q += 1
+    marked = np.zeros(nmk, np.bool_)
+    side = np.zeros(ncond)  # forced start side after an event (0: none)
+    gs = np.zeros(ncond)
+    ge = np.zeros(ncond)
+    active = np.zeros(ncond, np.bool_)
+    # ---- start on a stop / latch state
+    refresh(m, p, w, y)
+    for i in range(m.nmk):  # travel marks are measured from the start
+        ch = m.MI[m.rh + i, 0]
+        w.mk_base[i] = w.vals[m.MI[m.rk + ch, 0], m.MI[m.rk + ch, 1]]
+    for s in range(ns):
+        k = m.MI[m.rs + s, 0]
+        g0 = cond_value(m, p, w, y, C_IMPACT, s, k)
+        armed[s] = p.s_par[s, 2] == 0.0
+        if armed[s] and g0 < -1e-12:
+            return ST_START, nev, 0.0, y, 0
+        if not armed[s] and g0 >= 0:
+            armed[s] = True
+    dy0 = np.zeros(ny)
+    k1 = np.zeros(ny)
+    k2 = np.zeros(ny)
+    k3 = np.zeros(ny)
+    k4 = np.zeros(ny)
+    k5 = np.zeros(ny)
+    k6 = np.zeros(ny)
+    k7 = np.zeros(ny)
+    yt = np.zeros(ny)
+    y1 = np.zeros(ny)
+    yi = np.zeros(ny)
+    t = 0.0
+    tf = p.tf
+    status = ST_TEND
+    released_now = np.zeros(n, np.bool_)
+    h = 0.0
+    steps = 0
+    E0 = 0.0
+    first_piece = True
+    e_imp = 0.0
+    integrated = False
+    for _round in range(p.max_events):
+        # ---- held / stalled assemblies at zero speed
+        for k in range(n):
+            if released_now[k]:
+                continue
+            if m.MI[m.ra + k, 13] and friction and y[n + k] == 0.0 and not w.held[k]:
+                sticks, Mabs, cap = stick_check(m, p, w, y, k)
+                if sticks:
+                    w.held[k] = True
+                    held_stop[k] = -1
+                    if nev < MAX_EV:
+                        ev_kind[nev] = EV_STUCK if t == 0.0 else EV_STALLED
+                        ev_idx[nev] = k
+                        ev_t[nev] = t
+                        ev_y[nev, :] = y
+                        ev_v[nev] = cap - Mabs
+                        nev += 1
+                else:
+                    w.direction[k] = 1.0 if moment_nofric(m, p, w, y, k) > 0 else -1.0
+            elif y[n + k] != 0.0:
+                w.direction[k] = 1.0 if y[n + k] > 0 else -1.0
+        for k in range(n):
+            released_now[k] = False
+        allheld = True
+        for k in range(n):
+            if not w.held[k]:
+                allheld = False
+        if allheld:
+            status = (ST_STUCK if not integrated else ST_STALLED) if held_stop[0] == -1 \
+                else ST_REST
+            break
+        # ---- active conditions and their start values
+        refresh(m, p, w, y)
+        for i in range(ncond):
+            kd = ckind[i]
+            ka = casm[i]
+            act = True
+            if ka >= 0 and w.held[ka] and kd != C_RELEASE:
+                act = False
+            if kd == C_IMPACT and not armed[cidx[i]]:
+                act = False
+            if kd == C_ARM and (armed[cidx[i]] or p.s_par[cidx[i], 2] == 0.0):
+                act = False
+            if kd == C_STALL and not (m.MI[m.ra + ka, 13] and friction):
+                act = False
+            if kd == C_MARK and marked[cidx[i]]:
+                act = False
+            if kd == C_RELEASE:
+                if not w.held[ka]:
+                    act = False
+                else:
+                    cidx[i] = held_stop[ka]
+            active[i] = act
+            if act:
+                g = cond_value(m, p, w, y, kd, cidx[i], ka)
+                if side[i] != 0.0:
+                    g = side[i] * 1e-300
+                elif g == 0.0:
+                    if kd == C_STALL:
+                        g = w.direction[ka] * 1e-300
+                    elif cdir[i] != 0:
+                        g = -cdir[i] * 1e-300
+                gs[i] = g
+        for i in range(ncond):
+            side[i] = 0.0
+        # ---- E0 and the first derivative
+        st = rhs(m, p, w, y, dy0, friction)
+        if st == 1:
+            return ST_RANGE, nev, t, y, steps
+        if st == 2:
+            return ST_SELFLOCK, nev, t, y, steps
+        if first_piece:
+            Vs, _ = forces(m, p, w, y, False, False)
+            T0 = 0.0
+            for k in range(n):
+                T0 += 0.5 * w.Ivec[k] * y[n + k] ** 2
+            E0 = T0 + Vs
+            track[2] = E0
+            rhs(m, p, w, y, dy0, friction)
+            first_piece = False
+        if h == 0.0:
+            sc = 0.0
+            fn = 0.0
+            for i in range(ny):
+                s_ = p.atol + p.rtol * abs(y[i])
+                sc += (y[i] / s_) ** 2
+                fn += (dy0[i] / s_) ** 2
+            sc = math.sqrt(sc / ny)
+            fn = math.sqrt(fn / ny)
+            h = 0.01 * sc / fn if fn > 1e-5 and sc > 1e-5 else 1e-6
+            if h > 1e-4 * tf:
+                h = 1e-4 * tf
+        # ---- steps up to the next event
+        fired_t = -1.0
+        ended = False
+        while True:
+            if t >= tf:
+                ended = True
+                break
+            if h > tf - t:
+                h = tf - t
+            if h > 0.02 * tf:
+                h = 0.02 * tf
+            if steps > p.max_steps:
+                return ST_MAXSTEP, nev, t, y, steps
+            for i in range(ny):
+                k1[i] = dy0[i]
+            for i in range(ny):
+                yt[i] = y[i] + h * A21 * k1[i]
+            rhs(m, p, w, yt, k2, friction)
+            for i in range(ny):
+                yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
+            rhs(m, p, w, yt, k3, friction)
+            for i in range(ny):
+                yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+            rhs(m, p, w, yt, k4, friction)
+            for i in range(ny):
+                yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+            rhs(m, p, w, yt, k5, friction)
+            for i in range(ny):
+                yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
+                                    + A65 * k5[i])
+            rhs(m, p, w, yt, k6, friction)
+            for i in range(ny):
+                y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i]
+                                    + B6 * k6[i])
+            st = rhs(m, p, w, y1, k7, friction)
+            err = 0.0
+            for i in range(ny):
+                e_ = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i]
+                          + E7 * k7[i])
+                s_ = p.atol + p.rtol * max(abs(y[i]), abs(y1[i]))
+                err += (e_ / s_) ** 2
+            err = math.sqrt(err / ny)
+            steps += 1
+            if st == 2 or not (err <= 1.0) or st == 1:
+                if st == 1 and h < 1e-14 * max(1.0, t):
+                    return ST_RANGE, nev, t, y, steps
+                if st == 2 and h < 1e-14 * max(1.0, t):
+                    return ST_SELFLOCK, nev, t, y, steps
+                fac = 0.9 * err ** -0.2 if err > 0 and math.isfinite(err) else 0.2
+                if fac < 0.2:
+                    fac = 0.2
+                h *= fac
+                if h < 1e-15 * max(1.0, t):
+                    return ST_FAILED, nev, t, y, steps
+                continue
+            integrated = True
+            # ---- event detection on the accepted step
+            tmin = 2.0 * tf + 1.0
+            anyc = False
+            cond_all(m, p, w, y1, active, ckind, cidx, casm, ge)
+            for i in range(ncond):
+                if not active[i]:
+                    continue
+                g1 = ge[i]
+                g0 = gs[i]
+                d = cdir[i]
+                cr = False
+                if d < 0:
+                    cr = g0 > 0 and g1 <= 0
+                elif d > 0:
+                    cr = g0 < 0 and g1 >= 0
+                else:
+                    cr = (g0 > 0 and g1 <= 0) or (g0 < 0 and g1 >= 0)
+                if cr:
+                    anyc = True
+            if anyc:
+                # locate each crossing on the Hermite interpolant (Illinois)
+                for i in range(ncond):
+                    if not active[i]:
+                        continue
+                    g0, g1 = gs[i], ge[i]
+                    d = cdir[i]
+                    cr = (g0 > 0 and g1 <= 0) if d < 0 else (
+                        (g0 < 0 and g1 >= 0) if d > 0 else (
+                            (g0 > 0 and g1 <= 0) or (g0 < 0 and g1 >= 0)))
+                    if not cr:
+                        ge[i] = math.nan
+                        continue
+                    a_, b_ = 0.0, 1.0
+                    fa, fb = g0, g1
+                    sidek = 0
+                    for _it in range(100):
+                        s = 0.5 * (a_ + b_) if fb == fa else b_ - fb * (b_ - a_) / (fb - fa)
+                        if not (s > a_ and s < b_):
+                            s = 0.5 * (a_ + b_)
+                        _hermite(y, k1, y1, k7, h, s, yi)
+                        refresh(m, p, w, yi)
+                        fs = cond_value(m, p, w, yi, ckind[i], cidx[i], casm[i])
+                        if (fs > 0) == (fb > 0) and fs != 0:
+                            b_, fb = s, fs
+                            if sidek == -1:
+                                fa *= 0.5
+                            sidek = -1
+                        else:
+                            a_, fa = s, fs
+                            if sidek == 1:
+                                fb *= 0.5
+                            sidek = 1
+                        if (b_ - a_) * h <= 1e-14 * max(1.0, t) or fs == 0:
+                            break
+                    # the root: the far end of the bracket (on the event's side)
+                    ge[i] = t + b_ * h
+                    if ge[i] < tmin:
+                        tmin = ge[i]
+                fired_t = tmin
+                sfrac = (tmin - t) / h
+                _hermite(y, k1, y1, k7, h, sfrac, yi)
+                # grow the step guess as after an accepted step
+                fac = 0.9 * err ** -0.2 if err > 0 else 5.0
+                h = h * min(5.0, max(0.2, fac))
+                break
+            # accept
+            t += h
+            for i in range(ny):
+                y[i] = y1[i]
+                dy0[i] = k7[i]
+            for i in range(ncond):
+                gs[i] = ge[i]
+            # tracking at the step end (the last stage evaluated here)
+            T = 0.0
+            for k in range(n):
+                T += 0.5 * w.Ivec[k] * (0.0 if w.held[k] else y[n + k] ** 2)
+            if track[0] < T:
+                track[0] = T
+            E = T + w.pw[1] + e_imp
+            for i in range(2 * n, ny):
+                E += y[i]
+            if abs(E - E0) > track[1]:
+                track[1] = abs(E - E0)
+            for j in range(m.nj):
+                if friction and w.F[j] > 0:
+                    kk = m.MI[m.rj + j, 0]
+                    row = m.MI[m.ra + kk, 9] + m.MI[m.rj + j, 2]
+                    ld = math.sqrt(w.lam[row] ** 2 + w.lam[row + 1] ** 2)
+                    if ld > track[3 + j]:
+                        track[3 + j] = ld
+            fac = 0.9 * err ** -0.2 if err > 0 else 5.0
+            h = h * min(5.0, max(0.2, fac))
+        if ended:
+            status = ST_TEND
+            if nev < MAX_EV:
+                ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_TEND, 0, t
+                ev_y[nev, :] = y
+                nev += 1
+            break
+        # ---- handle what fired at fired_t
+        t = fired_t
+        for i in range(ny):
+            y[i] = yi[i]
+        # which conditions fire at this instant (their own root within a tolerance)
+        tol_t = 1e-12 * max(1.0, t) + 1e-13
+        stop_run = False
+        impacted = np.zeros(n, np.bool_)
+        for order in range(8):
+            for i in range(ncond):
+                if not active[i]:
+                    continue
+                r_ = ge[i]
+                if r_ != r_ or r_ > fired_t + tol_t:
+                    continue
+                kd = ckind[i]
+                want = (C_IMPACT, C_ARM, C_RELEASE, C_STALL, C_TOUCH, C_PART, C_MARK,
+                        C_LOCKUP)[order]
+                if kd != want:
+                    continue
+                k = casm[i]
+                if kd == C_LOCKUP:
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_LOCKUP, cidx[i], t
+                        ev_y[nev, :] = y
+                        nev += 1
+                    stop_run = True
+                elif kd == C_IMPACT and not impacted[k]:
+                    impacted[k] = True
+                    s = cidx[i]
+                    interp(m, k, y[k], m.MI[m.ra + k, 3], w.vals)
+                    gp = w.vals[k, m.MI[m.rs + s, 1] + 1]
+                    I = w.vals[k, m.MI[m.ra + k, 4]]
+                    w_in = y[n + k]
+                    e = p.s_par[s, 0]
+                    v_after = gp * (-e * w_in)
+                    settle = abs(v_after) < p.s_par[s, 1]
+                    if not settle:
+                        y[n + k] = -e * w_in
+                        rhs(m, p, w, y, k2, friction)
+                        acc = gp * w.alpha[k]
+                        settle = acc < 0 and 2.0 * abs(v_after) / -acc < 1e-6 * tf
+                        y[n + k] = w_in
+                    if settle:
+                        e = 0.0
+                    w_out = -e * w_in
+                    loss = 0.5 * I * (w_in * w_in - w_out * w_out)
+                    e_imp += loss
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_IMPACT, s, t
+                        ev_y[nev, :] = y
+                        ev_v[nev] = loss
+                        nev += 1
+                    y[n + k] = w_out
+                    side[i] = 1.0
+                    if abs(gp * w_out) < p.s_par[s, 1]:
+                        y[n + k] = 0.0
+                        M = moment_nofric(m, p, w, y, k)
+                        if gp * M <= 0:
+                            w.held[k] = True
+                            held_stop[k] = s
+                            if nev < MAX_EV:
+                                ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_REST, s, t
+                                ev_y[nev, :] = y
+                                nev += 1
+                elif kd == C_ARM:
+                    s = cidx[i]
+                    armed[s] = True
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_LATCHED, s, t
+                        ev_y[nev, :] = y
+                        nev += 1
+                    for i2 in range(ncond):
+                        if ckind[i2] == C_IMPACT and cidx[i2] == s:
+                            side[i2] = 1.0
+                elif kd == C_RELEASE and w.held[k]:
+                    w.held[k] = False
+                    released_now[k] = True
+                    hs = held_stop[k]
+                    held_stop[k] = -2
+                    M = moment_nofric(m, p, w, y, k)
+                    w.direction[k] = 1.0 if M >= 0 else -1.0
+                    if nev < MAX_EV:
+                        ev_kind[nev] = EV_RELEASE if hs >= 0 else EV_BREAKAWAY
+                        ev_idx[nev], ev_t[nev] = (hs if hs >= 0 else k), t
+                        ev_y[nev, :] = y
+                        nev += 1
+                    if hs >= 0:
+                        for i2 in range(ncond):
+                            if ckind[i2] == C_IMPACT and cidx[i2] == hs:
+                                side[i2] = 1.0
+                elif kd == C_STALL and not w.held[k]:
+                    y[n + k] = 0.0
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_STALL, k, t
+                        ev_y[nev, :] = y
+                        nev += 1
+                elif kd == C_TOUCH:
+                    c = cidx[i]
+                    rate = contact_gap(m, p, w, y, c)[1]
+                    w.v_in[c] = max(abs(rate), p.c_par[c, 4])
+                    side[i] = -1.0
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_TOUCH, c, t
+                        ev_y[nev, :] = y
+                        ev_v[nev] = abs(rate)
+                        nev += 1
+                elif kd == C_PART:
+                    c = cidx[i]
+                    side[i] = 1.0
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_SEPARATION, c, t
+                        ev_y[nev, :] = y
+                        nev += 1
+                elif kd == C_MARK:
+                    marked[cidx[i]] = True
+                    if nev < MAX_EV:
+                        ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_MARK, cidx[i], t
+                        ev_y[nev, :] = y
+                        nev += 1
+        # conditions that did not fire but sit exactly on zero keep their side
+        for i in range(ncond):
+            if active[i] and side[i] == 0.0 and ckind[i] in (C_TOUCH, C_PART):
+                r_ = ge[i]
+                if r_ == r_ and r_ <= fired_t + tol_t:
+                    side[i] = float(cdir[i])
+        if stop_run:
+            status = ST_LOCKUP
+            break
+    else:
+        status = ST_MAXEV
+    # final tracking: closure
+    forces(m, p, w, y, False, False)
+    return status, nev, t, y, steps
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def report(m, p, w, y, e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, chans, kin):
+    """Per-element state at y for the books and the responses: spring lengths (m),
+    tensions (N) and potentials (J); torsion potentials; contact gaps (m), forces (N)
+    and potentials; gravity potential per assembly; every channel's value; the kinetic
+    energy of every body (J, in table order, per assembly)."""
+    n = m.n
+    omega = y[n:2 * n]
+    for k in range(n):
+        interp(m, k, y[k], m.MI[m.ra + k, 2], w.vals)
+        vg[k] = w.vals[k, m.MI[m.ra + k, 6]]
+    for e in range(m.ne):
+        xa, ya, vxa, vya, _, _ = _point(m, w.vals, m.MI[m.re + e, 2], omega)
+        xb, yb, vxb, vyb, _, _ = _point(m, w.vals, m.MI[m.re + e, 3], omega)
+        dx, dy = xb - xa, yb - ya
+        L = math.sqrt(dx * dx + dy * dy)
+        e_len[e] = L
+        if m.MI[m.re + e, 0] == 0:
+            f, pot = spring_law(m.MI[m.re + e, 1], p.e_par[e, 0], p.e_par[e, 1], p.e_par[e, 2],
+                                L - p.e_par[e, 1])
+            e_force[e] = f
+            e_pot[e] = pot
+        else:
+            rate = (dx * (vxb - vxa) + dy * (vyb - vya)) / L
+            e_force[e] = p.e_par[e, 3] * rate
+            e_pot[e] = 0.0
+    for r_ in range(m.nr):
+        k = m.MI[m.rr + r_, 1]
+        ang = m.MF[m.rr + r_, 0] if k < 0 else w.vals[k, m.MI[m.rr + r_, 2]]
+        if m.MI[m.rr + r_, 0] == 0:
+            d = ang - p.r_par[r_, 1]
+            r_pot[r_] = 0.5 * p.r_par[r_, 0] * d * d
+        else:
+            r_pot[r_] = 0.0
+    for c in range(m.nc):
+        gap, rate = contact_gap(m, p, w, y, c)
+        c_gap[c] = gap
+        pen = -gap
+        if pen > 0:
+            kk, ne, chi = p.c_par[c, 0], p.c_par[c, 1], p.c_par[c, 2]
+            kd = kk * pen ** ne
+            f = kd * (1.0 + chi * (-rate) / w.v_in[c])
+            c_force[c] = f if f > 0 else 0.0
+            c_pot[c] = kk * pen ** (ne + 1.0) / (ne + 1.0)
+        else:
+            c_force[c] = 0.0
+            c_pot[c] = 0.0
+    for k in range(n):
+        interp(m, k, y[k], m.MI[m.ra + k, 2], w.vals)
+    for ch in range(m.nch):
+        k = m.MI[m.rk + ch, 0]
+        chans[ch, 0] = w.vals[k, m.MI[m.rk + ch, 1]]
+        chans[ch, 1] = w.vals[k, m.MI[m.rk + ch, 1] + 1] * (0.0 if w.held[k] else omega[k])
+    return 0
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def settle(m, p, w, eq, update, e_pre, r_pre, scale):
+    """Start of an operation: the assemblies flagged in ``eq`` in static equilibrium
+    (damped Newton on their moments without friction, the others at theta0), and with
+    ``update`` the free lengths of the springs given by preload (e_pre / r_pre:
+    preload, or NaN for a given free length) re-derived at that start until they
+    settle.  Writes p.theta0 and the free lengths in p.e_par / p.r_par; returns the
+    largest scaled residual."""
+    n = m.n
+    ne = m.ne
+    nr = m.nr
+    y = np.zeros(m.ny)
+    for k in range(n):
+        y[k] = p.theta0[k]
+    idx = np.zeros(n, np.int64)
+    ni = 0
+    for k in range(n):
+        if eq[k]:
+            idx[ni] = k
+            ni += 1
+    for k in range(n):
+        w.held[k] = False
+    res = 0.0
+    for outer in range(60):
+        if update:
+            change = 0.0
+            for k in range(n):
+                interp(m, k, y[k], m.MI[m.ra + k, 2], w.vals)
+            zero = np.zeros(n)
+            for e in range(ne):
+                if m.MI[m.re + e, 0] != 0 or e_pre[e] != e_pre[e]:
+                    continue
+                xa, ya, _, _, _, _ = _point(m, w.vals, m.MI[m.re + e, 2], zero)
+                xb, yb, _, _, _, _ = _point(m, w.vals, m.MI[m.re + e, 3], zero)
+                L = math.sqrt((xb - xa) ** 2 + (yb - ya) ** 2)
+                kk, gap, pre = p.e_par[e, 0], p.e_par[e, 2], e_pre[e]
+                if m.MI[m.re + e, 1] == 0:
+                    L0 = L - pre / kk
+                else:
+                    x = pre / kk if pre > 0 else 0.0
+                    L0 = L - (x + gap) if m.MI[m.re + e, 1] == 1 else L + (x + gap)
+                d = abs(L0 - p.e_par[e, 1])
+                if d > change:
+                    change = d
+                p.e_par[e, 1] = L0
+            for r_ in range(nr):
+                if m.MI[m.rr + r_, 0] != 0 or r_pre[r_] != r_pre[r_]:
+                    continue
+                k = m.MI[m.rr + r_, 1]
+                ang = m.MF[m.rr + r_, 0] if k < 0 else w.vals[k, m.MI[m.rr + r_, 2]]
+                a0 = ang + r_pre[r_] / p.r_par[r_, 0]
+                d = abs(a0 - p.r_par[r_, 1])
+                if d > change:
+                    change = d
+                p.r_par[r_, 1] = a0
+            if outer > 0 and change < 1e-13:
+                break
+        if ni == 0:
+            break
+        # damped Newton on the equilibrium assemblies
+        R = np.zeros(ni)
+        J = np.zeros((ni, ni))
+        yy = y.copy()
+        for _it in range(60):
+            for a in range(ni):
+                R[a] = moment_nofric(m, p, w, y, idx[a]) * scale[idx[a]]
+            res = 0.0
+            for a in range(ni):
+                res = max(res, abs(R[a]))
+            if res <= 1e-10:
+                break
+            for b in range(ni):
+                kb = idx[b]
+                dth = 1e-7 * scale[kb]
+                for i in range(m.ny):
+                    yy[i] = y[i]
+                yy[kb] += dth
+                for a in range(ni):
+                    J[a, b] = (moment_nofric(m, p, w, yy, idx[a]) * scale[idx[a]] - R[a]) / dth
+            step = np.linalg.solve(J, -R)
+            lam = 1.0
+            for _ls in range(30):
+                for i in range(m.ny):
+                    yy[i] = y[i]
+                for b in range(ni):
+                    yy[idx[b]] += lam * step[b]
+                r2 = 0.0
+                for a in range(ni):
+                    r2 = max(r2, abs(moment_nofric(m, p, w, yy, idx[a]) * scale[idx[a]]))
+                if r2 < res:
+                    break
+                lam *= 0.5
+            for b in range(ni):
+                y[idx[b]] = yy[idx[b]]
+        if not update:
+            break
+    for k in range(n):
+        p.theta0[k] = y[k]
+    return res

@@ -1,0 +1,696 @@
+"""The tabulated coupled engine: many designs of one geometry, fast.
+
+A design study of a breaker varies spring preloads and stiffnesses, friction
+coefficients, restitutions and stop positions, but not the linkage.  Every kinematic
+quantity the coupled engine (:mod:`toggledyn.dynamics.coupled`) solves for at each
+instant is then the same function of each assembly's coordinate θₖ for every design:
+
+* the generalized inertia Iₖ(θ) and Cₖ(θ) = ½ dIₖ/dθ, gravity's moment and potential;
+* the position P(θ) and coefficient dP/dθ of every point a spring, damper or contact
+  acts on, the angle of every joint that carries a torsion spring, the value and
+  coefficient of every hard-stop channel and travel channel, and each body's kinetic
+  coefficient;
+* with friction, the *reaction maps*: the joint multipliers per unit force at each
+  such point (λ = J⁻ᵀ Q is linear in the loads), per unit θ'' and θ'², per unit
+  friction action at each joint, and each joint's relative rate.
+
+:class:`TabulatedOperation` tabulates all of these once, on a uniform grid of each
+assembly's coordinate (cubic splines, 1201 nodes by default), and the compiled kernel
+(:mod:`toggledyn.dynamics._kernel`) integrates the coupled equations of motion of any
+design from them: the force laws, Coulomb friction (consistent with the reactions,
+solved by fixed-point iteration at every evaluation, as the coupled engine does) and
+every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
+
+What it does not model it refuses with :class:`TabulationError` (applied forces
+and torques, tabulated spring laws, stop conditions, spring channels on stops, a
+geometry other than the tabulated one); a design that leaves the tabulated range of
+an assembly's coordinate comes back with status ``"range"``.  The design studies run
+such designs with the coupled engine instead (:mod:`toggledyn.design.fast`).
+
+Agreement with the coupled engine is a test (``tests/validation/test_tabulated.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from toggledyn.dynamics import _kernel as kern
+from toggledyn.dynamics.coupled import CONTACT_LAWS, CoupledOperation, _channel_bodies
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import (
+    Damper,
+    Force,
+    HardStop,
+    Mechanism,
+    Operation,
+    Prismatic,
+    RotaryDamper,
+    Spring,
+    Torque,
+    TorsionSpring,
+)
+from toggledyn.outputs import coefficient, evaluate, parse_output
+
+STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
+          kern.ST_STUCK: "stuck",
+          kern.ST_STALLED: "stalled", kern.ST_MAXEV: "max_events", kern.ST_RANGE: "range",
+          kern.ST_SELFLOCK: "selflock", kern.ST_START: "start", kern.ST_MAXSTEP: "max_steps",
+          kern.ST_FAILED: "failed"}
+
+
+class TabulationError(ModelError):
+    """The model or the design has something the tabulated engine does not model."""
+
+
+def geometry_key(mech: Mechanism, operation: str) -> tuple:
+    """A value that is equal for two mechanisms exactly when the tabulated engine may
+    share its tables between them: bodies (mass, inertia, points), joints without their
+    friction data, ground, gravity, the operations, and the topology of the force
+    elements, contacts and hard stops (not their laws)."""
+    joints = tuple((type(j).__name__, j.name, getattr(j, "a", None), getattr(j, "b", None),
+                    getattr(j, "guide", None), getattr(j, "slider", None),
+                    getattr(j, "axis", None)) for j in mech.joints)
+    forces = []
+    for f in mech.forces:
+        if isinstance(f, Spring | Damper):
+            forces.append((type(f).__name__, f.name, f.a, f.b,
+                           getattr(f, "mode", ""), bool(getattr(f, "table", None))))
+        elif isinstance(f, TorsionSpring | RotaryDamper):
+            forces.append((type(f).__name__, f.name, f.joint))
+        else:
+            forces.append((type(f).__name__, f.name))
+    contacts = tuple((c.name, c.a, c.b, c.axis) for c in mech.contacts)
+    stops = tuple((h.name, h.output, h.min is None) for h in mech.hard_stops)
+    return (mech.bodies, joints, tuple(sorted(mech.ground.items())), mech.gravity,
+            mech.operations, tuple(forces), contacts, stops, operation)
+
+
+@dataclass
+class TabRun:
+    """The outcome of one design: status, events, final state and the books."""
+
+    status: str
+    t_final: float
+    events: list[tuple[str, str, float, np.ndarray, float]]  # kind, name, t, y, value
+    y_final: np.ndarray
+    y_start: np.ndarray
+    steps: int
+    kinetic_max: float
+    closure_max: float
+    peak_loads: dict[str, float]
+    start: dict[str, Any] = field(default_factory=dict)
+    end: dict[str, Any] = field(default_factory=dict)
+    params: Any = None
+
+
+class TabulatedOperation:
+    """One operation of ``mech`` tabulated for fast repeated simulation (see the
+    module docstring).
+
+    ``friction``: ``"coupled"`` or ``"off"``; ``nodes``: grid nodes per assembly;
+    ``rtol`` / ``atol``: the integrator's tolerances; ``channels``: further channels to
+    tabulate (travel channels of the breaker's poles are always included);
+    ``marks``: ``(channel, level, direction)`` crossings to time exactly, the level
+    measured from the channel's value at the start.
+    """
+
+    def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
+                 friction: str = "coupled", nodes: int = 1201, rtol: float = 1e-8,
+                 atol: float = 1e-11, channels: tuple[str, ...] = (),
+                 marks: tuple[tuple[str, float, int], ...] = ()) -> None:
+        op = operation if isinstance(operation, Operation) else mech.operation(operation)
+        if friction not in ("coupled", "off"):
+            raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
+                                        f"'off', got {friction!r}", "simulation")
+        self._check(mech, op)
+        self.mech, self.op, self.friction = mech, op, friction
+        self.rtol, self.atol = float(rtol), float(atol)
+        self.key = geometry_key(mech, op.name)
+        co = CoupledOperation(mech, op, friction=friction)
+        self.co = co
+        n = co.n
+        self.n = n
+        self.assemblies = [p.coordinate for p in co.parts]
+        first = mech.operations[0] if mech.operations else op
+        self.first_is_op = first.name == op.name
+        # ------------------------------------------------ elements and points
+        self.e_list = [f for f in mech.forces if isinstance(f, Spring | Damper)]
+        self.r_list = [f for f in mech.forces if isinstance(f, TorsionSpring | RotaryDamper)]
+        self.c_list = list(mech.contacts)
+        self.s_list: list[tuple[int, HardStop]] = [(k, hs) for k in range(n)
+                                                    for hs in co.stops[k]]
+        self.j_list = [(k, jf) for k in range(n) for jf in co.kin[k].joints]
+        refs: list[str] = []
+        for f in self.e_list + self.c_list:
+            for ref in (f.a, f.b):
+                if ref not in refs:
+                    refs.append(ref)
+        self.refs = refs
+        owner = co.owner
+        fixed_sys = co.dyn[0].system
+        ks_fixed = co.dyn[0].path.state(float(co.theta0[0]))
+        p_asm = np.array([owner.get(r.split(".")[0], -1) for r in refs], dtype=np.int64)
+        p_fix = np.zeros((len(refs), 2))
+        for i, r in enumerate(refs):
+            if p_asm[i] < 0:
+                p_fix[i] = fixed_sys.point_state(r, ks_fixed)[0]
+        br = mech.breaker
+        chans = list(channels)
+        if br is not None:
+            chans += [p.travel for p in br.poles if p.travel not in chans]
+        for c_, _, _ in marks:
+            if c_ not in chans:
+                chans.append(c_)
+        self.channels = chans
+        # ------------------------------------------------ tables per assembly
+        cols_rhs: list[list[np.ndarray]] = []
+        cols_post: list[list[np.ndarray]] = []
+        layout: list[dict[str, Any]] = []
+        self.grids: list[np.ndarray] = []
+        self.ranges: list[tuple[float, float]] = []
+        p_col = np.full(len(refs), -1, dtype=np.int64)
+        p_lam = np.full(len(refs), -1, dtype=np.int64)
+        r_asm = np.full(len(self.r_list), -1, dtype=np.int64)
+        r_col = np.full(len(self.r_list), -1, dtype=np.int64)
+        r_lam = np.full(len(self.r_list), -1, dtype=np.int64)
+        r_const = np.zeros(len(self.r_list))
+        s_col = np.zeros(len(self.s_list), dtype=np.int64)
+        self.s_sign = np.zeros(len(self.s_list))
+        j_col = np.zeros(len(self.j_list), dtype=np.int64)
+        j_row = np.zeros(len(self.j_list), dtype=np.int64)
+        j_G = np.full(len(self.j_list), -1, dtype=np.int64)
+        ch_asm = np.zeros(len(chans), dtype=np.int64)
+        ch_col = np.zeros(len(chans), dtype=np.int64)
+        ch_k = []
+        for ci, name in enumerate(chans):
+            bodies = _channel_bodies(mech, name)
+            k = next((owner[b] for b in bodies if b in owner), -1)
+            if k < 0:
+                raise TabulationError(f"channel {name!r} does not move in operation "
+                                            f"{op.name!r}", "tabulated engine")
+            ch_k.append(k)
+            ch_asm[ci] = k
+        self.lam_rows = []
+        self.limits: list[tuple[int, float, int]] = []
+        for k in range(n):
+            d = co.dyn[k]
+            s = d.system
+            kin = co.kin[k]
+            th0 = float(co.theta0[k])
+            span = 0.5 * math.pi if s.drive_kind == "revolute" else 1.0 * d.path.scale
+            lo, hi = th0 - span, th0 + span
+            d.path.scan(lo, hi)
+            margin = 1e-7 * co.scale[k]
+            for direction, lim in d.path.limits.items():
+                if direction > 0:
+                    hi = min(hi, lim.theta - 2 * margin)
+                else:
+                    lo = max(lo, lim.theta + 2 * margin)
+                self.limits.append((k, lim.theta - direction * margin, direction))
+            grid = np.linspace(lo, hi, nodes)
+            states = d.path.states(grid)
+            self.grids.append(grid)
+            self.ranges.append((lo, hi))
+            nq = s.nq
+            ncon = s.n_constraints
+            self.lam_rows.append(ncon)
+            fr = bool(co.fric[k])
+            mb = s.mass_diag
+            mine = [i for i in range(len(refs)) if p_asm[i] == k]
+            my_r = []
+            for ri, f in enumerate(self.r_list):
+                j = mech.joint(f.joint)
+                ba, bb = j.a.split(".")[0], j.b.split(".")[0]
+                if ba in owner or bb in owner:
+                    kk = owner.get(ba, owner.get(bb))
+                    if kk == k:
+                        my_r.append(ri)
+            my_s = [si for si, (kk, _) in enumerate(self.s_list) if kk == k]
+            my_j = [ji for ji, (kk, _) in enumerate(self.j_list) if kk == k]
+            my_ch = [ci for ci in range(len(chans)) if ch_k[ci] == k]
+            grav = np.asarray(mech.gravity, float)
+            Qg = np.zeros(nq)
+            Qg[0::3] = s.mass * grav[0]
+            Qg[1::3] = s.mass * grav[1]
+            rows: dict[str, list[np.ndarray]] = {}
+
+            def put(name: str, v: Any, rows: dict[str, list[np.ndarray]] = rows) -> None:
+                rows.setdefault(name, []).append(np.atleast_1d(np.asarray(v, float)))
+            stop_ch = [(parse_output(d.mech, hs.output, f"hard stop {hs.name}"), hs)
+                       for si in my_s for hs in [self.s_list[si][1]]]
+            out_ch = [parse_output(mech, chans[ci]) for ci in my_ch]
+            for ks in states:
+                I, C = d.inertia_terms(ks)
+                r_, _phi = s.ext_pose(ks.q)
+                put("I", I)
+                put("C", C)
+                put("Vg", -float(np.sum(s.mass * (r_[:s.nb] @ grav))))
+                put("Mg", float(ks.h @ Qg))
+                vco = s.point_velocity_coeff(ks.rel, ks.h)
+                for i in mine:
+                    ip = s.point_index[refs[i]]
+                    put(f"p{i}", [ks.P[ip, 0], ks.P[ip, 1], vco[ip, 0], vco[ip, 1]])
+                _hr, hphi = s.ext_coeff(ks.h)
+                for ri in my_r:
+                    j = mech.joint(self.r_list[ri].joint)
+                    ia = s.ext_index[j.a.split(".")[0]]
+                    ib = s.ext_index[j.b.split(".")[0]]
+                    put(f"r{ri}", [_phi[ib] - _phi[ia], hphi[ib] - hphi[ia]])
+                for (ch, hs), si in zip(stop_ch, my_s, strict=True):
+                    sign = 1.0 if hs.min is not None else -1.0
+                    put(f"s{si}", [sign * evaluate(ch, s, ks, 0.0, None),
+                                   sign * coefficient(ch, s, ks)])
+                if fr or kin.nj:
+                    rates = kin.rates(ks)
+                    for ji in my_j:
+                        put(f"j{ji}", rates[my_j.index(ji)])
+                if fr:
+                    assert ks.Jinv is not None
+                    JT = ks.Jinv.T[:ncon]
+                    put("Lg", JT @ Qg)
+                    put("La", -JT @ (mb * ks.h))
+                    put("Lw", -JT @ (mb * ks.hp))
+                    for i in mine:
+                        ip = s.point_index[refs[i]]
+                        bi = int(s._pb[ip])
+                        if bi >= s.nb:
+                            continue
+                        ux = np.zeros(nq)
+                        uy = np.zeros(nq)
+                        ux[3 * bi] = 1.0
+                        ux[3 * bi + 2] = -ks.rel[ip, 1]
+                        uy[3 * bi + 1] = 1.0
+                        uy[3 * bi + 2] = ks.rel[ip, 0]
+                        put(f"L{i}", np.concatenate([JT @ ux, JT @ uy]))
+                    for ri in my_r:
+                        j = mech.joint(self.r_list[ri].joint)
+                        u = np.zeros(nq)
+                        for ref, sg in ((j.b, 1.0), (j.a, -1.0)):
+                            b = ref.split(".")[0]
+                            if b in s.body_index:
+                                u[3 * s.body_index[b] + 2] += sg
+                        put(f"Lr{ri}", JT @ u)
+                    G = kin._unit_wrenches(ks)
+                    for ji in my_j:
+                        put(f"LG{ji}", JT @ G[:, my_j.index(ji)])
+                for ch, ci in zip(out_ch, my_ch, strict=True):
+                    put(f"c{ci}", [evaluate(ch, s, ks, 0.0, None), coefficient(ch, s, ks)])
+                put("kin", d.kinetic_energy(ks, 1.0))
+            # column layout: what the right-hand side reads first, the rest after
+            order_rhs = ["I", "C", "Vg", "Mg"] + [f"p{i}" for i in mine] + \
+                [f"r{ri}" for ri in my_r] + [f"s{si}" for si in my_s] + \
+                [f"j{ji}" for ji in my_j if f"j{ji}" in rows] + [f"c{ci}" for ci in my_ch]
+            if fr:
+                order_rhs += ["Lg", "La", "Lw"] + [f"L{i}" for i in mine if f"L{i}" in rows] + \
+                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j]
+            order_post = ["kin"]
+            col: dict[str, int] = {}
+            blocks_r, blocks_p = [], []
+            c0 = 0
+            for name in order_rhs:
+                a = np.array(rows[name])
+                col[name] = c0
+                c0 += a.shape[1]
+                blocks_r.append(a)
+            n_rhs = c0
+            n_nofric = col["Lg"] if fr else c0
+            for name in order_post:
+                a = np.array(rows[name])
+                col[name] = c0
+                c0 += a.shape[1]
+                blocks_p.append(a)
+            cols_rhs.append(blocks_r)
+            cols_post.append(blocks_p)
+            layout.append({"col": col, "n_rhs": n_rhs, "n_nofric": n_nofric, "ncol": c0,
+                           "fric": fr,
+                           "nlam": ncon, "nbody": s.nb,
+                           "bodies": [b.name for b in s.free]})
+            for i in mine:
+                p_col[i] = col[f"p{i}"]
+                p_lam[i] = col.get(f"L{i}", -1)
+            for ri in my_r:
+                r_asm[ri] = k
+                r_col[ri] = col[f"r{ri}"]
+                r_lam[ri] = col.get(f"Lr{ri}", -1)
+            for si in my_s:
+                s_col[si] = col[f"s{si}"]
+                self.s_sign[si] = 1.0 if self.s_list[si][1].min is not None else -1.0
+            for ji in my_j:
+                jf = self.j_list[ji][1]
+                j_col[ji] = col.get(f"j{ji}", -1)
+                j_row[ji] = jf.rows.start
+                j_G[ji] = col.get(f"LG{ji}", -1)
+            for ci in my_ch:
+                ch_col[ci] = col[f"c{ci}"]
+        # constant angles of joint elements on fixed bodies
+        for ri, f in enumerate(self.r_list):
+            if r_asm[ri] < 0:
+                j = mech.joint(f.joint)
+                ang = co._angle_at(co.theta0)
+                r_const[ri] = ang(j.b.split(".")[0]) - ang(j.a.split(".")[0])
+        self.layout = layout
+        # ------------------------------------------------ spline coefficients
+        coef_parts = []
+        tab_off = np.zeros(n, dtype=np.int64)
+        tab_nint = np.zeros(n, dtype=np.int64)
+        tab_ncol = np.zeros(n, dtype=np.int64)
+        tab_lo = np.zeros(n)
+        tab_h = np.zeros(n)
+        off = 0
+        for k in range(n):
+            data = np.concatenate(cols_rhs[k] + cols_post[k], axis=1)
+            cs = CubicSpline(self.grids[k], data, axis=0)
+            c = np.ascontiguousarray(np.transpose(cs.c, (1, 0, 2)))  # (nint, 4, ncol)
+            coef_parts.append(c.ravel())
+            tab_off[k] = off
+            off += c.size
+            tab_nint[k] = c.shape[0]
+            tab_ncol[k] = c.shape[2]
+            tab_lo[k] = self.grids[k][0]
+            tab_h[k] = (self.grids[k][-1] - self.grids[k][0]) / (len(self.grids[k]) - 1)
+        nlam = np.array([lay["nlam"] for lay in layout], dtype=np.int64)
+        lam_off = np.concatenate([[0], np.cumsum(nlam)[:-1]]).astype(np.int64)
+
+        def colk(name: str) -> np.ndarray:
+            return np.array([lay["col"].get(name, -1) for lay in layout], dtype=np.int64)
+        e_kind = np.array([0 if isinstance(f, Spring) else 1 for f in self.e_list], np.int64)
+        e_mode = np.array([{"both": 0, "tension": 1, "compression": 2}[f.mode]
+                           if isinstance(f, Spring) else 0 for f in self.e_list], np.int64)
+        e_pa = np.array([refs.index(f.a) for f in self.e_list], np.int64)
+        e_pb = np.array([refs.index(f.b) for f in self.e_list], np.int64)
+        c_pa = np.array([refs.index(f.a) for f in self.c_list], np.int64)
+        c_pb = np.array([refs.index(f.b) for f in self.c_list], np.int64)
+        c_axis = np.zeros((len(self.c_list), 2))
+        c_has = np.zeros(len(self.c_list), np.int64)
+        for i, f in enumerate(self.c_list):
+            if f.axis is not None:
+                c_axis[i] = f.axis
+                c_has[i] = 1
+        self.marks = list(marks)
+        mk_ch = np.array([chans.index(c_) for c_, _, _ in marks], np.int64)
+        mk_level = np.array([lv for _, lv, _ in marks], float)
+        mk_dir = np.array([dr for _, _, dr in marks], np.int64)
+        nc = len(self.c_list)
+        nj = len(self.j_list)
+        self.ny = 2 * n + 1 + nc + nj
+        ints: dict[str, np.ndarray] = {
+            "tab_off": tab_off, "tab_nint": tab_nint, "tab_ncol": tab_ncol,
+            "ncol_rhs": np.array([lay["n_rhs"] for lay in layout], np.int64),
+            "col_I": colk("I"), "col_C": colk("C"), "col_Vg": colk("Vg"),
+            "col_Mg": colk("Mg"), "nlam": nlam, "lam_off": lam_off, "col_Lg": colk("Lg"),
+            "col_La": colk("La"), "col_Lw": colk("Lw"),
+            "fric": np.array([1 if lay["fric"] else 0 for lay in layout], np.int64),
+            "ncol_nofric": np.array([lay["n_nofric"] for lay in layout], np.int64),
+            "j_first": np.array([next((i for i, (kk, _) in enumerate(self.j_list) if kk == k),
+                                      0) for k in range(n)], np.int64),
+            "j_end": np.array([max((i + 1 for i, (kk, _) in enumerate(self.j_list) if kk == k),
+                                   default=0) for k in range(n)], np.int64),
+            "p_asm": p_asm, "p_col": p_col, "p_lam": p_lam,
+            "e_kind": e_kind, "e_mode": e_mode, "e_pa": e_pa, "e_pb": e_pb,
+            "r_kind": np.array([0 if isinstance(f, TorsionSpring) else 1
+                                for f in self.r_list], np.int64),
+            "r_asm": r_asm, "r_col": r_col, "r_lam": r_lam,
+            "c_pa": c_pa, "c_pb": c_pb, "c_hasaxis": c_has,
+            "s_asm": np.array([k for k, _ in self.s_list], np.int64), "s_col": s_col,
+            "j_asm": np.array([k for k, _ in self.j_list], np.int64), "j_col": j_col,
+            "j_row": j_row,
+            "j_kind": np.array([0 if jf.kind == "revolute" else 1 for _, jf in self.j_list],
+                               np.int64), "j_G": j_G,
+            "l_asm": np.array([k for k, _, _ in self.limits], np.int64),
+            "l_dir": np.array([d for _, _, d in self.limits], np.int64),
+            "ch_asm": ch_asm, "ch_col": ch_col, "mk_ch": mk_ch, "mk_dir": mk_dir}
+        floats: dict[str, np.ndarray] = {
+            "tab_lo": tab_lo, "tab_h": tab_h, "p_fix_x": p_fix[:, 0], "p_fix_y": p_fix[:, 1],
+            "r_const": r_const, "c_axis_x": c_axis[:, 0], "c_axis_y": c_axis[:, 1],
+            "l_theta": np.array([t for _, t, _ in self.limits], float), "mk_level": mk_level}
+        sizes = {"ra": n, "rp": len(refs), "re": len(self.e_list), "rr": len(self.r_list),
+                 "rc": nc, "rs": len(self.s_list), "rj": nj, "rl": len(self.limits),
+                 "rk": len(chans), "rh": len(self.marks)}
+        rows = sum(sizes.values())
+        MI = np.zeros((rows, 18), np.int64)
+        MF = np.zeros((rows, 2))
+        first: dict[str, int] = {}
+        r0 = 0
+        for blk, (icols, fcols) in kern.BLOCKS.items():
+            first[blk] = r0
+            for c_i, name in enumerate(icols):
+                MI[r0:r0 + sizes[blk], c_i] = ints[name]
+            for c_i, name in enumerate(fcols):
+                MF[r0:r0 + sizes[blk], c_i] = floats[name]
+            r0 += sizes[blk]
+        self.model = kern.Model(n, nc, nj, self.ny, sizes["re"], sizes["rr"], sizes["rs"],
+                             sizes["rl"], sizes["rh"], sizes["rk"], sizes["rp"],
+                             *(first[b] for b in kern.BLOCKS), MI, MF,
+                             np.concatenate(coef_parts))
+        self._ints = ints
+        # per-assembly n_rhs may differ: the kernel reads ncol_rhs columns of each,
+        # so pad the request to each table's own width
+        self.ncol_max = int(tab_ncol.max())
+        self.equilibrium = np.array(co.equilibrium, dtype=np.bool_)
+        self.scale = np.array(co.scale, float)
+        self.theta_start_guess = co.theta0.copy()
+        # the declared start coordinates (before any equilibrium solve)
+        self.declared = {}
+        for k in range(n):
+            if not co.equilibrium[k]:
+                self.declared[k] = float(co.theta0[k])
+        self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
+
+    # ------------------------------------------------------------------ checks
+    @staticmethod
+    def _check(mech: Mechanism, op: Operation) -> None:
+        for f in mech.forces:
+            if isinstance(f, Force | Torque):
+                raise TabulationError(f"{type(f).__name__.lower()} {f.name}: applied "
+                                            "forces and torques are not tabulated",
+                                            "tabulated engine")
+            if isinstance(f, Spring) and f.table:
+                raise TabulationError(f"spring {f.name}: force-deflection tables are not "
+                                            "tabulated", "tabulated engine")
+        if op.stops:
+            raise TabulationError(f"operation {op.name}: stop conditions are not "
+                                        "tabulated", "tabulated engine")
+        for hs in mech.hard_stops:
+            if hs.output.startswith("spring."):
+                raise TabulationError(f"hard stop {hs.name}: a spring channel is not "
+                                            "tabulated", "tabulated engine")
+
+    # ------------------------------------------------------------------ designs
+    def params(self, mech: Mechanism, *, t_end: float | None = None,
+               max_events: int = 2000) -> tuple[Any, np.ndarray, np.ndarray]:
+        """The kernel parameters of design ``mech`` (same geometry as the tabulated
+        one, else :class:`TabulationError`), with the preloads' free lengths
+        still to settle: returns (params, e_preload, r_preload)."""
+        if geometry_key(mech, self.op.name) != self.key:
+            raise TabulationError("the design changes the geometry (bodies, points, "
+                                        "joints or element topology) of the tabulated model",
+                                        "tabulated engine")
+        forces = {f.name: f for f in mech.forces}
+        ne, nr = len(self.e_list), len(self.r_list)
+        e_par = np.zeros((ne, 4))
+        e_pre = np.full(ne, np.nan)
+        for i, f0 in enumerate(self.e_list):
+            f = forces[f0.name]
+            if isinstance(f, Spring):
+                e_par[i] = (f.stiffness, f.free_length if f.free_length is not None else 0.0,
+                            f.gap, 0.0)
+                if f.free_length is None:
+                    e_pre[i] = float(f.preload or 0.0)
+            else:
+                e_par[i, 3] = f.damping  # type: ignore[union-attr]
+        r_par = np.zeros((nr, 3))
+        r_pre = np.full(nr, np.nan)
+        for i, f0 in enumerate(self.r_list):
+            f = forces[f0.name]
+            if isinstance(f, TorsionSpring):
+                r_par[i] = (f.stiffness, f.free_angle if f.free_angle is not None else 0.0, 0.0)
+                if f.free_angle is None:
+                    r_pre[i] = float(f.preload or 0.0)
+            else:
+                r_par[i, 2] = f.damping  # type: ignore[union-attr]
+        cmap = {c.name: c for c in mech.contacts}
+        c_par = np.zeros((len(self.c_list), 5))
+        for i, c0 in enumerate(self.c_list):
+            c = cmap[c0.name]
+            c_par[i] = (c.stiffness, c.exponent, CONTACT_LAWS[c.law](c.restitution),
+                        c.clearance, c.rest_speed)
+        jmap = {j.name: j for j in mech.joints}
+        j_par = np.zeros((len(self.j_list), 5))
+        for i, (_, jf) in enumerate(self.j_list):
+            j = jmap[jf.name]
+            mu = j.mu if self.friction != "off" else 0.0
+            mus = (j.mu if j.mu_static is None else j.mu_static) if self.friction != "off" \
+                else 0.0
+            rad = j.pin_radius if not isinstance(j, Prismatic) else 1.0
+            j_par[i] = (mu, mus, rad, j.viscous if self.friction != "off" else 0.0,
+                        getattr(j, "length", 0.0) or 0.0)
+        smap = {h.name: h for h in mech.hard_stops}
+        s_par = np.zeros((len(self.s_list), 4))
+        for i, (_, hs0) in enumerate(self.s_list):
+            hs = smap[hs0.name]
+            lim = hs.min if hs.min is not None else hs.max
+            s_par[i] = (hs.restitution, hs.rest_speed, 1.0 if hs.latch else 0.0,
+                        self.s_sign[i] * float(lim))  # type: ignore[arg-type]
+        op = mech.operation(self.op.name)
+        tf = op.t_end if t_end is None else float(t_end)
+        theta0 = self.theta_start_guess.copy()
+        for k, v in self.declared.items():
+            theta0[k] = v
+        omega0 = np.array([p.omega0 for p in self.co.parts], float)
+        p = kern.Params(e_par, r_par, c_par, j_par, s_par, theta0, omega0, float(tf),
+                     self.rtol, self.atol, int(max_events), 2_000_000)
+        return p, e_pre, r_pre
+
+    def work(self) -> Any:
+        """Scratch arrays for the kernel (one per thread)."""
+        m = self.model
+        n = self.n
+        return kern.Work(np.zeros((n, self.ncol_max)), np.zeros(n),
+                      np.zeros(int(np.sum(self._ints["nlam"])) or 1),
+                      np.zeros(int(np.sum(self._ints["nlam"])) or 1),
+                      np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)), np.zeros(n), np.zeros(n),
+                      np.zeros(max(m.nc, 1)), np.zeros(2), np.zeros(n, np.bool_), np.ones(n),
+                      np.zeros(max(m.nc, 1)), np.zeros(max(m.nmk, 1)),
+                      np.zeros(2 * max(m.np_, 1)), np.zeros(max(m.nj, 1)))
+
+    def start(self, mech: Mechanism, *, t_end: float | None = None,
+              free_lengths: Mapping[str, float] | None = None) -> Any:
+        """Kernel parameters of design ``mech`` with its start settled as the coupled
+        engine does: free lengths from the preloads at the start of the model's first
+        operation, assemblies without a declared start in static equilibrium."""
+        p, e_pre, r_pre = self.params(mech, t_end=t_end)
+        w = self.work()
+        if self.model.nc:
+            w.v_in[:] = p.c_par[:, 4]
+        if free_lengths is None and not self.first_is_op:
+            first = mech.operations[0]
+            free_lengths = CoupledOperation(mech, first, friction="off").free_lengths
+        if free_lengths is not None:
+            for i, f in enumerate(self.e_list):
+                if isinstance(f, Spring):
+                    p.e_par[i, 1] = free_lengths[f.name]
+            for i, f in enumerate(self.r_list):
+                if isinstance(f, TorsionSpring):
+                    p.r_par[i, 1] = free_lengths[f.name]
+            update = False
+        else:
+            update = True
+        # equilibrium assemblies start from their drawn coordinate
+        for k in range(self.n):
+            if self.equilibrium[k]:
+                p.theta0[k] = self._drawn[k]
+        res = kern.settle(self.model, p, w, self.equilibrium, update, e_pre, r_pre, self.scale)
+        if self.equilibrium.any() and not res <= 1e-8 * max(1.0, res):
+            names = ", ".join(self.assemblies[k] for k in range(self.n) if self.equilibrium[k])
+            raise ModelError(f"no static equilibrium found for the assemblies on {names} at "
+                             f"the start (residual {res:.3g})", f"operation {self.op.name}")
+        for i, f in enumerate(self.e_list):
+            if isinstance(f, Spring) and p.e_par[i, 1] < 0:
+                raise ModelError(f"the preload needs a negative free length "
+                                 f"({p.e_par[i, 1]:.4g} m); lower the preload or raise the "
+                                 "stiffness", f"spring {f.name}")
+        return p
+
+    def run(self, p: Any, w: Any = None) -> TabRun:
+        """Simulate the design with kernel parameters ``p`` (from :meth:`start`)."""
+        m = self.model
+        w = w if w is not None else self.work()
+        ev_kind = np.zeros(kern.MAX_EV, np.int64)
+        ev_idx = np.zeros(kern.MAX_EV, np.int64)
+        ev_t = np.zeros(kern.MAX_EV)
+        ev_y = np.zeros((kern.MAX_EV, m.ny))
+        ev_v = np.zeros(kern.MAX_EV)
+        track = np.zeros(3 + max(m.nj, 1))
+        y0 = np.zeros(m.ny)
+        y0[:self.n] = p.theta0
+        y0[self.n:2 * self.n] = p.omega0
+        status, nev, t, y, steps = kern.simulate(m, p, w, self.friction != "off", ev_kind, ev_idx,
+                                              ev_t, ev_y, ev_v, track)
+        events = []
+        for i in range(nev):
+            events.append((self._ev_kind(int(ev_kind[i])), self._ev_name(int(ev_kind[i]),
+                                                                         int(ev_idx[i])),
+                           float(ev_t[i]), ev_y[i].copy(), float(ev_v[i])))
+        peaks = {jf.name: float(track[3 + i]) for i, (_, jf) in enumerate(self.j_list)}
+        run = TabRun(STATUS[int(status)], float(t), events, np.array(y), y0, int(steps),
+                     float(track[0]), float(track[1]), peaks, params=p)
+        run.end = self.report(p, w, run.y_final)
+        w_start = self.work()
+        w_start.v_in[:] = p.c_par[:, 4] if m.nc else 0.0
+        run.start = self.report(p, w_start, y0)
+        return run
+
+    _KINDS: ClassVar[dict[int, str]] = {
+              kern.EV_IMPACT: "impact", kern.EV_LATCHED: "latched", kern.EV_REST: "rest",
+              kern.EV_RELEASE: "release", kern.EV_STALL: "stall", kern.EV_STUCK: "stuck",
+              kern.EV_TOUCH: "touch", kern.EV_SEPARATION: "separation", kern.EV_MARK: "mark",
+              kern.EV_LOCKUP: "lockup", kern.EV_TEND: "t_end", kern.EV_BREAKAWAY: "release",
+              kern.EV_STALLED: "stalled"}
+
+    def _ev_kind(self, code: int) -> str:
+        return self._KINDS[code]
+
+    def _ev_name(self, code: int, idx: int) -> str:
+        if code in (kern.EV_IMPACT, kern.EV_LATCHED):
+            return self.s_list[idx][1].name
+        if code == kern.EV_REST:
+            return f"rests on {self.s_list[idx][1].name}"
+        if code == kern.EV_RELEASE:
+            return f"leaves {self.s_list[idx][1].name}"
+        if code == kern.EV_BREAKAWAY:
+            return "breaks away"
+        if code in (kern.EV_TOUCH, kern.EV_SEPARATION):
+            return self.c_list[idx].name
+        if code == kern.EV_MARK:
+            c_, lv, _dr = self.marks[idx]
+            return f"{c_}@{lv:.9g}"
+        if code in (kern.EV_STALL, kern.EV_STUCK, kern.EV_STALLED):
+            return self.assemblies[idx]
+        return ""
+
+    def report(self, p: Any, w: Any, y: np.ndarray) -> dict[str, Any]:
+        """Element states, channels and kinetic energies at state y."""
+        m = self.model
+        ne, nr, nc = len(self.e_list), len(self.r_list), len(self.c_list)
+        e_len, e_force, e_pot = np.zeros(ne), np.zeros(ne), np.zeros(ne)
+        r_pot = np.zeros(nr)
+        c_gap, c_force, c_pot = np.zeros(nc), np.zeros(nc), np.zeros(nc)
+        vg = np.zeros(self.n)
+        chans = np.zeros((len(self.channels), 2))
+        kern.report(m, p, w, np.asarray(y, float), e_len, e_force, e_pot, r_pot, c_gap, c_force,
+                 c_pot, vg, chans, np.zeros(1))
+        kin: dict[str, float] = {}
+        for k in range(self.n):
+            lay = self.layout[k]
+            vals = self._row(k, float(y[k]))
+            om = 0.0 if w.held[k] else float(y[self.n + k])
+            c0 = lay["col"]["kin"]
+            for b, name in enumerate(lay["bodies"]):
+                kin[name] = float(vals[c0 + b] * om * om)
+        out = {"e_len": e_len, "e_force": e_force, "e_pot": e_pot, "r_pot": r_pot,
+               "c_gap": c_gap, "c_force": c_force, "c_pot": c_pot, "vg": vg,
+               "channels": {name: (float(chans[i, 0]), float(chans[i, 1]))
+                            for i, name in enumerate(self.channels)},
+               "kinetic": kin, "held": w.held.copy(), "v_in": w.v_in.copy()}
+        return out
+
+    def _row(self, k: int, theta: float) -> np.ndarray:
+        vals = np.zeros((self.n, self.ncol_max))
+        tab_ncol_k = self._ints["tab_ncol"][k]
+        kern.interp(self.model, k, theta, int(tab_ncol_k), vals)
+        return vals[k]
+
+    def channel(self, name: str, y: np.ndarray) -> tuple[float, float]:
+        """(value, rate) of a tabulated channel at state y (rate 0 for a held assembly is
+        not known here: the raw θ' is used)."""
+        ci = self.channels.index(name)
+        k = int(self._ints["ch_asm"][ci])
+        vals = self._row(k, float(y[k]))
+        c0 = int(self._ints["ch_col"][ci])
+        return float(vals[c0]), float(vals[c0 + 1] * y[self.n + k])
