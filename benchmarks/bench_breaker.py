@@ -1,11 +1,12 @@
-"""Timing of the reference breaker: one closing and one opening with coupled friction,
-contacts and impacts (median of several runs), and the cost of one study design.
+"""Timing of one closing of the reference breaker with coupled friction, contacts and
+impacts: the coupled engine, and the tabulated engine the design studies use (median
+of several runs each, ratios in the same process).
 
     python benchmarks/bench_breaker.py [--runs 3]
 
 The independent engine of the validation issue (Exudyn) has no model of the compliant
-contacts, cages and latches here, so no ratio against it is printed; the ratio printed
-is against the same closing with friction off, run in the same process.
+contacts, cages and latches here, so no ratio against it is printed; the ratios are
+against the coupled engine's closing, run in the same process.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import time
 
 import toggledyn as td
 from toggledyn.breaker.results import breaker_results
+from toggledyn.design.fast import RTOL, tabulated_for
 
 
 def _time(fn, runs: int) -> tuple[float, object]:  # type: ignore[no-untyped-def]
@@ -36,15 +38,23 @@ def main() -> None:
     t_cl, r = _time(lambda: td.simulate(mech, "close", friction="coupled"), args.runs)
     t_op, _ = _time(lambda: td.simulate(mech, "open", friction="coupled"), args.runs)
     b = breaker_results(r, mech)  # type: ignore[arg-type]
-    print(f"closing, coupled friction: median {t_cl:.2f} s over {args.runs} runs "
-          f"({len(r.t)} samples, {len(r.events)} events)")  # type: ignore[attr-defined]
-    print(f"closing, friction off:     median {t_off:.2f} s (coupled/off = {t_cl / t_off:.2f})")
-    print(f"opening, coupled friction: median {t_op:.2f} s")
-    print(f"closing time {b.closing_time_s * 1e3:.2f} ms, touch speed "
-          f"{b.contact_speed_at_touch_m_s:.3f} m/s, books closed to {b.closure_residual_rel:.1e}")
-    per_design = t_cl
-    print(f"projected 10,000-sample Monte Carlo on 2 cores: {10000 * per_design / 2 / 3600:.1f} h "
-          f"(target 60 s: {per_design / (2 * 60 / 10000) :.0f}x too slow)")
+    print(f"coupled engine, closing, coupled friction: median {t_cl:.2f} s over {args.runs} "
+          f"runs ({len(r.t)} samples, {len(r.events)} events)")  # type: ignore[attr-defined]
+    print(f"coupled engine, closing, friction off:     median {t_off:.2f} s")
+    print(f"coupled engine, opening, coupled friction: median {t_op:.2f} s")
+    print(f"  closing time {b.closing_time_s * 1e3:.3f} ms, touch speed "
+          f"{b.contact_speed_at_touch_m_s:.4f} m/s, books closed to {b.closure_residual_rel:.1e}")
+    t0 = time.perf_counter()
+    tab = tabulated_for(mech, "close", rtol=RTOL)
+    t_build = time.perf_counter() - t0
+    tab.run(tab.start(mech))  # compiles the kernel, or loads it from numba's cache
+    runs = max(args.runs, 20)
+    t_tab, run = _time(lambda: tab.run(tab.start(mech)), runs)
+    touch = next(e for e in run.events if e[0] == "touch")  # type: ignore[attr-defined]
+    print(f"tabulated engine (rtol {RTOL:g}): tables built in {t_build:.2f} s; one closing "
+          f"median {t_tab * 1e3:.2f} ms over {runs} runs ({run.steps} steps), "  # type: ignore[attr-defined]
+          f"{t_cl / t_tab:.0f}x the coupled engine")
+    print(f"  touch at {touch[2] * 1e3:.3f} ms, {touch[4]:.4f} m/s")
 
 
 if __name__ == "__main__":

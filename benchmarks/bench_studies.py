@@ -1,15 +1,18 @@
-"""Timing of the bundled breaker studies against the design targets (issue 6): the
-least-energy optimization (target 30 s) and the 10,000-sample Monte Carlo (target 60 s
-on 2 cores), the latter measured on its first N samples and projected.
+"""Timing of the bundled breaker studies against the design targets of issue 6: the
+least-energy optimization (target 30 s) and the 10,000-sample Monte Carlo of closing
+with friction and impacts (target 60 s on 2 cores), each run whole from its study file
+as the README's command does, into a fresh SQLite file (nothing is reused).
 
-    python benchmarks/bench_studies.py [--samples 40] [--workers 2] [--skip-optimize]
+    python benchmarks/bench_studies.py [--runs 3] [--workers 2] [--samples N]
 
-Each study runs into a fresh SQLite file in a temporary folder (nothing is reused).
+Prints every run's wall time and the median.  ``--samples`` times only the first N
+Monte Carlo samples (a quick look; the target is for all 10,000).
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -21,28 +24,41 @@ STUDIES = Path(__file__).resolve().parents[1] / "src" / "toggledyn" / "examples"
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--samples", type=int, default=40)
+    ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--samples", type=int, default=None)
     ap.add_argument("--skip-optimize", action="store_true")
+    ap.add_argument("--skip-montecarlo", action="store_true")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        if not args.skip_optimize:
-            st = load_study(STUDIES / "breaker-least-energy.toml")
-            t0 = time.perf_counter()
-            res = run_study(st, workers=1, store=Path(tmp) / "opt.sqlite", progress=False)
-            dt = time.perf_counter() - t0
+    if not args.skip_optimize:
+        ts = []
+        for i in range(args.runs):
+            with tempfile.TemporaryDirectory() as tmp:
+                st = load_study(STUDIES / "breaker-least-energy.toml")
+                t0 = time.perf_counter()
+                res = run_study(st, workers=args.workers, store=Path(tmp) / "opt.sqlite",
+                                progress=False)
+                ts.append(time.perf_counter() - t0)
             opt = res.summary["optimum"]
-            print(f"optimization: {len(res.records)} designs in {dt:.1f} s (target 30 s); "
+            print(f"optimization run {i + 1}: {len(res.records)} designs in {ts[-1]:.1f} s; "
                   f"optimum {opt['inputs']} objective {opt['objective']:.4f} J")
-        st = load_study(STUDIES / "breaker-reliability.toml")
-        t0 = time.perf_counter()
-        res = run_study(st, workers=args.workers, store=Path(tmp) / "mc.sqlite",
-                        progress=False, limit=args.samples)
-        dt = time.perf_counter() - t0
-        n = len(res.records)
-        total = st.config["n"] if hasattr(st, "config") and "n" in st.config else 10000
-        print(f"Monte Carlo: {n} samples in {dt:.1f} s on {args.workers} workers; "
-              f"projected {total} samples: {dt / max(n, 1) * total / 3600:.2f} h (target 60 s)")
+        print(f"optimization: median {statistics.median(ts):.1f} s over {args.runs} runs "
+              f"(target 30 s)")
+    if not args.skip_montecarlo:
+        ts = []
+        for i in range(args.runs):
+            with tempfile.TemporaryDirectory() as tmp:
+                st = load_study(STUDIES / "breaker-reliability.toml")
+                t0 = time.perf_counter()
+                res = run_study(st, workers=args.workers, store=Path(tmp) / "mc.sqlite",
+                                progress=False, limit=args.samples)
+                ts.append(time.perf_counter() - t0)
+            s = res.summary
+            print(f"Monte Carlo run {i + 1}: {len(res.records)} samples in {ts[-1]:.1f} s on "
+                  f"{args.workers} workers; P(fail) {s['p_fail']:.4f} "
+                  f"CI [{s['ci'][0]:.4f}, {s['ci'][1]:.4f}]")
+        print(f"Monte Carlo: median {statistics.median(ts):.1f} s over {args.runs} runs "
+              f"(target 60 s for 10,000 samples on 2 cores)")
 
 
 if __name__ == "__main__":

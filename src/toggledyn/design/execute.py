@@ -110,7 +110,15 @@ def apply_design(mech: Mechanism, design: Mapping[str, float], *,
                                        springs)
     finally:
         _DEFER_CHECK.reset(token)
-    return out if out is mech else replace(out)
+    if out is mech:
+        return out
+    from toggledyn.model.validation import TRUSTED_REFERENCES
+
+    trust = TRUSTED_REFERENCES.set(True)  # the values are checked; the references are mech's
+    try:
+        return replace(out)
+    finally:
+        TRUSTED_REFERENCES.reset(trust)
 
 
 @dataclass(frozen=True)

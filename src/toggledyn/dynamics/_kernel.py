@@ -34,7 +34,7 @@ Model = namedtuple("Model", [
 BLOCKS = {
     "ra": (("tab_off", "tab_nint", "tab_ncol", "ncol_rhs", "col_I", "col_C", "col_Vg",
             "col_Mg", "nlam", "lam_off", "col_Lg", "col_La", "col_Lw", "fric", "ncol_nofric",
-            "j_first", "j_end"),
+            "j_first", "j_end", "col_kin", "nbody"),
            ("tab_lo", "tab_h")),
     "rp": (("p_asm", "p_col", "p_lam"), ("p_fix_x", "p_fix_y")),
     "re": (("e_kind", "e_mode", "e_pa", "e_pb"), ()),
@@ -67,12 +67,12 @@ MAX_EV = 512
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False, fastmath=True)
-def interp(m, k, theta, ncol, out):
+def interp(MI, MF, coef, ra, k, theta, ncol, out):
     """Columns 0..ncol-1 of assembly k's table at theta into out[k, :]; False when
     theta lies outside the tabulated range."""
-    h = m.MF[m.ra + k, 1]
-    x = (theta - m.MF[m.ra + k, 0]) / h
-    nint = m.MI[m.ra + k, 1]
+    h = MF[ra + k, 1]
+    x = (theta - MF[ra + k, 0]) / h
+    nint = MI[ra + k, 1]
     ok = True
     if not (x >= 0.0 and x <= nint):
         ok = False
@@ -81,10 +81,10 @@ def interp(m, k, theta, ncol, out):
         i = nint - 1
     if i < 0:
         i = 0
-    dx = theta - (m.MF[m.ra + k, 0] + i * h)
-    nc = m.MI[m.ra + k, 2]
-    base = m.MI[m.ra + k, 0] + i * 4 * nc
-    c = m.coef
+    dx = theta - (MF[ra + k, 0] + i * h)
+    nc = MI[ra + k, 2]
+    base = MI[ra + k, 0] + i * 4 * nc
+    c = coef
     for j in range(ncol):
         out[k, j] = ((c[base + j] * dx + c[base + nc + j]) * dx
                      + c[base + 2 * nc + j]) * dx + c[base + 3 * nc + j]
@@ -92,24 +92,24 @@ def interp(m, k, theta, ncol, out):
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
-def _point(m, vals, ip, omega):
+def _point(MI, MF, rp, vals, ip, omega):
     """Position, velocity (m, m/s) and dP/dθ of point ip."""
-    k = m.MI[m.rp + ip, 0]
+    k = MI[rp + ip, 0]
     if k < 0:
-        return m.MF[m.rp + ip, 0], m.MF[m.rp + ip, 1], 0.0, 0.0, 0.0, 0.0
-    c = m.MI[m.rp + ip, 1]
+        return MF[rp + ip, 0], MF[rp + ip, 1], 0.0, 0.0, 0.0, 0.0
+    c = MI[rp + ip, 1]
     dx, dy = vals[k, c + 2], vals[k, c + 3]
     return vals[k, c], vals[k, c + 1], dx * omega[k], dy * omega[k], dx, dy
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
-def _apply(m, vals, ip, fx, fy, Mg, fp):
+def _apply(MI, rp, vals, ip, fx, fy, Mg, fp):
     """A force (fx, fy) N at point ip: its generalized moment, and the point's net
     force (for the reaction maps, applied once per point)."""
-    k = m.MI[m.rp + ip, 0]
+    k = MI[rp + ip, 0]
     if k < 0:
         return
-    c = m.MI[m.rp + ip, 1]
+    c = MI[rp + ip, 1]
     Mg[k] += fx * vals[k, c + 2] + fy * vals[k, c + 3]
     fp[2 * ip] += fx
     fp[2 * ip + 1] += fy
@@ -133,11 +133,13 @@ def spring_law(mode, k, L0, gap, delta_len):
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
-def forces(m, p, w, y, friction, want_lam):
+def forces(m, p, w, y, friction, want_lam, dydt, fill):
     """Everything at state y: generalized moments Mg (with the coupling forces), θ''
     per assembly (alpha; with friction when ``friction``), multipliers lam, friction
     magnitudes F, contact dissipation powers Pc; returns (potential J, damper power W,
     status: 0 ok, 1 outside the tables, 2 friction self-lock)."""
+    MI, MF, coef = m.MI, m.MF, m.coef
+    e_par, r_par, c_par, j_par = p.e_par, p.r_par, p.c_par, p.j_par
     held, direction, v_in, vals, Mg, lamQ = w.held, w.direction, w.v_in, w.vals, w.Mg, w.lamQ
     lam, F, Flast, alpha, Ivec, Pc, out_power = w.lam, w.F, w.Flast, w.alpha, w.Ivec, w.Pc, w.pw
     fp = w.fp
@@ -146,85 +148,126 @@ def forces(m, p, w, y, friction, want_lam):
     n = m.n
     omega = y[n:2 * n]
     status = 0
-    for k in range(n):
-        ncol = m.MI[m.ra + k, 3] if want_lam else m.MI[m.ra + k, 14]
-        if not interp(m, k, y[k], ncol, vals):
+    ra = m.ra
+    for k in range(n):  # the tables at each assembly's coordinate (interp, inline)
+        ncol = MI[ra + k, 3] if want_lam else MI[ra + k, 14]
+        hk = MF[ra + k, 1]
+        x = (y[k] - MF[ra + k, 0]) / hk
+        nint = MI[ra + k, 1]
+        if not (x >= 0.0 and x <= nint):
             status = 1
-        Mg[k] = vals[k, m.MI[m.ra + k, 7]]
-        Ivec[k] = vals[k, m.MI[m.ra + k, 4]]
+            i = 0
+        else:
+            i = min(math.floor(x), nint - 1)
+        dxk = y[k] - (MF[ra + k, 0] + i * hk)
+        nck = MI[ra + k, 2]
+        base = MI[ra + k, 0] + i * 4 * nck
+        for j in range(ncol):
+            vals[k, j] = ((coef[base + j] * dxk + coef[base + nck + j]) * dxk
+                          + coef[base + 2 * nck + j]) * dxk + coef[base + 3 * nck + j]
+        Mg[k] = vals[k, MI[m.ra + k, 7]]
+        Ivec[k] = vals[k, MI[m.ra + k, 4]]
     V = 0.0
     for k in range(n):
-        V += vals[k, m.MI[m.ra + k, 6]]
+        V += vals[k, MI[m.ra + k, 6]]
     nl = lamQ.shape[0]
     for r in range(nl):
         lamQ[r] = 0.0
     for k in range(n):
-        if want_lam and m.MI[m.ra + k, 13] and m.MI[m.ra + k, 10] >= 0:
-            off = m.MI[m.ra + k, 9]
-            for r in range(m.MI[m.ra + k, 8]):
-                lamQ[off + r] = vals[k, m.MI[m.ra + k, 10] + r]
+        if want_lam and MI[m.ra + k, 13] and MI[m.ra + k, 10] >= 0:
+            off = MI[m.ra + k, 9]
+            for r in range(MI[m.ra + k, 8]):
+                lamQ[off + r] = vals[k, MI[m.ra + k, 10] + r]
     Pd = 0.0
+    # every force point's position, velocity and coefficient, once
+    pt = w.pt
+    rp = m.rp
+    for ip in range(m.np_):
+        k = MI[rp + ip, 0]
+        if k < 0:
+            pt[ip, 0], pt[ip, 1] = MF[rp + ip, 0], MF[rp + ip, 1]
+            pt[ip, 2] = pt[ip, 3] = pt[ip, 4] = pt[ip, 5] = 0.0
+        else:
+            c = MI[rp + ip, 1]
+            pt[ip, 0], pt[ip, 1] = vals[k, c], vals[k, c + 1]
+            pt[ip, 4], pt[ip, 5] = vals[k, c + 2], vals[k, c + 3]
+            pt[ip, 2], pt[ip, 3] = pt[ip, 4] * omega[k], pt[ip, 5] * omega[k]
     # two-point springs and dampers
     for e in range(m.ne):
-        xa, ya, vxa, vya, _, _ = _point(m, vals, m.MI[m.re + e, 2], omega)
-        xb, yb, vxb, vyb, _, _ = _point(m, vals, m.MI[m.re + e, 3], omega)
-        dx, dy = xb - xa, yb - ya
+        ia, ib = MI[m.re + e, 2], MI[m.re + e, 3]
+        dx, dy = pt[ib, 0] - pt[ia, 0], pt[ib, 1] - pt[ia, 1]
         L = math.sqrt(dx * dx + dy * dy)
         ex, ey = dx / L, dy / L
-        rate = ex * (vxb - vxa) + ey * (vyb - vya)
-        if m.MI[m.re + e, 0] == 0:
-            ften, pot = spring_law(m.MI[m.re + e, 1], p.e_par[e, 0], p.e_par[e, 1], p.e_par[e, 2],
-                                   L - p.e_par[e, 1])
-            V += pot
+        rate = ex * (pt[ib, 2] - pt[ia, 2]) + ey * (pt[ib, 3] - pt[ia, 3])
+        if MI[m.re + e, 0] == 0:
+            mode = MI[m.re + e, 1]
+            kk = e_par[e, 0]
+            x = L - e_par[e, 1]
+            if mode == 1:
+                x -= e_par[e, 2]
+            elif mode == 2:
+                x = -x - e_par[e, 2]
+            if mode != 0 and x <= 0.0:
+                ften = 0.0
+            else:
+                ften = kk * x if mode != 2 else -kk * x
+                V += 0.5 * kk * x * x
         else:
-            ften = p.e_par[e, 3] * rate
+            ften = e_par[e, 3] * rate
             Pd += ften * rate
         # tension pulls b towards a: force on a along +e, on b along -e
-        _apply(m, vals, m.MI[m.re + e, 2], ften * ex, ften * ey, Mg, fp)
-        _apply(m, vals, m.MI[m.re + e, 3], -ften * ex, -ften * ey, Mg, fp)
+        fx, fy = ften * ex, ften * ey
+        ka, kb = MI[rp + ia, 0], MI[rp + ib, 0]
+        if ka >= 0:
+            Mg[ka] += fx * pt[ia, 4] + fy * pt[ia, 5]
+            fp[2 * ia] += fx
+            fp[2 * ia + 1] += fy
+        if kb >= 0:
+            Mg[kb] -= fx * pt[ib, 4] + fy * pt[ib, 5]
+            fp[2 * ib] -= fx
+            fp[2 * ib + 1] -= fy
     # torsion springs and rotary dampers on joints
     for r_ in range(m.nr):
-        k = m.MI[m.rr + r_, 1]
+        k = MI[m.rr + r_, 1]
         if k < 0:
-            ang, rc = m.MF[m.rr + r_, 0], 0.0
+            ang, rc = MF[m.rr + r_, 0], 0.0
         else:
-            ang, rc = vals[k, m.MI[m.rr + r_, 2]], vals[k, m.MI[m.rr + r_, 2] + 1]
-        if m.MI[m.rr + r_, 0] == 0:
-            d = ang - p.r_par[r_, 1]
-            tau = -p.r_par[r_, 0] * d
-            V += 0.5 * p.r_par[r_, 0] * d * d
+            ang, rc = vals[k, MI[m.rr + r_, 2]], vals[k, MI[m.rr + r_, 2] + 1]
+        if MI[m.rr + r_, 0] == 0:
+            d = ang - r_par[r_, 1]
+            tau = -r_par[r_, 0] * d
+            V += 0.5 * r_par[r_, 0] * d * d
         else:
             wr = rc * omega[k] if k >= 0 else 0.0
-            tau = -p.r_par[r_, 2] * wr
+            tau = -r_par[r_, 2] * wr
             Pd += -tau * wr
         if k >= 0:
             Mg[k] += tau * rc
-            cl = m.MI[m.rr + r_, 3]
+            cl = MI[m.rr + r_, 3]
             if cl >= 0 and want_lam:
-                off = m.MI[m.ra + k, 9]
-                for r in range(m.MI[m.ra + k, 8]):
+                off = MI[m.ra + k, 9]
+                for r in range(MI[m.ra + k, 8]):
                     lamQ[off + r] += tau * vals[k, cl + r]
     # compliant contacts
     for c in range(m.nc):
-        xa, ya, vxa, vya, _, _ = _point(m, vals, m.MI[m.rc + c, 0], omega)
-        xb, yb, vxb, vyb, _, _ = _point(m, vals, m.MI[m.rc + c, 1], omega)
-        dx, dy = xb - xa, yb - ya
-        if m.MI[m.rc + c, 2]:
-            ex, ey = m.MF[m.rc + c, 0], m.MF[m.rc + c, 1]
-            gap = ex * dx + ey * dy - p.c_par[c, 3]
+        ia, ib = MI[m.rc + c, 0], MI[m.rc + c, 1]
+        dx, dy = pt[ib, 0] - pt[ia, 0], pt[ib, 1] - pt[ia, 1]
+        if MI[m.rc + c, 2]:
+            ex, ey = MF[m.rc + c, 0], MF[m.rc + c, 1]
+            gap = ex * dx + ey * dy - c_par[c, 3]
         else:
             L = math.sqrt(dx * dx + dy * dy)
             if L > 0:
                 ex, ey = dx / L, dy / L
             else:
                 ex, ey = 1.0, 0.0
-            gap = L - p.c_par[c, 3]
-        rate = ex * (vxb - vxa) + ey * (vyb - vya)
+            gap = L - c_par[c, 3]
         pen = -gap
         Fc = 0.0
         pw = 0.0
         if pen > 0:
-            kk, ne, chi = p.c_par[c, 0], p.c_par[c, 1], p.c_par[c, 2]
+            rate = ex * (pt[ib, 2] - pt[ia, 2]) + ey * (pt[ib, 3] - pt[ia, 3])
+            kk, ne, chi = c_par[c, 0], c_par[c, 1], c_par[c, 2]
             kd = kk * (pen if ne == 1.0 else pen ** ne)
             Fc = kd * (1.0 + chi * (-rate) / v_in[c])
             if Fc < 0.0:
@@ -234,78 +277,88 @@ def forces(m, p, w, y, friction, want_lam):
             if pw < 0.0:
                 pw = 0.0
         Pc[c] = pw
-        _apply(m, vals, m.MI[m.rc + c, 0], -Fc * ex, -Fc * ey, Mg, fp)
-        _apply(m, vals, m.MI[m.rc + c, 1], Fc * ex, Fc * ey, Mg, fp)
+        if Fc != 0.0:
+            fx, fy = Fc * ex, Fc * ey  # on b along +e (apart), on a the opposite
+            ka, kb = MI[rp + ia, 0], MI[rp + ib, 0]
+            if ka >= 0:
+                Mg[ka] -= fx * pt[ia, 4] + fy * pt[ia, 5]
+                fp[2 * ia] -= fx
+                fp[2 * ia + 1] -= fy
+            if kb >= 0:
+                Mg[kb] += fx * pt[ib, 4] + fy * pt[ib, 5]
+                fp[2 * ib] += fx
+                fp[2 * ib + 1] += fy
     if want_lam:  # the net force at each point through its reaction map
         for ip in range(m.np_):
-            k = m.MI[m.rp + ip, 0]
-            cl = m.MI[m.rp + ip, 2]
+            k = MI[m.rp + ip, 0]
+            cl = MI[m.rp + ip, 2]
             if k < 0 or cl < 0:
                 continue
             fx, fy = fp[2 * ip], fp[2 * ip + 1]
             if fx == 0.0 and fy == 0.0:
                 continue
-            off = m.MI[m.ra + k, 9]
-            nlk = m.MI[m.ra + k, 8]
+            off = MI[m.ra + k, 9]
+            nlk = MI[m.ra + k, 8]
             for r in range(nlk):
                 lamQ[off + r] += fx * vals[k, cl + r] + fy * vals[k, cl + nlk + r]
     # accelerations (with friction: the consistent Coulomb loads by fixed point)
     for k in range(n):
         I = Ivec[k]
-        C = vals[k, m.MI[m.ra + k, 5]]
+        C = vals[k, MI[m.ra + k, 5]]
         om = omega[k]
         a0 = (Mg[k] - C * om * om) / I
         alpha[k] = a0
-        if not (friction and m.MI[m.ra + k, 13]) or held[k]:
+        if not (friction and MI[m.ra + k, 13]) or held[k]:
             continue
-        off = m.MI[m.ra + k, 9]
-        nlk = m.MI[m.ra + k, 8]
-        cLa, cLw = m.MI[m.ra + k, 11], m.MI[m.ra + k, 12]
-        j0, j1 = m.MI[m.ra + k, 15], m.MI[m.ra + k, 16]
+        off = MI[m.ra + k, 9]
+        nlk = MI[m.ra + k, 8]
+        cLa, cLw = MI[m.ra + k, 11], MI[m.ra + k, 12]
+        j0, j1 = MI[m.ra + k, 15], MI[m.ra + k, 16]
         sgn = w.sg
         for j in range(j0, j1):  # friction opposes each joint's relative motion
-            rt = vals[k, m.MI[m.rj + j, 1]]
+            rt = vals[k, MI[m.rj + j, 1]]
             s_ = rt * direction[k]
             sgn[j] = -1.0 if s_ > 0 else (1.0 if s_ < 0 else 0.0)
         om2 = om * om
+        ftol = 1e-3 * p.rtol  # the loads' consistency, well below the integrator's
         it = 0
         while True:
             it += 1
             Mf = 0.0
             for j in range(j0, j1):
-                Mf += vals[k, m.MI[m.rj + j, 1]] * sgn[j] * Flast[j]
+                Mf += vals[k, MI[m.rj + j, 1]] * sgn[j] * Flast[j]
             a = a0 + Mf / I
             for r in range(nlk):
                 lam[off + r] = lamQ[off + r] + vals[k, cLa + r] * a + vals[k, cLw + r] * om2
             for j in range(j0, j1):
                 fs = sgn[j] * Flast[j]
                 if fs != 0.0:
-                    cg = m.MI[m.rj + j, 4]
+                    cg = MI[m.rj + j, 4]
                     for r in range(nlk):
                         lam[off + r] += vals[k, cg + r] * fs
             dmax = 0.0
             fmax = 0.0
             for j in range(j0, j1):
-                row = off + m.MI[m.rj + j, 2]
-                if m.MI[m.rj + j, 3] == 0:
+                row = off + MI[m.rj + j, 2]
+                if MI[m.rj + j, 3] == 0:
                     load = math.sqrt(lam[row] * lam[row] + lam[row + 1] * lam[row + 1])
                 else:
                     load = abs(lam[row])
-                    ln = p.j_par[j, 4]
+                    ln = j_par[j, 4]
                     if ln > 0:
                         lm = 2.0 * abs(lam[row + 1]) / ln
                         if lm > load:
                             load = lm
-                Fn = p.j_par[j, 0] * p.j_par[j, 2] * load
-                if p.j_par[j, 3] != 0.0:
-                    Fn += p.j_par[j, 3] * abs(vals[k, m.MI[m.rj + j, 1]] * om)
+                Fn = j_par[j, 0] * j_par[j, 2] * load
+                if j_par[j, 3] != 0.0:
+                    Fn += j_par[j, 3] * abs(vals[k, MI[m.rj + j, 1]] * om)
                 dd = abs(Fn - Flast[j])
                 if dd > dmax:
                     dmax = dd
                 if Fn > fmax:
                     fmax = Fn
                 Flast[j] = Fn
-            if dmax <= 1e-10 * (1.0 + fmax):
+            if dmax <= ftol * (1.0 + fmax):
                 break
             if it > 200 or fmax > 1e12:
                 status = 2
@@ -313,7 +366,7 @@ def forces(m, p, w, y, friction, want_lam):
         # final consistent acceleration with the converged loads
         Mf = 0.0
         for j in range(j0, j1):
-            Mf += vals[k, m.MI[m.rj + j, 1]] * sgn[j] * Flast[j]
+            Mf += vals[k, MI[m.rj + j, 1]] * sgn[j] * Flast[j]
             F[j] = Flast[j]
         alpha[k] = a0 + Mf / I
     for k in range(n):
@@ -321,85 +374,87 @@ def forces(m, p, w, y, friction, want_lam):
             alpha[k] = 0.0
     out_power[0] = Pd
     out_power[1] = V
+    if fill:  # dy/dt (the right-hand side) at y
+        for i in range(dydt.shape[0]):
+            dydt[i] = 0.0
+        for k in range(n):
+            if held[k]:
+                continue
+            dydt[k] = y[n + k]
+            dydt[n + k] = alpha[k]
+        dydt[2 * n] = Pd
+        for c in range(m.nc):
+            dydt[2 * n + 1 + c] = Pc[c]
+        if friction:
+            for j in range(m.nj):
+                k = MI[m.rj + j, 0]
+                if MI[ra + k, 13] and not held[k]:
+                    dydt[2 * n + 1 + m.nc + j] = F[j] * abs(vals[k, MI[m.rj + j, 1]] * y[n + k])
     return V, status
 
 
 Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
-                           "pw", "held", "direction", "v_in", "mk_base", "fp", "sg"])
+                           "pw", "held", "direction", "v_in", "mk_base", "fp", "sg", "pt",
+                           "scratch"])
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def rhs(m, p, w, y, dy, friction):
     """dy/dt at y; returns the forces' status (0 ok)."""
-    st = forces(m, p, w, y, friction, friction)[1]
-    n = m.n
-    for i in range(dy.shape[0]):
-        dy[i] = 0.0
-    for k in range(n):
-        if w.held[k]:
-            continue
-        dy[k] = y[n + k]
-        dy[n + k] = w.alpha[k]
-    dy[2 * n] = w.pw[0]
-    for c in range(m.nc):
-        dy[2 * n + 1 + c] = w.Pc[c]
-    if friction:
-        for j in range(m.nj):
-            k = m.MI[m.rj + j, 0]
-            if m.MI[m.ra + k, 13] and not w.held[k]:
-                dy[2 * n + 1 + m.nc + j] = w.F[j] * abs(w.vals[k, m.MI[m.rj + j, 1]] * y[n + k])
-    return st
+    return forces(m, p, w, y, friction, friction, dy, True)[1]
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def moment_nofric(m, p, w, y, k):
     """Generalized moment of assembly k at y without friction (N·m or N)."""
-    forces(m, p, w, y, False, False)
+    forces(m, p, w, y, False, False, w.scratch, False)
     return w.Mg[k]
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def stick_check(m, p, w, y, k):
     """(sticks, |M|, static capacity) of assembly k at rest at y."""
-    forces(m, p, w, y, False, True)
+    MI = m.MI
+    j_par = p.j_par
+    forces(m, p, w, y, False, True, w.scratch, False)
     M = w.Mg[k]
     if M == 0.0:
         return True, 0.0, 0.0
     d = 1.0 if M > 0 else -1.0
-    if not m.MI[m.ra + k, 13]:
+    if not MI[m.ra + k, 13]:
         return False, abs(M), 0.0
-    off = m.MI[m.ra + k, 9]
-    nlk = m.MI[m.ra + k, 8]
+    off = MI[m.ra + k, 9]
+    nlk = MI[m.ra + k, 8]
     # at rest (θ'' = 0, θ' = 0) with friction opposing the tendency d, static coefficients
     Fs = np.zeros(m.nj)
     for _it in range(300):
         for r in range(nlk):
             w.lam[off + r] = w.lamQ[off + r]
         for j in range(m.nj):
-            if m.MI[m.rj + j, 0] != k:
+            if MI[m.rj + j, 0] != k:
                 continue
-            rt = w.vals[k, m.MI[m.rj + j, 1]]
+            rt = w.vals[k, MI[m.rj + j, 1]]
             s = rt * d
             sg = -1.0 if s > 0 else (1.0 if s < 0 else 0.0)
             if sg != 0.0 and Fs[j] != 0.0:
                 for r in range(nlk):
-                    w.lam[off + r] += w.vals[k, m.MI[m.rj + j, 4] + r] * sg * Fs[j]
+                    w.lam[off + r] += w.vals[k, MI[m.rj + j, 4] + r] * sg * Fs[j]
         dmax = 0.0
         fmax = 0.0
         for j in range(m.nj):
-            if m.MI[m.rj + j, 0] != k:
+            if MI[m.rj + j, 0] != k:
                 continue
-            row = off + m.MI[m.rj + j, 2]
-            if m.MI[m.rj + j, 3] == 0:
+            row = off + MI[m.rj + j, 2]
+            if MI[m.rj + j, 3] == 0:
                 load = math.sqrt(w.lam[row] ** 2 + w.lam[row + 1] ** 2)
             else:
                 load = abs(w.lam[row])
-                ln = p.j_par[j, 4]
+                ln = j_par[j, 4]
                 if ln > 0:
                     lm = 2.0 * abs(w.lam[row + 1]) / ln
                     if lm > load:
                         load = lm
-            Fn = p.j_par[j, 1] * p.j_par[j, 2] * load
+            Fn = j_par[j, 1] * j_par[j, 2] * load
             dd = abs(Fn - Fs[j])
             if dd > dmax:
                 dmax = dd
@@ -410,37 +465,39 @@ def stick_check(m, p, w, y, k):
             break
     cap = 0.0
     for j in range(m.nj):
-        if m.MI[m.rj + j, 0] == k:
-            cap += Fs[j] * abs(w.vals[k, m.MI[m.rj + j, 1]])
+        if MI[m.rj + j, 0] == k:
+            cap += Fs[j] * abs(w.vals[k, MI[m.rj + j, 1]])
     return abs(M) <= cap, abs(M), cap
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def refresh(m, p, w, y):
     """Bring the tables (w.vals) and the frictionless moments (w.Mg) up to state y."""
-    forces(m, p, w, y, False, False)
+    forces(m, p, w, y, False, False, w.scratch, False)
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def cond_value(m, p, w, y, kind, idx, k):
     """Value of one event condition at y; w.vals and w.Mg must be current for y (the
     last right-hand side evaluated, or :func:`refresh`)."""
+    MI, MF = m.MI, m.MF
+    s_par = p.s_par
     n = m.n
     if kind in (C_IMPACT, C_ARM):
-        return w.vals[k, m.MI[m.rs + idx, 1]] - p.s_par[idx, 3]
+        return w.vals[k, MI[m.rs + idx, 1]] - s_par[idx, 3]
     if kind == C_LOCKUP:
-        return y[k] - m.MF[m.rl + idx, 0]
+        return y[k] - MF[m.rl + idx, 0]
     if kind == C_STALL:
         return y[n + k]
     if kind in (C_TOUCH, C_PART):
         return contact_gap_vals(m, p, w.vals, y, idx)[0]
     if kind == C_MARK:
-        ch = m.MI[m.rh + idx, 0]
-        kk = m.MI[m.rk + ch, 0]
-        return w.vals[kk, m.MI[m.rk + ch, 1]] - w.mk_base[idx] - m.MF[m.rh + idx, 0]
+        ch = MI[m.rh + idx, 0]
+        kk = MI[m.rk + ch, 0]
+        return w.vals[kk, MI[m.rk + ch, 1]] - w.mk_base[idx] - MF[m.rh + idx, 0]
     # release of a held assembly: idx = the stop it rests on, or -1 (held by friction)
     if idx >= 0:
-        return w.vals[k, m.MI[m.rs + idx, 1] + 1] * w.Mg[k]
+        return w.vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
     _sticks, Mabs, cap = stick_check(m, p, w, y, k)
     refresh(m, p, w, y)
     return Mabs - cap
@@ -450,6 +507,8 @@ def cond_value(m, p, w, y, kind, idx, k):
 def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
     """:func:`cond_value` of every active condition at y into out (w current for y),
     in one call: conditions are checked after every step."""
+    MI, MF = m.MI, m.MF
+    c_par, s_par = p.c_par, p.s_par
     n = m.n
     vals = w.vals
     for i in range(ckind.shape[0]):
@@ -457,35 +516,35 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
             continue
         kind, idx, k = ckind[i], cidx[i], casm[i]
         if kind in (C_IMPACT, C_ARM):
-            out[i] = vals[k, m.MI[m.rs + idx, 1]] - p.s_par[idx, 3]
+            out[i] = vals[k, MI[m.rs + idx, 1]] - s_par[idx, 3]
         elif kind == C_LOCKUP:
-            out[i] = y[k] - m.MF[m.rl + idx, 0]
+            out[i] = y[k] - MF[m.rl + idx, 0]
         elif kind == C_STALL:
             out[i] = y[n + k]
         elif kind in (C_TOUCH, C_PART):
-            pa, pb = m.MI[m.rc + idx, 0], m.MI[m.rc + idx, 1]
-            ka, kb = m.MI[m.rp + pa, 0], m.MI[m.rp + pb, 0]
+            pa, pb = MI[m.rc + idx, 0], MI[m.rc + idx, 1]
+            ka, kb = MI[m.rp + pa, 0], MI[m.rp + pb, 0]
             if ka < 0:
-                xa, ya = m.MF[m.rp + pa, 0], m.MF[m.rp + pa, 1]
+                xa, ya = MF[m.rp + pa, 0], MF[m.rp + pa, 1]
             else:
-                cc = m.MI[m.rp + pa, 1]
+                cc = MI[m.rp + pa, 1]
                 xa, ya = vals[ka, cc], vals[ka, cc + 1]
             if kb < 0:
-                xb, yb = m.MF[m.rp + pb, 0], m.MF[m.rp + pb, 1]
+                xb, yb = MF[m.rp + pb, 0], MF[m.rp + pb, 1]
             else:
-                cc = m.MI[m.rp + pb, 1]
+                cc = MI[m.rp + pb, 1]
                 xb, yb = vals[kb, cc], vals[kb, cc + 1]
             dx, dy = xb - xa, yb - ya
-            if m.MI[m.rc + idx, 2]:
-                out[i] = m.MF[m.rc + idx, 0] * dx + m.MF[m.rc + idx, 1] * dy - p.c_par[idx, 3]
+            if MI[m.rc + idx, 2]:
+                out[i] = MF[m.rc + idx, 0] * dx + MF[m.rc + idx, 1] * dy - c_par[idx, 3]
             else:
-                out[i] = math.sqrt(dx * dx + dy * dy) - p.c_par[idx, 3]
+                out[i] = math.sqrt(dx * dx + dy * dy) - c_par[idx, 3]
         elif kind == C_MARK:
-            ch = m.MI[m.rh + idx, 0]
-            kk = m.MI[m.rk + ch, 0]
-            out[i] = vals[kk, m.MI[m.rk + ch, 1]] - w.mk_base[idx] - m.MF[m.rh + idx, 0]
+            ch = MI[m.rh + idx, 0]
+            kk = MI[m.rk + ch, 0]
+            out[i] = vals[kk, MI[m.rk + ch, 1]] - w.mk_base[idx] - MF[m.rh + idx, 0]
         elif idx >= 0:
-            out[i] = vals[k, m.MI[m.rs + idx, 1] + 1] * w.Mg[k]
+            out[i] = vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
         else:
             _sticks, Mabs, cap = stick_check(m, p, w, y, k)
             refresh(m, p, w, y)
@@ -495,26 +554,29 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def contact_gap_vals(m, p, vals, y, c):
     """(gap m, rate m/s) of contact c at y, the tables in vals current for y."""
+    MI, MF = m.MI, m.MF
+    c_par = p.c_par
     n = m.n
     omega = y[n:2 * n]
-    xa, ya, vxa, vya, _, _ = _point(m, vals, m.MI[m.rc + c, 0], omega)
-    xb, yb, vxb, vyb, _, _ = _point(m, vals, m.MI[m.rc + c, 1], omega)
+    xa, ya, vxa, vya, _, _ = _point(MI, MF, m.rp, vals, MI[m.rc + c, 0], omega)
+    xb, yb, vxb, vyb, _, _ = _point(MI, MF, m.rp, vals, MI[m.rc + c, 1], omega)
     dx, dy = xb - xa, yb - ya
-    if m.MI[m.rc + c, 2]:
-        ex, ey = m.MF[m.rc + c, 0], m.MF[m.rc + c, 1]
-        gap = ex * dx + ey * dy - p.c_par[c, 3]
+    if MI[m.rc + c, 2]:
+        ex, ey = MF[m.rc + c, 0], MF[m.rc + c, 1]
+        gap = ex * dx + ey * dy - c_par[c, 3]
     else:
         L = math.sqrt(dx * dx + dy * dy)
         ex, ey = (dx / L, dy / L) if L > 0 else (1.0, 0.0)
-        gap = L - p.c_par[c, 3]
+        gap = L - c_par[c, 3]
     return gap, ex * (vxb - vxa) + ey * (vyb - vya)
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def contact_gap(m, p, w, y, c):
     """(gap m, rate m/s) of contact c at y."""
+    MI, MF, coef = m.MI, m.MF, m.coef
     for k in range(m.n):
-        interp(m, k, y[k], m.MI[m.ra + k, 3], w.vals)
+        interp(MI, MF, coef, m.ra, k, y[k], MI[m.ra + k, 3], w.vals)
     return contact_gap_vals(m, p, w.vals, y, c)
 
 
@@ -543,6 +605,38 @@ def _hermite(y0, f0, y1, f1, h, s, out):
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
+def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
+    """One Dormand–Prince 5(4) step of size h from y (k1 = f(y)) into y1 (k7 = f(y1));
+    returns (scaled error norm, forces' status at y1)."""
+    ny = y.shape[0]
+    for i in range(ny):
+        yt[i] = y[i] + h * A21 * k1[i]
+    forces(m, p, w, yt, friction, friction, k2, True)[1]
+    for i in range(ny):
+        yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
+    forces(m, p, w, yt, friction, friction, k3, True)[1]
+    for i in range(ny):
+        yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+    forces(m, p, w, yt, friction, friction, k4, True)[1]
+    for i in range(ny):
+        yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+    forces(m, p, w, yt, friction, friction, k5, True)[1]
+    for i in range(ny):
+        yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
+                            + A65 * k5[i])
+    forces(m, p, w, yt, friction, friction, k6, True)[1]
+    for i in range(ny):
+        y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
+    st = forces(m, p, w, y1, friction, friction, k7, True)[1]
+    err = 0.0
+    for i in range(ny):
+        e_ = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+        s_ = p.atol + p.rtol * max(abs(y[i]), abs(y1[i]))
+        err += (e_ / s_) ** 2
+    return math.sqrt(err / ny), st
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
 def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     """Integrate one operation of one design.
 
@@ -550,6 +644,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     energy J, 1: largest |energy closure| J, 2: total energy at the start J, 3 + j:
     largest load of friction joint j N); returns (status, number of events, t_final,
     final state, accepted steps)."""
+    MI, MF, coef = m.MI, m.MF, m.coef
+    c_par, s_par = p.c_par, p.s_par
     n = m.n
     ny = m.ny
     nc = m.nc
@@ -560,7 +656,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
         w.held[k] = False
         w.direction[k] = 1.0
     for c in range(nc):
-        w.v_in[c] = p.c_par[c, 4]
+        w.v_in[c] = c_par[c, 4]
     for j in range(m.nj):
         w.Flast[j] = 0.0
     ns = m.ns
@@ -577,12 +673,12 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     cdir = np.zeros(ncond, np.int64)
     q = 0
     for s in range(ns):
-        ckind[q], cidx[q], casm[q], cdir[q] = C_IMPACT, s, m.MI[m.rs + s, 0], -1
+        ckind[q], cidx[q], casm[q], cdir[q] = C_IMPACT, s, MI[m.rs + s, 0], -1
         q += 1
-        ckind[q], cidx[q], casm[q], cdir[q] = C_ARM, s, m.MI[m.rs + s, 0], 1
+        ckind[q], cidx[q], casm[q], cdir[q] = C_ARM, s, MI[m.rs + s, 0], 1
         q += 1
     for li in range(nl):
-        ckind[q], cidx[q], casm[q], cdir[q] = C_LOCKUP, li, m.MI[m.rl + li, 0], m.MI[m.rl + li, 1]
+        ckind[q], cidx[q], casm[q], cdir[q] = C_LOCKUP, li, MI[m.rl + li, 0], MI[m.rl + li, 1]
         q += 1
     for k in range(n):
         ckind[q], cidx[q], casm[q], cdir[q] = C_STALL, k, k, 0
@@ -593,7 +689,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
         ckind[q], cidx[q], casm[q], cdir[q] = C_PART, c, -1, 1
         q += 1
     for i in range(nmk):
-        ckind[q], cidx[q], casm[q], cdir[q] = C_MARK, i, -1, m.MI[m.rh + i, 1]
+        ckind[q], cidx[q], casm[q], cdir[q] = C_MARK, i, -1, MI[m.rh + i, 1]
         q += 1
     for k in range(n):
         ckind[q], cidx[q], casm[q], cdir[q] = C_RELEASE, -1, k, 1
@@ -606,12 +702,12 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     # ---- start on a stop / latch state
     refresh(m, p, w, y)
     for i in range(m.nmk):  # travel marks are measured from the start
-        ch = m.MI[m.rh + i, 0]
-        w.mk_base[i] = w.vals[m.MI[m.rk + ch, 0], m.MI[m.rk + ch, 1]]
+        ch = MI[m.rh + i, 0]
+        w.mk_base[i] = w.vals[MI[m.rk + ch, 0], MI[m.rk + ch, 1]]
     for s in range(ns):
-        k = m.MI[m.rs + s, 0]
+        k = MI[m.rs + s, 0]
         g0 = cond_value(m, p, w, y, C_IMPACT, s, k)
-        armed[s] = p.s_par[s, 2] == 0.0
+        armed[s] = s_par[s, 2] == 0.0
         if armed[s] and g0 < -1e-12:
             return ST_START, nev, 0.0, y, 0
         if not armed[s] and g0 >= 0:
@@ -627,6 +723,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     yt = np.zeros(ny)
     y1 = np.zeros(ny)
     yi = np.zeros(ny)
+    yprev = np.zeros(ny)
+    yt2 = np.zeros((n, 1))
     t = 0.0
     tf = p.tf
     status = ST_TEND
@@ -642,7 +740,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
         for k in range(n):
             if released_now[k]:
                 continue
-            if m.MI[m.ra + k, 13] and friction and y[n + k] == 0.0 and not w.held[k]:
+            if MI[m.ra + k, 13] and friction and y[n + k] == 0.0 and not w.held[k]:
                 sticks, Mabs, cap = stick_check(m, p, w, y, k)
                 if sticks:
                     w.held[k] = True
@@ -678,9 +776,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 act = False
             if kd == C_IMPACT and not armed[cidx[i]]:
                 act = False
-            if kd == C_ARM and (armed[cidx[i]] or p.s_par[cidx[i], 2] == 0.0):
+            if kd == C_ARM and (armed[cidx[i]] or s_par[cidx[i], 2] == 0.0):
                 act = False
-            if kd == C_STALL and not (m.MI[m.ra + ka, 13] and friction):
+            if kd == C_STALL and not (MI[m.ra + ka, 13] and friction):
                 act = False
             if kd == C_MARK and marked[cidx[i]]:
                 act = False
@@ -703,19 +801,19 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
         for i in range(ncond):
             side[i] = 0.0
         # ---- E0 and the first derivative
-        st = rhs(m, p, w, y, dy0, friction)
+        st = forces(m, p, w, y, friction, friction, dy0, True)[1]
         if st == 1:
             return ST_RANGE, nev, t, y, steps
         if st == 2:
             return ST_SELFLOCK, nev, t, y, steps
         if first_piece:
-            Vs, _ = forces(m, p, w, y, False, False)
+            Vs, _ = forces(m, p, w, y, False, False, w.scratch, False)
             T0 = 0.0
             for k in range(n):
                 T0 += 0.5 * w.Ivec[k] * y[n + k] ** 2
             E0 = T0 + Vs
             track[2] = E0
-            rhs(m, p, w, y, dy0, friction)
+            forces(m, p, w, y, friction, friction, dy0, True)[1]
             first_piece = False
         if h == 0.0:
             sc = 0.0
@@ -744,33 +842,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 return ST_MAXSTEP, nev, t, y, steps
             for i in range(ny):
                 k1[i] = dy0[i]
-            for i in range(ny):
-                yt[i] = y[i] + h * A21 * k1[i]
-            rhs(m, p, w, yt, k2, friction)
-            for i in range(ny):
-                yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-            rhs(m, p, w, yt, k3, friction)
-            for i in range(ny):
-                yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-            rhs(m, p, w, yt, k4, friction)
-            for i in range(ny):
-                yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-            rhs(m, p, w, yt, k5, friction)
-            for i in range(ny):
-                yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
-                                    + A65 * k5[i])
-            rhs(m, p, w, yt, k6, friction)
-            for i in range(ny):
-                y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i]
-                                    + B6 * k6[i])
-            st = rhs(m, p, w, y1, k7, friction)
-            err = 0.0
-            for i in range(ny):
-                e_ = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i]
-                          + E7 * k7[i])
-                s_ = p.atol + p.rtol * max(abs(y[i]), abs(y1[i]))
-                err += (e_ / s_) ** 2
-            err = math.sqrt(err / ny)
+            err, st = _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1)
             steps += 1
             if st == 2 or not (err <= 1.0) or st == 1:
                 if st == 1 and h < 1e-14 * max(1.0, t):
@@ -844,8 +916,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                     if ge[i] < tmin:
                         tmin = ge[i]
                 fired_t = tmin
-                sfrac = (tmin - t) / h
-                _hermite(y, k1, y1, k7, h, sfrac, yi)
+                # land on the event with a Runge–Kutta step of its own (the interpolant
+                # located it; the state there gets the step's accuracy)
+                _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt, yi)
                 # grow the step guess as after an accepted step
                 fac = 0.9 * err ** -0.2 if err > 0 else 5.0
                 h = h * min(5.0, max(0.2, fac))
@@ -853,6 +926,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
             # accept
             t += h
             for i in range(ny):
+                yprev[i] = y[i]
                 y[i] = y1[i]
                 dy0[i] = k7[i]
             for i in range(ncond):
@@ -863,6 +937,15 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 T += 0.5 * w.Ivec[k] * (0.0 if w.held[k] else y[n + k] ** 2)
             if track[0] < T:
                 track[0] = T
+            # and the kinetic energy at the step's middle (interpolated state)
+            _hermite(yprev, k1, y, k7, h, 0.5, yi)
+            Tm = 0.0
+            for k in range(n):
+                if not w.held[k]:
+                    interp(MI, MF, coef, m.ra, k, yi[k], 1, yt2)
+                    Tm += 0.5 * yt2[k, 0] * yi[n + k] ** 2
+            if track[0] < Tm:
+                track[0] = Tm
             E = T + w.pw[1] + e_imp
             for i in range(2 * n, ny):
                 E += y[i]
@@ -870,8 +953,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 track[1] = abs(E - E0)
             for j in range(m.nj):
                 if friction and w.F[j] > 0:
-                    kk = m.MI[m.rj + j, 0]
-                    row = m.MI[m.ra + kk, 9] + m.MI[m.rj + j, 2]
+                    kk = MI[m.rj + j, 0]
+                    row = MI[m.ra + kk, 9] + MI[m.rj + j, 2]
                     ld = math.sqrt(w.lam[row] ** 2 + w.lam[row + 1] ** 2)
                     if ld > track[3 + j]:
                         track[3 + j] = ld
@@ -914,16 +997,16 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 elif kd == C_IMPACT and not impacted[k]:
                     impacted[k] = True
                     s = cidx[i]
-                    interp(m, k, y[k], m.MI[m.ra + k, 3], w.vals)
-                    gp = w.vals[k, m.MI[m.rs + s, 1] + 1]
-                    I = w.vals[k, m.MI[m.ra + k, 4]]
+                    interp(MI, MF, coef, m.ra, k, y[k], MI[m.ra + k, 3], w.vals)
+                    gp = w.vals[k, MI[m.rs + s, 1] + 1]
+                    I = w.vals[k, MI[m.ra + k, 4]]
                     w_in = y[n + k]
-                    e = p.s_par[s, 0]
+                    e = s_par[s, 0]
                     v_after = gp * (-e * w_in)
-                    settle = abs(v_after) < p.s_par[s, 1]
+                    settle = abs(v_after) < s_par[s, 1]
                     if not settle:
                         y[n + k] = -e * w_in
-                        rhs(m, p, w, y, k2, friction)
+                        forces(m, p, w, y, friction, friction, k2, True)[1]
                         acc = gp * w.alpha[k]
                         settle = acc < 0 and 2.0 * abs(v_after) / -acc < 1e-6 * tf
                         y[n + k] = w_in
@@ -939,7 +1022,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                         nev += 1
                     y[n + k] = w_out
                     side[i] = 1.0
-                    if abs(gp * w_out) < p.s_par[s, 1]:
+                    if abs(gp * w_out) < s_par[s, 1]:
                         y[n + k] = 0.0
                         M = moment_nofric(m, p, w, y, k)
                         if gp * M <= 0:
@@ -984,7 +1067,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 elif kd == C_TOUCH:
                     c = cidx[i]
                     rate = contact_gap(m, p, w, y, c)[1]
-                    w.v_in[c] = max(abs(rate), p.c_par[c, 4])
+                    w.v_in[c] = max(abs(rate), c_par[c, 4])
                     side[i] = -1.0
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_TOUCH, c, t
@@ -1016,7 +1099,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     else:
         status = ST_MAXEV
     # final tracking: closure
-    forces(m, p, w, y, False, False)
+    forces(m, p, w, y, False, False, w.scratch, False)
     return status, nev, t, y, steps
 
 
@@ -1026,32 +1109,34 @@ def report(m, p, w, y, e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, 
     tensions (N) and potentials (J); torsion potentials; contact gaps (m), forces (N)
     and potentials; gravity potential per assembly; every channel's value; the kinetic
     energy of every body (J, in table order, per assembly)."""
+    MI, MF, coef = m.MI, m.MF, m.coef
+    e_par, r_par, c_par = p.e_par, p.r_par, p.c_par
     n = m.n
     omega = y[n:2 * n]
     for k in range(n):
-        interp(m, k, y[k], m.MI[m.ra + k, 2], w.vals)
-        vg[k] = w.vals[k, m.MI[m.ra + k, 6]]
+        interp(MI, MF, coef, m.ra, k, y[k], MI[m.ra + k, 2], w.vals)
+        vg[k] = w.vals[k, MI[m.ra + k, 6]]
     for e in range(m.ne):
-        xa, ya, vxa, vya, _, _ = _point(m, w.vals, m.MI[m.re + e, 2], omega)
-        xb, yb, vxb, vyb, _, _ = _point(m, w.vals, m.MI[m.re + e, 3], omega)
+        xa, ya, vxa, vya, _, _ = _point(MI, MF, m.rp, w.vals, MI[m.re + e, 2], omega)
+        xb, yb, vxb, vyb, _, _ = _point(MI, MF, m.rp, w.vals, MI[m.re + e, 3], omega)
         dx, dy = xb - xa, yb - ya
         L = math.sqrt(dx * dx + dy * dy)
         e_len[e] = L
-        if m.MI[m.re + e, 0] == 0:
-            f, pot = spring_law(m.MI[m.re + e, 1], p.e_par[e, 0], p.e_par[e, 1], p.e_par[e, 2],
-                                L - p.e_par[e, 1])
+        if MI[m.re + e, 0] == 0:
+            f, pot = spring_law(MI[m.re + e, 1], e_par[e, 0], e_par[e, 1], e_par[e, 2],
+                                L - e_par[e, 1])
             e_force[e] = f
             e_pot[e] = pot
         else:
             rate = (dx * (vxb - vxa) + dy * (vyb - vya)) / L
-            e_force[e] = p.e_par[e, 3] * rate
+            e_force[e] = e_par[e, 3] * rate
             e_pot[e] = 0.0
     for r_ in range(m.nr):
-        k = m.MI[m.rr + r_, 1]
-        ang = m.MF[m.rr + r_, 0] if k < 0 else w.vals[k, m.MI[m.rr + r_, 2]]
-        if m.MI[m.rr + r_, 0] == 0:
-            d = ang - p.r_par[r_, 1]
-            r_pot[r_] = 0.5 * p.r_par[r_, 0] * d * d
+        k = MI[m.rr + r_, 1]
+        ang = MF[m.rr + r_, 0] if k < 0 else w.vals[k, MI[m.rr + r_, 2]]
+        if MI[m.rr + r_, 0] == 0:
+            d = ang - r_par[r_, 1]
+            r_pot[r_] = 0.5 * r_par[r_, 0] * d * d
         else:
             r_pot[r_] = 0.0
     for c in range(m.nc):
@@ -1059,7 +1144,7 @@ def report(m, p, w, y, e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, 
         c_gap[c] = gap
         pen = -gap
         if pen > 0:
-            kk, ne, chi = p.c_par[c, 0], p.c_par[c, 1], p.c_par[c, 2]
+            kk, ne, chi = c_par[c, 0], c_par[c, 1], c_par[c, 2]
             kd = kk * pen ** ne
             f = kd * (1.0 + chi * (-rate) / w.v_in[c])
             c_force[c] = f if f > 0 else 0.0
@@ -1068,12 +1153,50 @@ def report(m, p, w, y, e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, 
             c_force[c] = 0.0
             c_pot[c] = 0.0
     for k in range(n):
-        interp(m, k, y[k], m.MI[m.ra + k, 2], w.vals)
+        interp(MI, MF, coef, m.ra, k, y[k], MI[m.ra + k, 2], w.vals)
     for ch in range(m.nch):
-        k = m.MI[m.rk + ch, 0]
-        chans[ch, 0] = w.vals[k, m.MI[m.rk + ch, 1]]
-        chans[ch, 1] = w.vals[k, m.MI[m.rk + ch, 1] + 1] * (0.0 if w.held[k] else omega[k])
+        k = MI[m.rk + ch, 0]
+        chans[ch, 0] = w.vals[k, MI[m.rk + ch, 1]]
+        chans[ch, 1] = w.vals[k, MI[m.rk + ch, 1] + 1] * (0.0 if w.held[k] else omega[k])
+    b = 0
+    for k in range(n):
+        om = 0.0 if w.held[k] else omega[k]
+        for j in range(MI[m.ra + k, 18]):
+            kin[b] = w.vals[k, MI[m.ra + k, 17] + j] * om * om
+            b += 1
     return 0
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def _solve_small(A, b):
+    """x with A x = b for a small dense system (Gaussian elimination, partial pivoting;
+    no LAPACK call, whose threads would spin beside the study's worker processes)."""
+    n = b.shape[0]
+    M = A.copy()
+    x = b.copy()
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[piv, c]):
+                piv = r
+        if piv != c:
+            for k in range(n):
+                M[c, k], M[piv, k] = M[piv, k], M[c, k]
+            x[c], x[piv] = x[piv], x[c]
+        d = M[c, c]
+        if d == 0.0:
+            d = 1e-300
+        for r in range(c + 1, n):
+            f = M[r, c] / d
+            for k in range(c, n):
+                M[r, k] -= f * M[c, k]
+            x[r] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for k in range(c + 1, n):
+            acc -= M[c, k] * x[k]
+        x[c] = acc / (M[c, c] if M[c, c] != 0.0 else 1e-300)
+    return x
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
@@ -1084,6 +1207,8 @@ def settle(m, p, w, eq, update, e_pre, r_pre, scale):
     preload, or NaN for a given free length) re-derived at that start until they
     settle.  Writes p.theta0 and the free lengths in p.e_par / p.r_par; returns the
     largest scaled residual."""
+    MI, MF, coef = m.MI, m.MF, m.coef
+    e_par, r_par = p.e_par, p.r_par
     n = m.n
     ne = m.ne
     nr = m.nr
@@ -1103,34 +1228,34 @@ def settle(m, p, w, eq, update, e_pre, r_pre, scale):
         if update:
             change = 0.0
             for k in range(n):
-                interp(m, k, y[k], m.MI[m.ra + k, 2], w.vals)
+                interp(MI, MF, coef, m.ra, k, y[k], MI[m.ra + k, 2], w.vals)
             zero = np.zeros(n)
             for e in range(ne):
-                if m.MI[m.re + e, 0] != 0 or e_pre[e] != e_pre[e]:
+                if MI[m.re + e, 0] != 0 or e_pre[e] != e_pre[e]:
                     continue
-                xa, ya, _, _, _, _ = _point(m, w.vals, m.MI[m.re + e, 2], zero)
-                xb, yb, _, _, _, _ = _point(m, w.vals, m.MI[m.re + e, 3], zero)
+                xa, ya, _, _, _, _ = _point(MI, MF, m.rp, w.vals, MI[m.re + e, 2], zero)
+                xb, yb, _, _, _, _ = _point(MI, MF, m.rp, w.vals, MI[m.re + e, 3], zero)
                 L = math.sqrt((xb - xa) ** 2 + (yb - ya) ** 2)
-                kk, gap, pre = p.e_par[e, 0], p.e_par[e, 2], e_pre[e]
-                if m.MI[m.re + e, 1] == 0:
+                kk, gap, pre = e_par[e, 0], e_par[e, 2], e_pre[e]
+                if MI[m.re + e, 1] == 0:
                     L0 = L - pre / kk
                 else:
                     x = pre / kk if pre > 0 else 0.0
-                    L0 = L - (x + gap) if m.MI[m.re + e, 1] == 1 else L + (x + gap)
-                d = abs(L0 - p.e_par[e, 1])
+                    L0 = L - (x + gap) if MI[m.re + e, 1] == 1 else L + (x + gap)
+                d = abs(L0 - e_par[e, 1])
                 if d > change:
                     change = d
-                p.e_par[e, 1] = L0
+                e_par[e, 1] = L0
             for r_ in range(nr):
-                if m.MI[m.rr + r_, 0] != 0 or r_pre[r_] != r_pre[r_]:
+                if MI[m.rr + r_, 0] != 0 or r_pre[r_] != r_pre[r_]:
                     continue
-                k = m.MI[m.rr + r_, 1]
-                ang = m.MF[m.rr + r_, 0] if k < 0 else w.vals[k, m.MI[m.rr + r_, 2]]
-                a0 = ang + r_pre[r_] / p.r_par[r_, 0]
-                d = abs(a0 - p.r_par[r_, 1])
+                k = MI[m.rr + r_, 1]
+                ang = MF[m.rr + r_, 0] if k < 0 else w.vals[k, MI[m.rr + r_, 2]]
+                a0 = ang + r_pre[r_] / r_par[r_, 0]
+                d = abs(a0 - r_par[r_, 1])
                 if d > change:
                     change = d
-                p.r_par[r_, 1] = a0
+                r_par[r_, 1] = a0
             if outer > 0 and change < 1e-13:
                 break
         if ni == 0:
@@ -1155,7 +1280,7 @@ def settle(m, p, w, eq, update, e_pre, r_pre, scale):
                 yy[kb] += dth
                 for a in range(ni):
                     J[a, b] = (moment_nofric(m, p, w, yy, idx[a]) * scale[idx[a]] - R[a]) / dth
-            step = np.linalg.solve(J, -R)
+            step = _solve_small(J, -R)
             lam = 1.0
             for _ls in range(30):
                 for i in range(m.ny):

@@ -355,6 +355,7 @@ class TabulatedOperation:
                 ang = co._angle_at(co.theta0)
                 r_const[ri] = ang(j.b.split(".")[0]) - ang(j.a.split(".")[0])
         self.layout = layout
+        self.body_names = [b for lay in layout for b in lay["bodies"]]
         # ------------------------------------------------ spline coefficients
         coef_parts = []
         tab_off = np.zeros(n, dtype=np.int64)
@@ -411,6 +412,8 @@ class TabulatedOperation:
                                       0) for k in range(n)], np.int64),
             "j_end": np.array([max((i + 1 for i, (kk, _) in enumerate(self.j_list) if kk == k),
                                    default=0) for k in range(n)], np.int64),
+            "col_kin": colk("kin"),
+            "nbody": np.array([lay["nbody"] for lay in layout], np.int64),
             "p_asm": p_asm, "p_col": p_col, "p_lam": p_lam,
             "e_kind": e_kind, "e_mode": e_mode, "e_pa": e_pa, "e_pb": e_pb,
             "r_kind": np.array([0 if isinstance(f, TorsionSpring) else 1
@@ -433,7 +436,7 @@ class TabulatedOperation:
                  "rc": nc, "rs": len(self.s_list), "rj": nj, "rl": len(self.limits),
                  "rk": len(chans), "rh": len(self.marks)}
         rows = sum(sizes.values())
-        MI = np.zeros((rows, 18), np.int64)
+        MI = np.zeros((rows, 20), np.int64)
         MF = np.zeros((rows, 2))
         first: dict[str, int] = {}
         r0 = 0
@@ -557,7 +560,8 @@ class TabulatedOperation:
                       np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)), np.zeros(n), np.zeros(n),
                       np.zeros(max(m.nc, 1)), np.zeros(2), np.zeros(n, np.bool_), np.ones(n),
                       np.zeros(max(m.nc, 1)), np.zeros(max(m.nmk, 1)),
-                      np.zeros(2 * max(m.np_, 1)), np.zeros(max(m.nj, 1)))
+                      np.zeros(2 * max(m.np_, 1)), np.zeros(max(m.nj, 1)),
+                      np.zeros((max(m.np_, 1), 6)), np.zeros(m.ny))
 
     def start(self, mech: Mechanism, *, t_end: float | None = None,
               free_lengths: Mapping[str, float] | None = None) -> Any:
@@ -601,10 +605,10 @@ class TabulatedOperation:
         """Simulate the design with kernel parameters ``p`` (from :meth:`start`)."""
         m = self.model
         w = w if w is not None else self.work()
-        ev_kind = np.zeros(kern.MAX_EV, np.int64)
-        ev_idx = np.zeros(kern.MAX_EV, np.int64)
-        ev_t = np.zeros(kern.MAX_EV)
-        ev_y = np.zeros((kern.MAX_EV, m.ny))
+        ev_kind = np.empty(kern.MAX_EV, np.int64)
+        ev_idx = np.empty(kern.MAX_EV, np.int64)
+        ev_t = np.empty(kern.MAX_EV)
+        ev_y = np.empty((kern.MAX_EV, m.ny))
         ev_v = np.zeros(kern.MAX_EV)
         track = np.zeros(3 + max(m.nj, 1))
         y0 = np.zeros(m.ny)
@@ -621,9 +625,12 @@ class TabulatedOperation:
         run = TabRun(STATUS[int(status)], float(t), events, np.array(y), y0, int(steps),
                      float(track[0]), float(track[1]), peaks, params=p)
         run.end = self.report(p, w, run.y_final)
-        w_start = self.work()
-        w_start.v_in[:] = p.c_par[:, 4] if m.nc else 0.0
-        run.start = self.report(p, w_start, y0)
+        w.held[:] = False  # the start: nothing held, contacts damp with their rest speed
+        if m.nc:
+            w.v_in[:] = p.c_par[:, 4]
+        run.start = self.report(p, w, y0)
+        w.held[:] = run.end["held"]
+        w.v_in[:] = run.end["v_in"]
         return run
 
     _KINDS: ClassVar[dict[int, str]] = {
@@ -658,32 +665,26 @@ class TabulatedOperation:
         """Element states, channels and kinetic energies at state y."""
         m = self.model
         ne, nr, nc = len(self.e_list), len(self.r_list), len(self.c_list)
-        e_len, e_force, e_pot = np.zeros(ne), np.zeros(ne), np.zeros(ne)
-        r_pot = np.zeros(nr)
-        c_gap, c_force, c_pot = np.zeros(nc), np.zeros(nc), np.zeros(nc)
-        vg = np.zeros(self.n)
-        chans = np.zeros((len(self.channels), 2))
-        kern.report(m, p, w, np.asarray(y, float), e_len, e_force, e_pot, r_pot, c_gap, c_force,
-                 c_pot, vg, chans, np.zeros(1))
-        kin: dict[str, float] = {}
-        for k in range(self.n):
-            lay = self.layout[k]
-            vals = self._row(k, float(y[k]))
-            om = 0.0 if w.held[k] else float(y[self.n + k])
-            c0 = lay["col"]["kin"]
-            for b, name in enumerate(lay["bodies"]):
-                kin[name] = float(vals[c0 + b] * om * om)
-        out = {"e_len": e_len, "e_force": e_force, "e_pot": e_pot, "r_pot": r_pot,
-               "c_gap": c_gap, "c_force": c_force, "c_pot": c_pot, "vg": vg,
-               "channels": {name: (float(chans[i, 0]), float(chans[i, 1]))
-                            for i, name in enumerate(self.channels)},
-               "kinetic": kin, "held": w.held.copy(), "v_in": w.v_in.copy()}
-        return out
+        e_len, e_force, e_pot = np.empty(ne), np.empty(ne), np.empty(ne)
+        r_pot = np.empty(nr)
+        c_gap, c_force, c_pot = np.empty(nc), np.empty(nc), np.empty(nc)
+        vg = np.empty(self.n)
+        chans = np.empty((len(self.channels), 2))
+        kin = np.empty(len(self.body_names))
+        kern.report(m, p, w, np.asarray(y, float), e_len, e_force, e_pot, r_pot, c_gap,
+                    c_force, c_pot, vg, chans, kin)
+        return {"e_len": e_len, "e_force": e_force, "e_pot": e_pot, "r_pot": r_pot,
+                "c_gap": c_gap, "c_force": c_force, "c_pot": c_pot, "vg": vg,
+                "channels": {name: (float(chans[i, 0]), float(chans[i, 1]))
+                             for i, name in enumerate(self.channels)},
+                "kinetic": dict(zip(self.body_names, kin.tolist(), strict=True)),
+                "held": w.held.copy(), "v_in": w.v_in.copy()}
 
     def _row(self, k: int, theta: float) -> np.ndarray:
         vals = np.zeros((self.n, self.ncol_max))
         tab_ncol_k = self._ints["tab_ncol"][k]
-        kern.interp(self.model, k, theta, int(tab_ncol_k), vals)
+        m = self.model
+        kern.interp(m.MI, m.MF, m.coef, m.ra, k, theta, int(tab_ncol_k), vals)
         return vals[k]
 
     def channel(self, name: str, y: np.ndarray) -> tuple[float, float]:

@@ -7,11 +7,17 @@ compiled for an operation (:mod:`toggledyn.kinematics.system`).
 
 from __future__ import annotations
 
+import contextvars
 import itertools
 import math
 from typing import TYPE_CHECKING
 
 from toggledyn.errors import ModelError
+
+#: set while checking a variant whose point references are those of an already checked
+#: model (a design of a study: only values change), so they are not looked up again
+TRUSTED_REFERENCES: contextvars.ContextVar[bool] = contextvars.ContextVar(
+    "trusted_references", default=False)
 
 if TYPE_CHECKING:
     from toggledyn.model.elements import Mechanism
@@ -34,6 +40,8 @@ def split_ref(ref: str, where: str) -> tuple[str, str]:
 
 def check_point(mech: Mechanism, ref: str, where: str) -> None:
     """Raise :class:`ModelError` unless ``ref`` names an existing point."""
+    if TRUSTED_REFERENCES.get():
+        return
     from toggledyn.model.elements import GROUND
 
     body, point = split_ref(ref, where)

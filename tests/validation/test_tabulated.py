@@ -1,0 +1,192 @@
+"""The tabulated engine against the coupled engine it stands in for in design studies.
+
+The coupled engine (:mod:`toggledyn.dynamics.coupled`) solves the kinematics at every
+instant and is validated against closed forms, the single-assembly engine and Exudyn;
+the tabulated engine interpolates the same coefficients from tables and runs the same
+event rules in a compiled kernel.  These tests compare the two on the reference
+breaker: the tables against the exact kinematics, every study response of a closing
+that latches, of one that fails and of an opening, the latching boundary, the books,
+and the convergence of the difference with the tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import toggledyn as td
+from toggledyn.design.execute import ModelEvaluator
+from toggledyn.design.fast import SUPPORTED, tabulated_responses
+from toggledyn.design.responses import compute_responses, scale_closing_energy
+from toggledyn.dynamics.tabulated import TabulatedOperation, TabulationError
+from toggledyn.errors import ModelError
+
+CLOSING = ["latched", "breaker_closed", "closing_time_s", "time_to_latched_s",
+           "contact_speed_at_touch_m_s", "average_speed_m_s", "wipe_m", "contact_force_N",
+           "bounce_count", "bounce_duration_s", "closing_spring_energy_J",
+           "friction_loss_J", "impact_loss_J", "impacts", "energy_margin_pct",
+           "efficiency_eq5_pct", "energy_released_J"]
+OPENING = ["opening_time_s", "speed_at_separation_m_s", "opening_speed_m_s",
+           "friction_loss_J", "energy_released_J"]
+#: relative agreement wanted at the studies' default tolerance (rtol 1e-5)
+TOL = {"closing_time_s": 1e-5, "time_to_latched_s": 1e-4, "contact_speed_at_touch_m_s": 1e-4,
+       "average_speed_m_s": 1e-4, "wipe_m": 1e-5, "contact_force_N": 1e-5,
+       "bounce_duration_s": 2e-3, "closing_spring_energy_J": 1e-6, "friction_loss_J": 1e-3,
+       "impact_loss_J": 1e-3, "energy_margin_pct": 2e-3, "efficiency_eq5_pct": 1e-4,
+       "energy_released_J": 1e-6, "opening_time_s": 1e-4, "speed_at_separation_m_s": 1e-3,
+       "opening_speed_m_s": 1e-4}
+
+
+@pytest.fixture(scope="module")
+def mech() -> td.Mechanism:
+    return td.load_model("vacuum-breaker")
+
+
+def _compare(fast: dict[str, float], ref: dict[str, float], names: list[str],
+             tol: dict[str, float] | None = None) -> None:
+    tol = {**TOL, **(tol or {})}
+    for n in names:
+        a, b = fast[n], ref[n]
+        if math.isnan(b):
+            assert math.isnan(a), n
+        elif n in ("latched", "breaker_closed", "bounce_count", "impacts"):
+            assert a == b, n
+        else:
+            assert a == pytest.approx(b, rel=tol.get(n, 1e-6), abs=1e-12), n
+
+
+def test_tables_reproduce_the_exact_kinematics(mech: td.Mechanism) -> None:
+    """Off the grid nodes the splines give I, C and every force point's position and
+    coefficient to 1e-8 of their range (cubic splines on 1201 nodes)."""
+    tab = TabulatedOperation(mech, "close")
+    d = tab.co.dyn[0]
+    lay = tab.layout[0]
+    lo, hi = tab.ranges[0]
+    rng = np.random.default_rng(3)
+    refs = [i for i, r in enumerate(tab.refs) if tab.co.owner.get(r.split(".")[0], -1) == 0]
+    assert refs, "the linkage carries force points"
+    for th in rng.uniform(lo + 0.05, hi - 0.05, 9):
+        ks = d.path.state(float(th))
+        I, C = d.inertia_terms(ks)
+        row = tab._row(0, float(th))
+        assert row[lay["col"]["I"]] == pytest.approx(I, rel=1e-8)
+        assert row[lay["col"]["C"]] == pytest.approx(C, rel=1e-7, abs=1e-9 * abs(I))
+        vco = d.system.point_velocity_coeff(ks.rel, ks.h)
+        for i in refs:
+            ip = d.system.point_index[tab.refs[i]]
+            c0 = lay["col"][f"p{i}"]
+            assert row[c0:c0 + 2] == pytest.approx(ks.P[ip], abs=1e-10)
+            assert row[c0 + 2:c0 + 4] == pytest.approx(vco[ip], abs=1e-8)
+
+
+def test_latching_closing_agrees_with_the_coupled_engine(mech: td.Mechanism) -> None:
+    fast = tabulated_responses(mech, "close", CLOSING, {"friction": "coupled"})
+    ref = compute_responses(mech, "close", CLOSING, {"friction": "coupled"})
+    assert fast is not None
+    assert ref["latched"] == 1.0
+    _compare(fast, ref, CLOSING)
+
+
+def test_difference_shrinks_with_the_tolerance(mech: td.Mechanism) -> None:
+    """The remaining difference is the integrators' tolerance, not the tables: at
+    rtol 1e-8 the tabulated closing time and touch speed lie ten times closer to the
+    coupled engine's (rtol 1e-9) than at 1e-5."""
+    names = ["closing_time_s", "contact_speed_at_touch_m_s", "time_to_latched_s"]
+    ref = compute_responses(mech, "close", names, {"friction": "coupled"})
+    loose = tabulated_responses(mech, "close", names, {"friction": "coupled", "rtol": 1e-5})
+    tight = tabulated_responses(mech, "close", names, {"friction": "coupled", "rtol": 1e-8})
+    assert loose is not None
+    assert tight is not None
+    err_l = max(abs(loose[n] / ref[n] - 1) for n in names)
+    err_t = max(abs(tight[n] / ref[n] - 1) for n in names)
+    assert err_t < 1e-6
+    assert err_t < 0.1 * err_l
+
+
+def test_failing_closing_agrees(mech: td.Mechanism) -> None:
+    """A relaxed closing spring: the contacts touch but the toggle does not reach its
+    stop; both engines say so, with the same touch.  The mechanism then swings back
+    and rebounds until t_end, so the end state (the spring energy released by then)
+    agrees less closely than the touch."""
+    weak = scale_closing_energy(mech, 0.93)
+    names = ["latched", "breaker_closed", "closing_time_s", "contact_speed_at_touch_m_s",
+             "closing_spring_energy_J", "friction_loss_J"]
+    fast = tabulated_responses(weak, "close", names, {"friction": "coupled"})
+    ref = compute_responses(weak, "close", names, {"friction": "coupled"})
+    assert fast is not None
+    assert ref["latched"] == 0.0
+    _compare(fast, ref, names, {"closing_spring_energy_J": 1e-3})
+
+
+def test_latching_boundary_is_the_coupled_engines(mech: td.Mechanism) -> None:
+    """The coupled engine latches with the closing preload ×0.9617 and fails at ×0.9563
+    (its dynamic-margin bracket); the tabulated engine puts the boundary between the
+    same two designs."""
+    for factor, expect in ((0.9617, 1.0), (0.9563, 0.0)):
+        m = scale_closing_energy(mech, factor)
+        ref = compute_responses(m, "close", ["latched"], {"friction": "coupled"})["latched"]
+        fast = tabulated_responses(m, "close", ["latched"], {"friction": "coupled"})
+        assert fast is not None
+        assert ref == expect
+        assert fast["latched"] == expect
+
+
+def test_opening_agrees(mech: td.Mechanism) -> None:
+    fast = tabulated_responses(mech, "open", OPENING, {"friction": "coupled"})
+    ref = compute_responses(mech, "open", OPENING, {"friction": "coupled"})
+    assert fast is not None
+    _compare(fast, ref, OPENING)
+
+
+def test_books_close(mech: td.Mechanism) -> None:
+    """The ledger of a tabulated closing closes to the integrator's tolerance."""
+    from toggledyn.design.fast import ledger_of, tabulated_for
+
+    tab = tabulated_for(mech, "close", rtol=1e-8)
+    run = tab.run(tab.start(mech))
+    book = ledger_of(tab, run, mech)
+    assert book.residual_rel < 1e-7
+    assert run.closure_max / book.total_released < 1e-7
+    assert book.by_role("closing") > 30.0
+
+
+def test_what_it_cannot_tabulate_is_refused(mech: td.Mechanism) -> None:
+    from dataclasses import replace
+
+    from toggledyn.design.variables import variant
+
+    heavier = variant(mech, {"bodies.shaft.mass": 3.3})
+    tab = TabulatedOperation(mech, "close")
+    with pytest.raises(TabulationError, match="geometry"):
+        tab.params(heavier)
+    # studies then fall back to the coupled engine, or refuse when told to use this one
+    assert tabulated_responses(heavier, "close", ["latched"], {"friction": "coupled"},
+                               base=mech) is None
+    assert tabulated_responses(mech, "close", ["peak_reaction_N"], {}) is None
+    assert "peak_reaction_N" not in SUPPORTED
+    text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
+    ev = ModelEvaluator(text, "vacuum-breaker", "close", ("latched",),
+                        (("engine", "tabulated"), ("t_end", 0.004)))
+    with pytest.raises(ModelError, match="tabulated engine cannot"):
+        ev({"bodies.shaft.mass": 3.3})
+    tabled = replace(mech, forces=tuple(
+        replace(f, table=((0.0, 0.0), (0.1, 1000.0))) if f.name == "closing" else f
+        for f in mech.forces))
+    with pytest.raises(TabulationError, match="force-deflection"):
+        TabulatedOperation(tabled, "close")
+
+
+def test_evaluator_engines_agree(mech: td.Mechanism) -> None:
+    """A study's evaluator gives the tabulated answer by default on the breaker and the
+    coupled engine's with engine = "coupled" (short closing: 12 ms, before latching)."""
+    text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
+    names = ("closing_time_s", "contact_speed_at_touch_m_s", "friction_loss_J")
+    design = {"springs.closing.preload": 1100.0, "@friction": 1.2}
+    auto = ModelEvaluator(text, "vacuum-breaker", "close", names, (("t_end", 0.019),))
+    coupled = ModelEvaluator(text, "vacuum-breaker", "close", names,
+                             (("t_end", 0.019), ("engine", "coupled")))
+    a, c = auto(design), coupled(design)
+    for n in names:
+        assert a[n] == pytest.approx(c[n], rel=1e-4), n
