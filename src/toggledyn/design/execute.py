@@ -23,6 +23,7 @@ end of the study.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -166,6 +167,21 @@ class ModelEvaluator:
             hit = _COUPLED[key] = needs_coupled(mech, op)
         return hit
 
+    def prepare(self) -> None:
+        """Build the tabulated engine's tables and load (or compile) its kernel now,
+        when this study will use it: called by :class:`Runner` before it starts worker
+        processes, which then inherit both instead of each building them."""
+        opts = dict(self.options)
+        engine = opts.pop("engine", "auto")
+        if engine == "coupled" or (engine == "auto" and not self._coupled()):
+            return
+        from toggledyn.design.fast import tabulated_responses
+
+        base = cached_model(self.model_text, self.model_name)
+        with contextlib.suppress(ToggledynError):
+            tabulated_responses(base, self.operation, self.responses,
+                                {**opts, "t_end": 1e-4}, text=self.model_text, base=base)
+
     def __call__(self, design: Mapping[str, float]) -> dict[str, float]:
         from toggledyn.design.responses import compute_responses
 
@@ -254,6 +270,9 @@ class Runner:
         self._own_client = False
         self._pool: Any = None
         self._ev_future: Any = None
+        prepare = getattr(evaluator, "prepare", None)
+        if prepare is not None and scheduler is None:
+            prepare()  # before the workers fork: they inherit what it built
         if scheduler is not None:
             self._connect(scheduler)
         elif self.workers > 1:

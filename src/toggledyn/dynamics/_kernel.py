@@ -636,7 +636,7 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     return math.sqrt(err / ny), st
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, error_model="numpy", boundscheck=False, nogil=True)
 def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     """Integrate one operation of one design.
 
@@ -1199,7 +1199,7 @@ def _solve_small(A, b):
     return x
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, error_model="numpy", boundscheck=False, nogil=True)
 def settle(m, p, w, eq, update, e_pre, r_pre, scale):
     """Start of an operation: the assemblies flagged in ``eq`` in static equilibrium
     (damped Newton on their moments without friction, the others at theta0), and with
