@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
 from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError
 from toggledyn.energy import Ledger
 from toggledyn.model.elements import Mechanism, Spring
@@ -296,9 +297,3 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             return None
         out[name] = float(v)
     return out
-
-
-_BREAKER = {"latched", "breaker_closed", "closing_time_s", "time_to_latched_s",
-            "contact_speed_at_touch_m_s", "average_speed_m_s", "wipe_m", "contact_force_N",
-            "bounce_count", "bounce_duration_s", "opening_time_s", "opening_speed_m_s",
-            "speed_at_separation_m_s", "efficiency_eq5_pct"}

@@ -103,19 +103,6 @@ def _point(MI, MF, rp, vals, ip, omega):
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
-def _apply(MI, rp, vals, ip, fx, fy, Mg, fp):
-    """A force (fx, fy) N at point ip: its generalized moment, and the point's net
-    force (for the reaction maps, applied once per point)."""
-    k = MI[rp + ip, 0]
-    if k < 0:
-        return
-    c = MI[rp + ip, 1]
-    Mg[k] += fx * vals[k, c + 2] + fy * vals[k, c + 3]
-    fp[2 * ip] += fx
-    fp[2 * ip + 1] += fy
-
-
-@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def spring_law(mode, k, L0, gap, delta_len):
     """(tension N, potential J) of a linear spring at length L (delta_len = L − L0)."""
     if mode == 0:
@@ -399,12 +386,6 @@ Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
-def rhs(m, p, w, y, dy, friction):
-    """dy/dt at y; returns the forces' status (0 ok)."""
-    return forces(m, p, w, y, friction, friction, dy, True)[1]
-
-
-@njit(cache=True, error_model="numpy", boundscheck=False)
 def moment_nofric(m, p, w, y, k):
     """Generalized moment of assembly k at y without friction (N·m or N)."""
     forces(m, p, w, y, False, False, w.scratch, False)
@@ -477,36 +458,9 @@ def refresh(m, p, w, y):
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
-def cond_value(m, p, w, y, kind, idx, k):
-    """Value of one event condition at y; w.vals and w.Mg must be current for y (the
-    last right-hand side evaluated, or :func:`refresh`)."""
-    MI, MF = m.MI, m.MF
-    s_par = p.s_par
-    n = m.n
-    if kind in (C_IMPACT, C_ARM):
-        return w.vals[k, MI[m.rs + idx, 1]] - s_par[idx, 3]
-    if kind == C_LOCKUP:
-        return y[k] - MF[m.rl + idx, 0]
-    if kind == C_STALL:
-        return y[n + k]
-    if kind in (C_TOUCH, C_PART):
-        return contact_gap_vals(m, p, w.vals, y, idx)[0]
-    if kind == C_MARK:
-        ch = MI[m.rh + idx, 0]
-        kk = MI[m.rk + ch, 0]
-        return w.vals[kk, MI[m.rk + ch, 1]] - w.mk_base[idx] - MF[m.rh + idx, 0]
-    # release of a held assembly: idx = the stop it rests on, or -1 (held by friction)
-    if idx >= 0:
-        return w.vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
-    _sticks, Mabs, cap = stick_check(m, p, w, y, k)
-    refresh(m, p, w, y)
-    return Mabs - cap
-
-
-@njit(cache=True, error_model="numpy", boundscheck=False)
 def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
-    """:func:`cond_value` of every active condition at y into out (w current for y),
-    in one call: conditions are checked after every step."""
+    """The value of every active event condition at y into out; w.vals and w.Mg must
+    be current for y (the last right-hand side evaluated, or :func:`refresh`)."""
     MI, MF = m.MI, m.MF
     c_par, s_par = p.c_par, p.s_par
     n = m.n
@@ -641,9 +595,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     """Integrate one operation of one design.
 
     Fills the event log (kind, index, t, state, value) and ``track`` (0: largest kinetic
-    energy J, 1: largest |energy closure| J, 2: total energy at the start J, 3 + j:
-    largest load of friction joint j N); returns (status, number of events, t_final,
-    final state, accepted steps)."""
+    energy J, 1: largest |energy closure| J, 2: total energy at the start J); returns
+    (status, number of events, t_final, final state, accepted steps)."""
     MI, MF, coef = m.MI, m.MF, m.coef
     c_par, s_par = p.c_par, p.s_par
     n = m.n
@@ -699,6 +652,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
     gs = np.zeros(ncond)
     ge = np.zeros(ncond)
     active = np.zeros(ncond, np.bool_)
+    onehot = np.zeros(ncond, np.bool_)
+    gi = np.zeros(ncond)
     # ---- start on a stop / latch state
     refresh(m, p, w, y)
     for i in range(m.nmk):  # travel marks are measured from the start
@@ -706,7 +661,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
         w.mk_base[i] = w.vals[MI[m.rk + ch, 0], MI[m.rk + ch, 1]]
     for s in range(ns):
         k = MI[m.rs + s, 0]
-        g0 = cond_value(m, p, w, y, C_IMPACT, s, k)
+        g0 = w.vals[k, MI[m.rs + s, 1]] - s_par[s, 3]
         armed[s] = s_par[s, 2] == 0.0
         if armed[s] and g0 < -1e-12:
             return ST_START, nev, 0.0, y, 0
@@ -788,16 +743,16 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 else:
                     cidx[i] = held_stop[ka]
             active[i] = act
-            if act:
-                g = cond_value(m, p, w, y, kd, cidx[i], ka)
+        cond_all(m, p, w, y, active, ckind, cidx, casm, gs)
+        for i in range(ncond):
+            if active[i]:
                 if side[i] != 0.0:
-                    g = side[i] * 1e-300
-                elif g == 0.0:
-                    if kd == C_STALL:
-                        g = w.direction[ka] * 1e-300
+                    gs[i] = side[i] * 1e-300
+                elif gs[i] == 0.0:
+                    if ckind[i] == C_STALL:
+                        gs[i] = w.direction[casm[i]] * 1e-300
                     elif cdir[i] != 0:
-                        g = -cdir[i] * 1e-300
-                gs[i] = g
+                        gs[i] = -cdir[i] * 1e-300
         for i in range(ncond):
             side[i] = 0.0
         # ---- E0 and the first derivative
@@ -898,7 +853,10 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                             s = 0.5 * (a_ + b_)
                         _hermite(y, k1, y1, k7, h, s, yi)
                         refresh(m, p, w, yi)
-                        fs = cond_value(m, p, w, yi, ckind[i], cidx[i], casm[i])
+                        onehot[i] = True
+                        cond_all(m, p, w, yi, onehot, ckind, cidx, casm, gi)
+                        onehot[i] = False
+                        fs = gi[i]
                         if (fs > 0) == (fb > 0) and fs != 0:
                             b_, fb = s, fs
                             if sidek == -1:
@@ -951,13 +909,6 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 E += y[i]
             if abs(E - E0) > track[1]:
                 track[1] = abs(E - E0)
-            for j in range(m.nj):
-                if friction and w.F[j] > 0:
-                    kk = MI[m.rj + j, 0]
-                    row = MI[m.ra + kk, 9] + MI[m.rj + j, 2]
-                    ld = math.sqrt(w.lam[row] ** 2 + w.lam[row + 1] ** 2)
-                    if ld > track[3 + j]:
-                        track[3 + j] = ld
             fac = 0.9 * err ** -0.2 if err > 0 else 5.0
             h = h * min(5.0, max(0.2, fac))
         if ended:

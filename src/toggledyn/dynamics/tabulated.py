@@ -103,7 +103,6 @@ class TabRun:
     steps: int
     kinetic_max: float
     closure_max: float
-    peak_loads: dict[str, float]
     start: dict[str, Any] = field(default_factory=dict)
     end: dict[str, Any] = field(default_factory=dict)
     params: Any = None
@@ -610,7 +609,7 @@ class TabulatedOperation:
         ev_t = np.empty(kern.MAX_EV)
         ev_y = np.empty((kern.MAX_EV, m.ny))
         ev_v = np.zeros(kern.MAX_EV)
-        track = np.zeros(3 + max(m.nj, 1))
+        track = np.zeros(3)
         y0 = np.zeros(m.ny)
         y0[:self.n] = p.theta0
         y0[self.n:2 * self.n] = p.omega0
@@ -621,9 +620,8 @@ class TabulatedOperation:
             events.append((self._ev_kind(int(ev_kind[i])), self._ev_name(int(ev_kind[i]),
                                                                          int(ev_idx[i])),
                            float(ev_t[i]), ev_y[i].copy(), float(ev_v[i])))
-        peaks = {jf.name: float(track[3 + i]) for i, (_, jf) in enumerate(self.j_list)}
         run = TabRun(STATUS[int(status)], float(t), events, np.array(y), y0, int(steps),
-                     float(track[0]), float(track[1]), peaks, params=p)
+                     float(track[0]), float(track[1]), params=p)
         run.end = self.report(p, w, run.y_final)
         w.held[:] = False  # the start: nothing held, contacts damp with their rest speed
         if m.nc:
