@@ -190,3 +190,25 @@ def test_evaluator_engines_agree(mech: td.Mechanism) -> None:
     a, c = auto(design), coupled(design)
     for n in names:
         assert a[n] == pytest.approx(c[n], rel=1e-4), n
+
+
+@pytest.mark.parametrize("friction", ["off", "coupled"])
+def test_single_assembly_engine_agrees(friction: str) -> None:
+    """On a model the single-assembly engine (integrate.py) simulates — the toggle
+    clamp: torsion spring, hard stop with restitution, revolute friction — the tabulated
+    engine gives its closing to 1e-5, including the largest kinetic energy, reached on
+    arrival at the stop."""
+    mech = td.load_model("toggle-clamp")
+    names = ["closed", "t_final_s", "theta_final", "energy_released_J", "friction_loss_J",
+             "impact_loss_J", "impacts", "kinetic_energy_max_J"]
+    fast = tabulated_responses(mech, None, names, {"friction": friction, "rtol": 1e-8})
+    ref = compute_responses(mech, None, names, {"friction": friction})
+    assert fast is not None
+    assert ref["closed"] == 1.0
+    for n in names:
+        assert fast[n] == pytest.approx(ref[n], rel=1e-5, abs=1e-9), n
+
+
+def test_stop_conditions_are_refused() -> None:
+    with pytest.raises(TabulationError, match="stop conditions"):
+        TabulatedOperation(td.load_model("fourbar-toggle"))

@@ -877,6 +877,11 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 # land on the event with a Runge–Kutta step of its own (the interpolant
                 # located it; the state there gets the step's accuracy)
                 _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt, yi)
+                T = 0.0  # the kinetic energy on arrival (before an impact takes it)
+                for k in range(n):
+                    T += 0.5 * w.Ivec[k] * (0.0 if w.held[k] else yi[n + k] ** 2)
+                if track[0] < T:
+                    track[0] = T
                 # grow the step guess as after an accepted step
                 fac = 0.9 * err ** -0.2 if err > 0 else 5.0
                 h = h * min(5.0, max(0.2, fac))
