@@ -164,8 +164,8 @@ def test_what_it_cannot_tabulate_is_refused(mech: td.Mechanism) -> None:
     # studies then fall back to the coupled engine, or refuse when told to use this one
     assert tabulated_responses(heavier, "close", ["latched"], {"friction": "coupled"},
                                base=mech) is None
-    assert tabulated_responses(mech, "close", ["peak_reaction_N"], {}) is None
-    assert "peak_reaction_N" not in SUPPORTED
+    assert tabulated_responses(mech, "close", ["t_final_s", "no_such_response"], {}) is None
+    assert "no_such_response" not in SUPPORTED
     text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
     ev = ModelEvaluator(text, "vacuum-breaker", "close", ("latched",),
                         (("engine", "tabulated"), ("t_end", 0.004)))
@@ -212,3 +212,28 @@ def test_single_assembly_engine_agrees(friction: str) -> None:
 def test_stop_conditions_are_refused() -> None:
     with pytest.raises(TabulationError, match="stop conditions"):
         TabulatedOperation(td.load_model("fourbar-toggle"))
+
+
+def test_peak_reaction_and_latch_load_agree(mech: td.Mechanism) -> None:
+    """Peak joint reaction and peak latch load of the closing against the coupled
+    engine recorded densely (8001 samples; its default 801 miss part of a peak): the
+    tabulated engine tracks them at every step's end and middle and on arrival at each
+    event.  Per joint the peaks agree to 2e-3, the largest to 1e-5."""
+    from toggledyn.design.fast import tabulated_for
+    from toggledyn.dynamics.coupled import CoupledSettings, simulate_coupled
+
+    tab = tabulated_for(mech, "close")
+    run = tab.run(tab.start(mech), reactions=True)
+    res = simulate_coupled(mech, "close", settings=CoupledSettings(n_out=8001))
+    ref = {k.split(".")[1]: float(np.max(v)) for k, v in res.channels.items()
+           if k.startswith("reaction.") and k.endswith(".magnitude")}
+    assert set(run.peak_loads) == set(ref)
+    for j, v in ref.items():
+        assert run.peak_loads[j] == pytest.approx(v, rel=2e-3), j
+    assert max(run.peak_loads.values()) == pytest.approx(max(ref.values()), rel=1e-5)
+    latch = max(float(np.max(v)) for k, v in res.channels.items()
+                if k.startswith("latch.") and k.endswith(".magnitude"))
+    assert run.latch_loads["latch"] == pytest.approx(latch, rel=1e-5)
+    fast = tabulated_responses(mech, "close", ["peak_reaction_N", "latch_load_N"], {})
+    assert fast is not None
+    assert fast["latch_load_N"] == run.latch_loads["latch"]

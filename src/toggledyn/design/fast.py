@@ -32,7 +32,7 @@ from toggledyn.model.elements import Mechanism, Spring
 SUPPORTED: frozenset[str] = frozenset({
     "closed", "t_final_s", "theta_final", "omega_final", "energy_released_J",
     "closing_spring_energy_J", "kinetic_energy_max_J", "friction_loss_J", "impact_loss_J",
-    "impacts", "closure_residual_rel", "energy_margin_pct",
+    "impacts", "closure_residual_rel", "energy_margin_pct", "peak_reaction_N", "latch_load_N",
     "latched", "breaker_closed", "closing_time_s", "time_to_latched_s",
     "contact_speed_at_touch_m_s", "average_speed_m_s", "wipe_m", "contact_force_N",
     "bounce_count", "bounce_duration_s", "opening_time_s", "opening_speed_m_s",
@@ -235,7 +235,9 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
         p = tab.start(mech, t_end=None if t_end is None else float(t_end))
     except TabulationError:
         return None
-    run = tab.run(p)
+    if "latch_load_N" in names and not tab.latch_ok:
+        return None
+    run = tab.run(p, reactions="peak_reaction_N" in names or "latch_load_N" in names)
     if run.status in ("range", "max_steps", "failed", "max_events"):
         return None
     if run.status == "selflock":
@@ -252,11 +254,13 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
     book = ledger_of(tab, run, mech)
     kind = _kind(mech, op)
     brk = breaker_numbers(tab, run, mech, kind) if kind is not None and any(
-        nm in _BREAKER for nm in names) else {}
+        nm in _BREAKER and nm != "latch_load_N" for nm in names) else {}
     out: dict[str, float] = {}
     n = tab.n
     for name in names:
-        if name in _BREAKER:
+        if name == "latch_load_N":
+            v = max(run.latch_loads.values()) if run.latch_loads else math.nan
+        elif name in _BREAKER:
             if kind is None:
                 return None
             if name == "efficiency_eq5_pct":
@@ -291,6 +295,8 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             v = float(sum(1 for x in run.events if x[0] == "impact"))
         elif name == "closure_residual_rel":
             v = book.residual_rel
+        elif name == "peak_reaction_N":
+            v = max(run.peak_loads.values()) if run.peak_loads else math.nan
         elif name == "energy_margin_pct":
             v = book.paper().margin_pct if book.by_role("closing") > 0 else math.nan
         else:  # pragma: no cover - SUPPORTED guards

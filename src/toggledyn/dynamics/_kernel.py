@@ -24,8 +24,8 @@ from numba import njit
 #: (counts; first rows of each block in MI/MF; MI int table, MF float table, spline
 #: coefficients).  Blocks and their columns: see :data:`BLOCKS`.
 Model = namedtuple("Model", [
-    "n", "nc", "nj", "ny", "ne", "nr", "ns", "nl", "nmk", "nch", "np_",
-    "ra", "rp", "re", "rr", "rc", "rs", "rj", "rl", "rk", "rh",
+    "n", "nc", "nj", "ny", "ne", "nr", "ns", "nl", "nmk", "nch", "np_", "nlq", "nls",
+    "ra", "rp", "re", "rr", "rc", "rs", "rj", "rl", "rk", "rh", "rq",
     "MI", "MF", "coef",
 ])
 
@@ -45,6 +45,10 @@ BLOCKS = {
     "rl": (("l_asm", "l_dir"), ("l_theta",)),
     "rk": (("ch_asm", "ch_col"), ()),
     "rh": (("mk_ch", "mk_dir"), ("mk_level",)),
+    # the latch load of each locked body (slot) of the first assembly: its weight
+    # (kind 2, force in the float columns), the net applied force at each of its points
+    # (kind 0, the point) and each joint's force on it (kind 1, the joint, sign)
+    "rq": (("lq_slot", "lq_kind", "lq_index", "lq_sign"), ("lq_fx", "lq_fy")),
 }
 
 #: the parameters of one design (force laws, friction, stops, start, settings)
@@ -161,7 +165,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     for r in range(nl):
         lamQ[r] = 0.0
     for k in range(n):
-        if want_lam and MI[m.ra + k, 13] and MI[m.ra + k, 10] >= 0:
+        if want_lam and MI[m.ra + k, 10] >= 0:
             off = MI[m.ra + k, 9]
             for r in range(MI[m.ra + k, 8]):
                 lamQ[off + r] = vals[k, MI[m.ra + k, 10] + r]
@@ -207,12 +211,12 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         ka, kb = MI[rp + ia, 0], MI[rp + ib, 0]
         if ka >= 0:
             Mg[ka] += fx * pt[ia, 4] + fy * pt[ia, 5]
-            fp[2 * ia] += fx
-            fp[2 * ia + 1] += fy
         if kb >= 0:
             Mg[kb] -= fx * pt[ib, 4] + fy * pt[ib, 5]
-            fp[2 * ib] -= fx
-            fp[2 * ib + 1] -= fy
+        fp[2 * ia] += fx  # every point's net force, fixed ones too (latch loads)
+        fp[2 * ia + 1] += fy
+        fp[2 * ib] -= fx
+        fp[2 * ib + 1] -= fy
     # torsion springs and rotary dampers on joints
     for r_ in range(m.nr):
         k = MI[m.rr + r_, 1]
@@ -269,12 +273,12 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
             ka, kb = MI[rp + ia, 0], MI[rp + ib, 0]
             if ka >= 0:
                 Mg[ka] -= fx * pt[ia, 4] + fy * pt[ia, 5]
-                fp[2 * ia] -= fx
-                fp[2 * ia + 1] -= fy
             if kb >= 0:
                 Mg[kb] += fx * pt[ib, 4] + fy * pt[ib, 5]
-                fp[2 * ib] += fx
-                fp[2 * ib + 1] += fy
+            fp[2 * ia] -= fx
+            fp[2 * ia + 1] -= fy
+            fp[2 * ib] += fx
+            fp[2 * ib + 1] += fy
     if want_lam:  # the net force at each point through its reaction map
         for ip in range(m.np_):
             k = MI[m.rp + ip, 0]
@@ -296,6 +300,14 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         a0 = (Mg[k] - C * om * om) / I
         alpha[k] = a0
         if not (friction and MI[m.ra + k, 13]) or held[k]:
+            if want_lam and MI[m.ra + k, 10] >= 0:  # the multipliers without friction
+                off = MI[m.ra + k, 9]
+                cLa, cLw = MI[m.ra + k, 11], MI[m.ra + k, 12]
+                ak = 0.0 if held[k] else a0
+                omk = 0.0 if held[k] else om
+                for r in range(MI[m.ra + k, 8]):
+                    lam[off + r] = (lamQ[off + r] + vals[k, cLa + r] * ak
+                                    + vals[k, cLw + r] * omk * omk)
             continue
         off = MI[m.ra + k, 9]
         nlk = MI[m.ra + k, 8]
@@ -590,12 +602,57 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     return math.sqrt(err / ny), st
 
 
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def _track_loads(m, p, w, y, friction, track):
+    """The load of every joint at y (|R| of a revolute joint; the larger of the normal
+    force and the edge load 2|M|/length of a prismatic one, N) into the maxima
+    track[3 + j]."""
+    MI = m.MI
+    forces(m, p, w, y, friction, True, w.scratch, False)
+    for j in range(m.nj):
+        k = MI[m.rj + j, 0]
+        if MI[m.ra + k, 10] < 0:
+            continue
+        row = MI[m.ra + k, 9] + MI[m.rj + j, 2]
+        if MI[m.rj + j, 3] == 0:
+            ld = math.sqrt(w.lam[row] * w.lam[row] + w.lam[row + 1] * w.lam[row + 1])
+        else:
+            ld = abs(w.lam[row])
+            ln = p.j_par[j, 4]
+            if ln > 0:
+                ld = max(ld, 2.0 * abs(w.lam[row + 1]) / ln)
+        if ld > track[3 + j]:
+            track[3 + j] = ld
+    if m.nls:
+        W = np.zeros((m.nls, 2))
+        for q in range(m.nlq):
+            sl, kind, idx = MI[m.rq + q, 0], MI[m.rq + q, 1], MI[m.rq + q, 2]
+            if kind == 2:
+                W[sl, 0] += m.MF[m.rq + q, 0]
+                W[sl, 1] += m.MF[m.rq + q, 1]
+            elif kind == 0:
+                W[sl, 0] += w.fp[2 * idx]
+                W[sl, 1] += w.fp[2 * idx + 1]
+            else:
+                k = MI[m.rj + idx, 0]
+                row = MI[m.ra + k, 9] + MI[m.rj + idx, 2]
+                sg = MI[m.rq + q, 3]
+                W[sl, 0] += sg * w.lam[row]
+                W[sl, 1] += sg * w.lam[row + 1]
+        for sl in range(m.nls):
+            ld = math.sqrt(W[sl, 0] ** 2 + W[sl, 1] ** 2)
+            if ld > track[3 + m.nj + sl]:
+                track[3 + m.nj + sl] = ld
+
+
 @njit(cache=True, error_model="numpy", boundscheck=False, nogil=True)
-def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
+def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reactions):
     """Integrate one operation of one design.
 
     Fills the event log (kind, index, t, state, value) and ``track`` (0: largest kinetic
-    energy J, 1: largest |energy closure| J, 2: total energy at the start J); returns
+    energy J, 1: largest |energy closure| J, 2: total energy at the start J; with
+    ``reactions``, 3 + j: largest load of joint j, N — at every step's end and middle and
+    on arrival at every event); returns
     (status, number of events, t_final, final state, accepted steps)."""
     MI, MF, coef = m.MI, m.MF, m.coef
     c_par, s_par = p.c_par, p.s_par
@@ -882,6 +939,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                     T += 0.5 * w.Ivec[k] * (0.0 if w.held[k] else yi[n + k] ** 2)
                 if track[0] < T:
                     track[0] = T
+                if reactions:
+                    _track_loads(m, p, w, yi, friction, track)
                 # grow the step guess as after an accepted step
                 fac = 0.9 * err ** -0.2 if err > 0 else 5.0
                 h = h * min(5.0, max(0.2, fac))
@@ -914,6 +973,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track):
                 E += y[i]
             if abs(E - E0) > track[1]:
                 track[1] = abs(E - E0)
+            if reactions:
+                _track_loads(m, p, w, y, friction, track)
+                _track_loads(m, p, w, yi, friction, track)  # the step's middle (above)
             fac = 0.9 * err ** -0.2 if err > 0 else 5.0
             h = h * min(5.0, max(0.2, fac))
         if ended:

@@ -103,6 +103,8 @@ class TabRun:
     steps: int
     kinetic_max: float
     closure_max: float
+    peak_loads: dict[str, float] = field(default_factory=dict)  # joint → N (reactions=True)
+    latch_loads: dict[str, float] = field(default_factory=dict)  # locked body → N (same)
     start: dict[str, Any] = field(default_factory=dict)
     end: dict[str, Any] = field(default_factory=dict)
     params: Any = None
@@ -220,6 +222,7 @@ class TabulatedOperation:
             ncon = s.n_constraints
             self.lam_rows.append(ncon)
             fr = bool(co.fric[k])
+            lamt = kin.nj > 0  # reaction maps: for friction and for the reactions' peaks
             mb = s.mass_diag
             mine = [i for i in range(len(refs)) if p_asm[i] == k]
             my_r = []
@@ -269,7 +272,7 @@ class TabulatedOperation:
                     rates = kin.rates(ks)
                     for ji in my_j:
                         put(f"j{ji}", rates[my_j.index(ji)])
-                if fr:
+                if lamt:
                     assert ks.Jinv is not None
                     JT = ks.Jinv.T[:ncon]
                     put("Lg", JT @ Qg)
@@ -305,7 +308,7 @@ class TabulatedOperation:
             order_rhs = ["I", "C", "Vg", "Mg"] + [f"p{i}" for i in mine] + \
                 [f"r{ri}" for ri in my_r] + [f"s{si}" for si in my_s] + \
                 [f"j{ji}" for ji in my_j if f"j{ji}" in rows] + [f"c{ci}" for ci in my_ch]
-            if fr:
+            if lamt:
                 order_rhs += ["Lg", "La", "Lw"] + [f"L{i}" for i in mine if f"L{i}" in rows] + \
                     [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j]
             order_post = ["kin"]
@@ -318,7 +321,7 @@ class TabulatedOperation:
                 c0 += a.shape[1]
                 blocks_r.append(a)
             n_rhs = c0
-            n_nofric = col["Lg"] if fr else c0
+            n_nofric = col["Lg"] if lamt else c0
             for name in order_post:
                 a = np.array(rows[name])
                 col[name] = c0
@@ -431,9 +434,34 @@ class TabulatedOperation:
             "tab_lo": tab_lo, "tab_h": tab_h, "p_fix_x": p_fix[:, 0], "p_fix_y": p_fix[:, 1],
             "r_const": r_const, "c_axis_x": c_axis[:, 0], "c_axis_y": c_axis[:, 1],
             "l_theta": np.array([t for _, t, _ in self.limits], float), "mk_level": mk_level}
+        # latch loads: the locked bodies of the first assembly's system
+        s0 = co.dyn[0].system
+        lq: list[tuple[int, int, int, int, float, float]] = []
+        self.latch_bodies = [b.name for b in s0.fixed]
+        self.latch_ok = True
+        grav = np.asarray(mech.gravity, float)
+        for sl, body in enumerate(s0.fixed):
+            ext = s0.nb + 1 + sl
+            lq.append((sl, 2, 0, 0, body.mass * grav[0], body.mass * grav[1]))
+            for i, ref in enumerate(refs):
+                if ref.split(".")[0] == body.name:
+                    lq.append((sl, 0, i, 0, 0.0, 0.0))
+            for ji, (kk, jf) in enumerate(self.j_list):
+                if kk != 0 or ext not in (jf.a, jf.b):
+                    continue
+                if jf.kind != "revolute":
+                    self.latch_ok = False  # a locked guide's load is not tabulated
+                    continue
+                lq.append((sl, 1, ji, 1 if jf.b == ext else -1, 0.0, 0.0))
+        ints.update({"lq_slot": np.array([q[0] for q in lq], np.int64),
+                     "lq_kind": np.array([q[1] for q in lq], np.int64),
+                     "lq_index": np.array([q[2] for q in lq], np.int64),
+                     "lq_sign": np.array([q[3] for q in lq], np.int64)})
+        floats.update({"lq_fx": np.array([q[4] for q in lq], float),
+                       "lq_fy": np.array([q[5] for q in lq], float)})
         sizes = {"ra": n, "rp": len(refs), "re": len(self.e_list), "rr": len(self.r_list),
                  "rc": nc, "rs": len(self.s_list), "rj": nj, "rl": len(self.limits),
-                 "rk": len(chans), "rh": len(self.marks)}
+                 "rk": len(chans), "rh": len(self.marks), "rq": len(lq)}
         rows = sum(sizes.values())
         MI = np.zeros((rows, 20), np.int64)
         MF = np.zeros((rows, 2))
@@ -447,7 +475,8 @@ class TabulatedOperation:
                 MF[r0:r0 + sizes[blk], c_i] = floats[name]
             r0 += sizes[blk]
         self.model = kern.Model(n, nc, nj, self.ny, sizes["re"], sizes["rr"], sizes["rs"],
-                             sizes["rl"], sizes["rh"], sizes["rk"], sizes["rp"],
+                             sizes["rl"], sizes["rh"], sizes["rk"], sizes["rp"], len(lq),
+                             len(self.latch_bodies),
                              *(first[b] for b in kern.BLOCKS), MI, MF,
                              np.concatenate(coef_parts))
         self._ints = ints
@@ -600,8 +629,9 @@ class TabulatedOperation:
                                  "stiffness", f"spring {f.name}")
         return p
 
-    def run(self, p: Any, w: Any = None) -> TabRun:
-        """Simulate the design with kernel parameters ``p`` (from :meth:`start`)."""
+    def run(self, p: Any, w: Any = None, *, reactions: bool = False) -> TabRun:
+        """Simulate the design with kernel parameters ``p`` (from :meth:`start`);
+        ``reactions``: also track every joint's largest load (``TabRun.peak_loads``)."""
         m = self.model
         w = w if w is not None else self.work()
         ev_kind = np.empty(kern.MAX_EV, np.int64)
@@ -609,12 +639,12 @@ class TabulatedOperation:
         ev_t = np.empty(kern.MAX_EV)
         ev_y = np.empty((kern.MAX_EV, m.ny))
         ev_v = np.zeros(kern.MAX_EV)
-        track = np.zeros(3)
+        track = np.zeros(3 + max(m.nj, 1) + len(self.latch_bodies))
         y0 = np.zeros(m.ny)
         y0[:self.n] = p.theta0
         y0[self.n:2 * self.n] = p.omega0
-        status, nev, t, y, steps = kern.simulate(m, p, w, self.friction != "off", ev_kind, ev_idx,
-                                              ev_t, ev_y, ev_v, track)
+        status, nev, t, y, steps = kern.simulate(m, p, w, self.friction != "off", ev_kind,
+                                                 ev_idx, ev_t, ev_y, ev_v, track, reactions)
         events = []
         for i in range(nev):
             events.append((self._ev_kind(int(ev_kind[i])), self._ev_name(int(ev_kind[i]),
@@ -622,6 +652,11 @@ class TabulatedOperation:
                            float(ev_t[i]), ev_y[i].copy(), float(ev_v[i])))
         run = TabRun(STATUS[int(status)], float(t), events, np.array(y), y0, int(steps),
                      float(track[0]), float(track[1]), params=p)
+        if reactions:
+            run.peak_loads = {jf.name: float(track[3 + i])
+                              for i, (_, jf) in enumerate(self.j_list)}
+            run.latch_loads = {b: float(track[3 + m.nj + i])
+                               for i, b in enumerate(self.latch_bodies)}
         run.end = self.report(p, w, run.y_final)
         w.held[:] = False  # the start: nothing held, contacts damp with their rest speed
         if m.nc:
