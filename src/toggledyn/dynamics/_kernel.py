@@ -134,6 +134,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     held, direction, v_in, vals, Mg, lamQ = w.held, w.direction, w.v_in, w.vals, w.Mg, w.lamQ
     lam, F, Flast, alpha, Ivec, Pc, out_power = w.lam, w.F, w.Flast, w.alpha, w.Ivec, w.Pc, w.pw
     fp = w.fp
+    lk = w.lk  # per assembly: are its multipliers wanted (want_lam 1: friction; 2: all)
     for i in range(fp.shape[0]):
         fp[i] = 0.0
     n = m.n
@@ -141,7 +142,8 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     status = 0
     ra = m.ra
     for k in range(n):  # the tables at each assembly's coordinate (interp, inline)
-        ncol = MI[ra + k, 3] if want_lam else MI[ra + k, 14]
+        lk[k] = want_lam == 2 or (want_lam == 1 and MI[ra + k, 13] == 1)
+        ncol = MI[ra + k, 3] if lk[k] else MI[ra + k, 14]
         hk = MF[ra + k, 1]
         x = (y[k] - MF[ra + k, 0]) / hk
         nint = MI[ra + k, 1]
@@ -165,7 +167,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     for r in range(nl):
         lamQ[r] = 0.0
     for k in range(n):
-        if want_lam and MI[m.ra + k, 10] >= 0:
+        if lk[k] and MI[m.ra + k, 10] >= 0:
             off = MI[m.ra + k, 9]
             for r in range(MI[m.ra + k, 8]):
                 lamQ[off + r] = vals[k, MI[m.ra + k, 10] + r]
@@ -235,7 +237,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         if k >= 0:
             Mg[k] += tau * rc
             cl = MI[m.rr + r_, 3]
-            if cl >= 0 and want_lam:
+            if cl >= 0 and lk[k]:
                 off = MI[m.ra + k, 9]
                 for r in range(MI[m.ra + k, 8]):
                     lamQ[off + r] += tau * vals[k, cl + r]
@@ -283,7 +285,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         for ip in range(m.np_):
             k = MI[m.rp + ip, 0]
             cl = MI[m.rp + ip, 2]
-            if k < 0 or cl < 0:
+            if k < 0 or cl < 0 or not lk[k]:
                 continue
             fx, fy = fp[2 * ip], fp[2 * ip + 1]
             if fx == 0.0 and fy == 0.0:
@@ -300,7 +302,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         a0 = (Mg[k] - C * om * om) / I
         alpha[k] = a0
         if not (friction and MI[m.ra + k, 13]) or held[k]:
-            if want_lam and MI[m.ra + k, 10] >= 0:  # the multipliers without friction
+            if want_lam == 2 and MI[m.ra + k, 10] >= 0:  # the multipliers, no friction
                 off = MI[m.ra + k, 9]
                 cLa, cLw = MI[m.ra + k, 11], MI[m.ra + k, 12]
                 ak = 0.0 if held[k] else a0
@@ -394,13 +396,13 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
 
 Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
                            "pw", "held", "direction", "v_in", "mk_base", "fp", "sg", "pt",
-                           "scratch"])
+                           "scratch", "lk"])
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def moment_nofric(m, p, w, y, k):
     """Generalized moment of assembly k at y without friction (N·m or N)."""
-    forces(m, p, w, y, False, False, w.scratch, False)
+    forces(m, p, w, y, False, 0, w.scratch, False)
     return w.Mg[k]
 
 
@@ -409,7 +411,7 @@ def stick_check(m, p, w, y, k):
     """(sticks, |M|, static capacity) of assembly k at rest at y."""
     MI = m.MI
     j_par = p.j_par
-    forces(m, p, w, y, False, True, w.scratch, False)
+    forces(m, p, w, y, False, 1, w.scratch, False)
     M = w.Mg[k]
     if M == 0.0:
         return True, 0.0, 0.0
@@ -466,7 +468,7 @@ def stick_check(m, p, w, y, k):
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def refresh(m, p, w, y):
     """Bring the tables (w.vals) and the frictionless moments (w.Mg) up to state y."""
-    forces(m, p, w, y, False, False, w.scratch, False)
+    forces(m, p, w, y, False, 0, w.scratch, False)
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
@@ -577,23 +579,23 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     ny = y.shape[0]
     for i in range(ny):
         yt[i] = y[i] + h * A21 * k1[i]
-    forces(m, p, w, yt, friction, friction, k2, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k2, True)[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-    forces(m, p, w, yt, friction, friction, k3, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k3, True)[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-    forces(m, p, w, yt, friction, friction, k4, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k4, True)[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-    forces(m, p, w, yt, friction, friction, k5, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k5, True)[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
                             + A65 * k5[i])
-    forces(m, p, w, yt, friction, friction, k6, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k6, True)[1]
     for i in range(ny):
         y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
-    st = forces(m, p, w, y1, friction, friction, k7, True)[1]
+    st = forces(m, p, w, y1, friction, 1 if friction else 0, k7, True)[1]
     err = 0.0
     for i in range(ny):
         e_ = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
@@ -608,7 +610,7 @@ def _track_loads(m, p, w, y, friction, track):
     force and the edge load 2|M|/length of a prismatic one, N) into the maxima
     track[3 + j]."""
     MI = m.MI
-    forces(m, p, w, y, friction, True, w.scratch, False)
+    forces(m, p, w, y, friction, 2, w.scratch, False)
     for j in range(m.nj):
         k = MI[m.rj + j, 0]
         if MI[m.ra + k, 10] < 0:
@@ -813,19 +815,19 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
         for i in range(ncond):
             side[i] = 0.0
         # ---- E0 and the first derivative
-        st = forces(m, p, w, y, friction, friction, dy0, True)[1]
+        st = forces(m, p, w, y, friction, 1 if friction else 0, dy0, True)[1]
         if st == 1:
             return ST_RANGE, nev, t, y, steps
         if st == 2:
             return ST_SELFLOCK, nev, t, y, steps
         if first_piece:
-            Vs, _ = forces(m, p, w, y, False, False, w.scratch, False)
+            Vs, _ = forces(m, p, w, y, False, 0, w.scratch, False)
             T0 = 0.0
             for k in range(n):
                 T0 += 0.5 * w.Ivec[k] * y[n + k] ** 2
             E0 = T0 + Vs
             track[2] = E0
-            forces(m, p, w, y, friction, friction, dy0, True)[1]
+            forces(m, p, w, y, friction, 1 if friction else 0, dy0, True)[1]
             first_piece = False
         if h == 0.0:
             sc = 0.0
@@ -1024,7 +1026,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     settle = abs(v_after) < s_par[s, 1]
                     if not settle:
                         y[n + k] = -e * w_in
-                        forces(m, p, w, y, friction, friction, k2, True)[1]
+                        forces(m, p, w, y, friction, 1 if friction else 0, k2, True)[1]
                         acc = gp * w.alpha[k]
                         settle = acc < 0 and 2.0 * abs(v_after) / -acc < 1e-6 * tf
                         y[n + k] = w_in
@@ -1117,7 +1119,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     else:
         status = ST_MAXEV
     # final tracking: closure
-    forces(m, p, w, y, False, False, w.scratch, False)
+    forces(m, p, w, y, False, 0, w.scratch, False)
     return status, nev, t, y, steps
 
 
