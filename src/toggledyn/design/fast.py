@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
+from toggledyn.design.responses import book_response
 from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError
 from toggledyn.energy import Ledger
 from toggledyn.model.elements import Mechanism, Spring
@@ -264,8 +265,7 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             if kind is None:
                 return None
             if name == "efficiency_eq5_pct":
-                v = (book.paper().efficiency_eq5_pct if book.by_role("closing") > 0
-                     else math.nan)
+                v = book_response(name, book, options)
             else:
                 v = brk.get(name, math.nan)
         elif name == "closed":
@@ -278,13 +278,8 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             v = 0.0 if run.end["held"][0] else float(run.y_final[n])
         elif name == "energy_released_J":
             v = book.total_released
-        elif name == "closing_spring_energy_J":
-            springs = options.get("closing_springs")
-            if springs:
-                v = sum(book.released.get(s, 0.0) for s in springs)
-            else:
-                has = any(r == "closing" for r in book.roles.values())
-                v = book.by_role("closing") if has else math.nan
+        elif name in ("closing_spring_energy_J", "energy_margin_pct"):
+            v = book_response(name, book, options)
         elif name == "kinetic_energy_max_J":
             v = run.kinetic_max
         elif name == "friction_loss_J":
@@ -297,8 +292,6 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             v = book.residual_rel
         elif name == "peak_reaction_N":
             v = max(run.peak_loads.values()) if run.peak_loads else math.nan
-        elif name == "energy_margin_pct":
-            v = book.paper().margin_pct if book.by_role("closing") > 0 else math.nan
         else:  # pragma: no cover - SUPPORTED guards
             return None
         out[name] = float(v)

@@ -114,6 +114,26 @@ def _integrator(options: Mapping[str, Any]) -> Any:
     return td.Adaptive(**kw)
 
 
+def book_response(name: str, book: Any, options: Mapping[str, Any]) -> float:
+    """A response read from an energy ledger (:class:`toggledyn.energy.Ledger`):
+    ``closing_spring_energy_J`` (the closing springs', or those named by the option
+    ``closing_springs``), ``energy_margin_pct`` and ``efficiency_eq5_pct`` (the paper's
+    books); NaN without a closing spring."""
+    if name == "closing_spring_energy_J":
+        springs = options.get("closing_springs")
+        if springs:
+            return float(sum(book.released.get(s, 0.0) for s in springs))
+        has = any(r == "closing" for r in book.roles.values())
+        return float(book.by_role("closing")) if has else math.nan
+    if book is None or not book.by_role("closing") > 0:
+        return math.nan
+    if name == "energy_margin_pct":
+        return float(book.paper().margin_pct)
+    if name == "efficiency_eq5_pct":
+        return float(book.paper().efficiency_eq5_pct)
+    raise AssertionError(name)  # pragma: no cover - callers pass these three only
+
+
 def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[str],
                       options: Mapping[str, Any]) -> dict[str, float]:
     """Simulate ``operation`` of ``mech`` (default: its first) and return the named
@@ -146,9 +166,7 @@ def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[st
                 brk = breaker_results(res, mech)
             attr = BREAKER_RESPONSES[name][2]
             if name == "efficiency_eq5_pct":
-                L = brk.ledger
-                v = (L.paper().efficiency_eq5_pct if L is not None and L.by_role("closing") > 0
-                     else math.nan)
+                v = book_response(name, brk.ledger, options)
             else:
                 v = float(getattr(brk, attr))
             out[name] = float(v)
@@ -177,17 +195,9 @@ def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[st
             peaks = [float(np.max(np.abs(a))) for k, a in res.channels.items()
                      if k.startswith("reaction.") and k.endswith(".magnitude")]
             v = max(peaks) if peaks else math.nan
-        elif name == "closing_spring_energy_J":
+        elif name in ("closing_spring_energy_J", "energy_margin_pct"):
             book = book or ledger(res, mech)
-            springs = options.get("closing_springs")
-            if springs:
-                v = sum(book.released.get(s, 0.0) for s in springs)
-            else:
-                has = any(r == "closing" for r in book.roles.values())
-                v = book.by_role("closing") if has else math.nan
-        elif name == "energy_margin_pct":
-            book = book or ledger(res, mech)
-            v = book.paper().margin_pct if book.by_role("closing") > 0 else math.nan
+            v = book_response(name, book, options)
         else:  # pragma: no cover - guarded above
             raise AssertionError(name)
         out[name] = float(v)
