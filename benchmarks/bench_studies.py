@@ -31,34 +31,37 @@ def main() -> None:
     ap.add_argument("--skip-montecarlo", action="store_true")
     args = ap.parse_args()
     if not args.skip_optimize:
-        ts = []
-        for i in range(args.runs):
-            with tempfile.TemporaryDirectory() as tmp:
-                st = load_study(STUDIES / "breaker-least-energy.toml")
-                t0 = time.perf_counter()
-                res = run_study(st, workers=args.workers, store=Path(tmp) / "opt.sqlite",
-                                progress=False)
-                ts.append(time.perf_counter() - t0)
+        ts, results = _runs("breaker-least-energy.toml", args.runs, args.workers, None)
+        for i, (dt, res) in enumerate(zip(ts, results, strict=True)):
             opt = res.summary["optimum"]
-            print(f"optimization run {i + 1}: {len(res.records)} designs in {ts[-1]:.1f} s; "
+            print(f"optimization run {i + 1}: {len(res.records)} designs in {dt:.1f} s; "
                   f"optimum {opt['inputs']} objective {opt['objective']:.4f} J")
         print(f"optimization: median {statistics.median(ts):.1f} s over {args.runs} runs "
               f"(target 30 s)")
     if not args.skip_montecarlo:
-        ts = []
-        for i in range(args.runs):
-            with tempfile.TemporaryDirectory() as tmp:
-                st = load_study(STUDIES / "breaker-reliability.toml")
-                t0 = time.perf_counter()
-                res = run_study(st, workers=args.workers, store=Path(tmp) / "mc.sqlite",
-                                progress=False, limit=args.samples)
-                ts.append(time.perf_counter() - t0)
+        ts, results = _runs("breaker-reliability.toml", args.runs, args.workers, args.samples)
+        for i, (dt, res) in enumerate(zip(ts, results, strict=True)):
             s = res.summary
-            print(f"Monte Carlo run {i + 1}: {len(res.records)} samples in {ts[-1]:.1f} s on "
+            print(f"Monte Carlo run {i + 1}: {len(res.records)} samples in {dt:.1f} s on "
                   f"{args.workers} workers; P(fail) {s['p_fail']:.4f} "
                   f"CI [{s['ci'][0]:.4f}, {s['ci'][1]:.4f}]")
         print(f"Monte Carlo: median {statistics.median(ts):.1f} s over {args.runs} runs "
               f"(target 60 s for 10,000 samples on 2 cores)")
+
+
+def _runs(name: str, runs: int, workers: int, limit: int | None) -> tuple[list[float], list]:
+    """Wall times and results of ``runs`` runs of a bundled study, each into a fresh
+    study file."""
+    ts, results = [], []
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            st = load_study(STUDIES / name)
+            t0 = time.perf_counter()
+            res = run_study(st, workers=workers, store=Path(tmp) / "study.sqlite",
+                            progress=False, limit=limit)
+            ts.append(time.perf_counter() - t0)
+        results.append(res)
+    return ts, results
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import pytest
 
 import toggledyn as td
 from toggledyn.design.execute import ModelEvaluator
-from toggledyn.design.fast import SUPPORTED, tabulated_responses
+from toggledyn.design.fast import tabulated_responses
 from toggledyn.design.responses import compute_responses, scale_closing_energy
 from toggledyn.dynamics.tabulated import TabulatedOperation, TabulationError
 from toggledyn.errors import ModelError
@@ -165,7 +165,6 @@ def test_what_it_cannot_tabulate_is_refused(mech: td.Mechanism) -> None:
     assert tabulated_responses(heavier, "close", ["latched"], {"friction": "coupled"},
                                base=mech) is None
     assert tabulated_responses(mech, "close", ["t_final_s", "no_such_response"], {}) is None
-    assert "no_such_response" not in SUPPORTED
     text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
     ev = ModelEvaluator(text, "vacuum-breaker", "close", ("latched",),
                         (("engine", "tabulated"), ("t_end", 0.004)))

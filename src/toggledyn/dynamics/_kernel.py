@@ -407,6 +407,22 @@ def moment_nofric(m, p, w, y, k):
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
+def _joint_load(m, lam, j_par, j, off):
+    """The load friction acts on at joint j from its multipliers (assembly offset
+    off): |R| of a revolute joint, N; the larger of the normal force and the edge load
+    2|M|/length of a prismatic one, N.  (The friction loop of :func:`forces` carries its
+    own inline copy: a call there costs more than the formula.)"""
+    row = off + m.MI[m.rj + j, 2]
+    if m.MI[m.rj + j, 3] == 0:
+        return math.sqrt(lam[row] * lam[row] + lam[row + 1] * lam[row + 1])
+    load = abs(lam[row])
+    ln = j_par[j, 4]
+    if ln > 0:
+        load = max(load, 2.0 * abs(lam[row + 1]) / ln)
+    return load
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
 def stick_check(m, p, w, y, k):
     """(sticks, |M|, static capacity) of assembly k at rest at y."""
     MI = m.MI
@@ -439,17 +455,7 @@ def stick_check(m, p, w, y, k):
         for j in range(m.nj):
             if MI[m.rj + j, 0] != k:
                 continue
-            row = off + MI[m.rj + j, 2]
-            if MI[m.rj + j, 3] == 0:
-                load = math.sqrt(w.lam[row] ** 2 + w.lam[row + 1] ** 2)
-            else:
-                load = abs(w.lam[row])
-                ln = j_par[j, 4]
-                if ln > 0:
-                    lm = 2.0 * abs(w.lam[row + 1]) / ln
-                    if lm > load:
-                        load = lm
-            Fn = j_par[j, 1] * j_par[j, 2] * load
+            Fn = j_par[j, 1] * j_par[j, 2] * _joint_load(m, w.lam, j_par, j, off)
             dd = abs(Fn - Fs[j])
             if dd > dmax:
                 dmax = dd
@@ -615,14 +621,7 @@ def _track_loads(m, p, w, y, friction, track):
         k = MI[m.rj + j, 0]
         if MI[m.ra + k, 10] < 0:
             continue
-        row = MI[m.ra + k, 9] + MI[m.rj + j, 2]
-        if MI[m.rj + j, 3] == 0:
-            ld = math.sqrt(w.lam[row] * w.lam[row] + w.lam[row + 1] * w.lam[row + 1])
-        else:
-            ld = abs(w.lam[row])
-            ln = p.j_par[j, 4]
-            if ln > 0:
-                ld = max(ld, 2.0 * abs(w.lam[row + 1]) / ln)
+        ld = _joint_load(m, w.lam, p.j_par, j, MI[m.ra + k, 9])
         if ld > track[3 + j]:
             track[3 + j] = ld
     if m.nls:

@@ -485,12 +485,7 @@ class TabulatedOperation:
         self.ncol_max = int(tab_ncol.max())
         self.equilibrium = np.array(co.equilibrium, dtype=np.bool_)
         self.scale = np.array(co.scale, float)
-        self.theta_start_guess = co.theta0.copy()
-        # the declared start coordinates (before any equilibrium solve)
-        self.declared = {}
-        for k in range(n):
-            if not co.equilibrium[k]:
-                self.declared[k] = float(co.theta0[k])
+        self.theta_start_guess = co.theta0.copy()  # declared starts; equilibrium guesses
         self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
 
     # ------------------------------------------------------------------ checks
@@ -571,8 +566,6 @@ class TabulatedOperation:
         op = mech.operation(self.op.name)
         tf = op.t_end if t_end is None else float(t_end)
         theta0 = self.theta_start_guess.copy()
-        for k, v in self.declared.items():
-            theta0[k] = v
         omega0 = np.array([p.omega0 for p in self.co.parts], float)
         p = kern.Params(e_par, r_par, c_par, j_par, s_par, theta0, omega0, float(tf),
                      self.rtol, self.atol, int(max_events), 2_000_000)
