@@ -41,3 +41,11 @@ class LockupError(AssemblyError):
 
 class SimulationError(ToggledynError, RuntimeError):
     """The integration failed (non-finite state, non-positive generalized inertia, ...)."""
+
+
+class FrictionLockError(SimulationError):
+    """Joint friction has no consistent solution at a state: the mechanism self-locks."""
+
+
+class GuardError(SimulationError):
+    """A simulation exceeded its evaluation-count or wall-time guard."""

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
@@ -43,6 +44,7 @@ from scipy.optimize import root
 
 from toggledyn.dynamics.forces import ForceEval, ForceSet, free_lengths_from
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
 from toggledyn.errors import LockupError, ModelError, SimulationError
@@ -603,11 +605,15 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
                      compiled: CoupledOperation | None = None,
                      free_lengths: Mapping[str, float] | None = None,
                      theta0s: Mapping[str, float] | None = None,
-                     omega0s: Mapping[str, float] | None = None) -> SimulationResult:
+                     omega0s: Mapping[str, float] | None = None,
+                     limits: Limits | None = None) -> SimulationResult:
     """Simulate one operation of a mechanism with several coupled assemblies or with
     compliant contacts (see the module docstring).  Returns a
     :class:`~toggledyn.result.SimulationResult` whose ``theta``/``omega`` are the first
-    assembly's and whose channels cover every body, joint, spring and contact."""
+    assembly's and whose channels cover every body, joint, spring and contact.
+    ``limits``: the run's guards (evaluation count, wall time)."""
+    started = time.perf_counter()
+    limits = limits or Limits()
     opt = settings or CoupledSettings()
     if friction not in ("off", "coupled"):
         raise ModelError(f"an operation with contacts or several assemblies takes friction "
@@ -630,14 +636,23 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
         for lo, hi in ((th - span, th), (th, th + span)):
             with contextlib.suppress(LockupError):
                 d.path.scan(lo, hi)
+    describe = describe_coordinate([p.coordinate for p in co.parts],
+                                   [d.system.drive_kind == "revolute" for d in co.dyn])
     for attempt in range(4):
+        guard = GuardedRhs(co.rhs, where=f"operation {op.name!r}", limits=limits,
+                           started=started, describe=describe)
         try:
-            pieces, events, status, msg = _run(co, opt, y0, tf, stops)
+            pieces, events, status, msg = _run(co, opt, y0, tf, stops, guard)
             break
         except LockupError:
             if attempt == 3:
                 raise
-    return _record(co, opt, pieces, events, status, msg, tf, friction)
+    res = _record(co, opt, pieces, events, status, msg, tf, friction)
+    res.settings.update({"max_evaluations": limits.max_evaluations,
+                         "max_wall_s": limits.max_wall_s,
+                         "rhs_evaluations": guard.evaluations,
+                         "rejected_trial_stages": guard.rejected_trials})
+    return res
 
 
 def _gap_fn(co: CoupledOperation, k: int, hs: HardStop) -> Callable[[float], tuple[float, float]]:
@@ -655,7 +670,7 @@ def _gap_fn(co: CoupledOperation, k: int, hs: HardStop) -> Callable[[float], tup
 
 
 def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
-         stops: Sequence[StopCondition]):  # type: ignore[no-untyped-def]
+         stops: Sequence[StopCondition], guard: GuardedRhs):  # type: ignore[no-untyped-def]
     n = co.n
     gaps = {(k, hs.name): _gap_fn(co, k, hs) for k in range(n) for hs in co.stops[k]}
     stop_of = {(k, hs.name): hs for k in range(n) for hs in co.stops[k]}
@@ -840,14 +855,14 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
         # overshoot far past the kinematic range right after an event)
         max_step = min(opt.max_step, 0.02 * tf)
         first = min(h_last, max_step, tf - t) if h_last else None
-        sol = solve_ivp(co.rhs, (t, tf), y, method=opt.method, rtol=opt.rtol, atol=opt.atol,
+        sol = solve_ivp(guard, (t, tf), y, method=opt.method, rtol=opt.rtol, atol=opt.atol,
                         max_step=max_step, first_step=first, events=evfns or None,
                         dense_output=True)
         if len(sol.t) > 2:
             h_last = float(sol.t[-2] - sol.t[-3]) if len(sol.t) > 3 else float(
                 sol.t[-1] - sol.t[-2])
         if sol.status == -1:
-            raise SimulationError(f"operation {co.op.name!r}: integration failed: {sol.message}")
+            raise guard.confirm(float(sol.t[-1]), sol.y[:, -1], sol.message)
         t1 = float(sol.t[-1])
         stopper: tuple[int, float, np.ndarray] | None = None
         for i, (c, te, ye) in enumerate(zip(allc, sol.t_events or [], sol.y_events or [],
@@ -1148,7 +1163,8 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
          + ch["energy.impact"] + ch["energy.contact"])
     ch["energy.closure"] = E - E[0]
     unit = "m" if isinstance(co.dyn[0].system.driver, Prismatic) else "rad"
-    settings: dict[str, object] = {"integrator": "coupled-" + opt.method.lower(),
+    settings: dict[str, object] = {"engine": "coupled", "provider": "exact",
+                                   "integrator": "coupled-" + opt.method.lower(),
                                    "friction": friction, "rtol": opt.rtol, "atol": opt.atol,
                                    "assemblies": [p.coordinate for p in co.parts],
                                    "t_end_requested_s": tf}

@@ -35,6 +35,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
@@ -131,6 +132,7 @@ class _Model:
         self.direction = 1.0
         self.F_lag = np.zeros(self.nj)
         self.clamped = False  # set when a trial state lay past a known lock-up
+        self.guard: GuardedRhs | None = None  # the guarded rhs the steppers call
         self.table: EomTable | None = None
         if table_step is not None and tabulable(dyn, self.friction != "off"):
             self.table = EomTable(dyn, table_step)
@@ -276,7 +278,8 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
              integrator: Integrator | None = None, friction: FrictionScheme = "coupled",
              theta0: float | None = None, omega0: float | None = None,
              t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
-             dynamics: Dynamics | None = None, max_phases: int = 200) -> SimulationResult:
+             dynamics: Dynamics | None = None, max_phases: int = 200,
+             limits: Limits | None = None) -> SimulationResult:
     """Simulate one operation of ``mech`` from rest (or the given state).
 
     Parameters
@@ -291,7 +294,13 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     stops: stop conditions (default: the operation's).
     dynamics: a prepared :class:`Dynamics` to reuse (its path anchors are kept).
     max_phases: bound on stall/restart phases (ends a slowly decaying oscillation).
+    limits: the run's guards (:class:`~toggledyn.dynamics.guards.Limits`: evaluation
+        count and wall time); exceeding one ends the run with a ``GuardError``.
     """
+    import time
+
+    started = time.perf_counter()
+    limits = limits or Limits()
     integrator = integrator or Adaptive()
     if friction not in ("off", "coupled", "lagged"):
         raise ModelError(f"friction must be 'off', 'coupled' or 'lagged', got {friction!r}")
@@ -321,7 +330,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
             th = {op_.coordinate: float(theta0)} if theta0 is not None else None
             om = {op_.coordinate: float(omega0)} if omega0 is not None else None
             return simulate_coupled(mech, op_, settings=cs, friction=friction, t_end=t_end,
-                                    stops=stops, theta0s=th, omega0s=om)
+                                    stops=stops, theta0s=th, omega0s=om, limits=limits)
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
     th0 = op.theta0 if theta0 is None else float(theta0)
@@ -338,6 +347,9 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
     for attempt in range(4):
         model = _Model(dyn, friction, getattr(integrator, "table_step", None))
+        model.guard = GuardedRhs(
+            model.rhs, where=f"operation {op.name!r}", limits=limits, started=started,
+            describe=describe_coordinate([op.coordinate], [dyn.system.drive_kind == "revolute"]))
         try:
             phases, events, status, msg = _run(model, integrator, th0, om0, tf, stops,
                                                max_phases)
@@ -346,7 +358,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
             if attempt == 3:
                 raise
             continue  # the path now knows the lock-up: run again with it as an event
-    return _record(model, integrator, phases, events, status, msg, tf)
+    return _record(model, integrator, phases, events, status, msg, tf, limits)
 
 
 def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
@@ -515,12 +527,12 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
             ev.terminal = c.terminal  # type: ignore[attr-defined]
             ev.direction = c.direction  # type: ignore[attr-defined]
             evfns.append(ev)
-        sol = solve_ivp(model.rhs, (t_start, tf), y, method=opt.method, rtol=opt.rtol,
+        guard = model.guard or GuardedRhs(model.rhs, where=f"operation {model.dyn.op.name!r}")
+        sol = solve_ivp(guard, (t_start, tf), y, method=opt.method, rtol=opt.rtol,
                         atol=opt.atol, max_step=opt.max_step, events=evfns or None,
                         dense_output=True)
         if sol.status == -1:
-            raise SimulationError(
-                f"operation {model.dyn.op.name!r}: integration failed: {sol.message}")
+            raise guard.confirm(float(sol.t[-1]), sol.y[:, -1], sol.message)
         t1 = float(sol.t[-1])
         pieces.append((t_start, t1, sol.sol))
         stopper: tuple[int, float, np.ndarray] | None = None
@@ -597,7 +609,7 @@ def _crossing(g: Callable[[float], float], t0: float, t1: float, g1: float) -> f
 
 def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
                conds: list[_Condition], sides: dict[str, float]):  # type: ignore[no-untyped-def]
-    f = model.rhs
+    f = model.guard or model.rhs
     dt = opt.dt if opt.dt is not None else model.dyn.op.t_end / 2000.0
     if not dt > 0:
         raise ModelError(f"RK4 step dt must be > 0 s, got {dt!r}")
@@ -639,8 +651,10 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
             end = _PhaseEnd(t, y, "lockup", next(c.label for c in conds if c.kind == "lockup"))
             break
         if not np.all(np.isfinite(y1)):
+            why = (f": {model.guard.last_failure}" if model.guard is not None
+                   and model.guard.last_failure is not None else "")
             raise SimulationError(f"operation {model.dyn.op.name!r}: RK4 state became "
-                                  f"non-finite at t = {t + h:.6g} s; reduce dt")
+                                  f"non-finite at t = {t + h:.6g} s; reduce dt{why}")
         t1 = t + h
         first: tuple[float, np.ndarray, _Condition] | None = None
         for i, c in enumerate(conds):
@@ -718,7 +732,7 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
 
 
 def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list[Event],
-            status: str, msg: str, tf: float) -> SimulationResult:
+            status: str, msg: str, tf: float, limits: Limits | None = None) -> SimulationResult:
     dyn = model.dyn
     sys = dyn.system
     kin = model.kin
@@ -822,9 +836,16 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
          + ch["energy.impact"])
     ch["energy.closure"] = E - E[0]
     unit = "m" if isinstance(dyn.system.driver, Prismatic) else "rad"
-    settings: dict[str, object] = {"integrator": integ.name, "friction": model.friction}
+    settings: dict[str, object] = {
+        "engine": "single-assembly", "provider": "table" if model.table is not None else "exact",
+        "integrator": integ.name, "friction": model.friction}
     settings.update({k: v for k, v in integ.__dict__.items() if k != "name"})
     settings["t_end_requested_s"] = tf
+    lim = limits or Limits()
+    settings["max_evaluations"], settings["max_wall_s"] = lim.max_evaluations, lim.max_wall_s
+    if model.guard is not None:
+        settings["rhs_evaluations"] = model.guard.evaluations
+        settings["rejected_trial_stages"] = model.guard.rejected_trials
     return SimulationResult(
         t=ts, theta=ys[0].copy(), omega=ys[1].copy(), alpha=alpha, channels=ch,
         events=tuple(events), success=True, message=msg, status=status, settings=settings,

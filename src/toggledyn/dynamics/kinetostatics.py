@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from toggledyn.dynamics.forces import ForceEval
-from toggledyn.errors import SimulationError
+from toggledyn.errors import FrictionLockError
 from toggledyn.kinematics.system import KinState, System, cross, perp, rot
 from toggledyn.model.elements import Prismatic, Revolute
 
@@ -319,7 +319,7 @@ class Kinetostatics:
                 if not np.all(np.isfinite(F)) or np.max(np.abs(F), initial=0.0) > 1e8 * scale:
                     break
             if not ok or np.any(-tol * scale > F):
-                raise SimulationError(
+                raise FrictionLockError(
                     f"operation {self.sys.op.name!r}: joint friction has no consistent solution "
                     f"at θ = {ks.theta:.6g} (the friction loads grow without bound): the "
                     "mechanism self-locks (friction lock near a toggle); lower the friction "
