@@ -66,7 +66,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     res = td.simulate(mech, op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn,
                       friction=args.friction)
     lo, hi = float(min(res.theta)), float(max(res.theta))
-    from toggledyn.outputs import dead_centres
+    from toggledyn.kinematics.channels import dead_centres
 
     dcs = dead_centres(dyn.path, lo, hi) if dyn is not None else []
     summary = res.summary()

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import toggledyn as td
-from toggledyn.breaker.margin import dynamic_margin
 from toggledyn.breaker.results import breaker_results, open_positions
 from toggledyn.breaker.sequence import run_sequence
+from toggledyn.design.margin import dynamic_margin
 from toggledyn.design.responses import scale_closing_energy
 from toggledyn.energy import ledger
 

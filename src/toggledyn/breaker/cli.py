@@ -194,7 +194,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
     if args.margin and which == "closing":
         from dataclasses import replace
 
-        from toggledyn.breaker.margin import dynamic_margin
+        from toggledyn.design.margin import dynamic_margin
 
         # the nominal run is the bracket's upper end when it used the default settings
         same = args.rtol is None and args.t_end is None

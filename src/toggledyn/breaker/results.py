@@ -128,7 +128,8 @@ def open_positions(mech: Mechanism) -> dict[str, float]:
 
 def _channel_at(co: Any, name: str, thetas: np.ndarray) -> float:
     from toggledyn.dynamics.coupled import _channel_bodies
-    from toggledyn.outputs import evaluate, parse_output
+    from toggledyn.kinematics.channels import evaluate
+    from toggledyn.model.channels import parse_output
 
     bodies = _channel_bodies(co.mech, name)
     k = next((co.owner[b] for b in bodies if b in co.owner), 0)

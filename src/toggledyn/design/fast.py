@@ -25,7 +25,7 @@ import numpy as np
 
 from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
 from toggledyn.design.responses import book_response
-from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError
+from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError, unsupported
 from toggledyn.energy import Ledger
 from toggledyn.model.elements import Mechanism, Spring
 
@@ -55,6 +55,22 @@ def _kind(mech: Mechanism, op: str) -> str | None:
     if op == br.opening:
         return "opening"
     return None
+
+
+def tabulated_capability(mech: Mechanism, operation: str | None, *,
+                         friction: str = "coupled") -> str | None:
+    """Whether the tabulated engine is the engine for ``operation`` of ``mech``: None
+    when it is (the operation needs the coupled engine — contacts or several
+    assemblies — and every element is one the tables model), else why not."""
+    from toggledyn.dynamics.coupled import needs_coupled
+
+    op = mech.operation(operation) if operation else mech.operations[0]
+    if friction not in ("coupled", "off"):
+        return f"friction {friction!r} (the tabulated engine takes 'coupled' or 'off')"
+    if not needs_coupled(mech, op):
+        return (f"operation {op.name} has one assembly and no contacts: the single-assembly "
+                "engine runs it")
+    return unsupported(mech, op)
 
 
 def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "coupled",

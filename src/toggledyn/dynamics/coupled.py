@@ -48,7 +48,9 @@ from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
 from toggledyn.errors import LockupError, ModelError, SimulationError
+from toggledyn.kinematics.channels import coefficient, evaluate
 from toggledyn.kinematics.system import KinState, cross
+from toggledyn.model.channels import parse_output
 from toggledyn.model.elements import (
     GROUND,
     Contact,
@@ -65,7 +67,6 @@ from toggledyn.model.elements import (
     Torque,
     TorsionSpring,
 )
-from toggledyn.outputs import coefficient, evaluate, parse_output
 from toggledyn.result import Event, SimulationResult
 
 #: χ(e) of each contact damping law, F = k δⁿ (1 + χ δ'/v⁻)

@@ -40,6 +40,8 @@ from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
 from toggledyn.errors import LockupError, ModelError, SimulationError
+from toggledyn.kinematics.channels import coefficient, evaluate, evaluator
+from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
     HardStop,
     Mechanism,
@@ -47,7 +49,6 @@ from toggledyn.model.elements import (
     Prismatic,
     StopCondition,
 )
-from toggledyn.outputs import Channel, coefficient, evaluate, evaluator, parse_output
 from toggledyn.result import Event, SimulationResult
 
 FrictionScheme = Literal["off", "coupled", "lagged"]

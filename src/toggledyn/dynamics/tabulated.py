@@ -43,6 +43,8 @@ from scipy.interpolate import CubicSpline
 from toggledyn.dynamics import _kernel as kern
 from toggledyn.dynamics.coupled import CONTACT_LAWS, CoupledOperation, _channel_bodies
 from toggledyn.errors import ModelError
+from toggledyn.kinematics.channels import coefficient, evaluate
+from toggledyn.model.channels import parse_output
 from toggledyn.model.elements import (
     Damper,
     Force,
@@ -55,7 +57,6 @@ from toggledyn.model.elements import (
     Torque,
     TorsionSpring,
 )
-from toggledyn.outputs import coefficient, evaluate, parse_output
 
 STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
           kern.ST_STUCK: "stuck",
@@ -66,6 +67,23 @@ STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
 
 class TabulationError(ModelError):
     """The model or the design has something the tabulated engine does not model."""
+
+
+def unsupported(mech: Mechanism, op: Operation) -> str | None:
+    """The declared capability of the tabulated engine: None when it models operation
+    ``op`` of ``mech``, else the first element it does not model, as a sentence."""
+    for f in mech.forces:
+        if isinstance(f, Force | Torque):
+            return (f"{type(f).__name__.lower()} {f.name}: applied forces and torques are "
+                    "not tabulated")
+        if isinstance(f, Spring) and f.table:
+            return f"spring {f.name}: force-deflection tables are not tabulated"
+    if op.stops:
+        return f"operation {op.name}: stop conditions are not tabulated"
+    for hs in mech.hard_stops:
+        if hs.output.startswith("spring."):
+            return f"hard stop {hs.name}: a spring channel is not tabulated"
+    return None
 
 
 def geometry_key(mech: Mechanism, operation: str) -> tuple:
@@ -491,21 +509,9 @@ class TabulatedOperation:
     # ------------------------------------------------------------------ checks
     @staticmethod
     def _check(mech: Mechanism, op: Operation) -> None:
-        for f in mech.forces:
-            if isinstance(f, Force | Torque):
-                raise TabulationError(f"{type(f).__name__.lower()} {f.name}: applied "
-                                            "forces and torques are not tabulated",
-                                            "tabulated engine")
-            if isinstance(f, Spring) and f.table:
-                raise TabulationError(f"spring {f.name}: force-deflection tables are not "
-                                            "tabulated", "tabulated engine")
-        if op.stops:
-            raise TabulationError(f"operation {op.name}: stop conditions are not "
-                                        "tabulated", "tabulated engine")
-        for hs in mech.hard_stops:
-            if hs.output.startswith("spring."):
-                raise TabulationError(f"hard stop {hs.name}: a spring channel is not "
-                                            "tabulated", "tabulated engine")
+        why = unsupported(mech, op)
+        if why is not None:
+            raise TabulationError(why, "tabulated engine")
 
     # ------------------------------------------------------------------ designs
     def params(self, mech: Mechanism, *, t_end: float | None = None,

@@ -287,7 +287,7 @@ class StopCondition:
     """Ends (or only marks, with ``terminal=False``) an integration when ``output``
     crosses ``value``.
 
-    ``output`` is a channel name (see :mod:`toggledyn.outputs`): ``"theta"``,
+    ``output`` is a channel name (see :mod:`toggledyn.model.channels`): ``"theta"``,
     ``"omega"``, ``"body.NAME.angle"``, ``"body.NAME.x"``, ``"point.BODY.POINT.y"``,
     ``"spring.NAME.length"``, ``"spring.NAME.force"``, ``"joint.NAME.coordinate"``.
     ``direction``: +1 only rising crossings, −1 only falling, 0 both.

@@ -212,7 +212,7 @@ def check_mechanism(mech: Mechanism) -> None:
         else:
             raise ModelError(f"unknown force element type {type(f).__name__}", where)
 
-    from toggledyn.outputs import parse_output
+    from toggledyn.model.channels import parse_output
 
     for hs in mech.hard_stops:
         where = f"hard stop {hs.name}"

@@ -7,6 +7,13 @@ bisection, and the margin is the fraction of the spring's *available* energy (it
 release from the open, charged state to the latched state) that can be removed:
 1 − E_avail(s_ok)/E_avail(1), with s_ok the bracket's upper (closing) end — the
 conservative side.
+
+Each trial factor is one closing simulation.  With ``engine="auto"`` (the default) an
+operation that the tabulated engine declares it can model runs there (the kinematic
+tables are built once for the nominal geometry, which a spring scaling does not
+change; about a millisecond per closing), else on the coupled engine; ``"coupled"``
+forces the coupled engine.  Which engine decided each factor is recorded in
+:attr:`DynamicMargin.evaluations`.
 """
 
 from __future__ import annotations
@@ -33,14 +40,17 @@ class DynamicMargin:
     available_nominal_J: float
     available_at_boundary_J: float
     margin_pct: float
+    engines: tuple[tuple[float, str], ...] = ()  # (factor, engine that simulated it)
 
     def as_dict(self) -> dict[str, object]:
+        eng = dict(self.engines)
         return {"factor_fails": self.bracket.lo_fails, "factor_closes": self.bracket.hi_ok,
                 "tolerance": self.bracket.tol, "mode": self.mode,
                 "available_nominal_J": self.available_nominal_J,
                 "available_at_boundary_J": self.available_at_boundary_J,
                 "dynamic_margin_pct": self.margin_pct,
-                "evaluations": [[s, ok] for s, ok in self.bracket.evaluations]}
+                "evaluations": [[s, ok, eng.get(s, "given")]
+                                for s, ok in self.bracket.evaluations]}
 
 
 def available_energy(mech: Mechanism, operation: str, theta_latched: float) -> float:
@@ -68,27 +78,59 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
                    nominal: BreakerResults | None = None,
                    nominal_result: SimulationResult | None = None,
                    x_open: dict[str, float] | None = None,
-                   simulate: Callable[[Mechanism, str], object] | None = None
+                   simulate: Callable[[Mechanism, str], object] | None = None,
+                   engine: str = "auto", rtol: float = 1e-8
                    ) -> DynamicMargin:
     """Bracket the least closing-spring scale factor at which the closing operation
     closes and latches (within ``tol``, between ``lower`` and 1) and the margin.
 
-    ``simulate(mech, operation)`` returns a result (default :func:`toggledyn.simulate`
-    with ``friction``); ``nominal`` the already computed breaker results of the unscaled
-    design and ``nominal_result`` its simulation (reused for the factor 1 when given: it
-    must come from the same ``simulate``); ``x_open`` the poles' open positions.
+    ``engine``: ``"auto"`` (the tabulated engine where it declares it can model the
+    closing, see the module docstring), ``"tabulated"`` (an error where it cannot) or
+    ``"coupled"``; ``rtol`` the tabulated engine's relative tolerance.
+    ``simulate(mech, operation)`` returns a result for the other factors (default
+    :func:`toggledyn.simulate` with ``friction``; giving it selects that engine);
+    ``nominal`` the already computed breaker results of the unscaled design and
+    ``nominal_result`` its simulation (reused for the factor 1 when given);
+    ``x_open`` the poles' open positions.
     """
     import toggledyn as td
+    from toggledyn.design.fast import tabulated_capability, tabulated_responses
 
+    if engine not in ("auto", "tabulated", "coupled"):
+        raise ModelError(f"engine must be 'auto', 'tabulated' or 'coupled', got {engine!r}",
+                         "dynamic margin")
     br = breaker_of(mech)
     op = br.closing or mech.operations[0].name
     sim = simulate or (lambda m, o: td.simulate(m, o, friction=friction))
     xo = x_open if x_open is not None else open_positions(mech)
     latched_theta: list[float] = []
+    engines: list[tuple[float, str]] = []
+    use_tab = False
+    if simulate is None and engine != "coupled":
+        why = tabulated_capability(mech, op, friction=friction)
+        if why is not None and engine == "tabulated":
+            raise ModelError(f"the tabulated engine cannot run the closing: {why}",
+                             "dynamic margin")
+        use_tab = why is None
+    names = ("breaker_closed", "latched", "theta_final")
+    opts = {"friction": friction, "rtol": rtol}
 
     def closes(s: float) -> bool:
         m = scale_closing_energy(mech, s, mode) if s != 1.0 else mech
-        r = nominal_result if s == 1.0 and nominal_result is not None else sim(m, op)
+        if s == 1.0 and nominal_result is not None:
+            r = nominal_result
+        elif use_tab:
+            out = tabulated_responses(m, op, names, opts, base=mech)
+            if out is not None:
+                engines.append((s, "tabulated"))
+                ok = bool(out["breaker_closed"]) and bool(out["latched"])
+                if s == 1.0 and ok:
+                    latched_theta.append(out["theta_final"])
+                return ok
+            r = sim(m, op)  # the run left the tables' range: the coupled engine decides
+        else:
+            r = sim(m, op)
+        engines.append((s, str(getattr(r, "settings", {}).get("engine", "given"))))
         res = breaker_results(r, m, x_open=xo, kind="closing")  # type: ignore[arg-type]
         if s == 1.0 and res.latched:
             latched_theta.append(float(r.theta[-1]))  # type: ignore[attr-defined]
@@ -103,4 +145,4 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
     e1 = available_energy(mech, op, latched_theta[0])
     m_ok = scale_closing_energy(mech, b.hi_ok, mode)
     e_ok = available_energy(m_ok, op, latched_theta[0])
-    return DynamicMargin(b, mode, e1, e_ok, 100.0 * (1.0 - e_ok / e1))
+    return DynamicMargin(b, mode, e1, e_ok, 100.0 * (1.0 - e_ok / e1), tuple(engines))
