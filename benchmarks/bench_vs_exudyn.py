@@ -134,7 +134,15 @@ def main() -> None:
           f"{'tab rtol':>8} {'tab err':>9} {'tab ms':>8} "
           f"{'exu step':>9} {'steps':>6} {'exu err':>9} {'exu ms':>8} {'solver ms':>9} "
           f"{'exu/td':>7} {'exu/tab':>7} {'ref chk':>9}")
+    from toggledyn.dynamics.coupled import needs_coupled
+
     for name in td.example_names():
+        mech = td.load_model(name)
+        if needs_coupled(mech, mech.operations[0]):
+            # the Exudyn builder covers one assembly without compliant contacts
+            print(f"{name:<21} skipped: several coupled assemblies or contacts (the Exudyn "
+                  "builder models one assembly)")
+            continue
         b = bench(name, args.repeat, args.accuracy)
         print(f"{b['model']:<21} {b['t_end_ms']:8.2f} {b['rtol']:8.0e} {b['err_td']:9.2e} "
               f"{b['time_td'] * 1e3:8.1f} {b['rtol_tab']:8.0e} {b['err_tab']:9.2e} "
