@@ -45,11 +45,14 @@ def main() -> None:
     print(f"  closing time {b.closing_time_s * 1e3:.3f} ms, touch speed "
           f"{b.contact_speed_at_touch_m_s:.4f} m/s, books closed to {b.closure_residual_rel:.1e}")
     t0 = time.perf_counter()
-    tab = tabulated_for(mech, "close", rtol=RTOL)
+    tab = tabulated_for(mech, "close")
     t_build = time.perf_counter() - t0
-    tab.run(tab.start(mech))  # compiles the kernel, or loads it from numba's cache
+
+    def start() -> object:
+        return tab.start(mech)._replace(rtol=RTOL, atol=RTOL * 1e-3)
+    tab.run(start())  # compiles the kernel, or loads it from numba's cache
     runs = max(args.runs, 20)
-    t_tab, run = _time(lambda: tab.run(tab.start(mech)), runs)
+    t_tab, run = _time(lambda: tab.run(start()), runs)
     touch = next(e for e in run.events if e[0] == "touch")  # type: ignore[attr-defined]
     print(f"tabulated engine (rtol {RTOL:g}): tables built in {t_build:.2f} s; one closing "
           f"median {t_tab * 1e3:.2f} ms over {runs} runs ({run.steps} steps), "  # type: ignore[attr-defined]

@@ -321,8 +321,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _progress_to_stderr() -> None:
+    """Show the library's progress notes (e.g. a first-run compile) on stderr."""
+    import logging
+
+    log = logging.getLogger("toggledyn")
+    if not any(getattr(h, "_toggledyn_cli", False) for h in log.handlers):
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("toggledyn: %(message)s"))
+        h._toggledyn_cli = True  # type: ignore[attr-defined]
+        log.addHandler(h)
+    log.setLevel(logging.INFO)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _progress_to_stderr()
     try:
         return int(args.func(args))
     except ToggledynError as exc:

@@ -83,7 +83,7 @@ def test_tables_reproduce_the_exact_kinematics(mech: td.Mechanism) -> None:
 
 def test_latching_closing_agrees_with_the_coupled_engine(mech: td.Mechanism) -> None:
     fast = tabulated_responses(mech, "close", CLOSING, {"friction": "coupled"})
-    ref = compute_responses(mech, "close", CLOSING, {"friction": "coupled"})
+    ref = compute_responses(mech, "close", CLOSING, {"friction": "coupled", "engine": "coupled"})
     assert fast is not None
     assert ref["latched"] == 1.0
     _compare(fast, ref, CLOSING)
@@ -94,7 +94,7 @@ def test_difference_shrinks_with_the_tolerance(mech: td.Mechanism) -> None:
     rtol 1e-8 the tabulated closing time and touch speed lie ten times closer to the
     coupled engine's (rtol 1e-9) than at 1e-5."""
     names = ["closing_time_s", "contact_speed_at_touch_m_s", "time_to_latched_s"]
-    ref = compute_responses(mech, "close", names, {"friction": "coupled"})
+    ref = compute_responses(mech, "close", names, {"friction": "coupled", "engine": "coupled"})
     loose = tabulated_responses(mech, "close", names, {"friction": "coupled", "rtol": 1e-5})
     tight = tabulated_responses(mech, "close", names, {"friction": "coupled", "rtol": 1e-8})
     assert loose is not None
@@ -114,7 +114,7 @@ def test_failing_closing_agrees(mech: td.Mechanism) -> None:
     names = ["latched", "breaker_closed", "closing_time_s", "contact_speed_at_touch_m_s",
              "closing_spring_energy_J", "friction_loss_J"]
     fast = tabulated_responses(weak, "close", names, {"friction": "coupled"})
-    ref = compute_responses(weak, "close", names, {"friction": "coupled"})
+    ref = compute_responses(weak, "close", names, {"friction": "coupled", "engine": "coupled"})
     assert fast is not None
     assert ref["latched"] == 0.0
     _compare(fast, ref, names, {"closing_spring_energy_J": 1e-3})
@@ -126,7 +126,8 @@ def test_latching_boundary_is_the_coupled_engines(mech: td.Mechanism) -> None:
     same two designs."""
     for factor, expect in ((0.9617, 1.0), (0.9563, 0.0)):
         m = scale_closing_energy(mech, factor)
-        ref = compute_responses(m, "close", ["latched"], {"friction": "coupled"})["latched"]
+        ref = compute_responses(m, "close", ["latched"],
+                                {"friction": "coupled", "engine": "coupled"})["latched"]
         fast = tabulated_responses(m, "close", ["latched"], {"friction": "coupled"})
         assert fast is not None
         assert ref == expect
@@ -135,7 +136,7 @@ def test_latching_boundary_is_the_coupled_engines(mech: td.Mechanism) -> None:
 
 def test_opening_agrees(mech: td.Mechanism) -> None:
     fast = tabulated_responses(mech, "open", OPENING, {"friction": "coupled"})
-    ref = compute_responses(mech, "open", OPENING, {"friction": "coupled"})
+    ref = compute_responses(mech, "open", OPENING, {"friction": "coupled", "engine": "coupled"})
     assert fast is not None
     _compare(fast, ref, OPENING)
 
@@ -144,8 +145,8 @@ def test_books_close(mech: td.Mechanism) -> None:
     """The ledger of a tabulated closing closes to the integrator's tolerance."""
     from toggledyn.design.fast import ledger_of, tabulated_for
 
-    tab = tabulated_for(mech, "close", rtol=1e-8)
-    run = tab.run(tab.start(mech))
+    tab = tabulated_for(mech, "close")
+    run = tab.run(tab.start(mech)._replace(rtol=1e-8, atol=1e-11))
     book = ledger_of(tab, run, mech)
     assert book.residual_rel < 1e-7
     assert run.closure_max / book.total_released < 1e-7

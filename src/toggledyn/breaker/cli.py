@@ -18,6 +18,9 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
     p.add_argument("--rtol", type=float, default=None, help="integrator tolerance (1e-9)")
     p.add_argument("--t-end", type=float, default=None, help="end time in s")
+    p.add_argument("--engine", choices=("auto", "tabulated", "coupled"), default="auto",
+                   help="auto (default): the compiled tabulated engine where it models the "
+                        "operation, else the coupled engine; the one that ran is printed")
     p.add_argument("--no-margin", dest="margin", action="store_false",
                    help="skip the dynamic margin (closing: bisecting the closing-spring "
                         "preload takes about eight more simulations)")
@@ -176,7 +179,7 @@ def _settings(args: argparse.Namespace) -> Any:
 def _run_one(args: argparse.Namespace, which: str) -> int:
     import toggledyn as td
     from toggledyn.breaker.results import breaker_of, breaker_results
-    from toggledyn.dynamics.coupled import simulate_coupled
+    from toggledyn.dynamics.engine import simulate_operation
 
     mech = td.load_model(args.model)
     br = breaker_of(mech)
@@ -185,8 +188,9 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         from toggledyn.errors import ModelError
 
         raise ModelError(f"the [breaker] table names no {which} operation", mech.name)
-    r = simulate_coupled(mech, opname, settings=_settings(args), friction=args.friction,
-                         t_end=args.t_end)
+    r = simulate_operation(mech, mech.operation(opname), settings=_settings(args),
+                           friction=args.friction, t_end=args.t_end,
+                           engine=getattr(args, "engine", "auto"))
     from toggledyn.breaker.results import open_positions
 
     xo = open_positions(mech)
@@ -199,7 +203,8 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         # the nominal run is the bracket's upper end when it used the default settings
         same = args.rtol is None and args.t_end is None
         dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b,
-                            nominal_result=r if same else None, x_open=xo)
+                            nominal_result=r if same else None, x_open=xo,
+                            engine=args.engine)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
     for p in br.poles:  # travel from the open position, m
@@ -232,7 +237,8 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
             d["measured"] = cmp.as_dict()
         print(json.dumps(d, indent=2))
         return 0
-    print(f"model {mech.name}   friction: {args.friction}")
+    print(f"model {mech.name}   friction: {args.friction}   engine: "
+          f"{r.settings.get('engine', '?')}")
     print(format_results(b))
     if cmp is not None:
         print(f"  measured travel vs {args.measured}: RMS {cmp.rms * 1e3:.4g} mm, largest "

@@ -202,7 +202,8 @@ class ModelEvaluator:
                 raise ModelError("the tabulated engine cannot evaluate this design (its "
                                  "geometry, a response or an option needs the coupled engine); "
                                  "set engine = 'auto' or 'coupled' in [simulation]", "study")
-        return compute_responses(mech, self.operation, self.responses, opts)
+        return compute_responses(mech, self.operation, self.responses,
+                                 {**opts, "engine": engine})
 
 
 @dataclass(frozen=True)

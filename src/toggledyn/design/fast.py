@@ -43,7 +43,7 @@ SUPPORTED: frozenset[str] = frozenset({
 #: default tolerances of the tabulated engine in studies (relative, absolute)
 RTOL, ATOL = 1e-5, 1e-8
 
-_TABS: dict[tuple, TabulatedOperation | TabulationError] = {}
+_TABS: dict[tuple, TabulationError] = {}
 
 
 def _kind(mech: Mechanism, op: str) -> str | None:
@@ -74,34 +74,25 @@ def tabulated_capability(mech: Mechanism, operation: str | None, *,
 
 
 def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "coupled",
-                  rtol: float = RTOL, text: str | None = None) -> TabulatedOperation:
-    """The tabulated operation of ``mech`` (built once per process; ``text`` — the
-    model file's text — keys the cache, else the model's name).  Raises
-    :class:`TabulationError` when the model cannot be tabulated."""
+                  text: str | None = None) -> TabulatedOperation:
+    """The tabulated operation of ``mech``, shared with every command of the process
+    (:func:`toggledyn.dynamics.engine.tables_for`; ``text`` — the model file's text —
+    keys the cache).  Raises :class:`TabulationError` when the model cannot be
+    tabulated; the tolerances are the run's (set on its parameters)."""
+    from toggledyn.dynamics.engine import tables_for
+
     op = operation or mech.operations[0].name
-    key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), op, friction, rtol)
+    key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), op, friction)
     hit = _TABS.get(key)
-    if hit is None:
-        marks: list[tuple[str, float, int]] = []
-        kind = _kind(mech, op)
-        br = mech.breaker
-        if br is not None and kind is not None:
-            win = br.closing_window if kind == "closing" else br.opening_window
-            if win is not None:
-                sgn = 1 if kind == "closing" else -1
-                for p in br.poles:
-                    marks += [(p.travel, sgn * win[0], sgn), (p.travel, sgn * win[1], sgn)]
-        try:
-            hit = TabulatedOperation(mech, op, friction=friction, rtol=rtol,
-                                     atol=rtol * ATOL / RTOL, marks=tuple(marks))
-        except TabulationError as exc:
-            hit = exc
-        if len(_TABS) >= 8:
-            _TABS.clear()
-        _TABS[key] = hit
     if isinstance(hit, TabulationError):
         raise hit
-    return hit
+    try:
+        return tables_for(mech, op, friction=friction, text=text)
+    except TabulationError as exc:  # remembered: a model refused once is refused fast
+        if len(_TABS) >= 8:
+            _TABS.clear()
+        _TABS[key] = exc
+        raise
 
 
 def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
@@ -247,9 +238,10 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
     src = base if base is not None else mech
     op = operation or src.operations[0].name
     try:
-        tab = tabulated_for(src, op, friction=friction, rtol=rtol, text=text)
+        tab = tabulated_for(src, op, friction=friction, text=text)
         t_end = options.get("t_end")
         p = tab.start(mech, t_end=None if t_end is None else float(t_end))
+        p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
     except TabulationError:
         return None
     if "latch_load_N" in names and not tab.latch_ok:

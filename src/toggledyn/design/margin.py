@@ -79,7 +79,7 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
                    nominal_result: SimulationResult | None = None,
                    x_open: dict[str, float] | None = None,
                    simulate: Callable[[Mechanism, str], object] | None = None,
-                   engine: str = "auto", rtol: float = 1e-8
+                   engine: str = "auto", rtol: float = 1e-9
                    ) -> DynamicMargin:
     """Bracket the least closing-spring scale factor at which the closing operation
     closes and latches (within ``tol``, between ``lower`` and 1) and the margin.

@@ -154,7 +154,8 @@ def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[st
     t_end = options.get("t_end")
     res = td.simulate(mech, operation, integrator=_integrator(options),
                       friction=options.get("friction", "coupled"),
-                      t_end=None if t_end is None else float(t_end))
+                      t_end=None if t_end is None else float(t_end),
+                      engine=options.get("engine", "auto"))
     out: dict[str, float] = {}
     book = None
     brk = None

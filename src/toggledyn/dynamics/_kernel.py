@@ -15,6 +15,7 @@ Units: SI throughout (m, rad, s, N, N·m, J).
 from __future__ import annotations
 
 import math
+import os
 from collections import namedtuple
 
 import numpy as np
@@ -68,6 +69,17 @@ ST_RANGE, ST_SELFLOCK, ST_START, ST_MAXSTEP, ST_FAILED = 6, 7, 8, 9, 10
 C_IMPACT, C_ARM, C_LOCKUP, C_STALL, C_TOUCH, C_PART, C_MARK, C_RELEASE = 0, 1, 2, 3, 4, 5, 6, 7
 
 MAX_EV = 512
+
+
+def needs_compile() -> bool:
+    """Whether the integrator's machine code is neither loaded in this process nor in
+    numba's on-disk cache: the next kernel call compiles it (about 30 s, once per
+    install).  False when the cache cannot be inspected."""
+    if simulate.signatures:
+        return False
+    cache = getattr(simulate, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    return index is not None and not os.path.exists(index)
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False, fastmath=True)
@@ -646,14 +658,46 @@ def _track_loads(m, p, w, y, friction, track):
                 track[3 + m.nj + sl] = ld
 
 
+#: columns of a trajectory record's mode row (after the held flags, directions and
+#: contact approach speeds): the impact losses so far (J) and the piece flag
+REC_EIMP, REC_NEW = 0, 1
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
+    """Append the state (t, y, y') and the mode to the trajectory record (when one is
+    kept: ``rec_t`` has room); ``new`` marks the first record of a piece (after a jump
+    of the state or of the mode)."""
+    i = rec_n[0]
+    if i >= rec_t.shape[0]:
+        if rec_t.shape[0] > 0:
+            rec_n[1] = 1  # overflow: the caller records again with more room
+        return
+    rec_t[i] = t
+    for j in range(y.shape[0]):
+        rec_y[i, j] = y[j]
+        rec_dy[i, j] = dy[j]
+    for k in range(n):
+        rec_m[i, k] = 1.0 if w.held[k] else 0.0
+        rec_m[i, n + k] = w.direction[k]
+    for c in range(nc):
+        rec_m[i, 2 * n + c] = w.v_in[c]
+    rec_m[i, 2 * n + nc + REC_EIMP] = e_imp
+    rec_m[i, 2 * n + nc + REC_NEW] = 1.0 if new else 0.0
+    rec_n[0] = i + 1
+
+
 @njit(cache=True, error_model="numpy", boundscheck=False, nogil=True)
-def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reactions):
+def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reactions,
+             rec_t, rec_y, rec_dy, rec_m, rec_n):
     """Integrate one operation of one design.
 
     Fills the event log (kind, index, t, state, value) and ``track`` (0: largest kinetic
     energy J, 1: largest |energy closure| J, 2: total energy at the start J; with
     ``reactions``, 3 + j: largest load of joint j, N — at every step's end and middle and
-    on arrival at every event); returns
+    on arrival at every event); with room in ``rec_t`` also the trajectory: every
+    accepted step's end and every arrival at an event, (t, y, y', mode) — see
+    :func:`_record` — for dense output by cubic Hermite interpolation; returns
     (status, number of events, t_final, final state, accepted steps)."""
     MI, MF, coef = m.MI, m.MF, m.coef
     c_par, s_par = p.c_par, p.s_par
@@ -819,6 +863,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             return ST_RANGE, nev, t, y, steps
         if st == 2:
             return ST_SELFLOCK, nev, t, y, steps
+        _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, True)
         if first_piece:
             Vs, _ = forces(m, p, w, y, False, 0, w.scratch, False)
             T0 = 0.0
@@ -935,6 +980,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 # land on the event with a Runge–Kutta step of its own (the interpolant
                 # located it; the state there gets the step's accuracy)
                 _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt, yi)
+                _record(rec_t, rec_y, rec_dy, rec_m, rec_n, tmin, yi, k7, w, n, nc, e_imp,
+                        False)
                 T = 0.0  # the kinetic energy on arrival (before an impact takes it)
                 for k in range(n):
                     T += 0.5 * w.Ivec[k] * (0.0 if w.held[k] else yi[n + k] ** 2)
@@ -952,6 +999,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 yprev[i] = y[i]
                 y[i] = y1[i]
                 dy0[i] = k7[i]
+            _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, False)
             for i in range(ncond):
                 gs[i] = ge[i]
             # tracking at the step end (the last stage evaluated here)
@@ -1119,6 +1167,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
         status = ST_MAXEV
     # final tracking: closure
     forces(m, p, w, y, False, 0, w.scratch, False)
+    _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, w.scratch, w, n, nc, e_imp, True)
     return status, nev, t, y, steps
 
 

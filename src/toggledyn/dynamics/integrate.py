@@ -280,7 +280,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
              theta0: float | None = None, omega0: float | None = None,
              t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
              dynamics: Dynamics | None = None, max_phases: int = 200,
-             limits: Limits | None = None) -> SimulationResult:
+             limits: Limits | None = None, engine: str = "auto") -> SimulationResult:
     """Simulate one operation of ``mech`` from rest (or the given state).
 
     Parameters
@@ -297,6 +297,11 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     max_phases: bound on stall/restart phases (ends a slowly decaying oscillation).
     limits: the run's guards (:class:`~toggledyn.dynamics.guards.Limits`: evaluation
         count and wall time); exceeding one ends the run with a ``GuardError``.
+    engine: for an operation with several assemblies or contacts, ``"auto"`` (the
+        compiled tabulated engine where it declares it can model the run, else the
+        coupled engine), ``"tabulated"`` or ``"coupled"``
+        (:mod:`toggledyn.dynamics.engine`); the engine that ran is in
+        ``result.settings["engine"]``.
     """
     import time
 
@@ -311,7 +316,8 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     if not isinstance(integrator, RK4 | Adaptive):
         raise ModelError(f"unknown integrator {integrator!r}; use RK4 or Adaptive")
     if dynamics is None:
-        from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled, simulate_coupled
+        from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled
+        from toggledyn.dynamics.engine import simulate_operation
 
         op_ = operation if isinstance(operation, Operation) else mech.operation(operation)
         if needs_coupled(mech, op_):
@@ -330,8 +336,9 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                 max_step=integrator.max_step, n_out=max(integrator.n_out, 801))
             th = {op_.coordinate: float(theta0)} if theta0 is not None else None
             om = {op_.coordinate: float(omega0)} if omega0 is not None else None
-            return simulate_coupled(mech, op_, settings=cs, friction=friction, t_end=t_end,
-                                    stops=stops, theta0s=th, omega0s=om, limits=limits)
+            return simulate_operation(mech, op_, settings=cs, friction=friction,
+                                      t_end=t_end, stops=stops, theta0s=th, omega0s=om,
+                                      limits=limits, engine=engine)
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
     th0 = op.theta0 if theta0 is None else float(theta0)

@@ -32,6 +32,7 @@ Agreement with the coupled engine is a test (``tests/validation/test_tabulated.p
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -63,6 +64,9 @@ STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
           kern.ST_STALLED: "stalled", kern.ST_MAXEV: "max_events", kern.ST_RANGE: "range",
           kern.ST_SELFLOCK: "selflock", kern.ST_START: "start", kern.ST_MAXSTEP: "max_steps",
           kern.ST_FAILED: "failed"}
+
+
+_log = logging.getLogger("toggledyn")
 
 
 class TabulationError(ModelError):
@@ -126,6 +130,9 @@ class TabRun:
     start: dict[str, Any] = field(default_factory=dict)
     end: dict[str, Any] = field(default_factory=dict)
     params: Any = None
+    #: (t, y, y', mode) of every record when the run kept its trajectory (see
+    #: :func:`toggledyn.dynamics._kernel._record`)
+    trajectory: tuple[np.ndarray, ...] | None = None
 
 
 class TabulatedOperation:
@@ -144,6 +151,9 @@ class TabulatedOperation:
                  atol: float = 1e-11, channels: tuple[str, ...] = (),
                  marks: tuple[tuple[str, float, int], ...] = ()) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
+        if kern.needs_compile():
+            _log.info("compiling the simulation kernel (once after an install, about 30 s; "
+                      "later runs load it from numba's cache)")
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
@@ -628,11 +638,30 @@ class TabulatedOperation:
                                  "stiffness", f"spring {f.name}")
         return p
 
-    def run(self, p: Any, w: Any = None, *, reactions: bool = False) -> TabRun:
+    def run(self, p: Any, w: Any = None, *, reactions: bool = False,
+            record: int = 0) -> TabRun:
         """Simulate the design with kernel parameters ``p`` (from :meth:`start`);
-        ``reactions``: also track every joint's largest load (``TabRun.peak_loads``)."""
+        ``reactions``: also track every joint's largest load (``TabRun.peak_loads``);
+        ``record``: keep the trajectory (room for that many records, grown as needed;
+        ``TabRun.trajectory``)."""
         m = self.model
         w = w if w is not None else self.work()
+        cap = int(record)
+        while True:
+            rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
+                   np.empty((cap, 2 * self.n + m.nc + 2)), np.zeros(2, np.int64))
+            run = self._run(p, w, reactions, rec)
+            if not rec[4][1]:
+                break
+            cap *= 4
+        if cap:
+            k = int(rec[4][0])
+            run.trajectory = (rec[0][:k].copy(), rec[1][:k].copy(), rec[2][:k].copy(),
+                              rec[3][:k].copy())
+        return run
+
+    def _run(self, p: Any, w: Any, reactions: bool, rec: tuple[np.ndarray, ...]) -> TabRun:
+        m = self.model
         ev_kind = np.empty(kern.MAX_EV, np.int64)
         ev_idx = np.empty(kern.MAX_EV, np.int64)
         ev_t = np.empty(kern.MAX_EV)
@@ -643,7 +672,8 @@ class TabulatedOperation:
         y0[:self.n] = p.theta0
         y0[self.n:2 * self.n] = p.omega0
         status, nev, t, y, steps = kern.simulate(m, p, w, self.friction != "off", ev_kind,
-                                                 ev_idx, ev_t, ev_y, ev_v, track, reactions)
+                                                 ev_idx, ev_t, ev_y, ev_v, track, reactions,
+                                                 *rec)
         events = []
         for i in range(nev):
             events.append((self._ev_kind(int(ev_kind[i])), self._ev_name(int(ev_kind[i]),

@@ -1,0 +1,126 @@
+"""Which engine runs an operation with several coupled assemblies or contacts.
+
+One rule, declared once: the compiled tabulated engine
+(:mod:`toggledyn.dynamics.tabulated`, integration on per-design tables of the exact
+kinematics; channels recorded by the exact provider, :mod:`toggledyn.dynamics.trajectory`)
+runs every operation it declares it can model (:func:`tabulated.unsupported` is None)
+when the run asks for nothing it does not take (explicit stop conditions, start-state
+overrides, a prepared coupled operation); otherwise the coupled engine
+(:mod:`toggledyn.dynamics.coupled`, the exact provider at every evaluation) runs it.
+``engine="coupled"`` forces the coupled engine, ``engine="tabulated"`` refuses a run
+the tables cannot take.  The engine that ran, the provider and the tolerances are in
+the result's ``settings``; a tabulated run that leaves its tables' range is re-run on
+the coupled engine at the same tolerances and says so (``settings["fallback"]``).
+
+The tables of a model's operation are built once per process (a small cache keyed by
+the model and the operation) with the breaker's travel-window marks, so that a command
+and the design searches it runs (the dynamic margin) share them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+from toggledyn.errors import ModelError
+from toggledyn.model.elements import Mechanism, Operation, StopCondition
+
+if TYPE_CHECKING:
+    from toggledyn.dynamics.coupled import CoupledSettings
+    from toggledyn.dynamics.guards import Limits
+    from toggledyn.dynamics.tabulated import TabulatedOperation
+    from toggledyn.result import SimulationResult
+
+ENGINES = ("auto", "tabulated", "coupled")
+
+_TABLES: dict[tuple, TabulatedOperation] = {}
+
+
+def window_marks(mech: Mechanism, operation: str) -> tuple[tuple[str, float, int], ...]:
+    """The travel-window crossings of a breaker operation that the kernel times as
+    events: (pole travel channel, level from the start in m, direction)."""
+    br = mech.breaker
+    if br is None:
+        return ()
+    kind = "closing" if operation == br.closing else (
+        "opening" if operation == br.opening else None)
+    if kind is None:
+        return ()
+    win = br.closing_window if kind == "closing" else br.opening_window
+    if win is None:
+        return ()
+    sgn = 1 if kind == "closing" else -1
+    marks: list[tuple[str, float, int]] = []
+    for p in br.poles:
+        marks += [(p.travel, sgn * win[0], sgn), (p.travel, sgn * win[1], sgn)]
+    return tuple(marks)
+
+
+def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
+               text: str | None = None) -> TabulatedOperation:
+    """The tabulated operation of ``mech`` (built once per process; ``text`` — the model
+    file's text — keys the cache, else the model's description).  Raises
+    ``TabulationError`` for a model the tables do not take (check
+    :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
+    from toggledyn.dynamics.tabulated import TabulatedOperation
+
+    key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), operation, friction)
+    tab = _TABLES.get(key)
+    if tab is None:
+        tab = TabulatedOperation(mech, operation, friction=friction,
+                                 marks=window_marks(mech, operation))
+        if len(_TABLES) >= 8:
+            _TABLES.pop(next(iter(_TABLES)))
+        _TABLES[key] = tab
+    return tab
+
+
+def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSettings,
+                       friction: str = "coupled", t_end: float | None = None,
+                       stops: Sequence[StopCondition] | None = None,
+                       theta0s: Mapping[str, float] | None = None,
+                       omega0s: Mapping[str, float] | None = None,
+                       limits: Limits | None = None,
+                       engine: str = "auto") -> SimulationResult:
+    """Simulate ``op`` of ``mech`` (several assemblies or contacts) on the engine the
+    module docstring's rule picks; the arguments are those of
+    :func:`toggledyn.dynamics.coupled.simulate_coupled`."""
+    from toggledyn.dynamics.coupled import simulate_coupled
+    from toggledyn.dynamics.tabulated import unsupported
+
+    if engine not in ENGINES:
+        raise ModelError(f"engine must be one of {', '.join(ENGINES)}; got {engine!r}",
+                         "simulation")
+    why = None
+    if engine != "coupled":
+        why = unsupported(mech, op)
+        if why is None and friction not in ("coupled", "off"):
+            why = f"friction {friction!r}"
+        if why is None and (stops is not None or theta0s or omega0s):
+            why = "explicit stop conditions or start-state overrides"
+        if why is None and settings.method != "DOP853":
+            why = f"integration method {settings.method!r} (the kernel is Dormand–Prince)"
+        if why is not None and engine == "tabulated":
+            raise ModelError(f"the tabulated engine cannot run this: {why}; use engine "
+                             "'auto' or 'coupled'", f"operation {op.name}")
+    if engine == "coupled" or why is not None:
+        res = simulate_coupled(mech, op, settings=settings, friction=friction, t_end=t_end,
+                               stops=stops, theta0s=theta0s, omega0s=omega0s, limits=limits)
+        if why is not None:
+            res.settings["tabulated_refused"] = why
+        return res
+    from toggledyn.dynamics.trajectory import result_of
+
+    tab = tables_for(mech, op.name, friction=friction)
+    p = tab.start(mech, t_end=t_end)
+    p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
+                   max_events=int(settings.max_events))
+    run = tab.run(p, record=4096)
+    if run.status in ("range", "max_steps", "failed", "selflock", "start"):
+        res = simulate_coupled(mech, op, settings=settings, friction=friction, t_end=t_end,
+                               limits=limits)
+        res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "
+                                    f"t = {run.t_final:.6g} s; the coupled engine ran it")
+        return res
+    return result_of(tab, run, tab.co, n_out=settings.n_out, friction=friction)

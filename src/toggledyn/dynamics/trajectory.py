@@ -1,0 +1,181 @@
+"""A compiled run as a :class:`~toggledyn.result.SimulationResult` — the one result shape.
+
+The kernel (:mod:`toggledyn.dynamics._kernel`) integrates a design from its tables and,
+when asked, keeps its trajectory: every accepted step's end and every arrival at an
+event as (t, y, y′, mode).  :func:`result_of` turns that record into the same pieces
+the coupled engine produces (stretches of constant mode with a dense output — here the
+cubic Hermite interpolant of the records), its events into the coupled engine's events
+(same kinds, names and data: impacts with their speeds, loss and Rayleigh split,
+latching, rest and release, stall and stick, touch and separation), and records the
+result's channels with the coupled engine's recorder, which evaluates the exact
+kinematics and reactions at every output sample.  So the integration runs on the
+tables (fast) and every reported number comes from the exact provider; consumers
+(the ledger, the breaker results, the plots) see one result type whichever engine ran.
+
+Units: SI (s, rad or m, J).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from toggledyn.dynamics import _kernel as kern
+from toggledyn.result import Event, SimulationResult
+
+if TYPE_CHECKING:
+    from toggledyn.dynamics.coupled import CoupledOperation
+    from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation
+
+_STATUS = {"t_end": "t_end", "rest": "rest", "stuck": "stuck", "stalled": "stalled",
+           "lockup": "lockup", "max_events": "max_events"}
+
+
+class _Hermite:
+    """Piecewise cubic Hermite interpolant of records (t, y, y′) of one piece:
+    ``self(ts)`` → states of shape (ny, len(ts))."""
+
+    def __init__(self, t: np.ndarray, y: np.ndarray, dy: np.ndarray) -> None:
+        self.t, self.y, self.dy = t, y, dy
+
+    def __call__(self, ts: np.ndarray) -> np.ndarray:
+        ts = np.atleast_1d(np.asarray(ts, float))
+        t, y, dy = self.t, self.y, self.dy
+        i = np.clip(np.searchsorted(t, ts, side="right") - 1, 0, len(t) - 2)
+        h = t[i + 1] - t[i]
+        s = np.where(h > 0, (ts - t[i]) / np.where(h > 0, h, 1.0), 0.0)[:, None]
+        hh = h[:, None]
+        h00 = 2 * s**3 - 3 * s**2 + 1
+        h10 = s**3 - 2 * s**2 + s
+        h01 = -2 * s**3 + 3 * s**2
+        h11 = s**3 - s**2
+        out = h00 * y[i] + h10 * hh * dy[i] + h01 * y[i + 1] + h11 * hh * dy[i + 1]
+        return out.T
+
+
+def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
+    from toggledyn.dynamics.coupled import _Piece
+
+    assert run.trajectory is not None
+    T, Y, DY, MODE = run.trajectory
+    n, nc = tab.n, tab.model.nc
+    new = MODE[:, 2 * n + nc + kern.REC_NEW] > 0.5
+    starts = [*list(np.flatnonzero(new)), len(T)]
+    pieces = []
+    for a, b in itertools.pairwise(starts):
+        mode = MODE[a]
+        held = [bool(mode[k] > 0.5) for k in range(n)]
+        direction = mode[n:2 * n].copy()
+        v_in = mode[2 * n:2 * n + nc].copy()
+        e_imp = float(mode[2 * n + nc + kern.REC_EIMP])
+        if b - a >= 2 and T[b - 1] > T[a]:
+            sol = _Hermite(T[a:b], Y[a:b], DY[a:b])
+            pieces.append(_Piece(float(T[a]), float(T[b - 1]), sol, Y[a].copy(), direction,
+                                 held, v_in, e_imp))
+        else:
+            pieces.append(_Piece(float(T[a]), float(T[a]), None, Y[a].copy(), direction,
+                                 held, v_in, e_imp))
+    return pieces
+
+
+def _events(tab: TabulatedOperation, co: CoupledOperation, run: TabRun) -> list[Event]:
+    """The kernel's events as the coupled engine reports them (see the module doc)."""
+    from toggledyn.dynamics.coupled import _gap_fn, _impact
+
+    n = tab.n
+    coord = tab.assemblies
+    stop_asm = {hs.name: k for k, hs in tab.s_list}
+    out: list[Event] = []
+    for kind, name, t, y, v in run.events:
+        if kind == "impact":
+            k = stop_asm[name]
+            hs = next(h for kk, h in tab.s_list if h.name == name)
+            w_in = float(y[n + k])
+            I = co.dyn[k].I(float(y[k]))
+            e_in = 0.5 * I * w_in * w_in
+            e = math.sqrt(max(0.0, 1.0 - v / e_in)) if e_in > 0 else 0.0
+            if abs(e - hs.restitution) <= 1e-6 * max(1.0, hs.restitution):
+                e = hs.restitution
+            elif e <= 1e-6:
+                e = 0.0
+            out.append(_impact(co, k, hs, _gap_fn(co, k, hs), t, y, restitution=e))
+        elif kind == "latched":
+            k = stop_asm[name]
+            out.append(Event("latched", name, t, float(y[k]), float(y[n + k]),
+                             f"latch {name} engaged", {"assembly": coord[k]}))
+        elif kind == "rest":
+            stop = name[len("rests on "):]
+            k = stop_asm[stop]
+            out.append(Event("rest", name, t, float(y[k]), 0.0,
+                             f"{coord[k]} held against the stop", {"assembly": coord[k]}))
+        elif kind == "release":
+            if name == "breaks away":
+                k = next((i for i in range(n) if coord[i] in name), 0)
+            else:
+                k = stop_asm[name[len("leaves "):]]
+            out.append(Event("release", name, t, float(y[k]), 0.0, f"{coord[k]} released",
+                             {"assembly": coord[k]}))
+        elif kind == "stall":
+            k = coord.index(name)
+            out.append(Event("stall", f"stall {name}", t, float(y[k]), 0.0,
+                             "the coordinate's rate reached zero", {"assembly": name}))
+        elif kind in ("stuck", "stalled"):
+            k = coord.index(name)
+            a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
+            _, Mabs, cap = co.kin[k].stick_check(a.ks, a.fe)
+            out.append(Event(kind, f"{kind} {name}", t, float(y[k]), 0.0,
+                             f"drive moment {Mabs:.6g} <= static friction capacity {cap:.6g}",
+                             {"assembly": name, "drive_moment": Mabs, "static_capacity": cap,
+                              "deficit": cap - Mabs}))
+        elif kind == "touch":
+            out.append(Event("touch", name, t, float(y[0]), float(y[n]),
+                             f"contact {name} touches at {v:.6g} m/s",
+                             {"approach_speed_m_s": v}))
+        elif kind == "separation":
+            out.append(Event("separation", name, t, float(y[0]), float(y[n]),
+                             f"contact {name} separates", {}))
+        elif kind == "lockup":
+            out.append(Event("lockup", "lockup", t, float(y[0]), float(y[n])))
+        elif kind == "t_end":
+            out.append(Event("t_end", "t_end", t, float(y[0]), float(y[n])))
+        # travel marks are the kernel's own timing aids: not events of the motion
+    out.sort(key=lambda e: e.t)
+    return out
+
+
+def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
+              n_out: int = 801, friction: str = "coupled") -> SimulationResult:
+    """The :class:`SimulationResult` of a kernel run that kept its trajectory
+    (``tab.run(p, record=...)``); ``co`` is the coupled operation of the same design
+    (its force laws and settled free lengths), which records the channels."""
+    from toggledyn.dynamics.coupled import CoupledSettings, _record
+
+    if run.trajectory is None:
+        raise ValueError("the run kept no trajectory: run it with record > 0")
+    pieces = _pieces(tab, run)
+    events = _events(tab, co, run)
+    status = _STATUS.get(run.status, run.status)
+    t = run.t_final
+    if status in ("rest", "stuck", "stalled"):
+        if status == "rest":
+            msg = f"every assembly at rest at t = {t:.6g} s"
+        else:
+            msg = (f"{'does not start' if status == 'stuck' else 'stalled and sticks'}: "
+                   f"static friction holds {tab.assemblies[0]} at t = {t:.6g} s")
+        events.append(Event("rest", "rest", t, float(run.y_final[0]), 0.0, msg))
+    elif status == "lockup":
+        msg = f"stopped by lockup at t = {t:.6g} s"
+    elif status == "max_events":
+        msg = f"ended after the event limit at t = {t:.6g} s (a decaying oscillation)"
+    else:
+        msg = f"reached t_end = {run.params.tf:g} s"
+    opt = CoupledSettings(rtol=float(run.params.rtol), atol=float(run.params.atol),
+                          n_out=n_out)
+    res = _record(co, opt, pieces, events, status, msg, float(run.params.tf), friction)
+    res.settings.update({"engine": "tabulated", "provider": "table",
+                         "recorded_by": "exact", "integrator": "kernel-dopri5",
+                         "table_nodes": len(tab.grids[0]), "steps": run.steps})
+    return res
