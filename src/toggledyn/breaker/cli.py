@@ -34,6 +34,11 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     p.add_argument("--align-time", type=float, default=None,
                    help="time of that event in the measured curve, ms")
     p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
+    if not sequence:
+        p.add_argument("--spec", metavar="SPEC.toml",
+                       help="tolerance windows for the simulated analyser test report (a spec "
+                            "file or a bundled spec's name, e.g. vacuum-breaker; default the "
+                            "model's [breaker.tolerances], if any)")
 
 
 def _fmt(v: float, scale: float = 1.0, nd: int = 3) -> str:
@@ -175,11 +180,13 @@ def _settings(args: argparse.Namespace) -> Any:
 
 def _run_one(args: argparse.Namespace, which: str) -> int:
     import toggledyn as td
+    from toggledyn.breaker.analyser import analyse, format_report, tolerances_of
     from toggledyn.breaker.results import breaker_of, breaker_results
     from toggledyn.dynamics.coupled import simulate_coupled
 
     mech = td.load_model(args.model)
     br = breaker_of(mech)
+    tol = tolerances_of(mech, args.spec)  # read before simulating: a bad spec fails fast
     opname = br.closing if which == "closing" else br.opening
     if opname is None:
         from toggledyn.errors import ModelError
@@ -202,6 +209,9 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
                             nominal_result=r if same else None, x_open=xo)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
+    rep = None
+    if tol is not None and (args.spec is not None or tol.for_kind(which) is not None):
+        rep = analyse(tol, b, r, br, xo)
     for p in br.poles:  # travel from the open position, m
         r.channels[f"travel.{p.name}"] = r[p.travel] - xo[p.name]
     cmp = None
@@ -230,10 +240,14 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
                   "plots": [str(f) for f in files]})
         if cmp is not None:
             d["measured"] = cmp.as_dict()
+        if rep is not None:
+            d["analyser"] = rep.as_dict()
         print(json.dumps(d, indent=2))
         return 0
     print(f"model {mech.name}   friction: {args.friction}")
     print(format_results(b))
+    if rep is not None:
+        print("\n".join(format_report(rep)))
     if cmp is not None:
         print(f"  measured travel vs {args.measured}: RMS {cmp.rms * 1e3:.4g} mm, largest "
               f"{cmp.max_abs * 1e3:.4g} mm (aligned at {args.align})")

@@ -23,7 +23,7 @@ import contextvars
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Literal
+from typing import Any, Literal
 
 #: set while a variant is built in several steps (see design.execute.apply_design)
 _DEFER_CHECK: contextvars.ContextVar[bool] = contextvars.ContextVar("defer_check",
@@ -352,13 +352,16 @@ class Pole:
 class Breaker:
     """What makes a mechanism a circuit breaker: its poles, its closing and opening
     operations and the travel windows (m, as travel from the open position) over which
-    average closing and opening speeds are taken (None: 10 %–90 % of the stroke)."""
+    average closing and opening speeds are taken (None: 10 %–90 % of the stroke);
+    ``tolerances``: the analyser's windows from ``[breaker.tolerances]``
+    (:class:`toggledyn.breaker.analyser.ToleranceSpec`), or None."""
 
     poles: tuple[Pole, ...]
     closing: str | None = None
     opening: str | None = None
     closing_window: tuple[float, float] | None = None
     opening_window: tuple[float, float] | None = None
+    tolerances: Any = None
 
 
 @dataclass(frozen=True)

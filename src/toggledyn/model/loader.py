@@ -324,7 +324,8 @@ def _breaker(b: Any) -> Breaker:
     w = "breaker"
     if not isinstance(b, Mapping):
         raise ModelError("breaker must be a table", w)
-    _keys(b, {"poles", "closing", "opening", "closing_window", "opening_window"}, {"poles"}, w)
+    _keys(b, {"poles", "closing", "opening", "closing_window", "opening_window", "tolerances"},
+          {"poles"}, w)
     poles = []
     for pname, p in b["poles"].items():
         wp = f"{w}.poles.{pname}"
@@ -337,9 +338,14 @@ def _breaker(b: Any) -> Breaker:
             return None
         v = _vec(b[key], "length", f"{w}.{key}")
         return (v[0], v[1])
+    tolerances = None
+    if "tolerances" in b:  # the analyser's windows (toggledyn.breaker.analyser)
+        from toggledyn.breaker.analyser import parse_tolerances
+
+        tolerances = parse_tolerances(b["tolerances"], f"{w}.tolerances", name="model")
     return Breaker(tuple(poles), closing=b.get("closing"), opening=b.get("opening"),
                    closing_window=window("closing_window"),
-                   opening_window=window("opening_window"))
+                   opening_window=window("opening_window"), tolerances=tolerances)
 
 
 def _bad_row(where: str, k: int) -> tuple[float, float]:

@@ -1,0 +1,592 @@
+"""A simulated motion-analyser test report: breaker quantities against tolerance windows.
+
+A breaker analyser (timing and travel test set, IEC 62271-100 §6.101 / §7.101 timing
+tests) reports, for each operation and pole, the quantities below and compares each with
+the window of the product's specification.  This module reads them from the breaker
+results of a simulated operation (:class:`~toggledyn.breaker.results.BreakerResults`)
+and the poles' travel curves; nothing here plots.
+
+Quantities (SI inside; shown in ms, mm, m/s, N):
+
+closing operation
+    ``closing_time`` release → first contact touch, per pole (the breaker's closing
+    time is the last pole's); ``pole_spread`` last − first pole's touch; ``stroke``
+    total travel, from the open position to the rest position at the end;
+    ``overtravel`` the largest travel past the rest position at the end; ``rebound``
+    (defined here) how far the contact falls back short of its rest position after the
+    instant of largest travel; ``wipe`` the contact spring's compression after touch;
+    ``bounce_count`` and ``bounce_duration`` (first touch → last re-touch);
+    ``touch_speed`` the contact speed at touch; ``average_speed`` over the
+    ``[breaker]`` table's ``closing_window``; ``contact_force`` at the end;
+    ``time_to_latched``.
+opening operation
+    ``opening_time`` release → contact separation, per pole; ``pole_spread``;
+    ``stroke`` from the closed position to the rest position at the end;
+    ``overtravel`` past the open position; ``rebound`` the return towards closed past
+    the rest position after the largest travel; ``separation_speed``;
+    ``average_speed`` over the ``opening_window``.
+speeds over calculation points (both)
+    ``[[closing.speeds]]`` / ``[[opening.speeds]]``: the average speed between two
+    *calculation points*, each a travel position (``"2 mm"``: travel from the start of
+    the operation), a time after release (``"5 ms"``), or an offset from the pole's
+    contact event (``{event = "touch", offset = "-2 ms"}`` or
+    ``{event = "touch", travel = "-6 mm"}``, or just ``"touch"``; ``event`` is ``"touch"`` or
+    ``"separation"``, default the operation's: touch when closing, separation when
+    opening).
+
+Tolerances come from a ``[breaker.tolerances]`` table in the model or from a spec file
+(:func:`load_spec`) with the same ``[closing]`` / ``[opening]`` tables::
+
+    [closing]
+    closing_time = { min = "12 ms", max = "25 ms" }
+    pole_spread = { max = "1 ms" }
+    bounce_count = [0, 3]
+    [[closing.speeds]]
+    name = "speed 6 mm before touch"
+    from = { event = "touch", travel = "-6 mm" }
+    to = { event = "touch" }
+    min = "0.6 m/s"
+    max = "1.3 m/s"
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from toggledyn.errors import ModelError, UnitError
+from toggledyn.model.units import to_si
+
+if TYPE_CHECKING:
+    from toggledyn.breaker.results import BreakerResults
+    from toggledyn.model.elements import Breaker
+    from toggledyn.result import SimulationResult
+
+#: quantity → (label, dimension, display unit, SI → display factor), per operation kind
+QUANTITIES: dict[str, dict[str, tuple[str, str, str, float]]] = {
+    "closing": {
+        "closing_time": ("closing time", "time", "ms", 1e3),
+        "pole_spread": ("pole spread", "time", "ms", 1e3),
+        "stroke": ("stroke (total travel)", "length", "mm", 1e3),
+        "overtravel": ("overtravel", "length", "mm", 1e3),
+        "rebound": ("rebound", "length", "mm", 1e3),
+        "wipe": ("wipe", "length", "mm", 1e3),
+        "bounce_count": ("bounce count", "dimensionless", "", 1.0),
+        "bounce_duration": ("bounce duration", "time", "ms", 1e3),
+        "touch_speed": ("contact speed at touch", "velocity", "m/s", 1.0),
+        "average_speed": ("average speed (closing window)", "velocity", "m/s", 1.0),
+        "contact_force": ("contact force at the end", "force", "N", 1.0),
+        "time_to_latched": ("time to latched", "time", "ms", 1e3),
+    },
+    "opening": {
+        "opening_time": ("opening time", "time", "ms", 1e3),
+        "pole_spread": ("pole spread", "time", "ms", 1e3),
+        "stroke": ("stroke (total travel)", "length", "mm", 1e3),
+        "overtravel": ("overtravel", "length", "mm", 1e3),
+        "rebound": ("rebound", "length", "mm", 1e3),
+        "separation_speed": ("contact speed at separation", "velocity", "m/s", 1.0),
+        "average_speed": ("average speed (opening window)", "velocity", "m/s", 1.0),
+    },
+}
+
+#: quantities that belong to the breaker as a whole, not to one pole
+BREAKER_LEVEL = {"pole_spread", "time_to_latched"}
+
+_EVENTS = ("touch", "separation")
+
+
+# =============================================================================== the spec
+@dataclass(frozen=True)
+class Window:
+    """A tolerance window in SI units; ``None`` for an open end."""
+
+    min: float | None = None
+    max: float | None = None
+
+    def contains(self, value: float) -> bool:
+        """Whether ``value`` lies in the window (a value not measured, NaN, never does)."""
+        if value is None or not math.isfinite(value):
+            return False
+        return (self.min is None or value >= self.min) and (self.max is None or value <= self.max)
+
+
+@dataclass(frozen=True)
+class CalculationPoint:
+    """One end of a speed measurement.
+
+    ``kind``: ``"travel"`` (``value`` m of travel from the start of the operation),
+    ``"time"`` (``value`` s after release), ``"event_time"`` (``value`` s after the
+    pole's ``event``) or ``"event_travel"`` (``value`` m of travel after the event's
+    position; negative = before)."""
+
+    kind: str
+    value: float
+    event: str = ""
+
+    def describe(self) -> str:
+        """Short text such as ``touch − 2.000 ms``."""
+        if self.kind == "travel":
+            return f"{self.value * 1e3:g} mm"
+        if self.kind == "time":
+            return f"t = {self.value * 1e3:g} ms"
+        unit, k = ("ms", 1e3) if self.kind == "event_time" else ("mm", 1e3)
+        if self.value == 0:
+            return self.event
+        sign = "−" if self.value < 0 else "+"
+        return f"{self.event} {sign} {abs(self.value) * k:g} {unit}"
+
+
+@dataclass(frozen=True)
+class SpeedWindow:
+    """The average speed between two calculation points, with its window (m/s)."""
+
+    name: str
+    start: CalculationPoint
+    end: CalculationPoint
+    window: Window
+
+
+@dataclass(frozen=True)
+class OperationTolerances:
+    """The windows of one operation kind (``"closing"`` or ``"opening"``)."""
+
+    kind: str
+    windows: dict[str, Window] = field(default_factory=dict)
+    speeds: tuple[SpeedWindow, ...] = ()
+
+
+@dataclass(frozen=True)
+class ToleranceSpec:
+    """A breaker's tolerance specification: windows for closing and/or opening."""
+
+    name: str
+    closing: OperationTolerances | None = None
+    opening: OperationTolerances | None = None
+    source: str = ""
+
+    def for_kind(self, kind: str) -> OperationTolerances | None:
+        """The tolerances of operation kind ``kind`` (None when the spec has none)."""
+        return self.closing if kind == "closing" else self.opening if kind == "opening" else None
+
+
+def _window(raw: Any, dim: str, where: str) -> Window:
+    if isinstance(raw, list | tuple):
+        if len(raw) != 2:
+            raise ModelError(f"a window is [min, max] or {{ min = ..., max = ... }}, got {raw!r}",
+                             where)
+        lo, hi = raw
+    elif isinstance(raw, Mapping):
+        unknown = set(raw) - {"min", "max"}
+        if unknown:
+            raise ModelError(f"unknown key(s) {', '.join(sorted(unknown))}; a window has "
+                             "min and/or max", where)
+        if not raw:
+            raise ModelError("a window needs min, max or both", where)
+        lo, hi = raw.get("min"), raw.get("max")
+    else:
+        raise ModelError(f"a window is [min, max] or {{ min = ..., max = ... }}, got {raw!r}",
+                         where)
+    vlo = None if lo is None else to_si(lo, dim, f"{where}.min")
+    vhi = None if hi is None else to_si(hi, dim, f"{where}.max")
+    if vlo is not None and vhi is not None and vlo > vhi:
+        raise ModelError(f"min {lo!r} is above max {hi!r}: swap them", where)
+    return Window(vlo, vhi)
+
+
+def _dimension_of(value: str, where: str) -> str:
+    from toggledyn.model.units import registry
+
+    try:
+        q = registry().Quantity(value)
+    except Exception:
+        raise UnitError(f"cannot read {value!r}; write a travel such as '2 mm' or a time "
+                        "such as '5 ms'", where) from None
+    if q.check("[length]"):
+        return "length"
+    if q.check("[time]"):
+        return "time"
+    raise UnitError(f"{value!r} is neither a travel (e.g. '2 mm') nor a time (e.g. '5 ms')",
+                    where)
+
+
+def _point(raw: Any, kind: str, where: str) -> CalculationPoint:
+    if raw in _EVENTS:
+        return CalculationPoint("event_time", 0.0, str(raw))
+    if isinstance(raw, str):
+        dim = _dimension_of(raw, where)
+        return CalculationPoint("travel" if dim == "length" else "time",
+                                to_si(raw, dim, where))
+    if isinstance(raw, Mapping):
+        unknown = set(raw) - {"event", "offset", "travel"}
+        if unknown:
+            raise ModelError(f"unknown key(s) {', '.join(sorted(unknown))}; a calculation "
+                             "point relative to an event has event and offset (a time) or "
+                             "travel (a length)", where)
+        event = raw.get("event", "touch" if kind == "closing" else "separation")
+        if event not in _EVENTS:
+            raise ModelError(f"event {event!r} is not one of {', '.join(_EVENTS)}",
+                             f"{where}.event")
+        if "offset" in raw and "travel" in raw:
+            raise ModelError("give offset (a time) or travel (a length), not both", where)
+        if "travel" in raw:
+            return CalculationPoint("event_travel", to_si(raw["travel"], "length",
+                                                          f"{where}.travel"), event)
+        return CalculationPoint("event_time", to_si(raw.get("offset", 0.0), "time",
+                                                    f"{where}.offset"), event)
+    raise ModelError(f"a calculation point is a travel ('2 mm'), a time after release "
+                     f"('5 ms') or a table {{ event = 'touch', offset = '-2 ms' }}; got {raw!r}",
+                     where)
+
+
+def _operation(raw: Any, kind: str, where: str) -> OperationTolerances:
+    if not isinstance(raw, Mapping):
+        raise ModelError(f"expected a table of windows, got {raw!r}", where)
+    known = QUANTITIES[kind]
+    windows: dict[str, Window] = {}
+    speeds: list[SpeedWindow] = []
+    for key, value in raw.items():
+        w = f"{where}.{key}"
+        if key == "speeds":
+            if not isinstance(value, list):
+                raise ModelError("speeds is an array of tables: write [[" + where
+                                 + ".speeds]]", w)
+            for i, s in enumerate(value):
+                ws = f"{w}[{i}]"
+                if not isinstance(s, Mapping):
+                    raise ModelError(f"expected a table, got {s!r}", ws)
+                allowed = {"name", "from", "to", "min", "max"}
+                unknown = set(s) - allowed
+                if unknown:
+                    raise ModelError(f"unknown key(s) {', '.join(sorted(unknown))}; allowed: "
+                                     f"{', '.join(sorted(allowed))}", ws)
+                for req in ("from", "to"):
+                    if req not in s:
+                        raise ModelError(f"missing calculation point {req!r}", ws)
+                name = s.get("name", f"speed {i + 1}")
+                if not isinstance(name, str):
+                    raise ModelError(f"name must be a text, got {name!r}", f"{ws}.name")
+                a, b = _point(s["from"], kind, f"{ws}.from"), _point(s["to"], kind, f"{ws}.to")
+                win = _window({k: s[k] for k in ("min", "max") if k in s}, "velocity", ws)
+                if a == b:
+                    raise ModelError("from and to are the same point: no speed between them",
+                                     ws)
+                speeds.append(SpeedWindow(name, a, b, win))
+            continue
+        if key not in known:
+            raise ModelError(f"unknown quantity {key!r} for the {kind} operation; known: "
+                             f"{', '.join(known)}, speeds", w)
+        windows[key] = _window(value, known[key][1], w)
+    return OperationTolerances(kind, windows, tuple(speeds))
+
+
+def parse_tolerances(raw: Any, where: str = "breaker.tolerances", name: str = "",
+                     file: bool = False) -> ToleranceSpec:
+    """A :class:`ToleranceSpec` from a table with ``closing`` and/or ``opening`` sub-tables
+    (the model's ``[breaker.tolerances]``, or a spec file's top level when ``file``);
+    errors name ``where`` and the key at fault."""
+    pre = f"{where}: " if file else f"{where}."
+    if not isinstance(raw, Mapping):
+        raise ModelError(f"expected a table with [closing] and/or [opening] windows, got "
+                         f"{raw!r}", where)
+    unknown = set(raw) - {"closing", "opening", "name", "description", "schema_version"}
+    if unknown:
+        raise ModelError(f"unknown key(s) {', '.join(sorted(unknown))}; allowed: closing, "
+                         "opening, name, description, schema_version", where)
+    if "closing" not in raw and "opening" not in raw:
+        raise ModelError("no windows: add a [closing] or [opening] table", where)
+    return ToleranceSpec(
+        name=str(raw.get("name", name)),
+        closing=_operation(raw["closing"], "closing", f"{pre}closing")
+        if "closing" in raw else None,
+        opening=_operation(raw["opening"], "opening", f"{pre}opening")
+        if "opening" in raw else None,
+        source=where)
+
+
+def spec_path(source: str | Path) -> Path:
+    """A spec file: ``source`` itself, or the bundled spec of that name (e.g.
+    ``"vacuum-breaker"`` → ``examples/specs/vacuum-breaker.toml``)."""
+    p = Path(source)
+    if p.is_file():
+        return p
+    from importlib import resources
+
+    d = Path(str(resources.files("toggledyn.examples"))) / "specs"
+    q = d / f"{source}.toml"
+    if p.suffix == "" and q.is_file():
+        return q
+    known = ", ".join(sorted(x.stem for x in d.glob("*.toml")))
+    raise ModelError(f"spec {str(source)!r} is neither a file nor a bundled spec "
+                     f"(bundled: {known})")
+
+
+def load_spec(source: str | Path) -> ToleranceSpec:
+    """Read a tolerance spec file (TOML with ``[closing]`` / ``[opening]`` tables)."""
+    p = spec_path(source)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"not valid TOML: {exc}", str(p)) from None
+    return parse_tolerances(data, where=str(p), name=str(data.get("name", p.stem)), file=True)
+
+
+# =============================================================================== measuring
+@dataclass(frozen=True)
+class Check:
+    """One quantity against its window: ``value`` the breaker's figure (SI; the last
+    pole for times, the pole farthest out of the window otherwise), ``poles`` per
+    pole (empty for breaker-level quantities), ``passed`` all of them inside."""
+
+    quantity: str
+    label: str
+    unit: str
+    scale: float
+    window: Window
+    value: float
+    poles: dict[str, float]
+    pole_passed: dict[str, bool]
+    passed: bool
+    note: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        def f(v: float | None) -> float | None:
+            return None if v is None or not math.isfinite(v) else float(v)
+
+        return {"quantity": self.quantity, "label": self.label, "unit_si": _SI[self.unit],
+                "display_unit": self.unit, "min": f(self.window.min), "max": f(self.window.max),
+                "value": f(self.value), "poles": {k: f(v) for k, v in self.poles.items()},
+                "pole_passed": dict(self.pole_passed), "passed": self.passed,
+                "note": self.note}
+
+
+_SI = {"ms": "s", "mm": "m", "m/s": "m/s", "N": "N", "": ""}
+
+
+@dataclass(frozen=True)
+class AnalyserReport:
+    """The analyser test report of one operation: every check and the overall verdict."""
+
+    operation: str
+    kind: str
+    spec: str
+    checks: tuple[Check, ...]
+    poles: tuple[str, ...]
+
+    @property
+    def passed(self) -> bool:
+        """True when every check passes."""
+        return all(c.passed for c in self.checks)
+
+    @property
+    def pole_passed(self) -> dict[str, bool]:
+        """Verdict per pole over its per-pole checks."""
+        return {p: all(c.pole_passed.get(p, True) for c in self.checks) for p in self.poles}
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready (SI units; NaN → None)."""
+        return {"operation": self.operation, "kind": self.kind, "spec": self.spec,
+                "passed": self.passed, "pole_passed": self.pole_passed,
+                "checks": [c.as_dict() for c in self.checks]}
+
+
+def _travel_from_start(result: SimulationResult, channel: str, x_open: float,
+                       kind: str) -> np.ndarray:
+    x = result[channel] - x_open  # travel from the open position, m
+    return x if kind == "closing" else x[0] - x
+
+
+def _cross(t: np.ndarray, s: np.ndarray, level: float, after: float = -math.inf) -> float:
+    """First time (≥ ``after``) the travel ``s`` reaches ``level`` going forwards."""
+    from toggledyn.breaker.results import _crossing_time
+
+    keep = t >= after
+    if not keep.any():
+        return math.nan
+    tt, ss = t[keep], s[keep]
+    if ss[0] >= level and math.isfinite(after):
+        return float(tt[0])
+    return _crossing_time(tt, ss, level)
+
+
+def rebound(s: np.ndarray) -> float:
+    """Rebound of a travel curve ``s`` (m, travel from the start of the operation,
+    positive along the motion): after the instant of largest travel, the farthest the
+    contact falls back short of its rest position at the end, ``max(s_end − s)`` over the
+    samples from that instant on (0 when it never does)."""
+    k = int(np.argmax(s))
+    return max(0.0, float(s[-1] - np.min(s[k:])))
+
+
+def _point_at(p: CalculationPoint, t: np.ndarray, s: np.ndarray,
+              t_event: float) -> tuple[float, float]:
+    """(time s, travel m) of a calculation point on one pole's curve (NaN if never)."""
+    if p.kind == "time":
+        tp = p.value
+    elif p.kind == "event_time":
+        tp = t_event + p.value
+    elif p.kind == "travel":
+        return _cross(t, s, p.value), p.value
+    else:
+        if not math.isfinite(t_event):
+            return math.nan, math.nan
+        level = float(np.interp(t_event, t, s)) + p.value
+        tp = _cross(t, s, level) if p.value <= 0 else _cross(t, s, level, after=t_event)
+        return tp, level
+    if not math.isfinite(tp) or tp < t[0] or tp > t[-1]:
+        return math.nan, math.nan
+    return tp, float(np.interp(tp, t, s))
+
+
+def point_speed(sw: SpeedWindow, t: np.ndarray, s: np.ndarray, t_event: float) -> float:
+    """Average speed (m/s, magnitude) between the two calculation points of ``sw`` on the
+    travel curve ``s(t)`` (m from the start); NaN when a point is never reached."""
+    ta, sa = _point_at(sw.start, t, s, t_event)
+    tb, sb = _point_at(sw.end, t, s, t_event)
+    if not all(map(math.isfinite, (ta, sa, tb, sb))) or ta == tb:
+        return math.nan
+    return abs((sb - sa) / (tb - ta))
+
+
+def _check(quantity: str, meta: tuple[str, str, str, float], window: Window,
+           per_pole: dict[str, float], overall: float | None = None, note: str = "") -> Check:
+    label, _, unit, scale = meta
+    pp = {k: window.contains(v) for k, v in per_pole.items()}
+    if overall is None:  # the pole farthest outside (or nearest to the edge)
+        def badness(v: float) -> float:
+            if not math.isfinite(v):
+                return math.inf
+            lo = -math.inf if window.min is None else window.min - v
+            hi = -math.inf if window.max is None else v - window.max
+            return max(lo, hi)
+        overall = max(per_pole.values(), key=badness) if per_pole else math.nan
+    passed = window.contains(overall) and all(pp.values())
+    if not math.isfinite(overall) and not note:
+        note = "not measured"
+    return Check(quantity, label, unit, scale, window, float(overall), per_pole, pp, passed,
+                 note)
+
+
+def analyse(tolerances: ToleranceSpec | OperationTolerances, b: BreakerResults,
+            result: SimulationResult, breaker: Breaker, x_open: Mapping[str, float]
+            ) -> AnalyserReport:
+    """Check the breaker results ``b`` of the simulated operation ``result`` against
+    ``tolerances``.  ``breaker``: the model's ``[breaker]`` table (poles, travel
+    channels); ``x_open``: each pole's travel channel in the open position (m; see
+    :func:`~toggledyn.breaker.results.open_positions`).  Every breaker figure comes from
+    ``b``; only stroke, rebound and the calculation-point speeds are read from the
+    travel curves."""
+    kind = b.kind
+    spec_name = ""
+    if isinstance(tolerances, ToleranceSpec):
+        spec_name = tolerances.name
+        ops = tolerances.for_kind(kind)
+        if ops is None:
+            raise ModelError(f"the spec has no [{kind}] windows for operation "
+                             f"{b.operation!r}", tolerances.source or "spec")
+    else:
+        ops = tolerances
+    if ops.kind != kind:
+        raise ModelError(f"{ops.kind} windows cannot check the {kind} operation "
+                         f"{b.operation!r}", "spec")
+    poles = {p.name: p for p in b.poles}
+    t = result.t
+    curves = {p.name: _travel_from_start(result, p.travel, x_open[p.name], kind)
+              for p in breaker.poles}
+    meta = QUANTITIES[kind]
+
+    def per(attr: str) -> dict[str, float]:
+        return {n: float(getattr(p, attr)) for n, p in poles.items()}
+
+    per_pole: dict[str, dict[str, float]] = {
+        "stroke": {n: float(s[-1]) for n, s in curves.items()},
+        "rebound": {n: rebound(s) for n, s in curves.items()},
+        "overtravel": per("overtravel_m"), "average_speed": per("average_speed_m_s"),
+    }
+    overall: dict[str, float] = {"pole_spread": b.pole_spread_s}
+    if kind == "closing":
+        per_pole.update(closing_time=per("touch_time_s"), wipe=per("wipe_m"),
+                        bounce_count={n: float(p.bounce_count) for n, p in poles.items()},
+                        bounce_duration=per("bounce_duration_s"),
+                        touch_speed=per("touch_speed_m_s"), contact_force=per("contact_force_N"))
+        overall.update(closing_time=b.closing_time_s, time_to_latched=b.time_to_latched_s)
+        events = per("touch_time_s")
+    else:
+        per_pole.update(opening_time=per("separation_time_s"),
+                        separation_speed=per("separation_speed_m_s"))
+        overall.update(opening_time=b.opening_time_s)
+        events = per("separation_time_s")
+    checks: list[Check] = []
+    for q, w in ops.windows.items():
+        if q in BREAKER_LEVEL:
+            checks.append(_check(q, meta[q], w, {}, overall[q]))
+        else:
+            checks.append(_check(q, meta[q], w, per_pole[q], overall.get(q)))
+    for sw in ops.speeds:
+        vals = {n: point_speed(sw, t, curves[n], events[n]) for n in curves}
+        label = f"{sw.name} ({sw.start.describe()} → {sw.end.describe()})"
+        checks.append(_check(sw.name, (label, "velocity", "m/s", 1.0), sw.window, vals))
+    return AnalyserReport(b.operation, kind, spec_name, tuple(checks),
+                          tuple(p.name for p in breaker.poles))
+
+
+# =============================================================================== text
+def _num(v: float | None, scale: float, unit: str) -> str:
+    if v is None or not math.isfinite(v):
+        return "—"
+    if unit == "":
+        return f"{v * scale:.0f}"
+    nd = 0 if unit == "N" else 3
+    return f"{v * scale:.{nd}f}"
+
+
+def format_report(rep: AnalyserReport) -> list[str]:
+    """The analyser test report as text lines: one row per quantity, a column per pole,
+    the window and PASS/FAIL; the overall verdict last."""
+    header = ["quantity", "unit", "min", "max", *rep.poles, "breaker", "verdict"]
+    rows = []
+    for c in rep.checks:
+        row = [c.label, c.unit, _num(c.window.min, c.scale, c.unit),
+               _num(c.window.max, c.scale, c.unit)]
+        for p in rep.poles:
+            if p in c.poles:
+                mark = "" if c.pole_passed[p] else " ✗"
+                row.append(_num(c.poles[p], c.scale, c.unit) + mark)
+            else:
+                row.append("")
+        row.append(_num(c.value, c.scale, c.unit))
+        row.append(("PASS" if c.passed else "FAIL") + (f" ({c.note})" if c.note else ""))
+        rows.append(row)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+              for i, h in enumerate(header)]
+    title = (f"analyser test report: operation {rep.operation} ({rep.kind})"
+             + (f", spec {rep.spec}" if rep.spec else ""))
+    out = [title, "  " + "  ".join(h.ljust(w) if i == 0 else h.rjust(w)
+                                   for i, (h, w) in enumerate(zip(header, widths, strict=True)))]
+    for r in rows:
+        out.append("  " + "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                                    for i, (c, w) in enumerate(zip(r, widths, strict=True))))
+    pp = ", ".join(f"{p} {'PASS' if ok else 'FAIL'}" for p, ok in rep.pole_passed.items())
+    out.append(f"  verdict: {'PASS' if rep.passed else 'FAIL'}   poles: {pp}")
+    return out
+
+
+def tolerances_of(mech: Any, spec: str | Path | None = None) -> ToleranceSpec | None:
+    """The spec to check ``mech`` against: the file ``spec`` when given, else the model's
+    ``[breaker.tolerances]``, else None."""
+    if spec is not None:
+        return load_spec(spec)
+    br = getattr(mech, "breaker", None)
+    return getattr(br, "tolerances", None) if br is not None else None
+
+
+def check_all(tol: ToleranceSpec, items: Sequence[tuple[BreakerResults, SimulationResult]],
+              breaker: Breaker, x_open: Mapping[str, float]) -> list[AnalyserReport]:
+    """Analyser reports of every operation in ``items`` whose kind the spec covers."""
+    return [analyse(tol, b, r, breaker, x_open) for b, r in items
+            if tol.for_kind(b.kind) is not None]
