@@ -277,6 +277,74 @@ def _add_torque(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE.png")
 
 
+# ------------------------------------------------------------------ draw, animate
+def cmd_draw(args: argparse.Namespace) -> int:
+    """Draw the mechanism: its drawing position and the start of each operation."""
+    from toggledyn.report.draw import draw_figure
+    from toggledyn.report.plots import save
+
+    mech = _load(args.model)
+    out = args.output or f"{mech.name}-drawing.png"
+    _check_suffix(out, ("png", "svg", "pdf"))
+    ops = None if args.operation is None else [mech.operation(args.operation).name]
+    fig = draw_figure(mech, operations=ops, drawing=args.operation is None,
+                      dimensions=args.dimensions)
+    save(fig, out)
+    print(f"drawing    {out}")
+    return 0
+
+
+def _check_suffix(path: str, allowed: tuple[str, ...]) -> None:
+    from pathlib import Path
+
+    suffix = Path(path).suffix.lstrip(".").lower()
+    if suffix not in allowed:
+        raise ToggledynError(f"{path}: cannot write a .{suffix or '(no suffix)'} file; name it "
+                 + " or ".join(f".{a}" for a in allowed))
+
+
+def _add_draw(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", help="model file (.toml) or bundled example name")
+    p.add_argument("--operation", default=None,
+                   help="draw only the start of this operation (default: the drawing "
+                   "position and the start of every operation)")
+    p.add_argument("--dimensions", action="store_true",
+                   help="add link lengths and ground-point coordinates (mm)")
+    p.add_argument("-o", "--output", metavar="FILE.{png,svg,pdf}", default=None,
+                   help="output file (default: MODEL-drawing.png)")
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    """Animate a simulated operation (GIF, MP4 or HTML) with travel and energy bars."""
+    import toggledyn as td
+    from toggledyn.report.animate import animate
+
+    mech = _load(args.model)
+    op = mech.operation(args.operation)
+    out = args.output or f"{mech.name}-{op.name}.gif"
+    _check_suffix(out, ("gif", "mp4", "html"))
+    res = td.simulate(mech, op, t_end=args.t_end)
+    animate(mech, res, path=out, fps=args.fps, speed=args.speed, n_frames=args.frames,
+            dpi=args.dpi)
+    print(f"animation  {out}  ({res.operation}: {res.status}, t_end {res.t_end * 1e3:.2f} ms)")
+    return 0
+
+
+def _add_animate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", help="model file (.toml) or bundled example name")
+    p.add_argument("--operation", default=None, help="operation name (default: first)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="simulated seconds per second of animation: 1 real time, 0.1 "
+                   "slowed ten times (default: the whole motion in 4 s)")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second (25)")
+    p.add_argument("--frames", type=int, default=None,
+                   help="number of frames (overrides --speed)")
+    p.add_argument("--dpi", type=float, default=80.0, help="resolution of the frames (80)")
+    p.add_argument("--t-end", type=float, default=None, help="end time in s (default: model's)")
+    p.add_argument("-o", "--output", metavar="FILE.{gif,mp4,html}", default=None,
+                   help="output file (default: MODEL-OPERATION.gif); .mp4 needs ffmpeg")
+
+
 def _add_examples(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
 
@@ -299,6 +367,8 @@ COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
     "run": (cmd_run, _add_run),
     "torque": (cmd_torque, _add_torque),
+    "draw": (cmd_draw, _add_draw),
+    "animate": (cmd_animate, _add_animate),
     "validate": _validate_command(),
     **_breaker_commands(),
 }

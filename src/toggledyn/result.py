@@ -71,6 +71,19 @@ class SimulationResult:
     output: str | None = None
     joints: tuple[str, ...] = ()
 
+    # ------------------------------------------------------------ display
+    def __repr__(self) -> str:
+        return (f"<SimulationResult {self.model or '?'}/{self.operation or '?'}: status "
+                f"{self.status}, t_end {self.t_end * 1e3:.4g} ms, {len(self.t)} samples, "
+                f"{len(self.channels)} channels, {len(self.events)} events>")
+
+    def _repr_html_(self) -> str:
+        """Jupyter: a summary table and the motion plot (inline PNG when matplotlib is
+        installed), not the arrays."""
+        from toggledyn.report.notebook import result_html
+
+        return result_html(self)
+
     # ------------------------------------------------------------ derived
     @property
     def t_end(self) -> float:

@@ -297,6 +297,7 @@ def test_save_figure_writes_png_and_closes(tmp_path: Path) -> None:
         data = target.read_bytes()
         assert data[:8] == PNG_SIGNATURE
         assert len(data) > 1000
-        assert not plt.fignum_exists(fig.number)
+        # outside pyplot (the user's backend untouched): nothing left open in pyplot
+        assert getattr(fig, "number", None) is None or not plt.fignum_exists(fig.number)
     assert sorted(p.name for p in (tmp_path / "new" / "dir").iterdir()) == \
         [f"fig{i}.png" for i in range(4)]  # no temporary files left

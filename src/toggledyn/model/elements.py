@@ -395,6 +395,28 @@ class Mechanism:
 
         check_mechanism(self)
 
+    # -- display (the drawing is made by the report layer, imported on use) -------
+    def __repr__(self) -> str:
+        ops = ", ".join(o.name for o in self.operations) or "none"
+        return (f"<Mechanism {self.name!r}: {len(self.bodies)} bodies, {len(self.joints)} "
+                f"joints, {len(self.forces)} force elements, {len(self.contacts)} contacts, "
+                f"{len(self.hard_stops)} hard stops; operations: {ops}>")
+
+    def plot(self, ax: object = None, **kw: object) -> object:
+        """Draw the mechanism (default: its drawing position) and return the matplotlib
+        axes; see :func:`toggledyn.report.draw.draw` for ``operation``, ``pose``,
+        ``labels``, ``dimensions``."""
+        from toggledyn.report.draw import draw
+
+        return draw(self, ax, **kw)  # type: ignore[arg-type]
+
+    def _repr_html_(self) -> str:
+        """Jupyter: a summary table and the drawing (inline PNG when matplotlib is
+        installed)."""
+        from toggledyn.report.notebook import mechanism_html
+
+        return mechanism_html(self)
+
     # -- look-ups ---------------------------------------------------------------
     def body(self, name: str) -> Body:
         for b in self.bodies:

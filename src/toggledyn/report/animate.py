@@ -373,10 +373,16 @@ def animate(mech: Mechanism, result: SimulationResult, *, path: str | Path | Non
             txt.set_text(f"{v:.3g}")
         return [cursor, dot, *rects, *values]
 
+    # lay the figure out once (on the first frame), then keep it: every frame has the
+    # same axes, and the constrained layout costs more than drawing the frame
+    update(0)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")
     anim = FuncAnimation(fig, update, frames=len(idx), interval=1000.0 / fps, blit=False,
                          repeat=True)
     if path is not None:
-        _write(anim, Path(path), fmt, fps, dpi, writer_rc)  # type: ignore[arg-type]
+        _write(anim, update, len(idx), Path(path), fmt, fps, dpi,  # type: ignore[arg-type]
+               writer_rc)
     return anim
 
 
@@ -387,8 +393,8 @@ def _free_lengths(mech: Mechanism, result: SimulationResult) -> dict[str, float]
     return geo.first_free_lengths(mech)
 
 
-def _write(anim: FuncAnimation, path: Path, fmt: str, fps: float, dpi: float,
-           writer_rc: tuple[Any, dict[str, Any]] | None) -> None:
+def _write(anim: FuncAnimation, update: Any, n: int, path: Path, fmt: str, fps: float,
+           dpi: float, writer_rc: tuple[Any, dict[str, Any]] | None) -> None:
     import matplotlib
 
     from toggledyn.fileio import atomic_write
@@ -404,9 +410,15 @@ def _write(anim: FuncAnimation, path: Path, fmt: str, fps: float, dpi: float,
         return
     assert writer_rc is not None
     cls, rc = writer_rc
-    with matplotlib.rc_context(rc):
+
+    def frames(tmp: str) -> None:  # each frame drawn once (Animation.save draws twice)
         writer = cls(fps=fps)
-        atomic_write(str(path), lambda tmp: anim.save(tmp, writer=writer, dpi=dpi))
+        with writer.saving(anim._fig, tmp, dpi):  # type: ignore[attr-defined]
+            for k in range(n):
+                update(k)
+                writer.grab_frame()
+    with matplotlib.rc_context(rc):
+        atomic_write(str(path), frames)
 
 
 def describe_formats() -> Sequence[str]:

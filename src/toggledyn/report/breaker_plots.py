@@ -3,8 +3,9 @@
 The functions take numpy arrays, mappings and lists — never simulation objects — so they
 do not depend on the engine.  Inputs are in SI units (s, m, m/s, J); the plots show
 time in ms, travel in mm, speed in m/s and energy in J.  Like :mod:`toggledyn.report.plots`
-they use the Agg backend unless the user chose another, return the figure and never call
-``show()``; :func:`save_figure` writes a figure atomically.
+they make figures with the object-oriented API (the user's pyplot backend is never
+changed), return the figure and never call ``show()``; :func:`save_figure` writes a
+figure atomically.
 
 Event markers (:func:`plot_travel`, :func:`plot_speed`) are dashed vertical lines
 (``Axes.axvline``, their label starts with ``"_event:"``, so legends skip them) with
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from toggledyn.report.plots import _pyplot, save
+from toggledyn.report.plots import new_figure, save, subplots
 
 if TYPE_CHECKING:
     import os
@@ -129,8 +130,7 @@ def plot_speed(t_s: np.ndarray, speed_m_s: Mapping[str, np.ndarray],
 
 
 def _new_axes(title: str) -> tuple[Figure, Axes]:
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    fig, ax = subplots(figsize=(8, 4.5))
     if title:
         ax.set_title(title)
     return fig, ax
@@ -243,8 +243,9 @@ def plot_energy_stack(t_s: np.ndarray, terms: Mapping[str, np.ndarray],
     fig, ax = _new_axes(title)
     t_ms = t * 1e3
     n = len(ys)
-    plt = _pyplot()
-    cmap = plt.get_cmap("tab10" if n <= 10 else "tab20")
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10" if n <= 10 else "tab20"]
     colors = [cmap(i % cmap.N) for i in range(n)]
     ax.stackplot(t_ms, *ys.values(), labels=list(ys), colors=colors, alpha=0.85, lw=0.3,
                  edgecolor="white")
@@ -332,8 +333,7 @@ def plot_sankey(source_label: str, source_J: float, flows: Mapping[str, float],
     outputs = [(k, v) for k, v in drawn if v >= 0]
     total_in = source_J + sum(-v for _, v in inputs[1:])
 
-    plt = _pyplot()
-    fig = plt.figure()
+    fig = new_figure(layout=None)
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.axis("off")
     sankey = Sankey(ax=ax, scale=1.0 / total_in, unit=None, tolerance=1e-12,

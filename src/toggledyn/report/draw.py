@@ -35,6 +35,7 @@ from toggledyn.model.elements import (
     TorsionSpring,
 )
 from toggledyn.report import geometry as geo
+from toggledyn.report.plots import new_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -48,17 +49,6 @@ _SPRING_COLOR = "#b22222"
 _SLACK_COLOR = "0.55"
 _STOP_COLOR = "0.15"
 _CONTACT_COLOR = "#6a3d9a"
-
-
-def new_figure(figsize: tuple[float, float] = (7.0, 6.0), *, layout: str = "constrained"
-               ) -> Figure:
-    """A figure on the Agg canvas that does not touch pyplot (the user's backend stays)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize, layout=layout)
-    FigureCanvasAgg(fig)
-    return fig
 
 
 # ------------------------------------------------------------------------------ labels

@@ -1,12 +1,13 @@
 """Plots of results.  The only module (with its package) that imports matplotlib.
 
 Plot functions take an optional ``ax`` (or axes), return the figure, and never call
-``show()``.
+``show()``.  Figures are made with the object-oriented API (:class:`matplotlib.figure.Figure`
+on an Agg canvas, :func:`new_figure`, :func:`subplots`): pyplot is not imported and the
+user's backend is never changed; in Jupyter a returned figure displays as usual.
 """
 
 from __future__ import annotations
 
-import contextlib
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -15,15 +16,23 @@ if TYPE_CHECKING:
     from toggledyn.result import SimulationResult
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def new_figure(figsize: tuple[float, float] | None = None, *,
+               layout: str | None = "constrained") -> Any:
+    """A :class:`matplotlib.figure.Figure` on its own Agg canvas, outside pyplot (no
+    backend is selected or switched, nothing to close)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        with contextlib.suppress(Exception):  # a backend the user fixed stays
-            matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    fig = Figure(figsize=figsize, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
 
-    return plt
+
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None,
+             layout: str | None = "constrained", **kw: Any) -> tuple[Any, Any]:
+    """``(figure, axes)`` like ``pyplot.subplots``, on a :func:`new_figure`."""
+    fig = new_figure(figsize, layout=layout)
+    return fig, fig.subplots(nrows, ncols, **kw)
 
 
 def _display(name: str, values: np.ndarray, unit_hint: str) -> tuple[np.ndarray, str]:
@@ -41,9 +50,8 @@ def plot_motion(result: SimulationResult, ax: Any = None, output: str | None = N
     ``ax``: a pair of axes to draw in (default: a new figure with two panels).
     ``output``: channel to show as travel (default: the operation's ``output``).
     """
-    plt = _pyplot()
     if ax is None:
-        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 6), layout="constrained")
+        fig, axes = subplots(2, 1, sharex=True, figsize=(7, 6))
     else:
         axes = ax
         fig = axes[0].figure
@@ -73,24 +81,25 @@ def plot_motion(result: SimulationResult, ax: Any = None, output: str | None = N
 
 def save(fig: Any, path: str) -> None:
     """Write a figure to ``path`` (format from the suffix; the file appears only when
-    complete) and close it."""
+    complete); a figure of pyplot's is closed after."""
+    import sys
     from pathlib import Path
 
     from toggledyn.fileio import atomic_write
 
-    plt = _pyplot()
     fmt = Path(path).suffix.lstrip(".") or "png"
     try:
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=fmt))
     finally:
-        plt.close(fig)
+        plt = sys.modules.get("matplotlib.pyplot")  # the user's, if a figure came from it
+        if plt is not None and getattr(fig, "number", None) is not None:
+            plt.close(fig)
 
 
 def plot_torque(inv: Any, direction: float = 1.0, ax: Any = None) -> Any:
     """Quasi-static drive torque along the motion against θ (an InverseResult)."""
-    plt = _pyplot()
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+        fig, ax = subplots(figsize=(7, 4))
     else:
         fig = ax.figure
     x, u = _display("theta", inv.theta, inv.coordinate_unit)
@@ -107,9 +116,8 @@ def plot_torque(inv: Any, direction: float = 1.0, ax: Any = None) -> Any:
 
 def plot_curve_comparison(cmp: Any, ax: Any = None) -> Any:
     """Simulated against measured travel (a CurveComparison), against time in ms."""
-    plt = _pyplot()
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+        fig, ax = subplots(figsize=(7, 4))
     else:
         fig = ax.figure
     y_m, u = _display(cmp.channel, cmp.measured, "rad")

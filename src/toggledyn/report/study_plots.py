@@ -1,4 +1,5 @@
-"""Plots of design studies (matplotlib, Agg backend; imported only when plotting).
+"""Plots of design studies (object-oriented matplotlib: the user's backend untouched;
+imported only when plotting).
 
 * :func:`plot_sweep` — response curves against a 1-D sweep, heat maps over a 2-D grid,
   scatter panels for Latin-hypercube samples or more variables;
@@ -20,8 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from toggledyn.report.plots import _pyplot
 from toggledyn.report.plots import save as _save
+from toggledyn.report.plots import subplots
 
 if TYPE_CHECKING:
     from toggledyn.design.study import StudyResult, Variable
@@ -53,15 +54,13 @@ def _resp(result: StudyResult, name: str) -> np.ndarray:
 def plot_sweep(result: StudyResult) -> Any:
     """Responses of a sweep: curves (1 variable), heat maps (2-variable grid), or
     scatter panels response × variable (Latin hypercube, more variables)."""
-    plt = _pyplot()
     study = result.study
     names = list(study.responses)
     vs = study.variables
     shape = result.summary.get("grid_shape")
     if len(vs) == 1:
         rows, cols = _grid(len(names))
-        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False,
-                                 layout="constrained")
+        fig, axes = subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
         x = _values(result, vs[0])
         order = np.argsort(x)
         for ax, name in zip(axes.flat, names, strict=False):
@@ -74,8 +73,7 @@ def plot_sweep(result: StudyResult) -> Any:
             ax.set_visible(False)
     elif len(vs) == 2 and shape and len(shape) == 2 and len(result.records) == shape[0] * shape[1]:
         rows, cols = _grid(len(names))
-        fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False,
-                                 layout="constrained")
+        fig, axes = subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False)
         x = _values(result, vs[0]).reshape(shape)
         y = _values(result, vs[1]).reshape(shape)
         for ax, name in zip(axes.flat, names, strict=False):
@@ -87,8 +85,8 @@ def plot_sweep(result: StudyResult) -> Any:
         for ax in list(axes.flat)[len(names):]:
             ax.set_visible(False)
     else:
-        fig, axes = plt.subplots(len(names), len(vs), figsize=(3.2 * len(vs), 2.6 * len(names)),
-                                 squeeze=False, layout="constrained")
+        fig, axes = subplots(len(names), len(vs), figsize=(3.2 * len(vs), 2.6 * len(names)),
+                             squeeze=False)
         for i, name in enumerate(names):
             y = _resp(result, name)
             for j, v in enumerate(vs):
@@ -105,14 +103,13 @@ def plot_sweep(result: StudyResult) -> Any:
 def plot_tornado(result: StudyResult) -> Any:
     """One tornado chart per response: the normalized sensitivity (∂r/∂x)·(x/r) of the
     response to every variable, largest on top."""
-    plt = _pyplot()
     study = result.study
     norm: dict[str, dict[str, float]] = result.summary["normalized"]
     names = list(norm)
     rows, cols = _grid(len(names))
     nv = len(study.variables)
-    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 0.45 * nv * rows + 1.6 * rows),
-                             squeeze=False, layout="constrained")
+    fig, axes = subplots(rows, cols, figsize=(5.0 * cols, 0.45 * nv * rows + 1.6 * rows),
+                         squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
         items = sorted(norm[name].items(), key=lambda kv: abs(kv[1])
                        if math.isfinite(kv[1]) else -1.0)
@@ -135,15 +132,29 @@ def plot_tornado(result: StudyResult) -> Any:
 def plot_histograms(result: StudyResult, names: list[str] | None = None,
                     bins: int | str = "auto") -> Any:
     """Histograms of Monte Carlo responses (successful evaluations, finite values)."""
-    plt = _pyplot()
     names = names or list(result.summary.get("histograms") or result.study.responses)
     rows, cols = _grid(max(1, len(names)))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False,
-                             layout="constrained")
+    fig, axes = subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
         y = _resp(result, name)
         y = y[np.isfinite(y)]
-        if y.size:
+        values = np.unique(y) if y.size else y
+        discrete = 0 < values.size <= 12 and bool(np.all(values == np.round(values)))
+        if discrete:
+            # a yes/no or count response: a bar per value with its count (a histogram of
+            # a few exact values draws bars too thin to see)
+            yes_no = bool(np.all(np.isin(values, (0.0, 1.0))))
+            cats = np.array([0.0, 1.0]) if yes_no else values
+            counts = [int(np.sum(y == c)) for c in cats]
+            labels = ["no (0)", "yes (1)"] if yes_no else [f"{c:g}" for c in cats]
+            bars = ax.bar(range(len(cats)), counts, color="C0", alpha=0.8, width=0.6)
+            ax.set_xticks(range(len(cats)), labels)
+            for b, c in zip(bars, counts, strict=True):
+                ax.annotate(f"{c} ({100 * c / y.size:.3g} %)", (b.get_x() + b.get_width() / 2,
+                            c), xytext=(0, 2), textcoords="offset points", ha="center",
+                            va="bottom", fontsize=8)
+            ax.set_ylim(0, max(counts) * 1.15 + 1)
+        elif y.size:
             ax.hist(y, bins=bins if np.ptp(y) > 0 else 1, color="C0", alpha=0.8)
             stats = result.summary.get("statistics", {}).get(name, {})
             if "p05" in stats:
@@ -164,10 +175,9 @@ def plot_histograms(result: StudyResult, names: list[str] | None = None,
 def plot_convergence(result: StudyResult) -> Any:
     """Objective of every evaluated design (feasible / infeasible) with the best feasible
     so far, and the constraint violation at each optimizer iteration."""
-    plt = _pyplot()
     s = result.summary
     obj = s["objective"]
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=False, layout="constrained")
+    fig, (ax1, ax2) = subplots(2, 1, figsize=(7, 6), sharex=False)
     vals = np.array([r.get(obj) for r in result.records])
     cons = result.study.config["constraints"]
     ftol = result.study.config["feasibility_tol"]
@@ -206,9 +216,8 @@ def plot_convergence(result: StudyResult) -> Any:
 def plot_bracket(result: StudyResult) -> Any:
     """The closing-energy factors a minimum-energy search evaluated, success or failure,
     and the final bracket."""
-    plt = _pyplot()
     s = result.summary
-    fig, ax = plt.subplots(figsize=(7, 3), layout="constrained")
+    fig, ax = subplots(figsize=(7, 3))
     ev = s["evaluations"]
     x = np.array([e["factor"] for e in ev])
     ok = np.array([e["success"] for e in ev], dtype=bool)

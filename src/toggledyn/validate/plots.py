@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,25 +13,15 @@ if TYPE_CHECKING:
     from toggledyn.validate.compare import Comparison
 
 
-def _pyplot() -> Any:
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        with contextlib.suppress(Exception):
-            matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_comparison(c: Comparison) -> Any:
     """A figure with three panels against time (ms): θ from both engines; the angle
     differences of every body (rad, log scale); every joint's reaction magnitude (N)
     from both engines (toggledyn solid, Exudyn dashed).  Returns the figure."""
-    plt = _pyplot()
+    from toggledyn.report.plots import subplots  # the user's backend stays as it is
+
     s = c.series
     t = s["t"] * 1e3
-    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(8, 9), sharex=True, layout=None)
     k = np.degrees(1.0) if c.coordinate_unit == "rad" else 1e3
     u = "deg" if c.coordinate_unit == "rad" else "mm"
     ax = axes[0]
@@ -75,12 +64,9 @@ def save_comparison_plot(c: Comparison, path: str | Path) -> Path:
     if p.parent and not p.parent.exists():
         raise ModelError(f"cannot write the plot {str(p)!r}: folder {str(p.parent)!r} does "
                          "not exist")
-    plt = _pyplot()
     fig = plot_comparison(c)
     try:
         fig.savefig(p, dpi=110)
     except (ValueError, OSError) as exc:
         raise ModelError(f"cannot write the plot {str(p)!r}: {exc}") from None
-    finally:
-        plt.close(fig)
     return p
