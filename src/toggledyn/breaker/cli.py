@@ -127,31 +127,27 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
 
     travel = {p.name: r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
     speed = {p.name: _speed(r, p.travel) for p in br.poles}
-    evs = [(e.t, f"{e.kind} {e.name}") for e in r.events
-           if e.kind in ("touch", "separation", "latched", "rest") and (
-               e.kind != "touch" or e.name in {p.touch for p in br.poles})][:12]
+    from toggledyn.report.plots import merge_events
+
+    evs = merge_events([(e.t, e.kind, e.name) for e in r.events
+                        if e.kind in ("touch", "separation", "latched", "rest", "impact") and (
+                            e.kind != "touch" or e.name in {p.touch for p in br.poles})],
+                       float(r.t[-1] - r.t[0]))
     files = [save_figure(plot_travel(r.t, travel, evs, title=f"{mech.name}: {b.operation}"),
                          d / f"{b.operation}-travel.png"),
              save_figure(plot_speed(r.t, speed, evs, title=f"{mech.name}: {b.operation}"),
                          d / f"{b.operation}-speed.png")]
-    ch = r.channels
-    terms: dict[str, Any] = {"kinetic": ch["energy.kinetic"]}
-    import numpy as np
+    # every term of the books (energy held in compliant contacts included): the stack
+    # sums to the released energy to the books' residual
+    from toggledyn.report.breaker_plots import energy_stack_terms
 
-    for role in ("opening", "contact"):
-        names = [k for k, v in (b.ledger.roles if b.ledger else {}).items() if v == role]
-        if names:
-            s = sum(ch[f"energy.element.{n}"] - ch[f"energy.element.{n}"][0] for n in names)
-            terms[f"stored in {role} springs"] = np.clip(s, 0, None)
-    terms["friction"] = ch["energy.friction"]
-    terms["impacts"] = ch["energy.impact"]
-    terms["contacts"] = ch["energy.contact"]
-    terms["dampers"] = ch["energy.dissipated"] - ch["energy.dissipated"][0]
-    rel = None
-    if b.ledger is not None and b.ledger.by_role("closing") > 0:
-        names = [k for k, v in b.ledger.roles.items() if v == "closing"]
-        rel = sum(ch[f"energy.element.{n}"][0] - ch[f"energy.element.{n}"] for n in names)
-    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation),
+    closing = b.ledger is not None and b.ledger.by_role("closing") > 0
+    terms, rel = energy_stack_terms(r.channels, b.ledger.roles if b.ledger else {},
+                                    [c.name for c in mech.contacts],
+                                    "closing" if closing else None)
+    label = "released by closing spring" if closing else "released by springs and loads"
+    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation,
+                                               signed=True, released_label=label),
                              d / f"{b.operation}-energy.png"))
     if b.ledger is not None and b.ledger.by_role("closing") > 0:
         p = b.ledger.paper()

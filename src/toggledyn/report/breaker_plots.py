@@ -31,7 +31,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["plot_energy_stack", "plot_sankey", "plot_speed", "plot_travel", "save_figure"]
+__all__ = ["energy_stack_terms", "plot_energy_stack", "plot_sankey", "plot_speed", "plot_travel",
+           "save_figure"]
 
 #: Sankey flows smaller than this fraction of the input are grouped into "other".
 SANKEY_GROUP_FRACTION = 0.005
@@ -205,18 +206,23 @@ def _stagger_event_labels(fig: Figure, ax: Axes, events: list[tuple[float, str]]
 
 
 def plot_energy_stack(t_s: np.ndarray, terms: Mapping[str, np.ndarray],
-                      released: np.ndarray | None = None, title: str = "") -> Figure:
+                      released: np.ndarray | None = None, title: str = "", *,
+                      signed: bool = False,
+                      released_label: str = "released by closing spring") -> Figure:
     """Stacked areas of the non-negative energy terms (J) against time (ms).
 
     ``t_s``: times (s); ``terms``: name -> energy (J) at ``t_s`` (kinetic, stored in the
     contact springs, stored in the opening springs, friction per joint, impact losses,
     damping, ...), stacked in the given order; ``released``: energy released by the
     closing spring (J), drawn as a black line on top, and the largest gap between it
-    and the stack's top is printed in the axes.
+    and the stack's top is printed in the axes (``released_label`` names the line).
 
     Raises ``ValueError`` naming the term if a term is negative below
     ``-1e-9 * scale`` (scale: the largest magnitude of any term or of ``released``) or
-    not finite; smaller negative values are clipped to zero.
+    not finite; smaller negative values are clipped to zero.  With ``signed`` a term may
+    be negative (energy a part gives back, e.g. a pre-loaded contact unloading): its
+    negative part is stacked below zero, hatched, and the gap printed is ``released``
+    minus the signed sum of the terms.
     """
     t = _time_axis(t_s)
     if not terms:
@@ -232,12 +238,16 @@ def plot_energy_stack(t_s: np.ndarray, terms: Mapping[str, np.ndarray],
     if rel is not None:
         scale = max(scale, float(np.max(np.abs(rel))))
     floor = -STACK_NEGATIVE_RTOL * scale
+    net = np.sum(list(ys.values()), axis=0)
     for name, y in ys.items():
         k = int(np.argmin(y))
-        if y[k] < floor:
+        if y[k] < floor and not signed:
             raise ValueError(
                 f"energy term {name!r} is negative ({y[k]:.6g} J at t = {t[k] * 1e3:.6g} ms); "
-                f"a stacked plot needs terms >= 0 (values down to {floor:.3g} J are clipped)")
+                f"a stacked plot needs terms >= 0 (values down to {floor:.3g} J are clipped)"
+                "; pass signed=True to stack negative parts below zero")
+    negs = {name: np.clip(y, None, 0.0) for name, y in ys.items()
+            if signed and float(np.min(y)) < floor}
     ys = {name: np.clip(y, 0.0, None) for name, y in ys.items()}
 
     fig, ax = _new_axes(title)
@@ -249,9 +259,16 @@ def plot_energy_stack(t_s: np.ndarray, terms: Mapping[str, np.ndarray],
     colors = [cmap(i % cmap.N) for i in range(n)]
     ax.stackplot(t_ms, *ys.values(), labels=list(ys), colors=colors, alpha=0.85, lw=0.3,
                  edgecolor="white")
+    if negs:
+        cols = [colors[list(ys).index(k)] for k in negs]
+        polys = ax.stackplot(t_ms, *negs.values(), colors=cols, alpha=0.6, lw=0.3,
+                             edgecolor="white", hatch="///")
+        for poly, name in zip(polys, negs, strict=True):
+            poly.set_label(f"_negative:{name}")
+        ax.axhline(0.0, color="0.3", lw=0.6)
     if rel is not None:
-        ax.plot(t_ms, rel, color="k", lw=1.5, label="released by closing spring")
-        gap = rel - np.sum(list(ys.values()), axis=0)
+        ax.plot(t_ms, rel, color="k", lw=1.5, label=released_label)
+        gap = rel - net
         k = int(np.argmax(np.abs(gap)))
         ref = float(np.max(np.abs(rel)))
         pct = f"\n({100 * gap[k] / ref:.3g} % of max released)" if ref > 0 else ""
@@ -262,10 +279,66 @@ def plot_energy_stack(t_s: np.ndarray, terms: Mapping[str, np.ndarray],
     ax.set_ylabel("energy [J]")
     if t_ms[-1] > t_ms[0]:
         ax.set_xlim(t_ms[0], t_ms[-1])
-    ax.set_ylim(bottom=0.0)
+    low = min((float(np.min(np.sum(list(negs.values()), axis=0))) for _ in (0,) if negs),
+              default=0.0)
+    ax.set_ylim(bottom=1.1 * low if low < 0 else 0.0)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+              title="hatched below 0: given back" if negs else None, title_fontsize=7)
     return fig
+
+
+def energy_stack_terms(channels: Mapping[str, np.ndarray], roles: Mapping[str, str],
+                       contacts: Sequence[str] = (), source_role: str | None = "closing"
+                       ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The terms of an operation's energy stack and the energy they share out (J, over
+    time), from a result's ``energy.*`` channels; the terms sum to the source at every
+    instant by the energy books (to the books' residual, ``energy.closure``).
+
+    ``roles``: spring name → role; ``contacts``: names of the compliant contacts;
+    ``source_role``: the springs whose release is the source (the closing spring); None,
+    or no spring of that role: the source is every element's release, V(0) − V(t).
+
+    The terms: kinetic energy gained; energy stored in the springs of each other role
+    (opening, contact); energy held in the compliant contacts (their elastic energy —
+    negative while a pre-loaded contact such as a spring cage unloads); energy stored in
+    the other elements (springs without role, loads, gravity) when any; friction;
+    impacts on hard stops; energy dissipated in the compliant contacts; dampers.
+    """
+    ch = channels
+    t_any = next(iter(ch.values()))
+    zero = np.zeros_like(np.asarray(t_any, float))
+
+    def change(name: str) -> np.ndarray:
+        v = np.asarray(ch[name], float)
+        return v - v[0]
+    elements = [k.split(".", 2)[2] for k in ch if k.startswith("energy.element.")]
+    if "energy.gravity" in ch and np.any(ch["energy.gravity"]):
+        elements.append("gravity")
+    key = {e: "energy.gravity" if e == "gravity" else f"energy.element.{e}" for e in elements}
+    sources = [e for e in elements if source_role is not None and roles.get(e) == source_role]
+    terms: dict[str, np.ndarray] = {"kinetic": change("energy.kinetic")}
+    if sources:
+        released = -sum((change(key[e]) for e in sources), zero)
+        rest = [e for e in elements if e not in sources]
+        for role in dict.fromkeys(roles[e] for e in rest if roles.get(e)):
+            names = [e for e in rest if roles.get(e) == role]
+            terms[f"stored in {role} springs"] = sum((change(key[e]) for e in names), zero)
+        held = [e for e in rest if e in set(contacts)]
+        if held:
+            terms["held in compliant contacts"] = sum((change(key[e]) for e in held), zero)
+        other = [e for e in rest if not roles.get(e) and e not in set(contacts)]
+        stored_other = sum((change(key[e]) for e in other), zero)
+        if np.any(np.abs(stored_other) > 0):
+            terms["stored in other elements"] = stored_other
+    else:
+        released = -change("energy.potential")
+    terms["friction"] = change("energy.friction") if "energy.friction" in ch else zero
+    terms["impacts"] = change("energy.impact") if "energy.impact" in ch else zero
+    if "energy.contact" in ch:
+        terms["dissipated in contacts"] = change("energy.contact")
+    terms["dampers"] = change("energy.dissipated") if "energy.dissipated" in ch else zero
+    return terms, released
 
 
 # ---------------------------------------------------------------------------- Sankey

@@ -35,7 +35,7 @@ from toggledyn.model.elements import (
     TorsionSpring,
 )
 from toggledyn.report import geometry as geo
-from toggledyn.report.plots import new_figure
+from toggledyn.report.plots import join_names, new_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -76,24 +76,11 @@ class _Labels:
                 groups.append([i])
         for g in groups:
             xy, _, detail, off, kw = self.items[g[0]]
-            names = _join_names([self.items[i][1] for i in g])
+            names = join_names([self.items[i][1] for i in g])
             text = f"{names}: {detail}" if detail else names
             style = {"fontsize": 7, "color": "0.15", "zorder": 20}
             style.update(kw)
             ax.annotate(text, xy, xytext=off, textcoords="offset points", **style)
-
-
-def _join_names(names: Sequence[str]) -> str:
-    uniq = list(dict.fromkeys(names))
-    if len(uniq) == 1:
-        return uniq[0]
-    prefix = uniq[0]
-    for n in uniq[1:]:
-        while not n.startswith(prefix):
-            prefix = prefix[:-1]
-    if prefix and all(len(n) > len(prefix) for n in uniq):
-        return prefix + "/".join(n[len(prefix):] for n in uniq)
-    return "/".join(uniq)
 
 
 # ------------------------------------------------------------------------------ symbols

@@ -8,6 +8,7 @@ user's backend is never changed; in Jupyter a returned figure displays as usual.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -71,12 +72,66 @@ def plot_motion(result: SimulationResult, ax: Any = None, output: str | None = N
     for e in result.events:
         for a in axes:
             a.axvline(e.t * 1e3, color="0.6", lw=0.8, ls="--")
-        axes[0].annotate(e.name, (e.t * 1e3, axes[0].get_ylim()[1]), fontsize=7, rotation=90,
-                         va="top", ha="right", color="0.3")
     axes[-1].set_xlabel("t [ms]")
     for a in axes:
         a.grid(True, alpha=0.3)
+    labels = merge_events([(e.t, e.kind, e.name) for e in result.events],
+                          float(result.t[-1] - result.t[0]))
+    from toggledyn.report.breaker_plots import _stagger_event_labels
+
+    _stagger_event_labels(fig, axes[0], labels)
     return fig
+
+
+def join_names(names: Sequence[str]) -> str:
+    """Names joined compactly: ``pole1, pole2, pole3`` → ``pole1/2/3``."""
+    import re
+
+    uniq = list(dict.fromkeys(names))
+    if len(uniq) == 1:
+        return uniq[0]
+    stems = list(dict.fromkeys(re.sub(r"\d+$", "", n) for n in uniq))
+    if 1 < len(stems) < len(uniq):  # cage1, cage2, fixed1, fixed2 → cage1/2, fixed1/2
+        return ", ".join(join_names([n for n in uniq if re.sub(r"\d+$", "", n) == st])
+                         for st in stems)
+    prefix = uniq[0]
+    for n in uniq[1:]:
+        while not n.startswith(prefix):
+            prefix = prefix[:-1]
+    if prefix and all(len(n) > len(prefix) for n in uniq):
+        return prefix + "/".join(n[len(prefix):] for n in uniq)
+    return "/".join(uniq)
+
+
+def merge_events(events: Sequence[tuple[float, str, str]], span_s: float,
+                 gap_frac: float = 0.015) -> list[tuple[float, str]]:
+    """Event labels that do not pile up: ``events`` are ``(t s, kind, name)``; events
+    closer than ``gap_frac`` of the time span ``span_s`` (s) to the previous one form a
+    cluster, labelled once at its first time, by kind: ``"touch fixed1/2/3"``,
+    ``"impact toggle_stop ×7"``.  Returns ``(t s, label)`` pairs in time order."""
+    evs = sorted(events, key=lambda e: e[0])
+    gap = gap_frac * span_s if span_s > 0 else 0.0
+    clusters: list[list[tuple[float, str, str]]] = []
+    for e in evs:
+        if clusters and e[0] - clusters[-1][-1][0] <= gap:
+            clusters[-1].append(e)
+        else:
+            clusters.append([e])
+    out = []
+    for c in clusters:
+        kinds: dict[str, list[str]] = {}
+        for _, kind, name in c:
+            kinds.setdefault(kind, []).append(name)
+        parts = []
+        for kind, names in kinds.items():
+            uniq = list(dict.fromkeys(names))
+            n = len(names) // len(uniq)
+            shown = join_names(uniq)
+            text = shown if shown.startswith(kind) or kind in shown.split() else (
+                f"{kind} {shown}" if shown != kind else kind)
+            parts.append(text + (f" ×{n}" if n > 1 else ""))
+        out.append((c[0][0], ", ".join(parts)))
+    return out
 
 
 def save(fig: Any, path: str) -> None:
