@@ -225,6 +225,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
             dyn.path.scan(lo, hi)
             rlo, rhi = dyn.path.range()
             end = rhi if d > 0 else rlo
+    end, stopped_by = _limit_to_stops(dyn, start, end)
     res = quasi_static_torque(dyn, start, end, n=args.n, friction=args.friction)
     d = math.copysign(1.0, end - start)
     along = res.torque_virtual_work * d
@@ -238,6 +239,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
         "max_required_torque": max(float(along[k]), 0.0),
         "theta_at_max_required": float(res.theta[k]),
         "methods_disagreement_rel": res.max_disagreement_rel,
+        "range_limited_by_stop": stopped_by,
         "theta": res.theta.tolist(), "torque": res.torque_virtual_work.tolist(),
     }
     if args.plot:
@@ -250,6 +252,9 @@ def cmd_torque(args: argparse.Namespace) -> int:
     print(f"model      {mech.name}   operation {op.name}   friction: {args.friction}")
     print(f"quasi-static drive torque along the motion ({tunit}; positive = the drive must "
           "push, negative = the springs drive the mechanism)")
+    if stopped_by:
+        print(f"range      {conv(start):.4f} -> {conv(end):.4f} {cu}: ends at hard stop "
+              f"{stopped_by} (positions past it are unreachable)")
     print(f"{'theta [' + cu + ']':>14} {'torque':>14}")
     step = max(1, len(res.theta) // 20)
     for i in sorted(set(range(0, len(res.theta), step)) | {len(res.theta) - 1}):
@@ -263,6 +268,53 @@ def cmd_torque(args: argparse.Namespace) -> int:
     print(f"virtual work vs matrix method: max relative difference "
           f"{res.max_disagreement_rel:.2e}")
     return 0
+
+
+def _limit_to_stops(dyn: Any, start: float, end: float, n: int = 721
+                    ) -> tuple[float, str | None]:
+    """The torque range [start, end] cut at the first hard stop the motion meets: the
+    positions past a stop are unreachable.  Returns (end, name of that stop or None).
+    A latch not yet armed at the start (outside its allowed range) is passed freely."""
+    import numpy as np
+
+    from toggledyn.errors import ModelError
+    from toggledyn.outputs import evaluator, parse_output
+
+    stops = list(dyn.mech.hard_stops)
+    if not stops or end == start:
+        return end, None
+    thetas = np.linspace(start, end, n)
+    states = dyn.path.states(thetas)
+    best, name = end, None
+    for hs in stops:
+        try:
+            ch = parse_output(dyn.mech, hs.output, f"hard stop {hs.name}")
+            f = evaluator(ch, dyn.system)
+            needs_fe = ch.kind == "spring"
+            vals = np.array([f(ks, 0.0, dyn.forces.evaluate(ks, 0.0) if needs_fe else None)
+                             for ks in states])
+        except (KeyError, ToggledynError):
+            continue  # a channel of another assembly: not this motion's stop
+        for lim, side in ((hs.min, -1.0), (hs.max, 1.0)):
+            if lim is None:
+                continue
+            g = side * (vals - lim)  # > 0: past the stop
+            tol = 1e-9 * max(1.0, abs(lim))
+            if g[0] > tol:
+                if hs.latch:
+                    continue
+                raise ModelError(f"the start of the range is past the stop ({hs.output} = "
+                                 f"{vals[0]:.6g}, limit {lim:.6g}); start inside the stops "
+                                 "with --from", f"hard stop {hs.name}")
+            past = np.nonzero(g > tol)[0]
+            if past.size == 0:
+                continue
+            k = int(past[0])
+            g0, g1 = float(g[k - 1]), float(g[k])
+            th = float(thetas[k - 1] + (thetas[k] - thetas[k - 1]) * (-g0) / (g1 - g0))
+            if abs(th - start) < abs(best - start):
+                best, name = th, hs.name
+    return best, name
 
 
 def _add_torque(p: argparse.ArgumentParser) -> None:
@@ -363,6 +415,12 @@ def _breaker_commands() -> dict[str, Command]:
             "sequence": (cmd_sequence, lambda p: add_breaker_arguments(p, sequence=True))}
 
 
+def _report_command() -> Command:
+    from toggledyn.report.report_cli import add_report_arguments, cmd_report
+
+    return cmd_report, add_report_arguments
+
+
 COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
     "run": (cmd_run, _add_run),
@@ -371,6 +429,7 @@ COMMANDS: dict[str, Command] = {
     "animate": (cmd_animate, _add_animate),
     "validate": _validate_command(),
     **_breaker_commands(),
+    "report": _report_command(),
 }
 
 

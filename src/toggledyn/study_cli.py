@@ -27,6 +27,8 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("study", help="the study file (.toml)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", metavar="DIR", help="write the study's plots (PNG) into DIR")
+    p.add_argument("--report", metavar="REPORT.html",
+                   help="write the self-contained HTML report of the study")
     p.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes (default: every core; 1 = in-process)")
     p.add_argument("--scheduler", metavar="ADDR",
@@ -61,6 +63,10 @@ def cmd_study(args: argparse.Namespace) -> int:
         from toggledyn.report.study_plots import save_study_plots
 
         plots = [str(p) for p in save_study_plots(result, args.plot)]
+    if args.report:
+        from toggledyn.report.html import study_report_html, write_html
+
+        plots.append(str(write_html(study_report_html(result), args.report)))
     if args.json:
         out = result.as_dict()
         out["plots"] = plots
@@ -147,7 +153,8 @@ def format_result(result: Any, max_rows: int = 40) -> list[str]:
     elif kind == "optimize" and "optimum" in su:
         sc = su["scipy"]
         obj = su["objective"]
-        lines.append(f"method     {su['method']}: {sc['message']} ({sc['nit']} iterations, "
+        its = su.get("iterations", sc["nit"])
+        lines.append(f"method     {su['method']}: {sc['message']} ({its} iterations, "
                      f"{su['evaluations']} designs)")
         st, op = su["start"], su["optimum"]
         lines.append(f"start      {obj} = {_g(st['objective'])}{_unit(result, obj)}"

@@ -785,7 +785,8 @@ def _kind_config(kind: str, t: Any, variables: list[Variable],
         return {"step": step}
     if kind == "optimize":
         _keys(t, {"objective", "sense", "method", "constraints", "maxiter", "tol", "fd_step",
-                  "fd_scheme", "seed", "popsize", "polish", "active_tol", "feasibility_tol",
+                  "fd_scheme", "seed", "popsize", "polish", "active_tol", "active_rtol",
+                  "feasibility_tol",
                   "rhobeg"}, where, ("objective",))
         _check_response(t["objective"], registry, f"{where}.objective")
         cons = (() if "constraints" not in t or t["constraints"] == []
@@ -804,6 +805,7 @@ def _kind_config(kind: str, t: Any, variables: list[Variable],
                "popsize": _int(t.get("popsize", 8), f"{where}.popsize"),
                "polish": bool(t.get("polish", False)),
                "active_tol": _float(t.get("active_tol", 1e-3), f"{where}.active_tol"),
+               "active_rtol": _float(t.get("active_rtol", 1e-2), f"{where}.active_rtol"),
                "feasibility_tol": _float(t.get("feasibility_tol", 1e-6),
                                          f"{where}.feasibility_tol"),
                "rhobeg": _float(t.get("rhobeg", 0.1), f"{where}.rhobeg")}
@@ -1354,20 +1356,34 @@ def _run_optimize(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
         best = min(candidates, key=lambda r: sign * r.get(obj_name))
     else:
         best = final
+    # a design "next to" the optimum: every variable within active_rtol of its value
+    rtol = cfg["active_rtol"]
+    near = [r for r in sess.order if r.ok and r is not best and all(
+        abs(r.inputs[v.path] - best.inputs[v.path])
+        <= rtol * max(abs(best.inputs[v.path]), 1e-300) for v in vs)]
     constraint_rows = []
     for c in cons:
         v = best.get(c.response)
         ms = c.margins(v)
+        # active: the margin is (nearly) zero, or a design within active_rtol of the
+        # optimum violates it — the optimum sits on its boundary (a yes/no response such
+        # as latched has no small margin there: it jumps)
+        on_boundary = [r for r in near if any(m < -ftol for m in c.margins(r.get(c.response)))]
         constraint_rows.append({"response": c.response, "min": c.min, "max": c.max,
                                 "value": v, "margins": ms, "satisfied": all(
                                     m >= -ftol for m in ms),
-                                "active": any(abs(m) <= cfg["active_tol"] for m in ms)})
+                                "active": any(abs(m) <= cfg["active_tol"] for m in ms)
+                                or bool(on_boundary),
+                                "violated_nearby": len(on_boundary)})
     f_best = best.get(obj_name)
     saving = sign * (f0 - f_best) if math.isfinite(f0) and math.isfinite(f_best) else math.nan
     summary = {
         "method": method, "objective": obj_name, "sense": cfg["sense"],
         "scipy": {"success": bool(res.success), "message": str(res.message),
                   "nit": int(getattr(res, "nit", 0) or 0), "nfev": int(res.nfev)},
+        # the optimizer's iterations as its history records them (scipy's nit is 0 or
+        # missing for some methods, e.g. COBYLA)
+        "iterations": len(history) - 1,
         "start": {"inputs": rec0.inputs, "objective": f0, "responses": rec0.responses,
                   "feasible": feasible(rec0)},
         "optimum": {"inputs": best.inputs, "objective": f_best, "responses": best.responses,
