@@ -79,7 +79,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     book = ledger(res, mech)
     summary["ledger"] = book.as_dict()
     if args.csv:
-        res.to_csv(args.csv)
+        res.to_csv(args.csv, mech)
     if args.plot:
         from toggledyn.report.plots import plot_motion, save
 

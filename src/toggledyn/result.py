@@ -171,20 +171,41 @@ class SimulationResult:
     def to_json(self) -> str:
         return json.dumps(self.summary(), indent=2, default=_jsonable)
 
-    def to_dataframe(self) -> Any:
-        """All series as a pandas DataFrame indexed by time (pandas imported lazily)."""
+    def units(self, mech: Any = None) -> dict[str, str]:
+        """The SI unit of every series (``t``, ``theta``, ``omega``, ``alpha`` and each
+        channel): ``"m"``, ``"rad"``, ``"N"``, ``"N·m"``, ``"J"``, ...; "" for a
+        dimensionless series.  Channels whose unit depends on the element's kind (a
+        spring's length is m, a torsion spring's rad; a joint coordinate m or rad) need
+        the mechanism ``mech``: without it their unit is "?"."""
+        return channel_units(self, mech)
+
+    def to_dataframe(self, mech: Any = None) -> Any:
+        """All series as a pandas DataFrame indexed by time ``t`` (s), columns named as the
+        channels; ``df.attrs["units"]`` maps every column (and ``t``) to its SI unit
+        (see :meth:`units`; ``mech`` resolves the element-dependent ones).  pandas is
+        imported lazily."""
         import pandas as pd
 
         data = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
         data.update(self.channels)
-        return pd.DataFrame(data).set_index("t")
+        df = pd.DataFrame(data).set_index("t")
+        df.attrs["units"] = self.units(mech)
+        return df
 
-    def to_csv(self, path: str) -> None:
-        """Write all series to CSV (SI units; column names as in :attr:`channels`); the
-        file appears only when complete."""
+    def to_csv(self, path: str, mech: Any = None) -> None:
+        """Write all series to CSV, SI units, each header naming its unit
+        (``t [s]``, ``theta [rad]``, ``spring.drive.force [N]`` — as a measured curve's
+        header does; see :meth:`units`); the file appears only when complete."""
         from toggledyn.fileio import atomic_write
 
-        df = self.to_dataframe()
+        df = self.to_dataframe(mech)
+        units = df.attrs["units"]
+
+        def head(name: str) -> str:
+            u = units.get(name, "")
+            return f"{name} [{u}]" if u else name
+        df = df.rename(columns=head)
+        df.index.name = head("t")
         atomic_write(path, df.to_csv)
 
     def plot(self, ax: Any = None, **kw: Any) -> Any:
@@ -202,3 +223,67 @@ def _jsonable(o: Any) -> Any:
     if isinstance(o, float) and not math.isfinite(o):
         return str(o)
     return str(o)
+
+
+def channel_units(result: SimulationResult, mech: Any = None) -> dict[str, str]:
+    """SI unit of each series of ``result`` (see :meth:`SimulationResult.units`)."""
+    from toggledyn.model.elements import Prismatic, RotaryDamper, TorsionSpring
+
+    cu = result.coordinate_unit
+    drive = "N·m" if cu == "rad" else "N"
+
+    def joint_unit(name: str) -> str:
+        if mech is None:
+            return "?"
+        try:
+            return "m" if isinstance(mech.joint(name), Prismatic) else "rad"
+        except KeyError:
+            return "?"
+
+    def spring_units(name: str) -> tuple[str, str]:
+        if mech is None:
+            return "?", "?"
+        try:
+            f = mech.force(name)
+        except KeyError:
+            return "?", "?"
+        return ("rad", "N·m") if isinstance(f, TorsionSpring | RotaryDamper) else ("m", "N")
+
+    out = {"t": "s", "theta": cu, "omega": f"{cu}/s", "alpha": f"{cu}/s²"}
+    inertia = "kg·m²" if cu == "rad" else "kg"
+    fixed = {"I": inertia, "C": inertia if cu == "rad" else "kg/m", "M": drive,
+             "M_friction": drive, "drive_reaction": drive}
+    body = {"x": "m", "y": "m", "angle": "rad", "vx": "m/s", "vy": "m/s", "omega": "rad/s",
+            "kinetic": "J"}
+    simple = {("reaction", "x"): "N", ("reaction", "y"): "N", ("reaction", "magnitude"): "N",
+              ("reaction", "normal"): "N", ("reaction", "moment"): "N·m",
+              ("latch", "fx"): "N", ("latch", "fy"): "N", ("latch", "magnitude"): "N",
+              ("latch", "moment"): "N·m", ("contact", "gap"): "m", ("contact", "force"): "N",
+              ("contact", "dissipated"): "J", ("friction", "energy"): "J"}
+    for name in result.channels:
+        parts = name.split(".")
+        head, last = parts[0], parts[-1]
+        unit = fixed.get(name, "")
+        if head == "energy":
+            unit = "J"
+        elif head == "body" and len(parts) == 3:
+            unit = body.get(last, "")
+        elif head in ("point", "travel"):
+            unit = "m"
+        elif head == "spring" and len(parts) == 3:
+            lu, fu = spring_units(parts[1])
+            unit = lu if last == "length" else fu if last == "force" else ""
+        elif head == "joint" and last == "coordinate":
+            unit = joint_unit(parts[1])
+        elif head == "friction" and last == "load":
+            ju = joint_unit(parts[1])
+            unit = "?" if ju == "?" else ("N" if ju == "m" else "N·m")
+        elif head == "assembly" and len(parts) == 3:
+            ju = joint_unit(parts[1])
+            unit = {"theta": ju, "omega": f"{ju}/s", "alpha": f"{ju}/s²",
+                    "I": "?" if ju == "?" else ("kg" if ju == "m" else "kg·m²"),
+                    "M": "?" if ju == "?" else ("N" if ju == "m" else "N·m")}.get(last, "")
+        elif (head, last) in simple:
+            unit = simple[(head, last)]
+        out[name] = unit
+    return out

@@ -43,10 +43,12 @@ def test_csv_roundtrip(result: td.SimulationResult, tmp_path: Path) -> None:
     with out.open(newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
     header, body = rows[0], rows[1:]
-    assert header[0] == "t"
-    assert header[1:4] == ["theta", "omega", "alpha"]
-    assert "body.crank.angle" in header
-    assert "energy.total" in header
+    # each header names its SI unit, as a measured curve's header does
+    assert header[0] == "t [s]"
+    assert header[1:4] == ["theta [rad]", "omega [rad/s]", "alpha [rad/s²]"]
+    assert "body.crank.angle [rad]" in header
+    assert "energy.total [J]" in header
+    header = [h.split(" [")[0] for h in header]
     assert len(body) == len(result.t)
     data = np.array(body, dtype=float)
     np.testing.assert_allclose(data[:, 0], result.t, rtol=1e-15, atol=0)

@@ -228,7 +228,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
 
             save(plot_curve_comparison(cmp), args.measured_plot)
     if args.csv:
-        r.to_csv(args.csv)
+        r.to_csv(args.csv, mech)
     files = _plots(b, r, mech, args.plot) if args.plot else []
     if args.json:
         d = b.as_dict()

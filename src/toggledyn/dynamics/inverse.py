@@ -51,12 +51,20 @@ class InverseResult:
         return float(np.max(np.abs(self.torque_virtual_work - self.torque_matrix)) / scale)
 
     def to_dataframe(self) -> Any:
+        """The samples as a pandas DataFrame; ``df.attrs["units"]`` gives each column's
+        SI unit."""
         import pandas as pd
 
-        return pd.DataFrame({"theta": self.theta, "omega": self.omega, "alpha": self.alpha,
-                             "torque_virtual_work": self.torque_virtual_work,
-                             "torque_matrix": self.torque_matrix,
-                             "friction_moment": self.friction_moment})
+        df = pd.DataFrame({"theta": self.theta, "omega": self.omega, "alpha": self.alpha,
+                           "torque_virtual_work": self.torque_virtual_work,
+                           "torque_matrix": self.torque_matrix,
+                           "friction_moment": self.friction_moment})
+        u = self.coordinate_unit
+        tq = "N·m" if u == "rad" else "N"
+        df.attrs["units"] = {"theta": u, "omega": f"{u}/s", "alpha": f"{u}/s²",
+                             "torque_virtual_work": tq, "torque_matrix": tq,
+                             "friction_moment": tq}
+        return df
 
 
 def inverse_dynamics(dyn: Dynamics, theta: np.ndarray, omega: np.ndarray, alpha: np.ndarray,
