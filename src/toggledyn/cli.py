@@ -78,6 +78,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     book = ledger(res, mech)
     summary["ledger"] = book.as_dict()
+    clamp = _clamp_forces(mech, res)
+    if clamp:
+        summary["clamp_force_N"] = {"at": "lock" if res.status == "rest" else "end",
+                                    **clamp}
     if args.csv:
         res.to_csv(args.csv, mech)
     if args.plot:
@@ -147,6 +151,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         k = int(max(range(len(mag)), key=lambda i: mag[i]))
         print(f"latch      {b.name} held with up to {mag[k]:.6g} N (at t = {res.t[k] * 1e3:.3f} ms)"
               f", moment {res.channels[f'latch.{b.name}.moment'][k]:.6g} N*m about its CG")
+    if clamp:
+        where = ("at lock (at rest on its stop)" if res.status == "rest"
+                 else f"at the end ({res.status})")
+        forces = ", ".join(f"{k} {abs(v):.6g} N" for k, v in clamp.items())
+        print(f"clamp      force on the output body {where}: {forces}")
     for d in dcs:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
     for lk in dyn.path.limits.values():
@@ -162,6 +171,31 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.csv:
         print(f"csv        {args.csv}")
     return 0
+
+
+def _clamp_forces(mech: Any, res: Any) -> dict[str, float]:
+    """Force (N, magnitude) at the end of the run of every spring and compliant contact
+    acting on the body of the operation's output (the plunger of a clamp, the workpiece
+    spring or contact it presses): the clamp force when the mechanism has locked."""
+    from toggledyn.model.elements import Spring
+
+    out = res.output or ""
+    parts = out.split(".")
+    body = parts[1] if parts[0] in ("point", "body") and len(parts) >= 3 else None
+    if body is None:
+        return {}
+    forces: dict[str, float] = {}
+    for f in mech.forces:
+        if isinstance(f, Spring) and body in (f.a.split(".")[0], f.b.split(".")[0]):
+            ch = res.channels.get(f"spring.{f.name}.force")
+            if ch is not None:
+                forces[f.name] = abs(float(ch[-1]))
+    for c in mech.contacts:
+        if body in (c.a.split(".")[0], c.b.split(".")[0]):
+            ch = res.channels.get(f"contact.{c.name}.force")
+            if ch is not None:
+                forces[c.name] = abs(float(ch[-1]))
+    return forces
 
 
 Command = tuple[Callable[[argparse.Namespace], int], Callable[[argparse.ArgumentParser], None]]
