@@ -207,9 +207,10 @@ def test_model_table_and_spec_file(tmp_path: Path) -> None:
     assert bundled.opening is not None
 
 
-@pytest.fixture(scope="module")
-def tight_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """One nominal closing of the reference breaker (no dynamic margin) against windows
+@pytest.fixture
+def tight_json(tmp_path: Path, reuse_nominal_breaker_close: None) -> dict:
+    """``close --json`` of the reference breaker (its nominal closing simulated once per
+    session, no dynamic margin) against windows
     set around the model's stated 10 mm contact gap and 3 mm wipe, and one the closing
     time violates (10 mm at about 1 m/s cannot close within 5 ms)."""
     import contextlib
@@ -217,7 +218,7 @@ def tight_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
     from toggledyn.cli import main
 
-    spec = tmp_path_factory.mktemp("spec") / "tight.toml"
+    spec = tmp_path / "tight.toml"
     spec.write_text("""
 [closing]
 stroke = ["9.9 mm", "10.1 mm"]
