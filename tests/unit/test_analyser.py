@@ -84,6 +84,8 @@ def test_calculation_point_speeds_match_the_known_speed() -> None:
     for name in ("travel points", "6 mm before touch", "2 ms before touch"):
         for v in by[name].poles.values():
             assert v == pytest.approx(V, rel=2e-3)
+    (ta, sa), (tb, sb) = by["6 mm before touch"].points["p0"]
+    assert (ta, sa, tb, sb) == pytest.approx((0.004, 0.004, 0.010, 0.010), abs=1e-9)
     assert by["across touch"].poles["p0"] == pytest.approx((GAP + 2e-4 - 0.005) / 0.006,
                                                            rel=2e-3)
     # pole p1 starts 1 ms later: between 5 and 11 ms it travels 6 mm in 6 ms

@@ -54,7 +54,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -341,7 +341,9 @@ def load_spec(source: str | Path) -> ToleranceSpec:
 class Check:
     """One quantity against its window: ``value`` the breaker's figure (SI; the last
     pole for times, the pole farthest out of the window otherwise), ``poles`` per
-    pole (empty for breaker-level quantities), ``passed`` all of them inside."""
+    pole (empty for breaker-level quantities), ``passed`` all of them inside;
+    ``points``: for a speed, each pole's two calculation points ((t s, travel m from the
+    start of the operation), ...)."""
 
     quantity: str
     label: str
@@ -353,6 +355,8 @@ class Check:
     pole_passed: dict[str, bool]
     passed: bool
     note: str = ""
+    points: dict[str, tuple[tuple[float, float], tuple[float, float]]] = field(
+        default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         def f(v: float | None) -> float | None:
@@ -362,7 +366,9 @@ class Check:
                 "display_unit": self.unit, "min": f(self.window.min), "max": f(self.window.max),
                 "value": f(self.value), "poles": {k: f(v) for k, v in self.poles.items()},
                 "pole_passed": dict(self.pole_passed), "passed": self.passed,
-                "note": self.note}
+                "note": self.note,
+                "calculation_points": {k: [{"t_s": f(a[0]), "travel_m": f(a[1])} for a in v]
+                                       for k, v in self.points.items()}}
 
 
 _SI = {"ms": "s", "mm": "m", "m/s": "m/s", "N": "N", "": ""}
@@ -443,11 +449,18 @@ def _point_at(p: CalculationPoint, t: np.ndarray, s: np.ndarray,
     return tp, float(np.interp(tp, t, s))
 
 
+def calculation_points(sw: SpeedWindow, t: np.ndarray, s: np.ndarray, t_event: float
+                       ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The two calculation points of ``sw`` on the travel curve ``s(t)`` (m from the
+    start of the operation; ``t_event`` s the pole's touch or separation), as
+    ((t, s), (t, s)) in s and m; NaN where a point is never reached."""
+    return _point_at(sw.start, t, s, t_event), _point_at(sw.end, t, s, t_event)
+
+
 def point_speed(sw: SpeedWindow, t: np.ndarray, s: np.ndarray, t_event: float) -> float:
     """Average speed (m/s, magnitude) between the two calculation points of ``sw`` on the
     travel curve ``s(t)`` (m from the start); NaN when a point is never reached."""
-    ta, sa = _point_at(sw.start, t, s, t_event)
-    tb, sb = _point_at(sw.end, t, s, t_event)
+    (ta, sa), (tb, sb) = calculation_points(sw, t, s, t_event)
     if not all(map(math.isfinite, (ta, sa, tb, sb))) or ta == tb:
         return math.nan
     return abs((sb - sa) / (tb - ta))
@@ -529,8 +542,10 @@ def analyse(tolerances: ToleranceSpec | OperationTolerances, b: BreakerResults,
             checks.append(_check(q, meta[q], w, per_pole[q], overall.get(q)))
     for sw in ops.speeds:
         vals = {n: point_speed(sw, t, curves[n], events[n]) for n in curves}
+        pts = {n: calculation_points(sw, t, curves[n], events[n]) for n in curves}
         label = f"{sw.name} ({sw.start.describe()} → {sw.end.describe()})"
-        checks.append(_check(sw.name, (label, "velocity", "m/s", 1.0), sw.window, vals))
+        c = _check(sw.name, (label, "velocity", "m/s", 1.0), sw.window, vals)
+        checks.append(replace(c, points=pts))
     return AnalyserReport(b.operation, kind, spec_name, tuple(checks),
                           tuple(p.name for p in breaker.poles))
 

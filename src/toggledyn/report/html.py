@@ -137,9 +137,11 @@ class _Page:
 
     def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]],
               cls: str = "", row_classes: Sequence[str] | None = None) -> None:
-        out = [f'<table class="{cls}">' if cls else "<table>", "<thead><tr>"]
-        out += [f"<th>{esc(str(h))}</th>" for h in header]
-        out.append("</tr></thead><tbody>")
+        out = [f'<table class="{cls}">' if cls else "<table>"]
+        if any(header):
+            out += ["<thead><tr>", *(f"<th>{esc(str(h))}</th>" for h in header),
+                    "</tr></thead>"]
+        out.append("<tbody>")
         for k, r in enumerate(rows):
             rc = row_classes[k] if row_classes else ""
             out.append(f'<tr class="{rc}">' if rc else "<tr>")
@@ -289,7 +291,9 @@ def _key_events(mech: Mechanism, r: SimulationResult) -> list[tuple[float, str]]
         if key in seen:
             continue
         seen.add(key)
-        out.append((e.t, f"{e.kind} {e.name}" if e.name not in touch else e.kind))
+        label = e.kind if e.name in touch else (
+            e.name if e.name.startswith(e.kind) else f"{e.kind} {e.name}")
+        out.append((e.t, label))
     return out[:8]
 
 
@@ -321,6 +325,18 @@ def _travel_figures(mech: Mechanism, op: OperationReport) -> list[tuple[str, dic
                      "line": {"width": 0}}]
         else:
             band = []
+        if op.analyser is not None:  # the analyser's calculation points, first pole
+            p0 = mech.breaker.poles[0]
+            x0 = float(r[p0.travel][0] - op.x_open[p0.name])
+            for c in op.analyser.checks:
+                if p0.name not in c.points:
+                    continue
+                (ta, sa), (tb, sb) = c.points[p0.name]
+                xa, xb = (sa, sb) if op.analyser.kind == "closing" else (x0 - sa, x0 - sb)
+                tr.append(_line([ta * 1e3, tb * 1e3], [xa * 1e3, xb * 1e3],
+                                f"calculation points: {c.quantity} ({p0.name})",
+                                mode="lines+markers", line={"dash": "dash", "width": 1},
+                                marker={"size": 8, "symbol": "diamond"}))
         figs.append(("travel", {"data": tr, "layout": _layout(
             f"{mech.name}: {r.operation} — contact travel from the open position",
             "t [ms]", "travel [mm]", shapes=shapes + band, annotations=notes)}))
