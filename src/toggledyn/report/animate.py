@@ -383,6 +383,7 @@ def animate(mech: Mechanism, result: SimulationResult, *, path: str | Path | Non
     if path is not None:
         _write(anim, update, len(idx), Path(path), fmt, fps, dpi,  # type: ignore[arg-type]
                writer_rc)
+        anim._draw_was_started = True  # rendered (by the writer loop): no "deleted" warning
     return anim
 
 
