@@ -365,7 +365,8 @@ def _add_torque(p: argparse.ArgumentParser) -> None:
 
 # ------------------------------------------------------------------ draw, animate
 def cmd_draw(args: argparse.Namespace) -> int:
-    """Draw the mechanism: its drawing position and the start of each operation."""
+    """Draw the mechanism: its drawing position and the start of each operation (PNG, SVG,
+    PDF)."""
     from toggledyn.report.draw import draw_figure
     from toggledyn.report.plots import save
 
@@ -373,8 +374,7 @@ def cmd_draw(args: argparse.Namespace) -> int:
     out = args.output or f"{mech.name}-drawing.png"
     _check_suffix(out, ("png", "svg", "pdf"))
     ops = None if args.operation is None else [mech.operation(args.operation).name]
-    fig = draw_figure(mech, operations=ops, drawing=args.operation is None,
-                      dimensions=args.dimensions)
+    fig = draw_figure(mech, operations=ops, dimensions=args.dimensions)
     save(fig, out)
     print(f"drawing    {out}")
     return 0
@@ -392,8 +392,8 @@ def _check_suffix(path: str, allowed: tuple[str, ...]) -> None:
 def _add_draw(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", help="model file (.toml) or bundled example name")
     p.add_argument("--operation", default=None,
-                   help="draw only the start of this operation (default: the drawing "
-                   "position and the start of every operation)")
+                   help="draw the drawing position and the start of this operation only "
+                   "(default: the start of every operation)")
     p.add_argument("--dimensions", action="store_true",
                    help="add link lengths and ground-point coordinates (mm)")
     p.add_argument("-o", "--output", metavar="FILE.{png,svg,pdf}", default=None,

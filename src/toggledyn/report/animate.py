@@ -32,8 +32,8 @@ if TYPE_CHECKING:
 
     from toggledyn.result import SimulationResult
 
-__all__ = ["FORMATS", "AnimationError", "animate", "energy_bars", "frame_geometry",
-           "frame_times"]
+__all__ = ["FORMATS", "AnimationError", "animate", "energy_bars", "frame_figure",
+           "frame_geometry", "frame_times"]
 
 #: file formats :func:`animate` writes
 FORMATS = ("gif", "mp4", "html")
@@ -309,8 +309,6 @@ def animate(mech: Mechanism, result: SimulationResult, *, path: str | Path | Non
     """
     from matplotlib.animation import FuncAnimation
 
-    from toggledyn.report.draw import draw, new_figure
-
     if path is not None and fmt is None:
         fmt = Path(path).suffix.lstrip(".").lower()
         if not fmt:
@@ -321,6 +319,23 @@ def animate(mech: Mechanism, result: SimulationResult, *, path: str | Path | Non
     if path is not None and fmt in ("gif", "mp4"):
         writer_rc = _encoder(fmt)  # fail before drawing any frame
     _, idx, speed_ = frame_times(result, fps=fps, speed=speed, n_frames=n_frames)
+    fig, update = _scene(mech, result, idx, speed_, fps, labels, figsize)
+    anim = FuncAnimation(fig, update, frames=len(idx), interval=1000.0 / fps, blit=False,
+                         repeat=True)
+    if path is not None:
+        _write(anim, update, len(idx), Path(path), fmt, fps, dpi,  # type: ignore[arg-type]
+               writer_rc)
+        anim._draw_was_started = True  # rendered (by the writer loop): no "deleted" warning
+    return anim
+
+
+
+def _scene(mech: Mechanism, result: SimulationResult, idx: np.ndarray, speed_: float,
+           fps: float, labels: bool, figsize: tuple[float, float]) -> tuple[Any, Any]:
+    """The animation's figure and its ``update(k)`` drawing frame ``k`` (sample
+    ``idx[k]``); the figure is laid out on the first frame."""
+    from toggledyn.report.draw import draw, new_figure
+
     poses_all = geo.result_poses(mech, result, idx)
     fl = _free_lengths(mech, result)
     geom = frame_geometry(mech, result, n_frames=len(idx)) if len(idx) else None
@@ -378,14 +393,21 @@ def animate(mech: Mechanism, result: SimulationResult, *, path: str | Path | Non
     update(0)
     fig.canvas.draw()
     fig.set_layout_engine("none")
-    anim = FuncAnimation(fig, update, frames=len(idx), interval=1000.0 / fps, blit=False,
-                         repeat=True)
-    if path is not None:
-        _write(anim, update, len(idx), Path(path), fmt, fps, dpi,  # type: ignore[arg-type]
-               writer_rc)
-        anim._draw_was_started = True  # rendered (by the writer loop): no "deleted" warning
-    return anim
+    return fig, update
 
+
+def frame_figure(mech: Mechanism, result: SimulationResult, t_s: float, *,
+                 labels: bool = True, figsize: tuple[float, float] = (11.0, 5.6)) -> Any:
+    """One frame of :func:`animate` as a figure: the mechanism at the last sample at or
+    before ``t_s`` (s), the travel cursor and the energy bars at that time."""
+    t = np.asarray(result.t, float)
+    k = int(np.clip(np.searchsorted(t, t_s, side="right") - 1, 0, len(t) - 1))
+    n = len(t)
+    idx = np.unique(np.concatenate([[0, n - 1], [k]])).astype(int)  # bounds from both ends
+    fig, update = _scene(mech, result, idx, 1.0, 25.0, labels, figsize)
+    update(int(np.nonzero(idx == k)[0][0]))
+    fig.suptitle(f"{result.model or mech.name} — {result.operation}", fontsize=10)
+    return fig
 
 def _free_lengths(mech: Mechanism, result: SimulationResult) -> dict[str, float]:
     fl = result.settings.get("free_lengths") if isinstance(result.settings, dict) else None

@@ -347,8 +347,12 @@ def _draw_scene(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose],
         for p, m in ((a, "v"), (b, "^")):
             ax.plot(*p, marker=m, color=_CONTACT_COLOR, ms=5, zorder=6, mfc="none")
         if labels:
-            state = f"gap {gap * 1e3:.2f} mm" if gap > 0 else \
-                f"touching ({-gap * 1e3:.3g} mm in)"
+            if abs(gap) < 1e-9:
+                state = "touching"
+            elif gap > 0:
+                state = f"gap {gap * 1e3:.2f} mm"
+            else:
+                state = f"touching ({-gap * 1e3:.3g} mm in)"
             lab.add(b, c.name, state, offset=(6.0, -2.0), color=_CONTACT_COLOR)
 
     # pins
@@ -360,8 +364,9 @@ def _draw_scene(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose],
                 lab.add(c, j.name, offset=(-4.0, 6.0), fontsize=6, color="0.35", ha="right")
 
     # hard stops and latches
-    for hs in mech.hard_stops:
-        _draw_stop(ax, mech, poses, hs, s, lab if labels else None)
+    for k, hs in enumerate(mech.hard_stops):
+        _draw_stop(ax, mech, poses, hs, s, lab if labels else None,
+                   _STOP_OFFSETS[k % len(_STOP_OFFSETS)])
 
     if dimensions:
         _dimensions(ax, mech, poses, s)
@@ -420,8 +425,16 @@ def _far_point(mech: Mechanism, poses: Mapping[str, geo.Pose], body: str,
     return best
 
 
+_STOP_OFFSETS = ((6.0, 6.0), (6.0, -14.0), (-90.0, 8.0), (-90.0, -14.0))
+
+
+def _num(v: float) -> str:
+    """A value for a label: 4 significant digits, round-off shown as 0."""
+    return f"{0.0 if abs(v) < 1e-9 else v:.4g}"
+
+
 def _draw_stop(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose], hs: Any, s: float,
-               lab: _Labels | None) -> None:
+               lab: _Labels | None, offset: tuple[float, float] = (6.0, 6.0)) -> None:
     """A hard stop where the geometry allows: at a revolute joint or a body's angle, a
     ghost of the link at the limit with a stop block; at a prismatic joint a block on the
     guide; otherwise a note."""
@@ -453,8 +466,8 @@ def _draw_stop(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose], hs: Any
                 ax.plot(*np.array([p + v * 2.2 * s, p - v * 2.2 * s]).T, color=_STOP_COLOR,
                         lw=3.0, zorder=7)
                 if lab is not None:
-                    lab.add(p, hs.name, f"{kind} {sym} {lim * 1e3:.4g} mm (now "
-                            f"{current * 1e3:.4g})", offset=(6.0, 6.0), color=_STOP_COLOR)
+                    lab.add(p, hs.name, f"{kind} {sym} {_num(lim * 1e3)} mm (now "
+                            f"{_num(current * 1e3)})", offset=offset, color=_STOP_COLOR)
             return
     elif parts[0] == "body" and len(parts) == 3 and parts[2] == "angle":
         rot_body = parts[1]
@@ -478,8 +491,8 @@ def _draw_stop(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose], hs: Any
             ax.plot(*np.array([blk - n * 1.5 * s, blk + n * 1.5 * s]).T, color=_STOP_COLOR,
                     lw=3.0, solid_capstyle="butt", zorder=7)
             if lab is not None:
-                lab.add(tip, hs.name, f"{kind} {sym} {math.degrees(lim):.4g}° (now "
-                        f"{math.degrees(current):.4g}°)", offset=(6.0, 6.0), color=_STOP_COLOR)
+                lab.add(tip, hs.name, f"{kind} {sym} {_num(math.degrees(lim))}° (now "
+                        f"{_num(math.degrees(current))}°)", offset=offset, color=_STOP_COLOR)
         return
     if lab is not None:  # a channel without a place in the drawing: note it
         lim_txt = ", ".join(f"{sym} {v:g}" for v, sym in limits)
