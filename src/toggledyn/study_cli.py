@@ -63,19 +63,24 @@ def cmd_study(args: argparse.Namespace) -> int:
         from toggledyn.report.study_plots import save_study_plots
 
         plots = [str(p) for p in save_study_plots(result, args.plot)]
+    report = None
     if args.report:
         from toggledyn.report.html import study_report_html, write_html
 
-        plots.append(str(write_html(study_report_html(result), args.report)))
+        report = str(write_html(study_report_html(result), args.report))
     if args.json:
         out = result.as_dict()
         out["plots"] = plots
+        if report:
+            out["report"] = report
         print(json.dumps(out, indent=2))
         return 0
     for line in format_result(result):
         print(line)
     for p in plots:
         print(f"plot       {p}")
+    if report:
+        print(f"report     {report}")
     return 0
 
 

@@ -637,18 +637,36 @@ def _study_figures(result: StudyResult) -> list[tuple[str, dict[str, Any]]]:
     elif kind == "optimize" and "objective" in su:
         obj = su["objective"]
         vals = np.array([r.get(obj) for r in recs], float)
+        cons = s.config["constraints"]
+        ftol = s.config["feasibility_tol"]
+        feas = np.array([r.ok and all(m >= -ftol for c in cons
+                                      for m in c.margins(r.get(c.response))) for r in recs],
+                        dtype=bool)
         k = np.arange(1, len(vals) + 1)
-        data = [_line(k, vals, obj, mode="markers")]
+        sign = 1.0 if su["sense"] == "min" else -1.0
+        best, cur = [], math.inf
+        for v, f in zip(vals, feas, strict=True):
+            if f and math.isfinite(v) and sign * v < cur:
+                cur = sign * v
+            best.append(sign * cur if math.isfinite(cur) else None)
+        data = [_line(k[feas], vals[feas], "feasible design", mode="markers"),
+                _line(k[~feas], vals[~feas], "infeasible design", mode="markers",
+                      marker={"symbol": "x", "color": "#c33"}),
+                _line(k, best, "best feasible so far", line={"color": "#222", "width": 1})]
         hist = su.get("history", [])
         if hist:
             data.append(_line([h["iteration"] for h in hist], [h["objective"] for h in hist],
-                              f"{obj} per optimizer iteration", mode="lines+markers",
+                              f"{obj} at each optimizer iteration", mode="lines+markers",
                               xaxis="x2", yaxis="y2"))
-        lay = _layout(f"{s.name}: convergence ({su.get('method', '')})", "evaluation", unit(obj))
-        lay["grid"] = {"rows": 2, "columns": 1, "pattern": "independent"}
-        lay["xaxis2"] = {"title": {"text": "optimizer iteration"}}
-        lay["yaxis2"] = {"title": {"text": esc(unit(obj))}}
-        figs.append(("convergence", {"data": data, "layout": lay}))
+        lay = _layout(f"{s.name}: convergence ({su.get('method', '')}, {su['sense']} {obj})",
+                      "evaluation", unit(obj))
+        lay["yaxis"]["domain"] = [0.58, 1.0]
+        lay["xaxis"]["anchor"] = "y"
+        lay["xaxis2"] = {"title": {"text": "optimizer iteration"}, "anchor": "y2"}
+        lay["yaxis2"] = {"title": {"text": esc(unit(obj))}, "domain": [0.0, 0.38],
+                         "anchor": "x2"}
+        lay["legend"] = {"orientation": "h", "y": -0.15}
+        figs.append(("convergence", {"data": data, "layout": lay, "height": 560}))
     elif kind == "minimum-energy" and "evaluations" in su:
         ev = su["evaluations"]
         ok = [e for e in ev if e["success"]]
@@ -693,7 +711,7 @@ def study_report_html(result: StudyResult, *, max_rows: int = 500) -> str:
         page.h2({"sweep": "Responses", "sensitivity": "Tornado", "montecarlo": "Distributions",
                  "optimize": "Convergence", "minimum-energy": "Bracket"}.get(s.kind, "Plots"))
         for stem, fig in figs:
-            page.plot(fig, stem)
+            page.plot(fig, stem, height=int(fig.get("height", 360)))
     page.h2("Designs")
     names = list(s.evaluated_responses)
     header = ["#", *(v.label for v in s.variables), *(
@@ -713,6 +731,11 @@ def study_report_html(result: StudyResult, *, max_rows: int = 500) -> str:
     else:
         what, inputs = best
         page.p(f"{what}: " + ", ".join(f"{k} = {v:.6g}" for k, v in inputs.items()))
+        resp = result.summary.get("optimum", {}).get("responses") if s.kind == "optimize" \
+            else None
+        if resp:
+            page.table(["response", "unit", "value"],
+                       [[n, s.registry.get(n, ("", ""))[0], v] for n, v in resp.items()])
         from toggledyn.design.execute import apply_design
 
         mech = apply_design(s.base_mechanism(), inputs, closing_mode=s.closing_mode,
