@@ -354,7 +354,7 @@ class Breaker:
     operations and the travel windows (m, as travel from the open position) over which
     average closing and opening speeds are taken (None: 10 %–90 % of the stroke);
     ``tolerances``: the analyser's windows from ``[breaker.tolerances]``
-    (:class:`toggledyn.breaker.analyser.ToleranceSpec`), or None."""
+    (:class:`toggledyn.model.tolerances.ToleranceSpec`), or None."""
 
     poles: tuple[Pole, ...]
     closing: str | None = None

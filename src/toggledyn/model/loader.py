@@ -340,7 +340,7 @@ def _breaker(b: Any) -> Breaker:
         return (v[0], v[1])
     tolerances = None
     if "tolerances" in b:  # the analyser's windows (toggledyn.breaker.analyser)
-        from toggledyn.breaker.analyser import parse_tolerances
+        from toggledyn.model.tolerances import parse_tolerances
 
         tolerances = parse_tolerances(b["tolerances"], f"{w}.tolerances", name="model")
     return Breaker(tuple(poles), closing=b.get("closing"), opening=b.get("opening"),
