@@ -4,9 +4,9 @@ DevTools protocol with a websocket).
 Loads the reference breaker's report (a nominal closing, with the bundled analyser spec)
 and a small sweep study's report, and checks: no console error, exception or failed
 load; no request leaves the file (the report needs no network); every plotly figure
-rendered an SVG; the drawings are there; the animation advances after *play* and holds
-after *pause*.  Screenshots are kept under ``test-artifacts/browser/`` (or
-``$TOGGLEDYN_ARTIFACTS``).
+rendered an SVG; the drawings are there; the animation advances after *play* (the
+bodies and the cursor on the travel curve move) and holds after *pause*.  Screenshots
+are kept under ``test-artifacts/browser/`` (or ``$TOGGLEDYN_ARTIFACTS``).
 
 In CI (``CI`` set) a missing Chromium is a failure, never a skip.
 """
@@ -210,6 +210,8 @@ def test_breaker_report_in_chromium(browser: Browser, artifacts: Path,
     shapes = (f"[...{anim}.querySelectorAll('.td-anim-svg polygon, .td-anim-svg polyline')]"
               ".map(e => e.getAttribute('points')).join('|')")
     first = browser.js(shapes)
+    cursor = f"{anim}.querySelector('.td-anim-travel line').getAttribute('x1')"
+    cursor0 = float(browser.js(cursor))
     counter0 = browser.js(f"{anim}.querySelector('.td-counter').textContent")
     browser.js(f"{anim}.querySelector('.td-play').click()")
     browser.wait_for(f"parseInt({anim}.dataset.frame, 10) >= 10", timeout=20)
@@ -219,6 +221,7 @@ def test_breaker_report_in_chromium(browser: Browser, artifacts: Path,
     assert browser.js(f"{anim}.dataset.frame") == held
     assert browser.js(f"{anim}.querySelector('.td-counter').textContent") != counter0
     assert browser.js(shapes) != first  # the bodies moved
+    assert float(browser.js(cursor)) > cursor0  # and the cursor on the travel curve
     browser.screenshot(artifacts / "vacuum-breaker-report.png")
     assert browser.problems() == []
 

@@ -167,6 +167,7 @@ class _Page:
             ' <input type="range" class="td-slider" min="0" value="0"> '
             '<span class="td-counter"></span></div>'
             '<svg class="td-anim-svg" xmlns="http://www.w3.org/2000/svg"></svg>'
+            '<svg class="td-anim-travel" xmlns="http://www.w3.org/2000/svg"></svg>'
             '<svg class="td-anim-bars" xmlns="http://www.w3.org/2000/svg"></svg></div>'
             + _json_script(geo, i + "-data"))
 
@@ -778,5 +779,6 @@ pre{background:#f7f7f9;padding:8px;font-size:12px;overflow-x:auto}
 .td-anim{border:1px solid #dde;padding:8px;max-width:900px}
 .td-anim-svg{width:100%;height:440px;background:#fcfcfd}
 .td-anim-bars{width:100%;height:150px}
+.td-anim-travel{width:100%;height:160px}
 .td-counter{font-family:monospace;font-size:12px}.td-slider{width:50%}
 """

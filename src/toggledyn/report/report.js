@@ -56,6 +56,20 @@ function Anim(root, g){
   });
   var vals = names.map(function(n, i){
     return el(bars, "text", {x: 82, y: 14*i + 13, "font-size": 9}); });
+  // the travel curve with a cursor at the frame's time
+  var trav = root.querySelector(".td-anim-travel"), cursor = null;
+  if (trav && g.travel.t.length > 1){
+    var tt = g.travel.t, vv = g.travel.values, t0 = tt[0], t1 = tt[tt.length - 1] || 1;
+    var lo = Math.min.apply(null, vv), hi = Math.max.apply(null, vv), span = (hi - lo) || 1;
+    var X = function(t){ return 40 + 350*(t - t0)/((t1 - t0) || 1); };
+    var Y = function(v){ return 90 - 80*(v - lo)/span; };
+    trav.setAttribute("viewBox", "0 0 400 100");
+    el(trav, "polyline", {fill: "none", stroke: "#36c", "stroke-width": 1,
+      points: tt.map(function(t, i){ return X(t) + "," + Y(vv[i]); }).join(" ")});
+    var lab = el(trav, "text", {x: 2, y: 10, "font-size": 8}); lab.textContent = g.travel.channel;
+    cursor = el(trav, "line", {y1: 5, y2: 95, stroke: "#c33", "stroke-width": 1});
+    self.cursorX = X;
+  }
   var slider = root.querySelector(".td-slider"), counter = root.querySelector(".td-counter");
   var button = root.querySelector(".td-play");
   slider.max = g.frames.length - 1;
@@ -77,6 +91,7 @@ function Anim(root, g){
     var tu = g.travel.unit === "m" ? [1e3, "mm"] : (g.travel.unit === "rad" ? [180/Math.PI, "deg"] : [1, g.travel.unit]);
     counter.textContent = "frame " + (k + 1) + "/" + self.n + "  t = " + (f.t*1e3).toFixed(2) +
       " ms  " + g.travel.channel + " = " + (f.travel*tu[0]).toFixed(3) + " " + tu[1];
+    if (cursor){ var cx = self.cursorX(f.t); cursor.setAttribute("x1", cx); cursor.setAttribute("x2", cx); }
     slider.value = k; root.setAttribute("data-frame", k);
   };
   var last = 0, dt = 1000/(g.fps || 25);
