@@ -183,7 +183,7 @@ def test_bad_tolerance_tables_name_the_field(table: dict, match: str, exc: type)
         parse_tolerances(table)
 
 
-def test_model_table_and_spec_file(tmp_path: Path) -> None:
+def test_model_table_and_spec_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import toggledyn as td
 
     text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
@@ -202,6 +202,11 @@ def test_model_table_and_spec_file(tmp_path: Path) -> None:
     spec.write_text('[opening]\nopening_time = { max = "5 kg" }\n', encoding="utf-8")
     with pytest.raises(UnitError, match=r"spec\.toml: opening\.opening_time\.max"):
         load_spec(spec)
+    from toggledyn.cli import main
+
+    spec.write_text('[opening]\nopening_time = { max = "5 ms" }\n', encoding="utf-8")
+    assert main(["close", "vacuum-breaker", "--spec", str(spec)]) == 2  # before simulating
+    assert "the spec has no [closing] windows" in capsys.readouterr().err
     with pytest.raises(ModelError, match="neither a file nor a bundled spec"):
         load_spec("no-such-spec")
     bundled = load_spec("vacuum-breaker")

@@ -183,6 +183,11 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
     mech = td.load_model(args.model)
     br = breaker_of(mech)
     tol = tolerances_of(mech, args.spec)  # read before simulating: a bad spec fails fast
+    if args.spec is not None and tol is not None and tol.for_kind(which) is None:
+        from toggledyn.errors import ModelError
+
+        raise ModelError(f"the spec has no [{which}] windows: add them, or use it with "
+                         f"toggledyn {'open' if which == 'closing' else 'close'}", args.spec)
     opname = br.closing if which == "closing" else br.opening
     if opname is None:
         from toggledyn.errors import ModelError
