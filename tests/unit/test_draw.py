@@ -57,9 +57,15 @@ def test_spring_labels_read_the_declared_preloads_at_the_start() -> None:
     mech = td.load_model("vacuum-breaker")
     ax = draw(mech, operation="close")
     texts = _texts(ax)
-    assert "closing: 1050 N tension" in texts
-    assert "opening: 1600 N tension" in texts
-    assert "contact1/2/3: 1200 N compression" in texts  # three coincident poles, one label
+
+    def spring(prefix: str) -> str:
+        (text,) = [t for t in texts if t.startswith(prefix)]
+        return text
+    # the deflection shown is the preload over the stiffness (10, 100, 100 kN/m)
+    assert spring("closing: ") == "closing: 1050 N tension (δ 105 mm)"
+    assert spring("opening: ") == "opening: 1600 N tension (δ 16 mm)"
+    # three coincident poles, one label
+    assert spring("contact1/2/3: ") == "contact1/2/3: 1200 N compression (δ -12 mm)"
     # the fixed contacts are open by the gap of the model (10 mm less the equilibrium
     # start of the poles on their cages)
     gap = [t for t in texts if t.startswith("fixed1/2/3: gap")]

@@ -74,13 +74,42 @@ class _Labels:
                     break
             else:
                 groups.append([i])
+        anns = []
         for g in groups:
             xy, _, detail, off, kw = self.items[g[0]]
             names = join_names([self.items[i][1] for i in g])
             text = f"{names}: {detail}" if detail else names
             style = {"fontsize": 7, "color": "0.15", "zorder": 20}
             style.update(kw)
-            ax.annotate(text, xy, xytext=off, textcoords="offset points", **style)
+            anns.append(ax.annotate(text, xy, xytext=off, textcoords="offset points",
+                                    **style))
+        self._declutter(ax, anns)
+
+    @staticmethod
+    def _declutter(ax: Axes, anns: list[Any]) -> None:
+        """Move a label that overlaps an earlier one up or down by its height (up to four
+        steps each way) until it is clear."""
+        fig = ax.figure
+        get = getattr(fig.canvas, "get_renderer", None)
+        if get is None or len(anns) < 2:
+            return
+        renderer = get()
+        ax.apply_aspect()
+        placed: list[Any] = []
+        for ann in anns:
+            bb = ann.get_window_extent(renderer)
+            x0, y0 = ann.xyann
+            step = bb.height * 72.0 / fig.dpi + 1.0
+            k = 0
+            while any(bb.overlaps(p) for p in placed) and k < 8:
+                k += 1
+                shift = ((k + 1) // 2) * (1 if k % 2 else -1)
+                ann.xyann = (x0, y0 + shift * step)
+                bb = ann.get_window_extent(renderer)
+            if any(bb.overlaps(p) for p in placed):
+                ann.xyann = (x0, y0)  # no clear place near: leave it where it was
+                bb = ann.get_window_extent(renderer)
+            placed.append(bb)
 
 
 # ------------------------------------------------------------------------------ symbols
@@ -285,11 +314,13 @@ def _draw_scene(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose],
             detail = ""
             color = _SPRING_COLOR
             if f.name in fl:
-                _, ften = geo.spring_state(mech, f.name, L, fl)
+                delta, ften = geo.spring_state(mech, f.name, L, fl)
+                stretch = f"δ {_num(delta * 1e3)} mm"  # length − free length
                 if ften == 0:
-                    detail, color = "slack", _SLACK_COLOR
+                    detail, color = f"slack ({stretch})", _SLACK_COLOR
                 else:
-                    detail = f"{abs(ften):.0f} N {'tension' if ften > 0 else 'compression'}"
+                    detail = (f"{abs(ften):.0f} N {'tension' if ften > 0 else 'compression'}"
+                              f" ({stretch})")
             zz = _zigzag(a, b, 0.8 * s)
             ax.plot(*zz.T, color=color, lw=1.1, zorder=3)
             if labels:
@@ -370,8 +401,6 @@ def _draw_scene(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose],
 
     if dimensions:
         _dimensions(ax, mech, poses, s)
-    if labels:
-        lab.render(ax)
 
     ax.set_aspect("equal", adjustable="box")
     allp = np.array(list(pts.values()))
@@ -382,6 +411,8 @@ def _draw_scene(ax: Axes, mech: Mechanism, poses: Mapping[str, geo.Pose],
     ax.set_xlim(limits[0], limits[1])
     ax.set_ylim(limits[2], limits[3])
     _mm_axes(ax)
+    if labels:
+        lab.render(ax)  # after the limits: the labels are moved apart on the final axes
 
 
 def _mm_axes(ax: Axes) -> None:
