@@ -53,7 +53,7 @@ Tolerances come from a ``[breaker.tolerances]`` table in the model or from a spe
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -81,7 +81,7 @@ if TYPE_CHECKING:
 
 __all__ = ["BREAKER_LEVEL", "QUANTITIES", "AnalyserReport", "CalculationPoint", "Check",
            "OperationTolerances", "SpeedWindow", "ToleranceSpec", "Window", "analyse",
-           "calculation_points", "check_all", "format_report", "load_spec",
+           "calculation_points", "format_report", "load_spec",
            "parse_tolerances", "point_speed", "rebound", "spec_path", "tolerances_of"]
 
 # =============================================================================== measuring
@@ -346,10 +346,3 @@ def tolerances_of(mech: Any, spec: str | Path | None = None) -> ToleranceSpec | 
         return load_spec(spec)
     br = getattr(mech, "breaker", None)
     return getattr(br, "tolerances", None) if br is not None else None
-
-
-def check_all(tol: ToleranceSpec, items: Sequence[tuple[BreakerResults, SimulationResult]],
-              breaker: Breaker, x_open: Mapping[str, float]) -> list[AnalyserReport]:
-    """Analyser reports of every operation in ``items`` whose kind the spec covers."""
-    return [analyse(tol, b, r, breaker, x_open) for b, r in items
-            if tol.for_kind(b.kind) is not None]

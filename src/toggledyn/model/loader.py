@@ -342,7 +342,8 @@ def _breaker(b: Any) -> Breaker:
     if "tolerances" in b:  # the analyser's windows (toggledyn.breaker.analyser)
         from toggledyn.model.tolerances import parse_tolerances
 
-        tolerances = parse_tolerances(b["tolerances"], f"{w}.tolerances", name="model")
+        tolerances = parse_tolerances(b["tolerances"], f"{w}.tolerances",
+                                      name="the model's [breaker.tolerances]")
     return Breaker(tuple(poles), closing=b.get("closing"), opening=b.get("opening"),
                    closing_window=window("closing_window"),
                    opening_window=window("opening_window"), tolerances=tolerances)

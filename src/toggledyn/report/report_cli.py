@@ -56,8 +56,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     from toggledyn.examples import resolve_model
     from toggledyn.report.html import model_report_html, operation_report, write_html
 
-    if args.frames < 2:
-        raise ModelError(f"--frames must be >= 2, got {args.frames}")
+    if not 2 <= args.frames <= 2000:
+        raise ModelError(f"--frames must be between 2 and 2000, got {args.frames}")
     if not str(args.output).lower().endswith((".html", ".htm")):
         raise ModelError(f"the report is an HTML file: give -o NAME.html, got {args.output!r}")
     path = resolve_model(args.model)
