@@ -21,6 +21,7 @@ from toggledyn.breaker.analyser import (
     load_spec,
     parse_tolerances,
     rebound,
+    tolerances_of,
 )
 from toggledyn.breaker.results import BreakerResults, PoleResult
 from toggledyn.errors import ModelError, UnitError
@@ -190,9 +191,13 @@ def test_model_table_and_spec_file(tmp_path: Path, capsys: pytest.CaptureFixture
     good = tmp_path / "vb.toml"
     good.write_text(text + '\n[breaker.tolerances.closing]\nwipe = ["2.5 mm", "3.5 mm"]\n',
                     encoding="utf-8")
-    tol = td.load_model(good).breaker.tolerances
+    mech = td.load_model(good)
+    tol = mech.breaker.tolerances
     assert tol.closing.windows["wipe"].min == pytest.approx(0.0025)
     assert tol.opening is None
+    assert tolerances_of(mech) is tol  # the model's windows unless a spec is given
+    assert tolerances_of(mech, "vacuum-breaker").opening is not None
+    assert tolerances_of(td.load_model("vacuum-breaker")) is None
     bad = tmp_path / "bad.toml"
     bad.write_text(text + '\n[breaker.tolerances.closing]\nwipe = ["3.5 mm", "2.5 mm"]\n',
                    encoding="utf-8")
