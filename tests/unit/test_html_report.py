@@ -170,3 +170,24 @@ def test_command_line_imports_no_plotting() -> None:
             "bad = [m for m in ('matplotlib', 'plotly', 'pandas') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_study_report_of_a_minimum_energy_search(tmp_path: Path) -> None:
+    text = td.example_path("fourbar-toggle").read_text(encoding="utf-8")
+    text = text.replace('mode = "tension"', 'mode = "tension"\nrole = "closing"', 1)
+    (tmp_path / "m.toml").write_text(text, encoding="utf-8")
+    study = study_from_dict({"kind": "minimum-energy", "model": "m.toml", "name": "t",
+                             "minimum_energy": {"mode": "stiffness", "success": "ok",
+                                                "tol": 0.01}},
+                            base_dir=tmp_path, registry=REG)
+    res = run_study(study, evaluator=analytic, workers=1)
+    html = study_report_html(res)
+    assert ">Bracket</h2>" in html
+    assert html.count('class="td-plot"') == 1
+    hi = res.summary["factor_bracket"][1]
+    assert f"the least closing-energy factor that succeeds: @closing_energy = {hi:.6g}" in html
+    data = dict(_DATA.findall(html))
+    fig = json.loads(next(b for i, b in data.items() if i.startswith("td-bracket")))
+    n_ok = sum(e["success"] for e in res.summary["evaluations"])
+    assert len(fig["data"][0]["x"]) == n_ok  # the designs that succeed
+    assert len(fig["data"][1]["x"]) == len(res.summary["evaluations"]) - n_ok
