@@ -409,6 +409,17 @@ def cmd_animate(args: argparse.Namespace) -> int:
     op = mech.operation(args.operation)
     out = args.output or f"{mech.name}-{op.name}.gif"
     _check_suffix(out, ("gif", "mp4", "html"))
+    # bad settings and a missing encoder are reported before simulating
+    for name, value, ok in (("--fps", args.fps, args.fps > 0),
+                            ("--speed", args.speed, args.speed is None or args.speed > 0),
+                            ("--frames", args.frames, args.frames is None or args.frames >= 1),
+                            ("--dpi", args.dpi, args.dpi > 0)):
+        if not ok:
+            raise ToggledynError(f"{name} must be positive, got {value!r}")
+    if out.lower().endswith(".mp4"):
+        from toggledyn.report.animate import encoder
+
+        encoder("mp4")
     res = td.simulate(mech, op, t_end=args.t_end)
     animate(mech, res, path=out, fps=args.fps, speed=args.speed, n_frames=args.frames,
             dpi=args.dpi)

@@ -128,3 +128,8 @@ def test_animate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
                  str(out)]) == 0
     assert out.stat().st_size > 0
     assert "animation" in capsys.readouterr().out
+    # bad settings are named before anything is simulated
+    assert main(["animate", "fourbar-toggle", "--fps", "0", "-o", str(out)]) == 2
+    assert "--fps must be positive" in capsys.readouterr().err
+    assert main(["animate", "fourbar-toggle", "-o", str(tmp_path / "snap.avi")]) == 2
+    assert "name it .gif or .mp4 or .html" in capsys.readouterr().err

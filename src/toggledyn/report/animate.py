@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
     from toggledyn.result import SimulationResult
 
-__all__ = ["FORMATS", "AnimationError", "animate", "energy_bars", "frame_figure",
+__all__ = ["FORMATS", "AnimationError", "animate", "encoder", "energy_bars", "frame_figure",
            "frame_geometry", "frame_times"]
 
 #: file formats :func:`animate` writes
@@ -252,7 +252,10 @@ def _display(name: str, result: SimulationResult, y: np.ndarray) -> tuple[np.nda
 
 
 # ------------------------------------------------------------------------------ animation
-def _encoder(fmt: str) -> tuple[Any, dict[str, Any]]:
+def encoder(fmt: str) -> tuple[Any, dict[str, Any]]:
+    """The matplotlib writer class and rc settings for ``fmt`` (``"gif"``: Pillow,
+    ``"mp4"``: ffmpeg from the PATH or the imageio-ffmpeg package); raises
+    :class:`AnimationError` naming what to install when the encoder is missing."""
     from matplotlib import animation
 
     if fmt == "gif":
@@ -317,7 +320,7 @@ def animate(mech: Mechanism, result: SimulationResult, *, path: str | Path | Non
         raise AnimationError(f"unknown animation format {fmt!r}; use .gif, .mp4 or .html")
     writer_rc: tuple[Any, dict[str, Any]] | None = None
     if path is not None and fmt in ("gif", "mp4"):
-        writer_rc = _encoder(fmt)  # fail before drawing any frame
+        writer_rc = encoder(fmt)  # fail before drawing any frame
     _, idx, speed_ = frame_times(result, fps=fps, speed=speed, n_frames=n_frames)
     fig, update = _scene(mech, result, idx, speed_, fps, labels, figsize)
     anim = FuncAnimation(fig, update, frames=len(idx), interval=1000.0 / fps, blit=False,
@@ -448,7 +451,7 @@ def describe_formats() -> Sequence[str]:
     """The formats :func:`animate` can write on this machine (mp4 only with ffmpeg)."""
     out = ["gif", "html"]
     try:
-        _encoder("mp4")
+        encoder("mp4")
         out.insert(1, "mp4")
     except AnimationError:
         pass
