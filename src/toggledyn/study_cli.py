@@ -53,6 +53,10 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise ModelError(f"--workers must be >= 1, got {args.workers}")
     if args.limit is not None and args.limit < 0:
         raise ModelError(f"--limit must be >= 0, got {args.limit}")
+    if getattr(args, "report", None):  # plotly and matplotlib checked before the study runs
+        from toggledyn.report.html import check_dependencies
+
+        check_dependencies()
     study = load_study(args.study)
     store = args.store or study.default_store_path()
     result = run_study(study, workers=args.workers, scheduler=args.scheduler, store=store,
@@ -64,7 +68,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
         plots = [str(p) for p in save_study_plots(result, args.plot)]
     report = None
-    if args.report:
+    if getattr(args, "report", None):
         from toggledyn.report.html import study_report_html, write_html
 
         report = str(write_html(study_report_html(result), args.report))

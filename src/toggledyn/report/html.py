@@ -41,8 +41,8 @@ if TYPE_CHECKING:
     from toggledyn.model.elements import Mechanism
     from toggledyn.result import SimulationResult
 
-__all__ = ["OperationReport", "model_report_html", "operation_report", "study_report_html",
-           "write_html"]
+__all__ = ["OperationReport", "check_dependencies", "model_report_html", "operation_report",
+           "study_report_html", "write_html"]
 
 esc = html.escape
 
@@ -212,7 +212,20 @@ def _script() -> str:
         encoding="utf-8").replace("</script", "<\\/script")
 
 
+def check_dependencies() -> None:
+    """Raise a clear error when plotly or matplotlib (the report's figures) is missing."""
+    import importlib.util
+
+    from toggledyn.errors import ToggledynError
+
+    missing = [m for m in ("plotly", "matplotlib") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ToggledynError(f"the HTML report needs {' and '.join(missing)}: "
+                             "pip install 'toggledyn[plot]'")
+
+
 def _plotly_js() -> str:
+    check_dependencies()
     from plotly.offline import get_plotlyjs
 
     return str(get_plotlyjs()).replace("</script", "<\\/script")

@@ -54,8 +54,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     from toggledyn.breaker.results import breaker_results, open_positions
     from toggledyn.dynamics.coupled import needs_coupled, simulate_coupled
     from toggledyn.examples import resolve_model
-    from toggledyn.report.html import model_report_html, operation_report, write_html
+    from toggledyn.report.html import (
+        check_dependencies,
+        model_report_html,
+        operation_report,
+        write_html,
+    )
 
+    check_dependencies()
     if not 2 <= args.frames <= 2000:
         raise ModelError(f"--frames must be between 2 and 2000, got {args.frames}")
     if not str(args.output).lower().endswith((".html", ".htm")):
