@@ -124,8 +124,8 @@ def test_animate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     from toggledyn.cli import main
 
     out = tmp_path / "snap.gif"
-    assert main(["animate", "fourbar-toggle", "--frames", "2", "--dpi", "20", "-o",
-                 str(out)]) == 0
+    assert main(["animate", "fourbar-toggle", "--t-end", "0.01", "--frames", "2", "--dpi",
+                 "20", "-o", str(out)]) == 0
     assert out.stat().st_size > 0
     assert "animation" in capsys.readouterr().out
     # bad settings are named before anything is simulated

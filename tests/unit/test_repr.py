@@ -17,7 +17,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def res() -> td.SimulationResult:
-    return td.simulate(td.load_model("fourbar-toggle"), integrator=td.Adaptive(n_out=101))
+    return td.simulate(td.load_model("fourbar-toggle"), t_end=0.01,
+                       integrator=td.Adaptive(n_out=101))
 
 
 def _png(html: str) -> bytes:
