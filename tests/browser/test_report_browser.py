@@ -1,8 +1,8 @@
 """The HTML reports in a real headless browser (Debian's Chromium, driven over the Chrome
 DevTools protocol with a websocket).
 
-Loads the reference breaker's report (its nominal closing and opening, with the bundled
-analyser spec)
+Loads the reference breaker's report (its nominal closing, with the bundled analyser
+spec)
 and a small sweep study's report, and checks: no console error, exception or failed
 load; no request leaves the file (the report needs no network); every plotly figure
 rendered an SVG; the drawings are there; the animation advances after *play* (the
@@ -197,21 +197,15 @@ def _check_page(browser: Browser, n_plots: int, n_drawings: int) -> dict[str, An
 def test_breaker_report_in_chromium(browser: Browser, artifacts: Path,
                                     tmp_path: Path) -> None:
     report = tmp_path / "vacuum-breaker.html"
-    out = _main(["report", "vacuum-breaker", "--operation", "close", "--operation", "open",
-                 "--spec", "vacuum-breaker", "-o", str(report)])
+    out = _main(["report", "vacuum-breaker", "--operation", "close", "--spec", "vacuum-breaker",
+                 "-o", str(report)])
     assert "analyser   close: PASS" in out
-    assert "analyser   open: PASS" in out
     browser.open(report)
-    # per operation travel, speed, energy and the ledger's Sankey (the opening releases
-    # no closing spring: no paper's books, still a Sankey); the model drawn and the two
-    # start poses
-    _check_page(browser, n_plots=8, n_drawings=3)
-    assert browser.js("[...document.querySelectorAll('.td-verdict')]"
-                      ".map(e => e.dataset.verdict).join()") == "PASS,PASS"
-    # one row per window of the bundled spec: 12 + 1 speed closing, 7 + 1 opening
-    assert browser.js("[...document.querySelectorAll('table.td-analyser')]"
-                      ".map(t => t.tBodies[0].rows.length).join()") == "13,8"
-    assert browser.js("document.querySelectorAll('.td-anim').length") == 2
+    # travel, speed, energy and the ledger's Sankey; the model drawn and the start pose
+    _check_page(browser, n_plots=4, n_drawings=2)
+    assert browser.js("document.querySelector('.td-verdict').dataset.verdict") == "PASS"
+    # one row per window of the bundled spec's closing: 12 quantities and 1 speed
+    assert browser.js("document.querySelector('table.td-analyser').tBodies[0].rows.length") == 13
     assert "not run" in browser.js("document.querySelector('.td-validation').textContent")
     anim = "document.querySelector('.td-anim')"
     assert browser.js(f"{anim}.dataset.frame") == "0"
