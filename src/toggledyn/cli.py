@@ -78,8 +78,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     book = ledger(res, mech)
     summary["ledger"] = book.as_dict()
+    clamp = _clamp_forces(mech, res)
+    if clamp:
+        summary["clamp_force_N"] = {"at": "lock" if res.status == "rest" else "end",
+                                    **clamp}
     if args.csv:
-        res.to_csv(args.csv)
+        res.to_csv(args.csv, mech)
     if args.plot:
         from toggledyn.report.plots import plot_motion, save
 
@@ -147,6 +151,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         k = int(max(range(len(mag)), key=lambda i: mag[i]))
         print(f"latch      {b.name} held with up to {mag[k]:.6g} N (at t = {res.t[k] * 1e3:.3f} ms)"
               f", moment {res.channels[f'latch.{b.name}.moment'][k]:.6g} N*m about its CG")
+    if clamp:
+        where = ("at lock (at rest on its stop)" if res.status == "rest"
+                 else f"at the end ({res.status})")
+        forces = ", ".join(f"{k} {abs(v):.6g} N" for k, v in clamp.items())
+        print(f"clamp      force on the output body {where}: {forces}")
     for d in dcs:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
     for lk in dyn.path.limits.values():
@@ -162,6 +171,31 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.csv:
         print(f"csv        {args.csv}")
     return 0
+
+
+def _clamp_forces(mech: Any, res: Any) -> dict[str, float]:
+    """Force (N, magnitude) at the end of the run of every spring and compliant contact
+    acting on the body of the operation's output (the plunger of a clamp, the workpiece
+    spring or contact it presses): the clamp force when the mechanism has locked."""
+    from toggledyn.model.elements import Spring
+
+    out = res.output or ""
+    parts = out.split(".")
+    body = parts[1] if parts[0] in ("point", "body") and len(parts) >= 3 else None
+    if body is None:
+        return {}
+    forces: dict[str, float] = {}
+    for f in mech.forces:
+        if isinstance(f, Spring) and body in (f.a.split(".")[0], f.b.split(".")[0]):
+            ch = res.channels.get(f"spring.{f.name}.force")
+            if ch is not None:
+                forces[f.name] = abs(float(ch[-1]))
+    for c in mech.contacts:
+        if body in (c.a.split(".")[0], c.b.split(".")[0]):
+            ch = res.channels.get(f"contact.{c.name}.force")
+            if ch is not None:
+                forces[c.name] = abs(float(ch[-1]))
+    return forces
 
 
 Command = tuple[Callable[[argparse.Namespace], int], Callable[[argparse.ArgumentParser], None]]
@@ -225,6 +259,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
             dyn.path.scan(lo, hi)
             rlo, rhi = dyn.path.range()
             end = rhi if d > 0 else rlo
+    end, stopped_by = _limit_to_stops(dyn, start, end)
     res = quasi_static_torque(dyn, start, end, n=args.n, friction=args.friction)
     d = math.copysign(1.0, end - start)
     along = res.torque_virtual_work * d
@@ -238,6 +273,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
         "max_required_torque": max(float(along[k]), 0.0),
         "theta_at_max_required": float(res.theta[k]),
         "methods_disagreement_rel": res.max_disagreement_rel,
+        "range_limited_by_stop": stopped_by,
         "theta": res.theta.tolist(), "torque": res.torque_virtual_work.tolist(),
     }
     if args.plot:
@@ -250,6 +286,9 @@ def cmd_torque(args: argparse.Namespace) -> int:
     print(f"model      {mech.name}   operation {op.name}   friction: {args.friction}")
     print(f"quasi-static drive torque along the motion ({tunit}; positive = the drive must "
           "push, negative = the springs drive the mechanism)")
+    if stopped_by:
+        print(f"range      {conv(start):.4f} -> {conv(end):.4f} {cu}: ends at hard stop "
+              f"{stopped_by} (positions past it are unreachable)")
     print(f"{'theta [' + cu + ']':>14} {'torque':>14}")
     step = max(1, len(res.theta) // 20)
     for i in sorted(set(range(0, len(res.theta), step)) | {len(res.theta) - 1}):
@@ -265,6 +304,53 @@ def cmd_torque(args: argparse.Namespace) -> int:
     return 0
 
 
+def _limit_to_stops(dyn: Any, start: float, end: float, n: int = 721
+                    ) -> tuple[float, str | None]:
+    """The torque range [start, end] cut at the first hard stop the motion meets: the
+    positions past a stop are unreachable.  Returns (end, name of that stop or None).
+    A latch not yet armed at the start (outside its allowed range) is passed freely."""
+    import numpy as np
+
+    from toggledyn.errors import ModelError
+    from toggledyn.outputs import evaluator, parse_output
+
+    stops = list(dyn.mech.hard_stops)
+    if not stops or end == start:
+        return end, None
+    thetas = np.linspace(start, end, n)
+    states = dyn.path.states(thetas)
+    best, name = end, None
+    for hs in stops:
+        try:
+            ch = parse_output(dyn.mech, hs.output, f"hard stop {hs.name}")
+            f = evaluator(ch, dyn.system)
+            needs_fe = ch.kind == "spring"
+            vals = np.array([f(ks, 0.0, dyn.forces.evaluate(ks, 0.0) if needs_fe else None)
+                             for ks in states])
+        except (KeyError, ToggledynError):
+            continue  # a channel of another assembly: not this motion's stop
+        for lim, side in ((hs.min, -1.0), (hs.max, 1.0)):
+            if lim is None:
+                continue
+            g = side * (vals - lim)  # > 0: past the stop
+            tol = 1e-9 * max(1.0, abs(lim))
+            if g[0] > tol:
+                if hs.latch:
+                    continue
+                raise ModelError(f"the start of the range is past the stop ({hs.output} = "
+                                 f"{vals[0]:.6g}, limit {lim:.6g}); start inside the stops "
+                                 "with --from", f"hard stop {hs.name}")
+            past = np.nonzero(g > tol)[0]
+            if past.size == 0:
+                continue
+            k = int(past[0])
+            g0, g1 = float(g[k - 1]), float(g[k])
+            th = float(thetas[k - 1] + (thetas[k] - thetas[k - 1]) * (-g0) / (g1 - g0))
+            if abs(th - start) < abs(best - start):
+                best, name = th, hs.name
+    return best, name
+
+
 def _add_torque(p: argparse.ArgumentParser) -> None:
     _add_model(p)
     p.add_argument("--from", dest="start", type=float, default=None,
@@ -275,6 +361,85 @@ def _add_torque(p: argparse.ArgumentParser) -> None:
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE.png")
+
+
+# ------------------------------------------------------------------ draw, animate
+def cmd_draw(args: argparse.Namespace) -> int:
+    """Draw the mechanism: its drawing position and the start of each operation (PNG, SVG,
+    PDF)."""
+    from toggledyn.report.draw import draw_figure
+    from toggledyn.report.plots import save
+
+    mech = _load(args.model)
+    out = args.output or f"{mech.name}-drawing.png"
+    _check_suffix(out, ("png", "svg", "pdf"))
+    ops = None if args.operation is None else [mech.operation(args.operation).name]
+    fig = draw_figure(mech, operations=ops, dimensions=args.dimensions)
+    save(fig, out)
+    print(f"drawing    {out}")
+    return 0
+
+
+def _check_suffix(path: str, allowed: tuple[str, ...]) -> None:
+    from pathlib import Path
+
+    suffix = Path(path).suffix.lstrip(".").lower()
+    if suffix not in allowed:
+        raise ToggledynError(f"{path}: cannot write a .{suffix or '(no suffix)'} file; name it "
+                 + " or ".join(f".{a}" for a in allowed))
+
+
+def _add_draw(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", help="model file (.toml) or bundled example name")
+    p.add_argument("--operation", default=None,
+                   help="draw the drawing position and the start of this operation only "
+                   "(default: the start of every operation)")
+    p.add_argument("--dimensions", action="store_true",
+                   help="add link lengths and ground-point coordinates (mm)")
+    p.add_argument("-o", "--output", metavar="FILE.{png,svg,pdf}", default=None,
+                   help="output file (default: MODEL-drawing.png)")
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    """Animate a simulated operation (GIF, MP4 or HTML) with travel and energy bars."""
+    import toggledyn as td
+    from toggledyn.report.animate import animate
+
+    mech = _load(args.model)
+    op = mech.operation(args.operation)
+    out = args.output or f"{mech.name}-{op.name}.gif"
+    _check_suffix(out, ("gif", "mp4", "html"))
+    # bad settings and a missing encoder are reported before simulating
+    for name, value, ok in (("--fps", args.fps, args.fps > 0),
+                            ("--speed", args.speed, args.speed is None or args.speed > 0),
+                            ("--frames", args.frames, args.frames is None or args.frames >= 1),
+                            ("--dpi", args.dpi, args.dpi > 0)):
+        if not ok:
+            raise ToggledynError(f"{name} must be positive, got {value!r}")
+    if out.lower().endswith(".mp4"):
+        from toggledyn.report.animate import encoder
+
+        encoder("mp4")
+    res = td.simulate(mech, op, t_end=args.t_end)
+    animate(mech, res, path=out, fps=args.fps, speed=args.speed, n_frames=args.frames,
+            dpi=args.dpi)
+    print(f"animation  {out}  ({res.operation}: {res.status}, t_end {res.t_end * 1e3:.2f} ms)")
+    return 0
+
+
+def _add_animate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", help="model file (.toml) or bundled example name")
+    p.add_argument("--operation", default=None, help="operation name (default: first)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="simulated seconds per second of animation: 1 real time, 0.1 "
+                   "slowed ten times (default: the whole motion in 4 s)")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second (25)")
+    p.add_argument("--frames", type=int, default=None,
+                   help="number of frames (overrides --speed)")
+    p.add_argument("--dpi", type=float, default=80.0, help="resolution of the frames (80)")
+    p.add_argument("--t-end", type=float, default=None, help="end time in s (default: model's)")
+    p.add_argument("-o", "--output", metavar="FILE.{gif,mp4,html}", default=None,
+                   help="output file (default: MODEL-OPERATION.gif); .mp4 needs ffmpeg")
 
 
 def _add_examples(p: argparse.ArgumentParser) -> None:
@@ -295,12 +460,21 @@ def _breaker_commands() -> dict[str, Command]:
             "sequence": (cmd_sequence, lambda p: add_breaker_arguments(p, sequence=True))}
 
 
+def _report_command() -> Command:
+    from toggledyn.report.report_cli import add_report_arguments, cmd_report
+
+    return cmd_report, add_report_arguments
+
+
 COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
     "run": (cmd_run, _add_run),
     "torque": (cmd_torque, _add_torque),
+    "draw": (cmd_draw, _add_draw),
+    "animate": (cmd_animate, _add_animate),
     "validate": _validate_command(),
     **_breaker_commands(),
+    "report": _report_command(),
 }
 
 

@@ -37,6 +37,11 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     p.add_argument("--align-time", type=float, default=None,
                    help="time of that event in the measured curve, ms")
     p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
+    if not sequence:
+        p.add_argument("--spec", metavar="SPEC.toml",
+                       help="tolerance windows for the simulated analyser test report (a spec "
+                            "file or a bundled spec's name, e.g. vacuum-breaker; default the "
+                            "model's [breaker.tolerances], if any)")
 
 
 def _fmt(v: float, scale: float = 1.0, nd: int = 3) -> str:
@@ -125,31 +130,27 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
 
     travel = {p.name: r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
     speed = {p.name: _speed(r, p.travel) for p in br.poles}
-    evs = [(e.t, f"{e.kind} {e.name}") for e in r.events
-           if e.kind in ("touch", "separation", "latched", "rest") and (
-               e.kind != "touch" or e.name in {p.touch for p in br.poles})][:12]
+    from toggledyn.report.plots import merge_events
+
+    evs = merge_events([(e.t, e.kind, e.name) for e in r.events
+                        if e.kind in ("touch", "separation", "latched", "rest", "impact") and (
+                            e.kind != "touch" or e.name in {p.touch for p in br.poles})],
+                       float(r.t[-1] - r.t[0]))
     files = [save_figure(plot_travel(r.t, travel, evs, title=f"{mech.name}: {b.operation}"),
                          d / f"{b.operation}-travel.png"),
              save_figure(plot_speed(r.t, speed, evs, title=f"{mech.name}: {b.operation}"),
                          d / f"{b.operation}-speed.png")]
-    ch = r.channels
-    terms: dict[str, Any] = {"kinetic": ch["energy.kinetic"]}
-    import numpy as np
+    # every term of the books (energy held in compliant contacts included): the stack
+    # sums to the released energy to the books' residual
+    from toggledyn.report.breaker_plots import energy_stack_terms
 
-    for role in ("opening", "contact"):
-        names = [k for k, v in (b.ledger.roles if b.ledger else {}).items() if v == role]
-        if names:
-            s = sum(ch[f"energy.element.{n}"] - ch[f"energy.element.{n}"][0] for n in names)
-            terms[f"stored in {role} springs"] = np.clip(s, 0, None)
-    terms["friction"] = ch["energy.friction"]
-    terms["impacts"] = ch["energy.impact"]
-    terms["contacts"] = ch["energy.contact"]
-    terms["dampers"] = ch["energy.dissipated"] - ch["energy.dissipated"][0]
-    rel = None
-    if b.ledger is not None and b.ledger.by_role("closing") > 0:
-        names = [k for k, v in b.ledger.roles.items() if v == "closing"]
-        rel = sum(ch[f"energy.element.{n}"][0] - ch[f"energy.element.{n}"] for n in names)
-    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation),
+    closing = b.ledger is not None and b.ledger.by_role("closing") > 0
+    terms, rel = energy_stack_terms(r.channels, b.ledger.roles if b.ledger else {},
+                                    [c.name for c in mech.contacts],
+                                    "closing" if closing else None)
+    label = "released by closing spring" if closing else "released by springs and loads"
+    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation,
+                                               signed=True, released_label=label),
                              d / f"{b.operation}-energy.png"))
     if b.ledger is not None and b.ledger.by_role("closing") > 0:
         p = b.ledger.paper()
@@ -178,11 +179,18 @@ def _settings(args: argparse.Namespace) -> Any:
 
 def _run_one(args: argparse.Namespace, which: str) -> int:
     import toggledyn as td
+    from toggledyn.breaker.analyser import analyse, format_report, tolerances_of
     from toggledyn.breaker.results import breaker_of, breaker_results
     from toggledyn.dynamics.engine import simulate_operation
 
     mech = td.load_model(args.model)
     br = breaker_of(mech)
+    tol = tolerances_of(mech, args.spec)  # read before simulating: a bad spec fails fast
+    if args.spec is not None and tol is not None and tol.for_kind(which) is None:
+        from toggledyn.errors import ModelError
+
+        raise ModelError(f"the spec has no [{which}] windows: add them, or use it with "
+                         f"toggledyn {'open' if which == 'closing' else 'close'}", args.spec)
     opname = br.closing if which == "closing" else br.opening
     if opname is None:
         from toggledyn.errors import ModelError
@@ -207,6 +215,9 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
                             engine=args.engine)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
+    rep = None
+    if tol is not None and (args.spec is not None or tol.for_kind(which) is not None):
+        rep = analyse(tol, b, r, br, xo)
     for p in br.poles:  # travel from the open position, m
         r.channels[f"travel.{p.name}"] = r[p.travel] - xo[p.name]
     cmp = None
@@ -227,7 +238,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
 
             save(plot_curve_comparison(cmp), args.measured_plot)
     if args.csv:
-        r.to_csv(args.csv)
+        r.to_csv(args.csv, mech)
     files = _plots(b, r, mech, args.plot) if args.plot else []
     if args.json:
         d = b.as_dict()
@@ -235,11 +246,15 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
                   "plots": [str(f) for f in files]})
         if cmp is not None:
             d["measured"] = cmp.as_dict()
+        if rep is not None:
+            d["analyser"] = rep.as_dict()
         print(json.dumps(d, indent=2))
         return 0
     print(f"model {mech.name}   friction: {args.friction}   engine: "
           f"{r.settings.get('engine', '?')}")
     print(format_results(b))
+    if rep is not None:
+        print("\n".join(format_report(rep)))
     if cmp is not None:
         print(f"  measured travel vs {args.measured}: RMS {cmp.rms * 1e3:.4g} mm, largest "
               f"{cmp.max_abs * 1e3:.4g} mm (aligned at {args.align})")

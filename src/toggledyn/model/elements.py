@@ -23,7 +23,7 @@ import contextvars
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Literal
+from typing import Any, Literal
 
 #: set while a variant is built in several steps (see design.execute.apply_design)
 _DEFER_CHECK: contextvars.ContextVar[bool] = contextvars.ContextVar("defer_check",
@@ -352,13 +352,16 @@ class Pole:
 class Breaker:
     """What makes a mechanism a circuit breaker: its poles, its closing and opening
     operations and the travel windows (m, as travel from the open position) over which
-    average closing and opening speeds are taken (None: 10 %–90 % of the stroke)."""
+    average closing and opening speeds are taken (None: 10 %–90 % of the stroke);
+    ``tolerances``: the analyser's windows from ``[breaker.tolerances]``
+    (:class:`toggledyn.model.tolerances.ToleranceSpec`), or None."""
 
     poles: tuple[Pole, ...]
     closing: str | None = None
     opening: str | None = None
     closing_window: tuple[float, float] | None = None
     opening_window: tuple[float, float] | None = None
+    tolerances: Any = None
 
 
 @dataclass(frozen=True)
@@ -391,6 +394,28 @@ class Mechanism:
         from toggledyn.model.validation import check_mechanism
 
         check_mechanism(self)
+
+    # -- display (the drawing is made by the report layer, imported on use) -------
+    def __repr__(self) -> str:
+        ops = ", ".join(o.name for o in self.operations) or "none"
+        return (f"<Mechanism {self.name!r}: {len(self.bodies)} bodies, {len(self.joints)} "
+                f"joints, {len(self.forces)} force elements, {len(self.contacts)} contacts, "
+                f"{len(self.hard_stops)} hard stops; operations: {ops}>")
+
+    def plot(self, ax: object = None, **kw: object) -> object:
+        """Draw the mechanism (default: its drawing position) and return the matplotlib
+        axes; see :func:`toggledyn.report.draw.draw` for ``operation``, ``pose``,
+        ``labels``, ``dimensions``."""
+        from toggledyn.report.draw import draw
+
+        return draw(self, ax, **kw)  # type: ignore[arg-type]
+
+    def _repr_html_(self) -> str:
+        """Jupyter: a summary table and the drawing (inline PNG when matplotlib is
+        installed)."""
+        from toggledyn.report.notebook import mechanism_html
+
+        return mechanism_html(self)
 
     # -- look-ups ---------------------------------------------------------------
     def body(self, name: str) -> Body:
