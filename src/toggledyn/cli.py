@@ -312,7 +312,8 @@ def _limit_to_stops(dyn: Any, start: float, end: float, n: int = 721
     import numpy as np
 
     from toggledyn.errors import ModelError
-    from toggledyn.outputs import evaluator, parse_output
+    from toggledyn.kinematics.channels import evaluator
+    from toggledyn.model.channels import parse_output
 
     stops = list(dyn.mech.hard_stops)
     if not stops or end == start:

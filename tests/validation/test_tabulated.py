@@ -219,11 +219,11 @@ def test_peak_reaction_and_latch_load_agree(mech: td.Mechanism) -> None:
     engine recorded densely (8001 samples; its default 801 miss part of a peak): the
     tabulated engine tracks them at every step's end and middle and on arrival at each
     event.  Per joint the peaks agree to 2e-3, the largest to 1e-5."""
-    from toggledyn.design.fast import tabulated_for
+    from toggledyn.design.fast import ATOL, RTOL, tabulated_for
     from toggledyn.dynamics.coupled import CoupledSettings, simulate_coupled
 
     tab = tabulated_for(mech, "close")
-    run = tab.run(tab.start(mech), reactions=True)
+    run = tab.run(tab.start(mech)._replace(rtol=RTOL, atol=ATOL), reactions=True)
     res = simulate_coupled(mech, "close", settings=CoupledSettings(n_out=8001))
     ref = {k.split(".")[1]: float(np.max(v)) for k, v in res.channels.items()
            if k.startswith("reaction.") and k.endswith(".magnitude")}

@@ -279,7 +279,8 @@ def cmd_sequence(args: argparse.Namespace) -> int:
     from toggledyn.breaker.sequence import run_sequence
 
     mech = td.load_model(args.model)
-    sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args))
+    sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args),
+                      engine=args.engine)
     if args.json:
         print(json.dumps({"model": mech.name, "sequence": args.sequence, **sq.as_dict()},
                          indent=2))

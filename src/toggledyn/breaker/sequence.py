@@ -77,11 +77,15 @@ def _spring_potential(result: SimulationResult, k: int) -> float:
 
 
 def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
-                 settings: Any = None) -> SequenceResult:
+                 settings: Any = None, engine: str = "auto") -> SequenceResult:
     """Run ``sequence`` (letters ``O`` and ``C`` joined by ``-``, e.g. ``"O-C-O"``) on a
     breaker model; O and C are the ``[breaker]`` table's opening and closing operations.
+    A step with a declared start runs on the engine :mod:`toggledyn.dynamics.engine`
+    picks (``engine``); a step that starts where the previous one left runs on the
+    coupled engine, from that state.
     """
     from toggledyn.dynamics.coupled import CoupledOperation, CoupledSettings, simulate_coupled
+    from toggledyn.dynamics.engine import simulate_operation
 
     br = breaker_of(mech)
     letters = [s.strip().upper() for s in sequence.replace(",", "-").split("-") if s.strip()]
@@ -103,8 +107,8 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
     for c in letters:
         op = mech.operation(names[c])
         if prev is None or op.start == "declared":
-            co = CoupledOperation(mech, op, free_lengths=free_lengths, friction=friction)
             m_used = mech
+            co = None  # a declared start: the engine rule of dynamics.engine picks
         else:
             m_used = _final_poses(prev_mech, prev)
             from toggledyn.kinematics.system import System
@@ -113,7 +117,10 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
             thetas = {op.coordinate: s0.coordinate(s0.drawn_q())}
             co = CoupledOperation(m_used, op, free_lengths=free_lengths, theta0s=thetas,
                                   friction=friction)
-        r = simulate_coupled(m_used, op, settings=opt, friction=friction, compiled=co)
+        if co is None:
+            r = simulate_operation(mech, op, settings=opt, friction=friction, engine=engine)
+        else:  # the state the previous step left: the coupled engine continues from it
+            r = simulate_coupled(m_used, op, settings=opt, friction=friction, compiled=co)
         res = breaker_results(r, m_used, x_open=x_open,
                               kind="closing" if c == "C" else "opening")
         v0 = _spring_potential(r, 0)
