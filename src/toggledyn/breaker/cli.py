@@ -203,6 +203,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
 
     xo = open_positions(mech)
     b = breaker_results(r, mech, x_open=xo, kind=which)
+    dm = None
     if args.margin and which == "closing":
         from dataclasses import replace
 
@@ -243,7 +244,9 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
     if args.json:
         d = b.as_dict()
         d.update({"model": mech.name, "dynamic_margin_pct": d.get("dynamic_margin_pct"),
-                  "plots": [str(f) for f in files]})
+                  "plots": [str(f) for f in files], "settings": r.settings})
+        if dm is not None:
+            d["dynamic_margin"] = dm.as_dict()
         if cmp is not None:
             d["measured"] = cmp.as_dict()
         if rep is not None:
