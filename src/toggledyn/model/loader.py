@@ -35,7 +35,7 @@ from toggledyn.model.elements import (
     Torque,
     TorsionSpring,
 )
-from toggledyn.model.units import to_si
+from toggledyn.model.units import PLAUSIBLE_MAX, shown, to_si
 
 SCHEMA_VERSION = 1
 
@@ -46,7 +46,8 @@ _TOP_KEYS = {"schema_version", "name", "description", "gravity", "ground", "bodi
 
 def _keys(table: Mapping[str, Any], allowed: set[str], required: set[str], where: str) -> None:
     if not isinstance(table, Mapping):
-        raise ModelError(f"expected a table, got {type(table).__name__}", where)
+        raise ModelError(f"expected a table of {', '.join(sorted(required or allowed))}, got "
+                         f"{type(table).__name__} {shown(table)}", where)
     unknown = set(table) - allowed
     if unknown:
         raise ModelError(
@@ -59,44 +60,111 @@ def _keys(table: Mapping[str, Any], allowed: set[str], required: set[str], where
 
 def _vec(value: Any, dim: str, where: str, n: int = 2) -> tuple[float, ...]:
     if not isinstance(value, list | tuple) or len(value) != n:
-        raise ModelError(f"expected a list of {n} values such as ['12 mm', '-3 mm'], got {value!r}",
-                         where)
+        raise ModelError(f"expected a list of {n} values such as ['12 mm', '-3 mm'], got "
+                         f"{shown(value)}", where)
     return tuple(to_si(v, dim, f"{where}[{k}]") for k, v in enumerate(value))
 
 
-def _str(value: Any, where: str) -> str:
+def _str(value: Any, where: str, example: str = "crank.B") -> str:
     if not isinstance(value, str):
-        raise ModelError(f"expected a text such as 'crank.B', got {value!r}", where)
+        raise ModelError(f"expected a text such as {example!r}, got {type(value).__name__} "
+                         f"{shown(value)}", where)
     return value
+
+
+def _opt_str(value: Any, where: str, example: str) -> str | None:
+    return None if value is None else _str(value, where, example)
+
+
+def _table(data: Mapping[str, Any], key: str, where: str, example: str) -> Mapping[str, Any]:
+    """The sub-table ``data[key]`` (empty if absent); anything else is an error."""
+    value = data.get(key, {})
+    if not isinstance(value, Mapping):
+        raise ModelError(f"expected a table of named entries such as {example}, got "
+                         f"{type(value).__name__} {shown(value)}", where)
+    return value
+
+
+def _array(value: Any, where: str, example: str) -> list[Any]:
+    """An array (of tables or values); a table or a scalar is an error."""
+    if not isinstance(value, list):
+        raise ModelError(f"expected an array such as {example}, got {type(value).__name__} "
+                         f"{shown(value)}", where)
+    return value
+
+
+def _axis(value: Any, where: str) -> tuple[float, float]:
+    """A direction written as two plain numbers (booleans, text, NaN, inf refused)."""
+    if (not isinstance(value, list) or len(value) != 2
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
+        raise ModelError(f"axis must be two plain numbers, e.g. [1, 0], got {shown(value)}",
+                         where)
+    return (to_si(value[0], "dimensionless", where + "[0]"),
+            to_si(value[1], "dimensionless", where + "[1]"))
 
 
 def load_model(source: str | Path) -> Mechanism:
     """Read a model file (``.toml``) and return the validated :class:`Mechanism`."""
     path = Path(source)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelError(f"model file {str(path)!r} not found") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "model file")
     return model_from_dict(data, default_name=path.stem)
+
+
+def read_text_file(path: Path, what: str, error: type[ModelError] = ModelError,
+                   encoding: str = "utf-8") -> str:
+    """The text of ``path`` (UTF-8); a missing, unreadable, non-UTF-8 file or a directory
+    is an ``error`` naming the file (and the byte offset of bad UTF-8)."""
+    name = _path_text(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise error(f"{what} {name} not found") from None
+    except IsADirectoryError:
+        raise error(f"{what} {name} is a directory; give a file") from None
+    except PermissionError:
+        raise error(f"{what} {name} cannot be read (permission denied)") from None
+    except OSError as exc:
+        raise error(f"{what} {name} cannot be read ({exc.strerror or exc})") from None
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise error(f"{what} {name} is not valid UTF-8: byte 0x{raw[exc.start]:02x} at byte "
+                    f"offset {exc.start} (line {line}); save the file as UTF-8") from None
+
+
+def _path_text(path: Path) -> str:
+    text = str(path)
+    return text if len(text) <= 120 else f"...{text[-100:]}"
+
+
+def read_toml(path: Path, what: str, error: type[ModelError] = ModelError) -> dict[str, Any]:
+    """Parse the TOML file ``path``; every failure is an ``error`` naming the file."""
+    text = read_text_file(path, what, error)
+    name = _path_text(path)
+    try:
+        return tomllib.loads(text)
+    except RecursionError:
+        raise error(f"{what} {name}: nested too deeply to be read") from None
+    except ValueError as exc:  # TOMLDecodeError, and int literals beyond the digit limit
+        raise error(f"{what} {name}: not valid TOML: {shown(str(exc), 200)[1:-1]}") from None
 
 
 def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mechanism:
     """Build a :class:`Mechanism` from the parsed contents of a model file."""
     _keys(data, _TOP_KEYS, {"bodies", "joints"}, "model")
     ver = data.get("schema_version", SCHEMA_VERSION)
-    if ver != SCHEMA_VERSION:
-        raise ModelError(f"schema_version {ver!r} is not supported; this toggledyn reads "
-                         f"version {SCHEMA_VERSION}", "model")
-    name = str(data.get("name", default_name))
+    if isinstance(ver, bool) or ver != SCHEMA_VERSION:
+        raise ModelError(f"schema_version {shown(ver)} is not supported; this toggledyn reads "
+                         f"version {SCHEMA_VERSION}", "model.schema_version")
+    name = _str(data.get("name", default_name), "model.name", "my-mechanism")
+    description = _str(data.get("description", ""), "model.description", "a toggle clamp")
     gravity = _vec(data["gravity"], "acceleration", "gravity") if "gravity" in data else (0.0, 0.0)
-    ground = {k: _vec(v, "length", f"ground.{k}") for k, v in data.get("ground", {}).items()}
+    ground = {k: _vec(v, "length", f"ground.{k}")
+              for k, v in _table(data, "ground", "ground", "[ground] A = ['0 mm', '0 mm']").items()}
 
     bodies = []
-    for bname, b in data["bodies"].items():
+    for bname, b in _table(data, "bodies", "bodies", "[bodies.crank]").items():
         w = f"bodies.{bname}"
         _keys(b, {"mass", "inertia", "cg", "points", "pose"}, {"mass", "inertia"}, w)
         pose = (0.0, 0.0, 0.0)
@@ -118,7 +186,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             pose=pose))
 
     joints: list[Joint] = []
-    for jname, j in data["joints"].items():
+    for jname, j in _table(data, "joints", "joints", "[joints.A]").items():
         w = f"joints.{jname}"
         kind = j.get("type", "revolute") if isinstance(j, Mapping) else None
         friction = {"mu", "mu_static", "viscous"}
@@ -134,31 +202,27 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
         elif kind == "prismatic":
             _keys(j, {"type", "guide", "slider", "axis", "length"} | friction,
                   {"guide", "slider"}, w)
-            axis = j.get("axis", [1.0, 0.0])
-            if not isinstance(axis, list) or len(axis) != 2 or not all(
-                    isinstance(v, int | float) for v in axis):
-                raise ModelError("axis must be two plain numbers, e.g. [1, 0]", w + ".axis")
+            axis = _axis(j.get("axis", [1.0, 0.0]), w + ".axis")
             joints.append(Prismatic(
                 jname, _str(j["guide"], w + ".guide"), _str(j["slider"], w + ".slider"),
-                axis=(float(axis[0]), float(axis[1])),
+                axis=axis,
                 length=to_si(j.get("length", 0.0), "length", w + ".length"),
                 viscous=to_si(j.get("viscous", 0.0), "damping", w + ".viscous"),
                 mu=to_si(j.get("mu", 0.0), "dimensionless", w + ".mu"),
                 mu_static=to_si(j["mu_static"], "dimensionless", w + ".mu_static")
                 if "mu_static" in j else None))
         else:
-            raise ModelError(f"type must be 'revolute' or 'prismatic', got {kind!r}", w)
+            raise ModelError(f"type must be 'revolute' or 'prismatic', got {shown(kind)}",
+                             w + ".type")
 
     forces: list[ForceElement] = []
-    for sname, s in data.get("springs", {}).items():
+    for sname, s in _table(data, "springs", "springs", "[springs.drive]").items():
         w = f"springs.{sname}"
         _keys(s, {"a", "b", "stiffness", "free_length", "preload", "mode", "gap", "table",
                   "role"}, {"a", "b"}, w)
         table = None
         if "table" in s:
-            rows = s["table"]
-            if not isinstance(rows, list):
-                raise ModelError("table must be a list of [deflection, force] rows", w + ".table")
+            rows = _array(s["table"], w + ".table", "[['0 mm', '0 N'], ['5 mm', '40 N']]")
             table = tuple((to_si(r[0], "length", f"{w}.table[{k}][0]"),
                            to_si(r[1], "force", f"{w}.table[{k}][1]"))
                           if isinstance(r, list) and len(r) == 2 else _bad_row(w, k)
@@ -169,9 +233,11 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             free_length=to_si(s["free_length"], "length", w + ".free_length")
             if "free_length" in s else None,
             preload=to_si(s["preload"], "force", w + ".preload") if "preload" in s else None,
-            mode=s.get("mode", "both"), gap=to_si(s.get("gap", 0.0), "length", w + ".gap"),
-            table=table, role=str(s.get("role", ""))))
-    for tname, s in data.get("torsion_springs", {}).items():
+            mode=_str(s.get("mode", "both"), w + ".mode", "compression"),  # type: ignore[arg-type]
+            gap=to_si(s.get("gap", 0.0), "length", w + ".gap"),
+            table=table, role=_str(s.get("role", ""), w + ".role", "closing")))
+    for tname, s in _table(data, "torsion_springs", "torsion_springs",
+                           "[torsion_springs.return]").items():
         w = f"torsion_springs.{tname}"
         _keys(s, {"joint", "stiffness", "free_angle", "preload"}, {"joint", "stiffness"}, w)
         forces.append(TorsionSpring(
@@ -180,7 +246,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             free_angle=to_si(s["free_angle"], "angle", w + ".free_angle")
             if "free_angle" in s else None,
             preload=to_si(s["preload"], "torque", w + ".preload") if "preload" in s else None))
-    for lname, s in data.get("loads", {}).items():
+    for lname, s in _table(data, "loads", "loads", "[loads.press]").items():
         w = f"loads.{lname}"
         kind = s.get("type") if isinstance(s, Mapping) else None
         if kind == "force":
@@ -192,15 +258,17 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             _keys(s, {"type", "body", "torque", "reaction"}, {"type", "body", "torque"}, w)
             forces.append(Torque(lname, _str(s["body"], w + ".body"),
                                  to_si(s["torque"], "torque", w + ".torque"),
-                                 reaction=s.get("reaction")))
+                                 reaction=_opt_str(s.get("reaction"), w + ".reaction",
+                                                   "ground")))
         else:
-            raise ModelError(f"type must be 'force' or 'torque', got {kind!r}", w)
-    for dname, s in data.get("dampers", {}).items():
+            raise ModelError(f"type must be 'force' or 'torque', got {shown(kind)}", w + ".type")
+    for dname, s in _table(data, "dampers", "dampers", "[dampers.dashpot]").items():
         w = f"dampers.{dname}"
         _keys(s, {"a", "b", "damping"}, {"a", "b", "damping"}, w)
         forces.append(Damper(dname, _str(s["a"], w + ".a"), _str(s["b"], w + ".b"),
                              to_si(s["damping"], "damping", w + ".damping")))
-    for dname, s in data.get("rotary_dampers", {}).items():
+    for dname, s in _table(data, "rotary_dampers", "rotary_dampers",
+                           "[rotary_dampers.pivot]").items():
         w = f"rotary_dampers.{dname}"
         _keys(s, {"joint", "damping"}, {"joint", "damping"}, w)
         forces.append(RotaryDamper(dname, _str(s["joint"], w + ".joint"),
@@ -208,7 +276,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
 
     joint_kinds = {j.name: j for j in joints}
     hard_stops = []
-    for hname, h in data.get("hard_stops", {}).items():
+    for hname, h in _table(data, "hard_stops", "hard_stops", "[hard_stops.toggle]").items():
         w = f"hard_stops.{hname}"
         _keys(h, {"output", "min", "max", "restitution", "rest_speed", "wave_speed", "radius",
                   "latch"}, {"output"}, w)
@@ -231,27 +299,30 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             radius=to_si(h["radius"], "length", w + ".radius") if "radius" in h else None,
             latch=_bool(h.get("latch", False), w + ".latch")))
     contacts = []
-    for cname, c in data.get("contacts", {}).items():
+    for cname, c in _table(data, "contacts", "contacts", "[contacts.pole1]").items():
         w = f"contacts.{cname}"
         _keys(c, {"a", "b", "stiffness", "exponent", "restitution", "law", "axis", "clearance",
                   "rest_speed"}, {"a", "b", "stiffness"}, w)
-        n = float(c.get("exponent", 1.5))
+        n = to_si(c.get("exponent", 1.5), "dimensionless", w + ".exponent")
+        if not 1.0 <= n <= 3.0:
+            raise ModelError(f"exponent must be in [1, 3] (1.5 for Hertz), got {n!r}",
+                             w + ".exponent")
         contacts.append(Contact(
             cname, _str(c["a"], w + ".a"), _str(c["b"], w + ".b"),
             stiffness=_contact_stiffness(c["stiffness"], n, w + ".stiffness"), exponent=n,
             restitution=to_si(c.get("restitution", 0.5), "dimensionless", w + ".restitution"),
-            law=c.get("law", "flores"),
-            axis=tuple(float(v) for v in _vec(c["axis"], "dimensionless", w + ".axis"))  # type: ignore[arg-type]
-            if "axis" in c else None,
+            law=_str(c.get("law", "flores"), w + ".law", "flores"),  # type: ignore[arg-type]
+            axis=_axis(c["axis"], w + ".axis") if "axis" in c else None,
             clearance=to_si(c.get("clearance", 0.0), "length", w + ".clearance"),
             rest_speed=to_si(c.get("rest_speed", 0.1), "velocity", w + ".rest_speed")))
     operations = []
-    for k, o in enumerate(data.get("operations", [])):
+    for k, o in enumerate(_array(data.get("operations", []), "operations",
+                                 "[[operations]] tables")):
         w = f"operations[{k}]"
         _keys(o, {"name", "coordinate", "theta0", "omega0", "t_end", "offset", "locked", "stops",
                   "description", "output", "assemblies", "start"},
               {"name", "coordinate", "theta0"}, w)
-        w = f"operations.{o['name']}"
+        w = f"operations.{_str(o['name'], w + '.name', 'close')}"
         coord = _str(o["coordinate"], w + ".coordinate")
         if coord not in joint_kinds:
             raise ModelError(f"coordinate must name a joint, got {coord!r}; joints are: "
@@ -259,17 +330,20 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
         lin = isinstance(joint_kinds[coord], Prismatic)
         cdim, vdim = ("length", "velocity") if lin else ("angle", "angular_velocity")
         stops = []
-        for i, st in enumerate(o.get("stops", [])):
+        for i, st in enumerate(_array(o.get("stops", []), w + ".stops",
+                                      "[[operations.stops]] tables")):
             ws = f"{w}.stops[{i}]"
             _keys(st, {"output", "value", "direction", "terminal", "name"}, {"output", "value"}, ws)
             out = _str(st["output"], ws + ".output")
             stops.append(StopCondition(
                 out, to_si(st["value"], _channel_dimension(out, cdim, vdim, forces, joint_kinds),
                            ws + ".value"),
-                direction=int(st.get("direction", 0)), terminal=bool(st.get("terminal", True)),
-                name=st.get("name")))
+                direction=_direction(st.get("direction", 0), ws + ".direction"),
+                terminal=_bool(st.get("terminal", True), ws + ".terminal"),
+                name=_opt_str(st.get("name"), ws + ".name", "handle at -20 deg")))
         assemblies = []
-        for i, a in enumerate(o.get("assemblies", [])):
+        for i, a in enumerate(_array(o.get("assemblies", []), w + ".assemblies",
+                                     "[[operations.assemblies]] tables")):
             wa = f"{w}.assemblies[{i}]"
             _keys(a, {"coordinate", "theta0", "omega0", "offset"}, {"coordinate"}, wa)
             ac = _str(a["coordinate"], wa + ".coordinate")
@@ -277,56 +351,73 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
                 raise ModelError(f"coordinate must name a joint, got {ac!r}", wa + ".coordinate")
             alin = isinstance(joint_kinds[ac], Prismatic)
             adim, avdim = ("length", "velocity") if alin else ("angle", "angular_velocity")
-            t0 = a.get("theta0", "equilibrium")
+            t0 = a.get("theta0", "equilibrium")  # the start value or the word "equilibrium"
             assemblies.append(AssemblyStart(
                 ac, None if t0 == "equilibrium" else to_si(t0, adim, wa + ".theta0"),
                 omega0=to_si(a.get("omega0", 0.0), avdim, wa + ".omega0"),
                 offset=to_si(a.get("offset", 0.0), adim, wa + ".offset")))
         operations.append(Operation(
-            name=str(o["name"]), coordinate=coord,
+            name=o["name"], coordinate=coord,
             theta0=to_si(o["theta0"], cdim, w + ".theta0"),
             omega0=to_si(o.get("omega0", 0.0), vdim, w + ".omega0"),
             t_end=to_si(o.get("t_end", 0.1), "time", w + ".t_end"),
             offset=to_si(o.get("offset", 0.0), cdim, w + ".offset"),
-            locked=tuple(o.get("locked", ())), stops=tuple(stops),
-            description=str(o.get("description", "")),
+            locked=tuple(_str(b, f"{w}.locked[{i}]", "latch")
+                         for i, b in enumerate(_array(o.get("locked", []), w + ".locked",
+                                                      "['latch']"))),
+            stops=tuple(stops),
+            description=_str(o.get("description", ""), w + ".description", "close the clamp"),
             output=_str(o["output"], w + ".output") if "output" in o else None,
-            assemblies=tuple(assemblies), start=o.get("start", "previous")))
+            assemblies=tuple(assemblies),
+            start=_str(o.get("start", "previous"), w + ".start", "previous")))  # type: ignore[arg-type]
     breaker = _breaker(data["breaker"]) if "breaker" in data else None
 
     return Mechanism(name=name, bodies=tuple(bodies), joints=tuple(joints), ground=ground,
                      forces=tuple(forces), operations=tuple(operations), gravity=gravity,  # type: ignore[arg-type]
                      hard_stops=tuple(hard_stops), contacts=tuple(contacts), breaker=breaker,
-                     description=str(data.get("description", "")))
+                     description=description)
 
 
 def _bool(value: Any, where: str) -> bool:
     if not isinstance(value, bool):
-        raise ModelError(f"expected true or false, got {value!r}", where)
+        raise ModelError(f"expected true or false (TOML booleans, unquoted), got "
+                         f"{type(value).__name__} {shown(value)}", where)
     return value
+
+
+def _direction(value: Any, where: str) -> int:
+    """A stop direction: the integer -1, 0 or +1 (no truncation of 0.5, no booleans)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or value not in (-1, 0, 1):
+        raise ModelError(f"direction must be -1 (falling), 0 (both) or 1 (rising), got "
+                         f"{shown(value)}", where)
+    return int(value)
 
 
 def _contact_stiffness(value: Any, n: float, where: str) -> float:
     """Contact stiffness in N/m^n: a number (SI) or a string with units of N/m^n."""
+    largest = PLAUSIBLE_MAX["stiffness"] * 1e3
     if isinstance(value, str):
-        from toggledyn.model.units import registry
+        from toggledyn.model.units import check_range, parse_quantity, registry
 
+        expected = f"a stiffness in N/m^{n:g} such as '2e9 N/m**{n:g}'"
+        magnitude, units = parse_quantity(value, expected, where)
+        if units is None:
+            return check_range(magnitude, "dimensionless", where, value, largest)
         try:
-            q = registry().Quantity(value)
-            return float(q.to(f"N / m ** {n}").magnitude)
-        except Exception as exc:
-            raise ModelError(f"cannot read {value!r} as a stiffness in N/m^{n:g}: {exc}",
-                             where) from None
-    return to_si(value, "dimensionless", where)
+            si = float(registry().Quantity(magnitude, units).to(f"N / m ** {n}").magnitude)
+        except Exception:  # noqa: BLE001 - pint: dimensionality errors and overflow
+            raise ModelError(f"cannot read {shown(value)} as {expected}", where) from None
+        return check_range(si, "dimensionless", where, value, largest)
+    return to_si(value, "dimensionless", where, largest=largest)
 
 
 def _breaker(b: Any) -> Breaker:
     w = "breaker"
     if not isinstance(b, Mapping):
-        raise ModelError("breaker must be a table", w)
+        raise ModelError(f"breaker must be a table, got {type(b).__name__} {shown(b)}", w)
     _keys(b, {"poles", "closing", "opening", "closing_window", "opening_window"}, {"poles"}, w)
     poles = []
-    for pname, p in b["poles"].items():
+    for pname, p in _table(b, "poles", w + ".poles", "[breaker.poles.pole1]").items():
         wp = f"{w}.poles.{pname}"
         _keys(p, {"travel", "touch"}, {"travel", "touch"}, wp)
         poles.append(Pole(pname, _str(p["travel"], wp + ".travel"),
@@ -337,7 +428,8 @@ def _breaker(b: Any) -> Breaker:
             return None
         v = _vec(b[key], "length", f"{w}.{key}")
         return (v[0], v[1])
-    return Breaker(tuple(poles), closing=b.get("closing"), opening=b.get("opening"),
+    return Breaker(tuple(poles), closing=_opt_str(b.get("closing"), w + ".closing", "close"),
+                   opening=_opt_str(b.get("opening"), w + ".opening", "open"),
                    closing_window=window("closing_window"),
                    opening_window=window("opening_window"))
 

@@ -63,6 +63,63 @@ def check_point(mech: Mechanism, ref: str, where: str) -> None:
         )
 
 
+#: The range of friction coefficients (mu, mu_static) a joint may have.
+MU_RANGE = (0.0, 1.5)
+
+#: Two pivots closer than this (m) are taken as one place.
+COINCIDENT = 1e-9
+
+
+def _point_xy(mech: Mechanism, ref: str) -> tuple[str, tuple[float, float]]:
+    """(body, local coordinates m) of an existing point reference."""
+    from toggledyn.model.elements import GROUND
+
+    body, point = split_ref(ref, ref)
+    if body == GROUND:
+        return body, mech.ground[point]
+    b = mech.body(body)
+    return body, (b.cg if point == "cg" else b.points[point])
+
+
+def _check_geometry(mech: Mechanism) -> None:
+    """Zero-length links and coincident ground pivots of one assembly are errors: the
+    linkage they describe cannot be assembled or is singular everywhere."""
+    from toggledyn.model.elements import GROUND, Revolute
+
+    pins = [j for j in mech.joints if isinstance(j, Revolute)]
+    parent = {b.name: b.name for b in mech.bodies}
+
+    def root(n: str) -> str:
+        while parent[n] != n:
+            n = parent[n]
+        return n
+
+    for j in mech.joints:
+        ends = [split_ref(r, r)[0] for r in ((j.a, j.b) if isinstance(j, Revolute)
+                                             else (j.guide, j.slider))]
+        if GROUND not in ends:
+            parent[root(ends[0])] = root(ends[1])
+    used: dict[tuple[str, str], list[tuple[str, str, tuple[float, float]]]] = {}
+    for j in pins:
+        ba, _ = split_ref(j.a, j.a)
+        bb, _ = split_ref(j.b, j.b)
+        for ref, other in ((j.a, bb), (j.b, ba)):
+            body, xy = _point_xy(mech, ref)
+            group = root(other) if body == GROUND else body
+            used.setdefault((body, group), []).append((j.name, ref, xy))
+    for (body, _group), items in used.items():
+        for (j1, r1, p1), (j2, r2, p2) in itertools.combinations(items, 2):
+            if r1 != r2 and math.dist(p1, p2) <= COINCIDENT:
+                if body == GROUND:
+                    raise ModelError(
+                        f"the ground pivots {r1} (joint {j1}) and {r2} (joint {j2}) of one "
+                        "assembly coincide: the linkage between them has zero length; move "
+                        "one of them", f"joint {j2}")
+                raise ModelError(
+                    f"zero-length link: its pivots {r1} (joint {j1}) and {r2} (joint {j2}) are "
+                    "at the same place; give the points their real positions", f"body {body}")
+
+
 def check_mechanism(mech: Mechanism) -> None:
     """Validate names, references and values of ``mech``; raise :class:`ModelError`."""
     from toggledyn.model.elements import (
@@ -142,11 +199,20 @@ def check_mechanism(mech: Mechanism) -> None:
         else:
             raise ModelError(f"unknown joint type {type(j).__name__}", where)
         mu_s = j.mu_static
-        if j.mu < 0 or (mu_s is not None and mu_s < 0) or j.viscous < 0:
-            raise ModelError("friction coefficients must be >= 0", where)
+        for label, mu in (("mu", j.mu), ("mu_static", mu_s)):
+            if mu is not None and not (MU_RANGE[0] <= mu <= MU_RANGE[1]):
+                raise ModelError(
+                    f"{label} must lie in [{MU_RANGE[0]:g}, {MU_RANGE[1]:g}] (dry friction "
+                    f"coefficients of machine elements are about 0.05 to 0.8), got {mu!r}; "
+                    "beyond it the friction-coupled motion is indeterminate (self-locking)",
+                    f"{where}.{label}")
+        if j.viscous < 0:
+            raise ModelError(f"viscous must be >= 0, got {j.viscous!r}", where + ".viscous")
         if isinstance(j, Revolute) and (j.mu > 0 or (mu_s or 0) > 0) and j.pin_radius <= 0:
             raise ModelError("a friction coefficient needs pin_radius > 0 (the friction "
                              "circle radius); give the pin radius", where)
+
+    _check_geometry(mech)
 
     for f in mech.forces:
         where = f"force element {f.name}"
