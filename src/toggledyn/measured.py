@@ -71,33 +71,57 @@ def load_curve(path: str | Path, *, time_unit: str | None = None,
     """Read a two-column CSV (time, travel); units from the header or the options.
 
     ``quantity``: ``"length"`` (travel) or ``"angle"``.  Raises :class:`ModelError` on a
-    missing file, a bad header or unit, non-numeric rows or non-increasing time.
+    missing or unreadable file, a bad header or unit, a row that is not two plain numbers
+    (naming its line and column), non-finite or implausible values and times that do not
+    increase strictly (naming the line).
     """
+    from toggledyn.model.loader import read_text_file
+    from toggledyn.model.units import check_range, plain_number, shown
+
+    if quantity not in ("length", "angle"):
+        raise ModelError(f"quantity must be 'length' or 'angle', got {shown(quantity)}",
+                         "measured curve")
     p = Path(path)
-    where = f"measured curve {p.name}"
+    where = f"measured curve {shown(p.name, 80)[1:-1]}"
+    text = read_text_file(p, "measured curve", encoding="utf-8-sig")
     try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise ModelError(f"file {str(p)!r} not found", where) from None
-    rows = [r for r in csv.reader(text.splitlines()) if r and not r[0].lstrip().startswith("#")]
-    if len(rows) < 3:
+        lines = [(n, r) for n, r in enumerate(csv.reader(text.splitlines()), start=1)
+                 if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    except csv.Error as exc:
+        raise ModelError(f"not a readable CSV file ({exc})", where) from None
+    if len(lines) < 3:
         raise ModelError("needs a header row and at least two data rows", where)
-    header, data = rows[0], rows[1:]
-    if len(header) < 2:
-        raise ModelError("needs two columns: time and travel", where)
+    (_, header), data = lines[0], lines[1:]
+    if len(header) != 2:
+        raise ModelError(f"needs two columns, time and travel; the header has {len(header)}: "
+                         f"{shown(header)}", where + " header")
     _, tu = _unit_of(header[0])
     _, vu = _unit_of(header[1])
     tu = time_unit or tu
     vu = value_unit or vu
-    try:
-        raw = np.array([[float(r[0]), float(r[1])] for r in data])
-    except (ValueError, IndexError):
-        raise ModelError("every data row must hold two numbers (time, travel)", where) from None
     kt = to_si(f"1 {tu}", "time", where + " time unit") if tu else 1.0
     kv = to_si(f"1 {vu}", quantity, where + " travel unit") if vu else 1.0
-    t, v = raw[:, 0] * kt, raw[:, 1] * kv
-    if np.any(np.diff(t) <= 0):
-        raise ModelError("times must increase strictly", where)
+    raw = np.empty((len(data), 2))
+    columns = ("time", "travel")
+    for i, (line, row) in enumerate(data):
+        if len(row) != 2:
+            raise ModelError(f"line {line} has {len(row)} columns, expected 2 (time, travel): "
+                             f"{shown(row)}", where)
+        for c, cell in enumerate(row):
+            w = f"{where} line {line} column {c + 1} ({columns[c]})"
+            magnitude = plain_number(cell)
+            if magnitude is None:
+                raise ModelError(f"every data row must hold two numbers, plain decimals (time, travel; "
+                                 f"units go in the header, e.g. 't [ms]'), got {shown(cell)}",
+                                 w)
+            raw[i, c] = check_range(magnitude * (kt if c == 0 else kv),
+                                    "time" if c == 0 else quantity, w, cell)
+    t, v = raw[:, 0], raw[:, 1]
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise ModelError(f"times must increase strictly: line {data[k][0]} has t = "
+                         f"{t[k]:.6g} s after {t[k - 1]:.6g} s", where)
     return MeasuredCurve(t, v, str(p), quantity)
 
 

@@ -27,7 +27,6 @@ import json
 import math
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,7 @@ from toggledyn.design.execute import PSEUDO_VARIABLES, Evaluator, ModelEvaluator
 from toggledyn.design.store import Row, StudyStore
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism, Prismatic, Revolute
-from toggledyn.model.units import DIMENSIONS, SI_UNITS, to_si
+from toggledyn.model.units import DIMENSIONS, SI_UNITS, plain_number, shown, to_si
 
 SCHEMA_VERSION = 1
 KINDS = ("sweep", "sensitivity", "optimize", "minimum-energy", "montecarlo")
@@ -57,6 +56,10 @@ _VAR_KEYS = {
                    "tolerance", "shape", "sigmas", "unit"},
 }
 _DIST_KEYS = _VAR_KEYS["montecarlo"] - {"path"}
+#: plausible [simulation] settings: (lowest, highest, unit); beyond them a study would
+#: run for hours (a tiny step, a loose tolerance that loses events) or read nonsense
+_SIMULATION_RANGES = {"dt": (1e-6, 1e-2, " s"), "rtol": (1e-13, 1e-3, ""),
+                      "t_end": (1e-6, 100.0, " s")}
 _OPT_METHODS = ("SLSQP", "COBYLA", "COBYQA", "differential_evolution")
 _CLOSING_MODES = ("preload", "stiffness", "force")
 
@@ -273,7 +276,7 @@ class Study:
 # =============================================================================== loading
 def _keys(table: Any, allowed: set[str], where: str, required: Sequence[str] = ()) -> None:
     if not isinstance(table, Mapping):
-        raise StudyError(f"expected a table, got {type(table).__name__} {table!r}", where)
+        raise StudyError(f"expected a table, got {type(table).__name__} {shown(table)}", where)
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise StudyError(f"unknown key(s) {', '.join(unknown)}; allowed: "
@@ -283,21 +286,37 @@ def _keys(table: Any, allowed: set[str], where: str, required: Sequence[str] = (
         raise StudyError(f"missing required key(s) {', '.join(missing)}", where)
 
 
-def _int(value: Any, where: str, least: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < least:
-        raise StudyError(f"expected a whole number >= {least}, got {value!r}", where)
+#: the largest whole number a study setting takes (samples, iterations, seeds)
+_MOST = 10**8
+
+
+def _int(value: Any, where: str, least: int = 1, most: int = _MOST) -> int:
+    if (isinstance(value, bool) or not isinstance(value, int) or value < least
+            or value > most):
+        raise StudyError(f"expected a whole number >= {least} (and at most {most:g}), got "
+                         f"{shown(value)}", where)
     return int(value)
 
 
 def _float(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise StudyError(f"expected a finite number, got {value!r}", where)
+    if (isinstance(value, bool) or not isinstance(value, int | float)
+            or (isinstance(value, int) and abs(value) > 10**18)
+            or not math.isfinite(value)):
+        raise StudyError(f"expected a finite number, got {shown(value)}", where)
     return float(value)
 
 
+def _bool(value: Any, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise StudyError(f"expected true or false (TOML booleans, unquoted), got "
+                         f"{shown(value)}", where)
+    return value
+
+
 def _choice(value: Any, choices: Sequence[str], where: str) -> str:
-    if value not in choices:
-        raise StudyError(f"expected one of {', '.join(map(repr, choices))}, got {value!r}", where)
+    if not isinstance(value, str) or value not in choices:
+        raise StudyError(f"expected one of {', '.join(map(repr, choices))}, got "
+                         f"{shown(value)}", where)
     return str(value)
 
 
@@ -305,22 +324,26 @@ def _str_list(value: Any, where: str) -> tuple[str, ...]:
     if isinstance(value, str):
         value = [value]
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise StudyError(f"expected a list of names, got {value!r}", where)
+        raise StudyError(f"expected a list of names, got {shown(value)}", where)
     return tuple(value)
 
 
 def _resolve_model(model: Any, base: Path, where: str) -> Path:
     from toggledyn.examples import example_names, example_path
 
-    if not isinstance(model, str) or not model:
-        raise StudyError(f"expected a model file path or a bundled example name, got {model!r}",
-                         where)
+    if not isinstance(model, str) or not model or "\0" in model:
+        raise StudyError(f"expected a model file path or a bundled example name, got "
+                         f"{shown(model)}", where)
     p = base / model
-    if p.is_file():
+    try:
+        found = p.is_file()
+    except (OSError, ValueError):
+        found = False
+    if found:
         return p
     if model in example_names():
         return example_path(model)
-    raise StudyError(f"{model!r} is neither a model file (looked in {base}) nor a bundled "
+    raise StudyError(f"{shown(model)} is neither a model file (looked in {base}) nor a bundled "
                      f"example; examples are: {', '.join(example_names())}", where)
 
 
@@ -379,7 +402,7 @@ def _display_unit(unit: Any, dim: str, where: str) -> tuple[str, float]:
             return "deg", math.pi / 180.0
         return SI_UNITS.get(dim, ""), 1.0
     if not isinstance(unit, str):
-        raise StudyError(f"expected a unit such as 'kN/m', got {unit!r}", where)
+        raise StudyError(f"expected a unit such as 'kN/m', got {shown(unit)}", where)
     if unit in ("", "1"):
         return "", 1.0
     return unit, to_si(f"1 {unit}", dim, where)
@@ -390,10 +413,10 @@ def _quantity(value: Any, dim: str, where: str, *, nominal: float | None = None,
     """A number or a quantity with units (SI); with ``allow_percent`` "5%" is that share
     of |nominal|."""
     if allow_percent and isinstance(value, str) and value.strip().endswith("%"):
-        try:
-            pct = float(value.strip()[:-1])
-        except ValueError:
-            raise StudyError(f"cannot read the percentage {value!r}", where) from None
+        pct = plain_number(value.strip()[:-1])
+        if pct is None or not 0 <= pct <= 1000:
+            raise StudyError(f"cannot read the percentage {shown(value)}; write e.g. '5%' "
+                             "(0 to 1000)", where)
         return abs(nominal or 0.0) * pct / 100.0
     try:
         return to_si(value, dim, where)
@@ -433,7 +456,8 @@ def _criteria(raw: Any, registry: Mapping[str, tuple[str, str]], where: str,
 
 def _check_response(name: Any, registry: Mapping[str, tuple[str, str]], where: str) -> None:
     if not isinstance(name, str) or name not in registry:
-        raise StudyError(f"unknown response {name!r}; known: {', '.join(registry)}", where)
+        raise StudyError(f"unknown response {shown(name)}; known: {', '.join(registry)}",
+                         where)
 
 
 def _distribution(t: Mapping[str, Any], dim: str, nominal: float, where: str) -> Distribution:
@@ -506,7 +530,7 @@ def _variables(raw: Any, kind: str, mech: Mechanism, where: str,
         path = t["path"]
         if not isinstance(path, str):
             raise StudyError(f"expected a model path such as 'springs.drive.stiffness', got "
-                             f"{path!r}", f"{w}.path")
+                             f"{shown(path)}", f"{w}.path")
         w = f"{w} ({path})"
         if path in seen:
             raise StudyError("variable given twice", w)
@@ -580,15 +604,10 @@ def load_study(path: str | Path, *, registry: Mapping[str, tuple[str, str]] | No
     ``registry``: response name → (unit, description) known to the evaluator (default
     :data:`toggledyn.design.responses.RESPONSES`).
     """
+    from toggledyn.model.loader import read_toml
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise StudyError(f"study file {str(p)!r} not found") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{p}: not valid TOML: {exc}") from None
+    data = read_toml(p, "study file", StudyError)
     return study_from_dict(data, base_dir=p.parent, source=p, registry=registry)
 
 
@@ -607,8 +626,8 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
     where = str(src) if src is not None else "study"
     _keys(data, _TOP_KEYS, where, ("kind", "model"))
     ver = data.get("schema_version", SCHEMA_VERSION)
-    if ver != SCHEMA_VERSION:
-        raise StudyError(f"schema_version {ver!r} is not supported; this toggledyn reads "
+    if isinstance(ver, bool) or ver != SCHEMA_VERSION:
+        raise StudyError(f"schema_version {shown(ver)} is not supported; this toggledyn reads "
                          f"version {SCHEMA_VERSION}", f"{where}: schema_version")
     kind = _choice(data["kind"], KINDS, f"{where}: kind")
     for table in _KIND_TABLE.values():
@@ -618,17 +637,22 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
                              f"{kind!r} (its settings go in [{_KIND_TABLE[kind]}])", where)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     model_path = _resolve_model(data["model"], base, f"{where}: model")
-    model_text = model_path.read_text(encoding="utf-8")
+    from toggledyn.model.loader import read_text_file
+
+    model_text = read_text_file(model_path, "model file", StudyError)
     from toggledyn.design.execute import cached_model
 
     model = cached_model(model_text, model_path.stem)
     name = data.get("name", src.stem if src is not None else model.name)
     if not isinstance(name, str):
-        raise StudyError(f"expected a text, got {name!r}", f"{where}: name")
+        raise StudyError(f"expected a text, got {shown(name)}", f"{where}: name")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise StudyError(f"expected a text, got {shown(description)}", f"{where}: description")
     operation = data.get("operation")
     if operation is not None:
         if not isinstance(operation, str):
-            raise StudyError(f"expected an operation name, got {operation!r}",
+            raise StudyError(f"expected an operation name, got {shown(operation)}",
                              f"{where}: operation")
         try:
             model.operation(operation)
@@ -655,6 +679,10 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
     if "engine" in simulation:
         _choice(simulation["engine"], ("auto", "tabulated", "coupled"),
                 f"{where}: simulation.engine")
+    for k, (lo, hi, unit) in _SIMULATION_RANGES.items():
+        if k in simulation and not lo <= simulation[k] <= hi:
+            raise StudyError(f"{k} must lie in [{lo:g}, {hi:g}]{unit}, got {simulation[k]:g}"
+                             f"{unit}", f"{where}: simulation.{k}")
 
     # closing springs
     closing = data.get("closing", {})
@@ -686,7 +714,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
         raise StudyError("expected a table of path = value", f"{where}: [set]")
     fixed: dict[str, float] = {}
     for path, v in fixed_raw.items():
-        w = f"{where}: set.{path}"
+        w = f"{where}: set.{shown(path)[1:-1]}"
         _nominal(model, path, w)
         try:
             dim = path_dimension(model, path)
@@ -731,7 +759,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
     study = Study(kind, name, src, str(data["model"]), model_path, model_text, operation,
                   responses, tuple(variables), fixed, simulation, ev["closing_mode"],
                   ev["relaxation_mode"], ev["closing_springs"], config, registry, definition,
-                  digest.hexdigest(), str(data.get("description", "")))
+                  digest.hexdigest(), description)
     for r in study.evaluated_responses:
         _check_response(r, registry, where)
     return study
@@ -802,7 +830,7 @@ def _kind_config(kind: str, t: Any, variables: list[Variable],
                                     f"{where}.fd_scheme"),
                "seed": _int(t.get("seed", 0), f"{where}.seed", 0),
                "popsize": _int(t.get("popsize", 8), f"{where}.popsize"),
-               "polish": bool(t.get("polish", False)),
+               "polish": _bool(t.get("polish", False), f"{where}.polish"),
                "active_tol": _float(t.get("active_tol", 1e-3), f"{where}.active_tol"),
                "feasibility_tol": _float(t.get("feasibility_tol", 1e-6),
                                          f"{where}.feasibility_tol"),

@@ -116,7 +116,24 @@ def _check_field(obj: Any, fld: str | None, path: str) -> str:
 
 
 def get_value(mech: Mechanism, path: str) -> float:
-    """The current value (SI) of the number at ``path``."""
+    """The current value (SI) of the number at ``path``; a path that names no number of
+    the model (a text field, a component out of range) is a :class:`ModelError`."""
+    if not isinstance(path, str):
+        raise ModelError(f"expected a path such as 'springs.drive.stiffness', got "
+                         f"{type(path).__name__}", "design variable")
+    try:
+        value = _get_value(mech, path)
+    except (IndexError, KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, ModelError):
+            raise
+        raise ModelError(f"{path[:80]!r} names no number of the model (a text field, a "
+                         "table or a component out of range); write e.g. "
+                         "'springs.drive.stiffness' or 'bodies.crank.points.B[0]'",
+                         "design variable") from None
+    return value
+
+
+def _get_value(mech: Mechanism, path: str) -> float:
     table, name, fld, sub, idx = _split(path)
     if table == "gravity":
         return float(mech.gravity[idx if idx is not None else 1])

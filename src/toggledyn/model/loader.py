@@ -405,7 +405,7 @@ def _contact_stiffness(value: Any, n: float, where: str) -> float:
             return check_range(magnitude, "dimensionless", where, value, largest)
         try:
             si = float(registry().Quantity(magnitude, units).to(f"N / m ** {n}").magnitude)
-        except Exception:  # noqa: BLE001 - pint: dimensionality errors and overflow
+        except Exception:
             raise ModelError(f"cannot read {shown(value)} as {expected}", where) from None
         return check_range(si, "dimensionless", where, value, largest)
     return to_si(value, "dimensionless", where, largest=largest)

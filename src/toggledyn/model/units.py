@@ -101,11 +101,18 @@ _ANGLE_POWERS: dict[str, tuple[int, ...]] = {
     "rotational_damping": (0, -1)}
 
 
+def plain_number(text: str) -> float | None:
+    """``text`` as a float if it is one plain decimal number (no ``nan``, ``inf``, ``1_0``,
+    decimal comma or absurd digit count), else None."""
+    text = text.strip()
+    return float(text) if len(text) <= MAX_TEXT and _NUMBER_RE.fullmatch(text) else None
+
+
 def shown(value: Any, limit: int = 60) -> str:
     """``repr(value)`` cut to about ``limit`` characters, for error messages."""
     try:
         text = repr(value)
-    except Exception:  # noqa: BLE001 - any object must be describable
+    except Exception:
         text = f"<{type(value).__name__}>"
     if len(text) > limit:
         text = f"{text[:limit - 15]}... ({len(text)} characters)"
@@ -147,7 +154,7 @@ def parse_quantity(value: str, expected: str, where: str) -> tuple[float, Any]:
                         f"decimal point, not comma); expected {expected}", where)
     try:
         units = registry().Unit(unit)
-    except Exception as exc:  # noqa: BLE001 - pint raises several types for bad text
+    except Exception as exc:
         raise UnitError(f"cannot read the unit {shown(unit)} of {shown(value)} "
                         f"({exc.__class__.__name__}); expected {expected}", where) from None
     return magnitude, units
