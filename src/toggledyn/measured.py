@@ -111,9 +111,9 @@ def load_curve(path: str | Path, *, time_unit: str | None = None,
             w = f"{where} line {line} column {c + 1} ({columns[c]})"
             magnitude = plain_number(cell)
             if magnitude is None:
-                raise ModelError(f"every data row must hold two numbers, plain decimals (time, travel; "
-                                 f"units go in the header, e.g. 't [ms]'), got {shown(cell)}",
-                                 w)
+                raise ModelError("every data row must hold two numbers, plain decimals "
+                                 "(time, travel; units go in the header, e.g. 't [ms]'), got "
+                                 f"{shown(cell)}", w)
             raw[i, c] = check_range(magnitude * (kt if c == 0 else kv),
                                     "time" if c == 0 else quantity, w, cell)
     t, v = raw[:, 0], raw[:, 1]
