@@ -61,9 +61,15 @@ class CurveComparison:
                 "max_abs": self.max_abs, "t_at_max_s": self.t_at_max, "shift_s": self.shift}
 
 
-def _unit_of(header: str) -> tuple[str, str | None]:
+def _unit_of(header: str, where: str) -> tuple[str, str | None]:
+    """(name, unit or None) of a header cell ``name [unit]`` or ``name (unit)``."""
     m = _UNIT.match(header)
-    return (m.group(1), m.group(2)) if m else (header.strip(), None)
+    if m:
+        return m.group(1), m.group(2).strip()
+    if any(c in header for c in "[]()"):
+        raise ModelError(f"cannot read the unit in the header cell {header[:60]!r}; write "
+                         "e.g. 't [ms]' or 'travel (mm)'", where)
+    return header.strip(), None
 
 
 def load_curve(path: str | Path, *, time_unit: str | None = None,
@@ -95,12 +101,12 @@ def load_curve(path: str | Path, *, time_unit: str | None = None,
     if len(header) != 2:
         raise ModelError(f"needs two columns, time and travel; the header has {len(header)}: "
                          f"{shown(header)}", where + " header")
-    _, tu = _unit_of(header[0])
-    _, vu = _unit_of(header[1])
+    _, tu = _unit_of(header[0], where + " header")
+    _, vu = _unit_of(header[1], where + " header")
     tu = time_unit or tu
     vu = value_unit or vu
-    kt = to_si(f"1 {tu}", "time", where + " time unit") if tu else 1.0
-    kv = to_si(f"1 {vu}", quantity, where + " travel unit") if vu else 1.0
+    kt = to_si(f"1 {tu}", "time", where + " header, time unit") if tu else 1.0
+    kv = to_si(f"1 {vu}", quantity, where + " header, travel unit") if vu else 1.0
     raw = np.empty((len(data), 2))
     columns = ("time", "travel")
     for i, (line, row) in enumerate(data):

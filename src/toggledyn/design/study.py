@@ -403,7 +403,11 @@ def _display_unit(unit: Any, dim: str, where: str) -> tuple[str, float]:
         return SI_UNITS.get(dim, ""), 1.0
     if not isinstance(unit, str):
         raise StudyError(f"expected a unit such as 'kN/m', got {shown(unit)}", where)
-    if unit in ("", "1"):
+    if unit.strip() in ("", "1"):
+        if dim != "dimensionless":
+            raise StudyError(f"a {dim.replace('_', ' ')} needs a display unit such as "
+                             f"'{SI_UNITS.get(dim, '')}' (or no unit key: SI), got "
+                             f"{shown(unit)}", where)
         return "", 1.0
     return unit, to_si(f"1 {unit}", dim, where)
 
@@ -531,7 +535,7 @@ def _variables(raw: Any, kind: str, mech: Mechanism, where: str,
         if not isinstance(path, str):
             raise StudyError(f"expected a model path such as 'springs.drive.stiffness', got "
                              f"{shown(path)}", f"{w}.path")
-        w = f"{w} ({path})"
+        w = f"{w} ({shown(path)[1:-1]})"
         if path in seen:
             raise StudyError("variable given twice", w)
         seen.add(path)

@@ -281,7 +281,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
         _keys(h, {"output", "min", "max", "restitution", "rest_speed", "wave_speed", "radius",
                   "latch"}, {"output"}, w)
         out = _str(h["output"], w + ".output")
-        dim = _channel_dimension(out, "angle", "angular_velocity", forces, joint_kinds)
+        dim = _channel(out, "angle", "angular_velocity", forces, joint_kinds, w + ".output")
         coord_dim = dim
         if out == "theta":
             raise ModelError("a hard stop on 'theta' depends on the operation; name the "
@@ -319,6 +319,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
     for k, o in enumerate(_array(data.get("operations", []), "operations",
                                  "[[operations]] tables")):
         w = f"operations[{k}]"
+        if isinstance(o, Mapping) and isinstance(o.get("name"), str):
+            w = f"operations.{shown(o['name'])[1:-1]}"
         _keys(o, {"name", "coordinate", "theta0", "omega0", "t_end", "offset", "locked", "stops",
                   "description", "output", "assemblies", "start"},
               {"name", "coordinate", "theta0"}, w)
@@ -336,7 +338,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
             _keys(st, {"output", "value", "direction", "terminal", "name"}, {"output", "value"}, ws)
             out = _str(st["output"], ws + ".output")
             stops.append(StopCondition(
-                out, to_si(st["value"], _channel_dimension(out, cdim, vdim, forces, joint_kinds),
+                out, to_si(st["value"], _channel(out, cdim, vdim, forces, joint_kinds,
+                                                 f"operation {o['name']}: {ws}.output"),
                            ws + ".value"),
                 direction=_direction(st.get("direction", 0), ws + ".direction"),
                 terminal=_bool(st.get("terminal", True), ws + ".terminal"),
@@ -438,6 +441,15 @@ def _bad_row(where: str, k: int) -> tuple[float, float]:
     raise ModelError("each table row must be [deflection, force]", f"{where}.table[{k}]")
 
 
+def _channel(out: str, cdim: str, vdim: str, forces: list[ForceElement],
+             joints: Mapping[str, Joint], where: str) -> str:
+    """The dimension of channel ``out``; an unknown channel is an error at ``where``."""
+    try:
+        return _channel_dimension(out, cdim, vdim, forces, joints)
+    except ModelError as exc:
+        raise ModelError(str(exc), where) from None
+
+
 def _channel_dimension(out: str, cdim: str, vdim: str, forces: list[ForceElement],
                        joints: Mapping[str, Joint]) -> str:
     parts = out.split(".")
@@ -457,4 +469,8 @@ def _channel_dimension(out: str, cdim: str, vdim: str, forces: list[ForceElement
         return "torque" if rot else "force"
     if parts[0] == "joint" and len(parts) == 3 and parts[1] in joints:
         return "length" if isinstance(joints[parts[1]], Prismatic) else "angle"
-    return "dimensionless"  # an unknown channel: the mechanism check names it
+    if parts[0] in ("theta", "omega", "body", "point", "spring", "joint"):
+        return "dimensionless"  # a malformed channel of a known kind: the check names it
+    raise ModelError(f"unknown output {shown(out)}; channels are theta, omega, "
+                     "body.NAME.angle|x|y, point.BODY.POINT.x|y, spring.NAME.length|force, "
+                     "joint.NAME.coordinate")

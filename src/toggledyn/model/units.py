@@ -240,6 +240,7 @@ def to_si(value: Any, dimension: str, where: str, *, largest: float | None = Non
         out = value
     elif isinstance(value, str):
         magnitude, units = parse_quantity(value, expected, where)
+        check_range(magnitude, "dimensionless", where, value, math.inf)  # a denormal typed
         if units is None:  # a bare number written as text is SI, like a plain number
             out = magnitude
         elif dimension == "dimensionless":
@@ -261,6 +262,8 @@ def to_si(value: Any, dimension: str, where: str, *, largest: float | None = Non
                 out = float(registry().Quantity(magnitude, units).to(target).magnitude)
             except (OverflowError, ArithmeticError):
                 out = math.inf
+            if out == 0.0 and magnitude != 0.0:  # underflow in the conversion
+                out = math.copysign(PLAUSIBLE_MIN / 2, magnitude)
     else:
         raise UnitError(f"expected {expected} (a number, or a string with units), got "
                         f"{type(value).__name__} {shown(value)}", where)

@@ -297,6 +297,8 @@ def check_mechanism(mech: Mechanism) -> None:
             raise ModelError("rest_speed must be > 0", where)
         if hs.wave_speed is not None and hs.wave_speed <= 0:
             raise ModelError("wave_speed must be > 0 m/s", where)
+        if hs.radius is not None and not hs.radius > 0:
+            raise ModelError(f"radius must be > 0 m, got {hs.radius!r}", where + ".radius")
 
     for c in mech.contacts:
         where = f"contact {c.name}"
