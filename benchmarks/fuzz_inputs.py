@@ -324,7 +324,10 @@ def m_text_to_number(rng: random.Random, b: Base) -> Mutant | None:
 @mutation("model", "study")
 def m_empty_text(rng: random.Random, b: Base) -> Mutant | None:
     p = _pick(rng, b, lambda p, v: isinstance(v, str) and field_of(p) not in TEXT_FREE)
-    return p and _doc_mutant("empty_text", b, p, rng.choice(["", " ", "\t"]), True)
+    if p is None:
+        return None
+    value = rng.choice(["", " ", "\t"])
+    return _doc_mutant("empty_text", b, p, value, field_of(p) != "role" or value != "")
 
 
 @mutation("model", "study")
@@ -1048,7 +1051,7 @@ def main(argv: list[str] | None = None) -> int:
         if cls == "ok":
             cls = "misread" if m.must_fail else "accepted"
         named = _names(msg, m) if cls == "clean" else None
-        results[i] = Outcome(cls, msg, named, secs)
+        results[i] = Outcome(cls, msg if cls != "clean" else msg[:5000], named, secs)
         if len(results) % 500 == 0:
             print(f"  {len(results)} / {len(cases)} cases, {time.perf_counter() - t0:.0f} s",
                   file=sys.stderr, flush=True)
@@ -1120,6 +1123,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {key} ({len(bad[key])}):")
             for line in bad[key][:args.show]:
                 print(f"    {line}")
+    long = [o for o in results.values() if o.cls == "clean" and len(o.message) > 1000]
+    print(f"\nClean errors longer than 1000 characters: {len(long)}")
+    for o in long[:args.show]:
+        print(f"    {o.message[:160]}... ({len(o.message)} characters)")
     unnamed = [(cases[i][0], cases[i][2], o.message) for i, o in results.items()
                if o.named is False]
     if unnamed:

@@ -38,7 +38,14 @@ from toggledyn.design.execute import PSEUDO_VARIABLES, Evaluator, ModelEvaluator
 from toggledyn.design.store import Row, StudyStore
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism, Prismatic, Revolute
-from toggledyn.model.units import DIMENSIONS, SI_UNITS, plain_number, shown, to_si
+from toggledyn.model.units import (
+    DIMENSIONS,
+    PLAUSIBLE_MIN,
+    SI_UNITS,
+    plain_number,
+    shown,
+    to_si,
+)
 
 SCHEMA_VERSION = 1
 KINDS = ("sweep", "sensitivity", "optimize", "minimum-energy", "montecarlo")
@@ -303,6 +310,9 @@ def _float(value: Any, where: str) -> float:
             or (isinstance(value, int) and abs(value) > 10**18)
             or not math.isfinite(value)):
         raise StudyError(f"expected a finite number, got {shown(value)}", where)
+    if value != 0 and abs(value) < PLAUSIBLE_MIN:
+        raise StudyError(f"{shown(value)} is too small to be meant (non-zero and below "
+                         f"{PLAUSIBLE_MIN:g}); write 0 or check the exponent", where)
     return float(value)
 
 

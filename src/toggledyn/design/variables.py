@@ -118,9 +118,11 @@ def _check_field(obj: Any, fld: str | None, path: str) -> str:
 def get_value(mech: Mechanism, path: str) -> float:
     """The current value (SI) of the number at ``path``; a path that names no number of
     the model (a text field, a component out of range) is a :class:`ModelError`."""
-    if not isinstance(path, str):
+    if not isinstance(path, str) or len(path) > 200:
         raise ModelError(f"expected a path such as 'springs.drive.stiffness', got "
-                         f"{type(path).__name__}", "design variable")
+                         f"{type(path).__name__} {str(path)[:60]!r}"
+                         + (f" ({len(path)} characters)" if isinstance(path, str) else ""),
+                         "design variable")
     try:
         value = _get_value(mech, path)
     except (IndexError, KeyError, TypeError, ValueError) as exc:

@@ -115,7 +115,8 @@ def shown(value: Any, limit: int = 60) -> str:
     except Exception:
         text = f"<{type(value).__name__}>"
     if len(text) > limit:
-        text = f"{text[:limit - 15]}... ({len(text)} characters)"
+        n = len(value) if isinstance(value, str) else len(text)
+        text = f"{text[:limit - 15]}... ({n} characters)"
     return text
 
 
