@@ -414,6 +414,7 @@ class Mechanism:
     def operation(self, name: str | None = None) -> Operation:
         """The operation called ``name`` (the first one when ``name`` is None)."""
         from toggledyn.errors import ModelError
+        from toggledyn.model.units import shown
 
         if not self.operations:
             raise ModelError("the model declares no operation; add an [[operations]] table",
@@ -424,4 +425,4 @@ class Mechanism:
             if op.name == name:
                 return op
         known = ", ".join(o.name for o in self.operations)
-        raise ModelError(f"no operation named {name!r}; the model has: {known}", self.name)
+        raise ModelError(f"no operation named {shown(name)}; the model has: {known}", self.name)

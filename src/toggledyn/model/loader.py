@@ -65,10 +65,13 @@ def _vec(value: Any, dim: str, where: str, n: int = 2) -> tuple[float, ...]:
     return tuple(to_si(v, dim, f"{where}[{k}]") for k, v in enumerate(value))
 
 
-def _str(value: Any, where: str, example: str = "crank.B") -> str:
+def _str(value: Any, where: str, example: str = "crank.B", longest: int = 200) -> str:
     if not isinstance(value, str):
         raise ModelError(f"expected a text such as {example!r}, got {type(value).__name__} "
                          f"{shown(value)}", where)
+    if len(value) > longest:
+        raise ModelError(f"expected a text of at most {longest} characters such as "
+                         f"{example!r}, got {shown(value)}", where)
     return value
 
 
@@ -82,7 +85,18 @@ def _table(data: Mapping[str, Any], key: str, where: str, example: str) -> Mappi
     if not isinstance(value, Mapping):
         raise ModelError(f"expected a table of named entries such as {example}, got "
                          f"{type(value).__name__} {shown(value)}", where)
+    _names(value, where)
     return value
+
+
+def _names(table: Mapping[str, Any], where: str) -> None:
+    """Names (keys) of a table of elements are short: they are echoed in messages."""
+    from toggledyn.model.validation import MAX_NAME
+
+    for k in table:
+        if len(k) > MAX_NAME:
+            raise ModelError(f"names may have at most {MAX_NAME} characters, got "
+                             f"{shown(k)}", where)
 
 
 def _array(value: Any, where: str, example: str) -> list[Any]:
@@ -158,7 +172,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
         raise ModelError(f"schema_version {shown(ver)} is not supported; this toggledyn reads "
                          f"version {SCHEMA_VERSION}", "model.schema_version")
     name = _str(data.get("name", default_name), "model.name", "my-mechanism")
-    description = _str(data.get("description", ""), "model.description", "a toggle clamp")
+    description = _str(data.get("description", ""), "model.description", "a toggle clamp",
+                       longest=10_000)
     gravity = _vec(data["gravity"], "acceleration", "gravity") if "gravity" in data else (0.0, 0.0)
     ground = {k: _vec(v, "length", f"ground.{k}")
               for k, v in _table(data, "ground", "ground", "[ground] A = ['0 mm', '0 mm']").items()}
@@ -178,6 +193,7 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
         pts = b.get("points", {})
         if not isinstance(pts, Mapping):
             raise ModelError("points must be a table of name = [x, y]", w + ".points")
+        _names(pts, w + ".points")
         bodies.append(Body(
             name=bname, mass=to_si(b["mass"], "mass", w + ".mass"),
             inertia=to_si(b["inertia"], "inertia", w + ".inertia"),
@@ -369,7 +385,8 @@ def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mec
                          for i, b in enumerate(_array(o.get("locked", []), w + ".locked",
                                                       "['latch']"))),
             stops=tuple(stops),
-            description=_str(o.get("description", ""), w + ".description", "close the clamp"),
+            description=_str(o.get("description", ""), w + ".description", "close the clamp",
+                             longest=10_000),
             output=_str(o["output"], w + ".output") if "output" in o else None,
             assemblies=tuple(assemblies),
             start=_str(o.get("start", "previous"), w + ".start", "previous")))  # type: ignore[arg-type]

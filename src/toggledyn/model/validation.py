@@ -13,6 +13,7 @@ import math
 from typing import TYPE_CHECKING
 
 from toggledyn.errors import ModelError
+from toggledyn.model.units import shown
 
 #: set while checking a variant whose point references are those of an already checked
 #: model (a design of a study: only values change), so they are not looked up again
@@ -25,14 +26,14 @@ if TYPE_CHECKING:
 
 def _finite(value: float, where: str) -> None:
     if not math.isfinite(value):
-        raise ModelError(f"value {value!r} is not finite", where)
+        raise ModelError(f"value {shown(value)} is not finite", where)
 
 
 def split_ref(ref: str, where: str) -> tuple[str, str]:
     """Split ``"body.point"`` into its parts, with a clear error for other text."""
     if not isinstance(ref, str) or ref.count(".") != 1 or ref.startswith(".") or ref.endswith("."):
         raise ModelError(
-            f"point reference {ref!r} must be written 'body.point' (or 'ground.point')", where
+            f"point reference {shown(ref)} must be written 'body.point' (or 'ground.point')", where
         )
     body, point = ref.split(".")
     return body, point
@@ -49,19 +50,24 @@ def check_point(mech: Mechanism, ref: str, where: str) -> None:
         if point not in mech.ground:
             known = ", ".join(sorted(mech.ground)) or "none"
             raise ModelError(
-                f"unknown ground point {point!r} in {ref!r}; ground points are: {known}", where
+                f"unknown ground point {shown(point)} in {shown(ref)}; ground points are: "
+                f"{known}", where
             )
         return
     names = {b.name: b for b in mech.bodies}
     if body not in names:
         known = ", ".join(sorted(names)) or "none"
-        raise ModelError(f"unknown body {body!r} in {ref!r}; bodies are: {known}", where)
+        raise ModelError(f"unknown body {shown(body)} in {shown(ref)}; bodies are: {known}", where)
     if point != "cg" and point not in names[body].points:
         known = ", ".join(sorted(names[body].points)) or "none"
         raise ModelError(
-            f"body {body!r} has no point {point!r}; its points are: {known} (and 'cg')", where
+            f"body {shown(body)} has no point {shown(point)}; its points are: {known} "
+            "(and 'cg')", where
         )
 
+
+#: The longest name of a body, joint or force element.
+MAX_NAME = 100
 
 #: The range of friction coefficients (mu, mu_static) a joint may have.
 MU_RANGE = (0.0, 1.5)
@@ -141,13 +147,16 @@ def check_mechanism(mech: Mechanism) -> None:
     for kind, items in groups:
         for item in items:
             if not item.name or not isinstance(item.name, str):
-                raise ModelError(f"every {kind} needs a non-empty name", f"{kind} {item!r}")
+                raise ModelError(f"every {kind} needs a non-empty name", f"{kind} {shown(item)}")
+            if len(item.name) > MAX_NAME:
+                raise ModelError(f"names may have at most {MAX_NAME} characters, got "
+                                 f"{shown(item.name)}", f"{kind} {shown(item.name, 40)}")
             if "." in item.name:
-                raise ModelError(f"names may not contain '.', got {item.name!r}",
+                raise ModelError(f"names may not contain '.', got {shown(item.name)}",
                                  f"{kind} {item.name}")
             if item.name in seen:
                 raise ModelError(
-                    f"duplicate name {item.name!r}: already used by a {seen[item.name]}; "
+                    f"duplicate name {shown(item.name)}: already used by a {seen[item.name]}; "
                     "names of bodies, joints and force elements must be unique",
                     f"{kind} {item.name}",
                 )
@@ -169,11 +178,11 @@ def check_mechanism(mech: Mechanism) -> None:
                 _finite(v, f"{where}.points.{pname}")
         if b.mass <= 0:
             raise ModelError(
-                f"mass must be > 0 kg, got {b.mass!r}; give the link's real mass "
+                f"mass must be > 0 kg, got {shown(b.mass)}; give the link's real mass "
                 "(a small value for a nearly massless link)", where)
         if b.inertia < 0:
             raise ModelError(
-                f"centroidal inertia must be >= 0 kg*m^2, got {b.inertia!r}", where)
+                f"centroidal inertia must be >= 0 kg*m^2, got {shown(b.inertia)}", where)
 
     joints = {j.name: j for j in mech.joints}
     for j in mech.joints:
@@ -186,7 +195,7 @@ def check_mechanism(mech: Mechanism) -> None:
             for v in (j.pin_radius, j.mu):
                 _finite(v, where)
             if j.pin_radius < 0:
-                raise ModelError(f"pin_radius must be >= 0 m, got {j.pin_radius!r}", where)
+                raise ModelError(f"pin_radius must be >= 0 m, got {shown(j.pin_radius)}", where)
         elif isinstance(j, Prismatic):
             check_point(mech, j.guide, where + ".guide")
             check_point(mech, j.slider, where + ".slider")
@@ -195,7 +204,7 @@ def check_mechanism(mech: Mechanism) -> None:
             if math.hypot(*j.axis) < 1e-12:
                 raise ModelError("axis must be a non-zero vector, e.g. [1, 0]", where)
             if j.length < 0:
-                raise ModelError(f"length must be >= 0 m, got {j.length!r}", where)
+                raise ModelError(f"length must be >= 0 m, got {shown(j.length)}", where)
         else:
             raise ModelError(f"unknown joint type {type(j).__name__}", where)
         mu_s = j.mu_static
@@ -203,11 +212,11 @@ def check_mechanism(mech: Mechanism) -> None:
             if mu is not None and not (MU_RANGE[0] <= mu <= MU_RANGE[1]):
                 raise ModelError(
                     f"{label} must lie in [{MU_RANGE[0]:g}, {MU_RANGE[1]:g}] (dry friction "
-                    f"coefficients of machine elements are about 0.05 to 0.8), got {mu!r}; "
+                    f"coefficients of machine elements are about 0.05 to 0.8), got {shown(mu)}; "
                     "beyond it the friction-coupled motion is indeterminate (self-locking)",
                     f"{where}.{label}")
         if j.viscous < 0:
-            raise ModelError(f"viscous must be >= 0, got {j.viscous!r}", where + ".viscous")
+            raise ModelError(f"viscous must be >= 0, got {shown(j.viscous)}", where + ".viscous")
         if isinstance(j, Revolute) and (j.mu > 0 or (mu_s or 0) > 0) and j.pin_radius <= 0:
             raise ModelError("a friction coefficient needs pin_radius > 0 (the friction "
                              "circle radius); give the pin radius", where)
@@ -222,19 +231,19 @@ def check_mechanism(mech: Mechanism) -> None:
             check_point(mech, f.b, where + ".b")
             _finite(f.stiffness, where)
             if f.stiffness < 0:
-                raise ModelError(f"stiffness must be >= 0 N/m, got {f.stiffness!r}", where)
+                raise ModelError(f"stiffness must be >= 0 N/m, got {shown(f.stiffness)}", where)
             if f.mode not in ("both", "tension", "compression"):
                 raise ModelError(
-                    f"mode must be 'both', 'tension' or 'compression', got {f.mode!r}", where)
+                    f"mode must be 'both', 'tension' or 'compression', got {shown(f.mode)}", where)
             if f.gap < 0:
-                raise ModelError(f"gap must be >= 0 m, got {f.gap!r}", where)
+                raise ModelError(f"gap must be >= 0 m, got {shown(f.gap)}", where)
             if f.role not in ("", "closing", "opening", "contact"):
                 raise ModelError(f"role must be 'closing', 'opening', 'contact' or empty, got "
-                                 f"{f.role!r}", where)
+                                 f"{shown(f.role)}", where)
             if (f.free_length is None) == (f.preload is None):
                 raise ModelError("give exactly one of free_length and preload", where)
             if f.free_length is not None and f.free_length < 0:
-                raise ModelError(f"free_length must be >= 0 m, got {f.free_length!r}", where)
+                raise ModelError(f"free_length must be >= 0 m, got {shown(f.free_length)}", where)
             if f.preload is not None and f.mode != "both" and f.preload < 0:
                 raise ModelError(
                     f"preload of a {f.mode} spring is a force magnitude and must be >= 0 N", where)
@@ -251,30 +260,31 @@ def check_mechanism(mech: Mechanism) -> None:
             kind = "torsion spring" if isinstance(f, TorsionSpring) else "rotary damper"
             where = f"{kind} {f.name}"
             if f.joint not in joints:
-                raise ModelError(f"unknown joint {f.joint!r}", where)
+                raise ModelError(f"unknown joint {shown(f.joint)}", where)
             if not isinstance(joints[f.joint], Revolute):
-                raise ModelError(f"joint {f.joint!r} must be revolute", where)
+                raise ModelError(f"joint {shown(f.joint)} must be revolute", where)
             if isinstance(f, TorsionSpring):
                 if f.stiffness <= 0:
-                    raise ModelError(f"stiffness must be > 0 N*m/rad, got {f.stiffness!r}", where)
+                    raise ModelError(f"stiffness must be > 0 N*m/rad, got "
+                                     f"{shown(f.stiffness)}", where)
                 if (f.free_angle is None) == (f.preload is None):
                     raise ModelError("give exactly one of free_angle and preload", where)
             elif f.damping < 0:
-                raise ModelError(f"damping must be >= 0, got {f.damping!r}", where)
+                raise ModelError(f"damping must be >= 0, got {shown(f.damping)}", where)
         elif isinstance(f, Force):
             check_point(mech, f.point, where + ".point")
         elif isinstance(f, Torque):
             if f.body not in {b.name for b in mech.bodies}:
-                raise ModelError(f"unknown body {f.body!r}", where)
+                raise ModelError(f"unknown body {shown(f.body)}", where)
             known = {b.name for b in mech.bodies} | {GROUND}
             if f.reaction is not None and f.reaction not in known:
-                raise ModelError(f"unknown reaction body {f.reaction!r}", where)
+                raise ModelError(f"unknown reaction body {shown(f.reaction)}", where)
         elif isinstance(f, Damper):
             where = f"damper {f.name}"
             check_point(mech, f.a, where + ".a")
             check_point(mech, f.b, where + ".b")
             if f.damping < 0:
-                raise ModelError(f"damping must be >= 0 N*s/m, got {f.damping!r}", where)
+                raise ModelError(f"damping must be >= 0 N*s/m, got {shown(f.damping)}", where)
         else:
             raise ModelError(f"unknown force element type {type(f).__name__}", where)
 
@@ -283,7 +293,7 @@ def check_mechanism(mech: Mechanism) -> None:
     for hs in mech.hard_stops:
         where = f"hard stop {hs.name}"
         if hs.name in seen:
-            raise ModelError(f"duplicate name {hs.name!r}", where)
+            raise ModelError(f"duplicate name {shown(hs.name)}", where)
         ch = parse_output(mech, hs.output, f"{where}.output")
         if ch.kind == "omega" or (ch.kind == "spring" and ch.args[1] == "force"):
             raise ModelError("a stop must act on a position channel (theta, a joint "
@@ -292,18 +302,18 @@ def check_mechanism(mech: Mechanism) -> None:
         if (hs.min is None) == (hs.max is None):
             raise ModelError("give exactly one of min and max", where)
         if not 0.0 <= hs.restitution <= 1.0:
-            raise ModelError(f"restitution must be in [0, 1], got {hs.restitution!r}", where)
+            raise ModelError(f"restitution must be in [0, 1], got {shown(hs.restitution)}", where)
         if hs.rest_speed <= 0:
             raise ModelError("rest_speed must be > 0", where)
         if hs.wave_speed is not None and hs.wave_speed <= 0:
             raise ModelError("wave_speed must be > 0 m/s", where)
         if hs.radius is not None and not hs.radius > 0:
-            raise ModelError(f"radius must be > 0 m, got {hs.radius!r}", where + ".radius")
+            raise ModelError(f"radius must be > 0 m, got {shown(hs.radius)}", where + ".radius")
 
     for c in mech.contacts:
         where = f"contact {c.name}"
         if c.name in seen or "." in c.name:
-            raise ModelError(f"duplicate or malformed name {c.name!r} (names are unique and "
+            raise ModelError(f"duplicate or malformed name {shown(c.name)} (names are unique and "
                              "contain no '.')", where)
         seen[c.name] = "contact"
         check_point(mech, c.a, where + ".a")
@@ -311,25 +321,25 @@ def check_mechanism(mech: Mechanism) -> None:
         for v in (c.stiffness, c.exponent, c.restitution, c.clearance, c.rest_speed):
             _finite(v, where)
         if not c.stiffness > 0:
-            raise ModelError(f"stiffness must be > 0 N/m^n, got {c.stiffness!r}", where)
+            raise ModelError(f"stiffness must be > 0 N/m^n, got {shown(c.stiffness)}", where)
         if not 1.0 <= c.exponent <= 3.0:
-            raise ModelError(f"exponent must be in [1, 3] (1.5 for Hertz), got {c.exponent!r}",
+            raise ModelError(f"exponent must be in [1, 3] (1.5 for Hertz), got {shown(c.exponent)}",
                              where)
         if c.law not in ("hunt-crossley", "lankarani-nikravesh", "flores"):
             raise ModelError(f"law must be 'hunt-crossley', 'lankarani-nikravesh' or 'flores', "
-                             f"got {c.law!r}", where)
+                             f"got {shown(c.law)}", where)
         lo = 0.0 if c.law != "flores" else 1e-3
         if not lo <= c.restitution <= 1.0:
             raise ModelError(f"restitution must be in [{lo:g}, 1] for the {c.law} law, got "
-                             f"{c.restitution!r}" + ("; for a plastic touch use a hard stop "
+                             f"{shown(c.restitution)}" + ("; for a plastic touch use a hard stop "
                                                     "with restitution 0" if lo else ""), where)
         if c.rest_speed <= 0:
             raise ModelError("rest_speed must be > 0 m/s", where)
         if c.axis is not None:
             n = math.hypot(*c.axis)
             if not abs(n - 1.0) < 1e-9:
-                raise ModelError(f"axis must be a unit vector, got {c.axis!r} (length {n:.6g})",
-                                 where)
+                raise ModelError(f"axis must be a unit vector, got {shown(c.axis)} "
+                                 f"(length {n:.6g})", where)
 
     op_names: set[str] = set()
     for op in mech.operations:
@@ -340,15 +350,16 @@ def check_mechanism(mech: Mechanism) -> None:
         if op.coordinate not in joints:
             known = ", ".join(joints) or "none"
             raise ModelError(
-                f"coordinate must name a joint, got {op.coordinate!r}; joints are: {known}", where)
+                f"coordinate must name a joint, got {shown(op.coordinate)}; joints are: "
+                f"{known}", where)
         for v in (op.theta0, op.omega0, op.t_end, op.offset):
             _finite(v, where)
         if op.t_end <= 0:
-            raise ModelError(f"t_end must be > 0 s, got {op.t_end!r}", where)
+            raise ModelError(f"t_end must be > 0 s, got {shown(op.t_end)}", where)
         bodies = {b.name for b in mech.bodies}
         for lb in op.locked:
             if lb not in bodies:
-                raise ModelError(f"locked body {lb!r} is not a body of the model", where)
+                raise ModelError(f"locked body {shown(lb)} is not a body of the model", where)
         if op.output is not None:
             parse_output(mech, op.output, f"{where}.output")
         for s in op.stops:
@@ -358,11 +369,12 @@ def check_mechanism(mech: Mechanism) -> None:
         for a in op.assemblies:
             if a.coordinate not in joints:
                 raise ModelError(f"assembly coordinate must name a joint, got "
-                                 f"{a.coordinate!r}", where + ".assemblies")
+                                 f"{shown(a.coordinate)}", where + ".assemblies")
             for v in (a.omega0, a.offset) + ((a.theta0,) if a.theta0 is not None else ()):
                 _finite(v, where + ".assemblies")
         if op.start not in ("previous", "declared"):
-            raise ModelError(f"start must be 'previous' or 'declared', got {op.start!r}", where)
+            raise ModelError(f"start must be 'previous' or 'declared', got "
+                             f"{shown(op.start)}", where)
     if mech.breaker is not None:
         br = mech.breaker
         where = "breaker"
@@ -375,15 +387,16 @@ def check_mechanism(mech: Mechanism) -> None:
                 raise ModelError("travel must be a position channel of the moving contact, "
                                  "e.g. 'joint.NAME.coordinate'", f"{where}.poles.{pole.name}")
             if pole.touch not in touch_names:
-                raise ModelError(f"touch must name a contact or hard stop, got {pole.touch!r}; "
+                raise ModelError("touch must name a contact or hard stop, got "
+                                 f"{shown(pole.touch)}; "
                                  f"there are: {', '.join(sorted(touch_names)) or 'none'}",
                                  f"{where}.poles.{pole.name}.touch")
         for label, opname in (("closing", br.closing), ("opening", br.opening)):
             if opname is not None and opname not in op_names:
-                raise ModelError(f"{label} operation {opname!r} is not an operation of the "
+                raise ModelError(f"{label} operation {shown(opname)} is not an operation of the "
                                  f"model; operations: {', '.join(sorted(op_names))}", where)
         for label, win in (("closing_window", br.closing_window),
                            ("opening_window", br.opening_window)):
             if win is not None and not (win[0] < win[1]):
                 raise ModelError(f"{label} must be [from, to] with from < to (m of travel), "
-                                 f"got {win!r}", where)
+                                 f"got {shown(win)}", where)
