@@ -301,3 +301,17 @@ def _example(name: str) -> Model:
     import tomllib
 
     return tomllib.loads(td.example_path(name).read_text("utf-8"))
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="needs named pipes")
+def test_a_named_pipe_is_refused_not_waited_on(tmp_path: Path) -> None:
+    """Reading a FIFO would block until some process writes to it."""
+    import os
+
+    from toggledyn.model.loader import load_model
+
+    fifo = tmp_path / "model.toml"
+    os.mkfifo(fifo)
+    for load in (load_model, load_curve, load_study):
+        with pytest.raises(td.ModelError, match="is not a regular file"):
+            load(fifo)

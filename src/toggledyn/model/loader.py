@@ -8,6 +8,7 @@ default.  The format is documented in ``docs/model-format.md``.
 
 from __future__ import annotations
 
+import stat
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -130,6 +131,9 @@ def read_text_file(path: Path, what: str, error: type[ModelError] = ModelError,
     is an ``error`` naming the file (and the byte offset of bad UTF-8)."""
     name = _path_text(path)
     try:
+        mode = path.stat().st_mode
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):  # a pipe or device would block
+            raise error(f"{what} {name} is not a regular file; give a file")
         raw = path.read_bytes()
     except FileNotFoundError:
         raise error(f"{what} {name} not found") from None
