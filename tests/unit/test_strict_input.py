@@ -315,3 +315,18 @@ def test_a_named_pipe_is_refused_not_waited_on(tmp_path: Path) -> None:
     for load in (load_model, load_curve, load_study):
         with pytest.raises(td.ModelError, match="is not a regular file"):
             load(fifo)
+
+
+@pytest.mark.parametrize("theta0", [60, "60", -90.0])
+def test_a_plain_angle_beyond_a_turn_is_refused(fourbar_dict: Model, theta0: Any) -> None:
+    """theta0 = 60 (degrees meant) was read as 60 rad = 3438 deg."""
+    fourbar_dict["operations"][0]["theta0"] = theta0
+    msg = refused(fourbar_dict)
+    assert "operations.snap.theta0" in msg
+    assert "read as radians, more than a full turn" in msg
+    assert f"'{theta0} deg'" in msg
+
+
+def test_a_plain_angle_within_a_turn_is_radians(fourbar_dict: Model) -> None:
+    fourbar_dict["operations"][0]["theta0"] = 2.0
+    assert td.model_from_dict(fourbar_dict).operation().theta0 == 2.0

@@ -268,6 +268,11 @@ def to_si(value: Any, dimension: str, where: str, *, largest: float | None = Non
     else:
         raise UnitError(f"expected {expected} (a number, or a string with units), got "
                         f"{type(value).__name__} {shown(value)}", where)
+    if (dimension == "angle" and abs(out) > 2 * math.pi + 1e-9
+            and (not isinstance(value, str) or parse_quantity(value, expected, where)[1] is None)):
+        raise UnitError(f"{shown(value)} without a unit is read as radians, more than a full "
+                        f"turn ({math.degrees(out):.4g} deg); if degrees are meant write "
+                        f"'{value} deg', else write the angle with its unit", where)
     return check_range(out, dimension, where, value, largest)
 
 
