@@ -132,13 +132,17 @@ def read_text_file(path: Path, what: str, error: type[ModelError] = ModelError,
     name = _path_text(path)
     try:
         mode = path.stat().st_mode
-        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):  # a pipe or device would block
-            raise error(f"{what} {name} is not a regular file; give a file")
-        raw = path.read_bytes()
     except FileNotFoundError:
         raise error(f"{what} {name} not found") from None
-    except IsADirectoryError:
-        raise error(f"{what} {name} is a directory; give a file") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        raise error(f"{what} {name} cannot be read ({getattr(exc, 'strerror', None) or exc})"
+                    ) from None
+    if stat.S_ISDIR(mode):
+        raise error(f"{what} {name} is a directory; give a file")
+    if not stat.S_ISREG(mode):  # a pipe or a device would block the read
+        raise error(f"{what} {name} is not a regular file; give a file")
+    try:
+        raw = path.read_bytes()
     except PermissionError:
         raise error(f"{what} {name} cannot be read (permission denied)") from None
     except OSError as exc:
@@ -152,7 +156,10 @@ def read_text_file(path: Path, what: str, error: type[ModelError] = ModelError,
 
 
 def _path_text(path: Path) -> str:
+    """A file name for a message: control characters escaped, long names cut."""
     text = str(path)
+    if not text.isprintable():
+        text = repr(text)[1:-1]
     return text if len(text) <= 120 else f"...{text[-100:]}"
 
 
