@@ -330,3 +330,23 @@ def test_a_plain_angle_beyond_a_turn_is_refused(fourbar_dict: Model, theta0: Any
 def test_a_plain_angle_within_a_turn_is_radians(fourbar_dict: Model) -> None:
     fourbar_dict["operations"][0]["theta0"] = 2.0
     assert td.model_from_dict(fourbar_dict).operation().theta0 == 2.0
+
+
+def test_overlapping_pins_of_one_body_are_refused() -> None:
+    """A 400 mm journal on a 40 mm handle (a slip of the unit) ended in an IndexError in
+    sample recording: the friction circle covered the whole link."""
+    d = _example("slider-crank-toggle")
+    d["joints"]["O"]["pin_radius"] = "400 mm"
+    msg = refused(d)
+    assert msg.startswith("joint B.pin_radius: the pins of joints O and B would overlap")
+    assert "400 mm and 3 mm" in msg
+    assert "40 mm between handle.O and handle.B" in msg
+
+
+def test_a_hard_stop_on_an_unknown_channel_is_named_before_its_limit() -> None:
+    """The limit used to be read against a guessed (pure-number) dimension first."""
+    d = _example("toggle-clamp")
+    stop = next(iter(d["hard_stops"]))
+    d["hard_stops"][stop]["output"] = "joint.nope.coordinate"
+    msg = refused(d)
+    assert msg.startswith(f"hard_stops.{stop}.output: unknown output 'joint.nope.coordinate'")

@@ -473,9 +473,14 @@ def _channel(out: str, cdim: str, vdim: str, forces: list[ForceElement],
              joints: Mapping[str, Joint], where: str) -> str:
     """The dimension of channel ``out``; an unknown channel is an error at ``where``."""
     try:
-        return _channel_dimension(out, cdim, vdim, forces, joints)
+        dim = _channel_dimension(out, cdim, vdim, forces, joints)
     except ModelError as exc:
         raise ModelError(str(exc), where) from None
+    if dim == "dimensionless":  # a malformed channel: no value can be read against it
+        raise ModelError(f"unknown output {shown(out)}; channels are theta, omega, "
+                         "body.NAME.angle|x|y, point.BODY.POINT.x|y, spring.NAME.length|force, "
+                         "joint.NAME.coordinate", where)
+    return dim
 
 
 def _channel_dimension(out: str, cdim: str, vdim: str, forces: list[ForceElement],

@@ -89,7 +89,8 @@ def _point_xy(mech: Mechanism, ref: str) -> tuple[str, tuple[float, float]]:
 
 def _check_geometry(mech: Mechanism) -> None:
     """Zero-length links and coincident ground pivots of one assembly are errors: the
-    linkage they describe cannot be assembled or is singular everywhere."""
+    linkage they describe cannot be assembled or is singular everywhere; so are pins of
+    one body whose radii overlap (a friction circle larger than the link)."""
     from toggledyn.model.elements import GROUND, Revolute
 
     pins = [j for j in mech.joints if isinstance(j, Revolute)]
@@ -105,17 +106,24 @@ def _check_geometry(mech: Mechanism) -> None:
                                              else (j.guide, j.slider))]
         if GROUND not in ends:
             parent[root(ends[0])] = root(ends[1])
-    used: dict[tuple[str, str], list[tuple[str, str, tuple[float, float]]]] = {}
+    used: dict[tuple[str, str], list[tuple[str, str, tuple[float, float], float]]] = {}
     for j in pins:
         ba, _ = split_ref(j.a, j.a)
         bb, _ = split_ref(j.b, j.b)
         for ref, other in ((j.a, bb), (j.b, ba)):
             body, xy = _point_xy(mech, ref)
             group = root(other) if body == GROUND else body
-            used.setdefault((body, group), []).append((j.name, ref, xy))
+            used.setdefault((body, group), []).append((j.name, ref, xy, j.pin_radius))
     for (body, _group), items in used.items():
-        for (j1, r1, p1), (j2, r2, p2) in itertools.combinations(items, 2):
-            if r1 != r2 and math.dist(p1, p2) <= COINCIDENT:
+        for (j1, r1, p1, rad1), (j2, r2, p2, rad2) in itertools.combinations(items, 2):
+            d = math.dist(p1, p2)
+            if r1 != r2 and body != GROUND and d > COINCIDENT and rad1 + rad2 > d:
+                raise ModelError(
+                    f"the pins of joints {j1} and {j2} would overlap: their pin radii "
+                    f"({rad1 * 1e3:.4g} mm and {rad2 * 1e3:.4g} mm) add up to more than the "
+                    f"{d * 1e3:.4g} mm between {r1} and {r2}; give the real pin radii",
+                    f"joint {j2}.pin_radius")
+            if r1 != r2 and d <= COINCIDENT:
                 if body == GROUND:
                     raise ModelError(
                         f"the ground pivots {r1} (joint {j1}) and {r2} (joint {j2}) of one "
