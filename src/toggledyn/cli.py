@@ -1,19 +1,26 @@
 """The ``toggledyn`` command line: a thin table of subcommands over the public API.
 
 Every MODEL argument accepts a path to a TOML model file or a bundled example's name.
-Errors in the input print one clear line to stderr and exit with status 2.
+Errors in the input — a bad option, a bad file, an output that cannot be written, a
+missing optional dependency — print one clear line to stderr and exit with status 2,
+before any simulation starts.  ``--json`` output is strict JSON (non-finite numbers are
+``null``); names from the user's files are printed with control characters escaped.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import math
+import re
+import signal
 import sys
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NoReturn, TextIO
 
-from toggledyn.errors import ToggledynError
+from toggledyn import cli_options as opt
+from toggledyn.errors import OptionError, ToggledynError
+from toggledyn.text import dumps_json, for_terminal, shorten
 
 
 def _load(model: str) -> Any:
@@ -22,16 +29,54 @@ def _load(model: str) -> Any:
     return td.load_model(model)
 
 
-def _integrator(args: argparse.Namespace) -> Any:
-    import toggledyn as td
+def tolerances(args: argparse.Namespace, rtol_default: float, atol_ratio: float
+               ) -> dict[str, float]:
+    """The adaptive tolerances of ``--rtol`` / ``--atol``: each as given, an absent
+    ``--atol`` as ``--rtol`` × ``atol_ratio``, none given: empty (the engine's
+    defaults)."""
+    if args.rtol is None and args.atol is None:
+        return {}
+    rtol = rtol_default if args.rtol is None else args.rtol
+    atol = rtol * atol_ratio if args.atol is None else args.atol
+    return {"rtol": rtol, "atol": atol}
 
-    if args.method == "rk4":
-        return td.RK4(dt=args.dt)
-    kw: dict[str, Any] = {}
-    if args.rtol is not None:
-        kw["rtol"] = args.rtol
-        kw["atol"] = args.rtol * 1e-2
-    return td.Adaptive(**kw)
+
+def _check_run_options(args: argparse.Namespace) -> None:
+    """The checks of ``run`` that need no model: option combinations, files, extras."""
+    if args.method == "adaptive" and args.dt is not None:
+        raise OptionError("--dt is the step of --method rk4; the adaptive integrator "
+                          "chooses its own steps (set its accuracy with --rtol / --atol)")
+    if args.method == "rk4" and (args.rtol is not None or args.atol is not None):
+        raise OptionError("--rtol / --atol set the adaptive integrator; --method rk4 "
+                          "takes a fixed step, --dt")
+    if args.friction == "lagged" and args.method != "rk4":
+        raise OptionError("--friction lagged (the paper's one-step lag) needs the "
+                          "fixed-step integrator: add --method rk4, or use --friction "
+                          "coupled")
+    if args.measured is None:
+        for name, val in (("--measured-channel", args.measured_channel),
+                          ("--align-time", args.align_time),
+                          ("--measured-plot", args.measured_plot)):
+            if val is not None:
+                raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
+    opt.check_input_file(args.measured, "--measured")
+    check_outputs(args)
+
+
+def check_outputs(args: argparse.Namespace, plot_is_dir: bool = False) -> None:
+    """Refuse unwritable ``--csv`` / ``--plot`` / ``--measured-plot`` paths and a plot
+    without matplotlib, before any work."""
+    opt.check_output_file(getattr(args, "csv", None), "--csv")
+    plot = getattr(args, "plot", None)
+    if plot_is_dir:
+        opt.check_output_dir(plot, "--plot")
+    else:
+        opt.check_output_file(plot, "--plot", opt.PLOT_FORMATS)
+    mplot = getattr(args, "measured_plot", None)
+    opt.check_output_file(mplot, "--measured-plot", opt.PLOT_FORMATS)
+    for name, val in (("--plot", plot), ("--measured-plot", mplot)):
+        if val is not None:
+            opt.require_extra("plot", name)
 
 
 def _fmt_theta(value: float, unit: str) -> str:
@@ -44,8 +89,8 @@ def cmd_examples(args: argparse.Namespace) -> int:
 
     rows = [(n, example_description(n)) for n in example_names()]
     if args.json:
-        print(json.dumps([{"name": n, "description": d, "path": str(example_path(n))}
-                          for n, d in rows], indent=2))
+        print(dumps_json([{"name": n, "description": d, "path": str(example_path(n))}
+                          for n, d in rows]))
         return 0
     width = max(len(n) for n, _ in rows)
     for n, d in rows:
@@ -57,14 +102,34 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one operation and print a summary."""
     import toggledyn as td
 
+    _check_run_options(args)
     mech = _load(args.model)
-    from toggledyn.dynamics.coupled import needs_coupled
+    from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled, simulate_coupled
 
     op = mech.operation(args.operation)
-    # several assemblies or contacts: the coupled engine (no single path to scan)
-    dyn = None if needs_coupled(mech, op) else td.Dynamics(mech, args.operation)
-    res = td.simulate(mech, op, integrator=_integrator(args), t_end=args.t_end, dynamics=dyn,
-                      friction=args.friction)
+    coupled = needs_coupled(mech, op)
+    if coupled and args.method == "rk4":
+        raise OptionError(f"--method rk4: operation {shorten(op.name)!r} has contacts or "
+                          "several assemblies, which run with the adaptive integrator only; "
+                          "leave out --method rk4")
+    if coupled and args.friction == "lagged":
+        raise OptionError(f"--friction lagged: operation {shorten(op.name)!r} has contacts "
+                          "or several assemblies; use --friction coupled or off")
+    t_end = op.t_end if args.t_end is None else args.t_end
+    dt = None
+    if args.method == "rk4":
+        dt = args.dt if args.dt is not None else t_end / 2000
+        opt.check_rk4_step(dt, t_end)
+    if coupled:  # several assemblies or contacts: the coupled engine (no single path)
+        dyn = None
+        res = simulate_coupled(mech, op, settings=CoupledSettings(**tolerances(
+            args, CoupledSettings.rtol, 1e-2)), friction=args.friction, t_end=args.t_end)
+    else:
+        dyn = td.Dynamics(mech, args.operation)
+        integ = (td.RK4(dt=dt) if args.method == "rk4"
+                 else td.Adaptive(**tolerances(args, td.Adaptive.rtol, 1e-2)))
+        res = td.simulate(mech, op, integrator=integ, t_end=args.t_end, dynamics=dyn,
+                          friction=args.friction)
     lo, hi = float(min(res.theta)), float(max(res.theta))
     from toggledyn.outputs import dead_centres
 
@@ -101,12 +166,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
             save(plot_curve_comparison(cmp), args.measured_plot)
     if args.json:
-        print(json.dumps(summary, indent=2, default=str))
+        print(dumps_json(summary))
         return 0
     u = res.coordinate_unit
     print(f"model      {res.model}")
     print(f"operation  {res.operation}  (coordinate: joint {op.coordinate})")
-    print(f"integrator {res.settings['integrator']}  status: {res.status} — {res.message}")
+    print(f"integrator {describe_settings(res.settings)}  status: {res.status} — "
+          f"{res.message}")
     print(f"t_end      {res.t_end * 1e3:.4f} ms")
     print(f"theta      {_fmt_theta(res.theta[0], u)} -> {_fmt_theta(res.theta[-1], u)}")
     rate = "rad/s" if u == "rad" else "m/s"
@@ -142,14 +208,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         extra = f"  {e.detail}" if e.kind in ("impact", "stuck", "stalled") else ""
         print(f"event      {e.kind:<8} {e.name:<24} t = {e.t * 1e3:9.4f} ms  "
               f"theta = {_fmt_theta(e.theta, u)}{extra}")
-    for b in dyn.system.fixed:
+    for b in (dyn.system.fixed if dyn is not None else ()):
         mag = res.channels[f"latch.{b.name}.magnitude"]
         k = int(max(range(len(mag)), key=lambda i: mag[i]))
         print(f"latch      {b.name} held with up to {mag[k]:.6g} N (at t = {res.t[k] * 1e3:.3f} ms)"
               f", moment {res.channels[f'latch.{b.name}.moment'][k]:.6g} N*m about its CG")
     for d in dcs:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
-    for lk in dyn.path.limits.values():
+    for lk in (dyn.path.limits.values() if dyn is not None else ()):
         print(f"lock-up    at theta = {_fmt_theta(lk.theta, u)} ({lk.reason})")
     if cmp is not None:
         k, unit = (math.degrees(1), "deg") if cmp.channel.endswith("angle") or (
@@ -164,6 +230,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def describe_settings(settings: dict[str, Any]) -> str:
+    """The integrator and the tolerances (or step) actually used, in the CLI's terms."""
+    parts = [str(settings.get("integrator", "?"))]
+    if settings.get("method"):
+        parts[0] += f" {settings['method']}"
+    extra = []
+    if settings.get("dt") is not None:
+        extra.append(f"dt {opt.fmt_quantity(float(settings['dt']), 'time')}")
+    for k in ("rtol", "atol"):
+        if settings.get(k) is not None:
+            extra.append(f"{k} {float(settings[k]):.1e}")
+    return parts[0] + (f" ({', '.join(extra)})" if extra else "")
+
+
 Command = tuple[Callable[[argparse.Namespace], int], Callable[[argparse.ArgumentParser], None]]
 
 
@@ -176,9 +256,11 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     _add_model(p)
     p.add_argument("--method", choices=("adaptive", "rk4"), default="adaptive",
                    help="integrator: adaptive DOP853 with events (default) or fixed-step RK4")
-    p.add_argument("--dt", type=float, default=None, help="RK4 step in s (default t_end/2000)")
-    p.add_argument("--rtol", type=float, default=None, help="adaptive relative tolerance")
-    p.add_argument("--t-end", type=float, default=None, help="end time in s (default: model's)")
+    p.add_argument("--dt", type=opt.quantity("time", 0.0, 1.0, lo_open=True), default=None,
+                   help="RK4 step, s or with a unit ('10 us', 1e-5; default: run time / "
+                   f"2000; at most {opt.MAX_RK4_STEPS:,} steps)")
+    add_tolerances(p, "adaptive")
+    add_t_end(p)
     p.add_argument("--friction", choices=("coupled", "lagged", "off"), default="coupled",
                    help="joint friction: consistent with the reactions at every evaluation "
                    "(coupled, default), the paper's one-step lag (lagged, needs --method rk4), "
@@ -193,9 +275,31 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="channel to compare (default: the operation's output)")
     p.add_argument("--align", default="release",
                    help="align at 'release' (default) or at the named event")
-    p.add_argument("--align-time", type=float, default=None,
-                   help="measured time of the --align event, ms")
+    p.add_argument("--align-time", type=ALIGN_TIME, default=None,
+                   help="measured time of the --align event, ms or with a unit")
     p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
+
+
+#: ``--align-time``: a time in the measured curve, ms when a plain number
+ALIGN_TIME = opt.quantity("time", -1e3, 1e3, bare_unit="ms")
+
+
+def add_tolerances(p: argparse.ArgumentParser, default: str) -> None:
+    """``--rtol`` and ``--atol`` of an adaptive integrator."""
+    lo, hi = opt.RTOL_RANGE
+    p.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
+                   default=None, help=f"relative tolerance of the {default} integrator, in "
+                   f"({lo:g}, {hi:g}]")
+    lo, hi = opt.ATOL_RANGE
+    p.add_argument("--atol", type=opt.number(lo, hi, what="a tolerance"), default=None,
+                   help=f"absolute tolerance, in [{lo:g}, {hi:g}] (default: --rtol × 1e-2)")
+
+
+def add_t_end(p: argparse.ArgumentParser) -> None:
+    """``--t-end``: a positive time up to :data:`~toggledyn.cli_options.MAX_T_END_S`."""
+    p.add_argument("--t-end", type=opt.quantity("time", 0.0, opt.MAX_T_END_S, lo_open=True),
+                   default=None, help="end time, s or with a unit ('20 ms'; default: the "
+                   f"model's; at most {opt.MAX_T_END_S:g} s)")
 
 
 def cmd_torque(args: argparse.Namespace) -> int:
@@ -205,15 +309,18 @@ def cmd_torque(args: argparse.Namespace) -> int:
     import toggledyn as td
     from toggledyn.dynamics.inverse import quasi_static_torque
 
+    check_outputs(args)
     mech = _load(args.model)
     dyn = td.Dynamics(mech, args.operation)
     op = dyn.op
     unit = "rad" if dyn.system.drive_kind == "revolute" else "m"
     conv = math.degrees if unit == "rad" else (lambda v: v * 1e3)
-    inv = math.radians if unit == "rad" else (lambda v: v * 1e-3)
-    start = inv(args.start) if args.start is not None else op.theta0
+    start = op.theta0 if args.start is None else _coordinate(args.start, "--from", dyn)
     if args.end is not None:
-        end = inv(args.end)
+        end = _coordinate(args.end, "--to", dyn)
+        if end == start:
+            raise OptionError(f"--to equals the start ({_fmt_theta(start, unit)}): give "
+                              "two different positions")
     else:
         stops = [s.value for s in op.stops if s.output == "theta"]
         if stops:
@@ -245,7 +352,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
 
         save(plot_torque(res, direction=d), args.plot)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(dumps_json(summary))
         return 0
     print(f"model      {mech.name}   operation {op.name}   friction: {args.friction}")
     print(f"quasi-static drive torque along the motion ({tunit}; positive = the drive must "
@@ -265,13 +372,33 @@ def cmd_torque(args: argparse.Namespace) -> int:
     return 0
 
 
+def _coordinate(c: opt.Coordinate, option: str, dyn: Any) -> float:
+    """The ``--from`` / ``--to`` coordinate in SI, within one turn (or twice the
+    mechanism's size for a sliding drive) of the operation's start."""
+    revolute = dyn.system.drive_kind == "revolute"
+    v = c.to_si(revolute, option)
+    th0 = dyn.op.theta0
+    span = 2 * math.pi if revolute else 2.0 * dyn.path.scale
+    if abs(v - th0) > span:
+        unit = "rad" if revolute else "m"
+        raise OptionError(
+            f"{option} {shorten(c.text)}: {_fmt_theta(v, unit)} is more than "
+            f"{_fmt_theta(span, unit)} from the operation's start {_fmt_theta(th0, unit)}; "
+            f"give a position within {_fmt_theta(th0 - span, unit)} … "
+            f"{_fmt_theta(th0 + span, unit)}")
+    return v
+
+
 def _add_torque(p: argparse.ArgumentParser) -> None:
     _add_model(p)
-    p.add_argument("--from", dest="start", type=float, default=None,
-                   help="start coordinate in deg (mm for a sliding coordinate); default θ0")
-    p.add_argument("--to", dest="end", type=float, default=None,
-                   help="end coordinate in deg (mm); default: the operation's theta stop")
-    p.add_argument("--n", type=int, default=181, help="number of positions")
+    p.add_argument("--from", dest="start", type=opt.coordinate, default=None,
+                   help="start coordinate in deg (mm for a sliding coordinate), or with a "
+                   "unit ('30 deg', '12 mm'); default θ0")
+    p.add_argument("--to", dest="end", type=opt.coordinate, default=None,
+                   help="end coordinate in deg (mm), or with a unit; default: the "
+                   "operation's theta stop")
+    p.add_argument("--n", type=opt.integer(2, opt.MAX_POSITIONS, "a number of positions"),
+                   default=181, help=f"number of positions (2 … {opt.MAX_POSITIONS})")
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE.png")
@@ -304,8 +431,31 @@ COMMANDS: dict[str, Command] = {
 }
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line: ``toggledyn run: error: ... (see
+    'toggledyn run --help')``, exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        msg = for_terminal(_shorten_words(message), keep_newlines=False)
+        hint = _unit_hint(message)
+        self.exit(2, f"{self.prog}: error: {msg}{hint} (see '{self.prog} --help')\n")
+
+
+def _unit_hint(message: str) -> str:
+    """A hint when a unit was given as a word of its own (``--t-end 20 ms``)."""
+    m = re.match(r"unrecognized arguments: (\S+)", message)
+    if m:
+        from toggledyn.model.units import registry
+
+        with contextlib.suppress(Exception):
+            if len(m.group(1)) < 12 and registry().parse_units(m.group(1)) is not None:
+                return ("; write a value and its unit as one argument, e.g. "
+                        f"--t-end '20 {m.group(1)}' or 20{m.group(1)}")
+    return ""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="toggledyn", description="Dynamics of spring-operated toggle mechanisms.")
     from toggledyn import __version__
 
@@ -321,16 +471,93 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+#: Longest error message printed, characters (a longer one is cut).
+MAX_MESSAGE = 600
+
+
+def _shorten_words(text: str) -> str:
+    """``text`` with every word longer than 80 characters cut (a million-character
+    name echoed into a message), and the whole at most :data:`MAX_MESSAGE`."""
+    out = re.sub(r"\S{81,}", lambda m: shorten(m.group(0)), text)
+    return shorten(out, MAX_MESSAGE)
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line printed for an error: control characters escaped, long values cut."""
+    text = str(exc) or type(exc).__name__
+    return for_terminal(_shorten_words(" ".join(text.split())), keep_newlines=False)
+
+
+class _TerminalSafe:
+    """A text stream that escapes control characters (a name with ESC or BEL) before
+    they reach the terminal; newlines and tabs pass."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(for_terminal(text))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+class Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that ``finally`` blocks run: temporary
+    files are removed and worker processes stopped."""
+
+
+@contextlib.contextmanager
+def _signals() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` while a command runs (main thread only)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated
+
+    old = signal.signal(signal.SIGTERM, handler)
     try:
-        return int(args.func(args))
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit
+    status: 0 done, 1 a stated tolerance exceeded (validate), 2 bad input, 130
+    interrupted, 143 terminated."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or an argument error (printed)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    out = sys.stdout
+    sys.stdout = _TerminalSafe(out)  # type: ignore[assignment]
+    try:
+        with _signals():
+            return int(args.func(args))
     except ToggledynError as exc:
-        print(f"toggledyn: error: {exc}", file=sys.stderr)
+        print(f"toggledyn: error: {error_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the checks could not foresee (disk full, vanished)
+        where = f" {shorten(exc.filename)!r}" if getattr(exc, "filename", None) else ""
+        print(f"toggledyn: error: cannot use the file{where}: {exc.strerror or exc}",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("toggledyn: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("toggledyn: terminated", file=sys.stderr)
+        return 143
+    finally:
+        sys.stdout = out
+        with contextlib.suppress(OSError, ValueError):
+            out.flush()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -97,6 +97,7 @@ class Ledger:
     dampers: float
     roles: dict[str, str] = field(default_factory=dict)
     contacts: dict[str, float] = field(default_factory=dict)
+    held: float = 0.0  # energy held at the start (stored + kinetic), J: the books' scale
 
     @property
     def total_released(self) -> float:
@@ -114,9 +115,11 @@ class Ledger:
 
     @property
     def residual_rel(self) -> float:
+        from toggledyn.result import BOOKS_RESOLUTION
+
         scale = max(abs(self.total_released), sum(abs(v) for v in self.released.values()),
                     self.kinetic_start, sum(self.kinetic_end.values()), self.total_losses,
-                    1e-300)
+                    BOOKS_RESOLUTION * self.held, 1e-300)
         return abs(self.residual) / scale
 
     def by_role(self, role: str) -> float:
@@ -166,4 +169,5 @@ def ledger(result: SimulationResult, mech: Mechanism) -> Ledger:
                 if k.startswith("contact.") and k.endswith(".dissipated")}
     return Ledger(released, float(ch["energy.kinetic"][0]), kin_end, friction, impacts,
                   float(ch["energy.dissipated"][-1] - ch["energy.dissipated"][0]), roles,
-                  contacts)
+                  contacts, held=float(abs(ch["energy.potential"][0])
+                                       + ch["energy.kinetic"][0]))

@@ -41,3 +41,15 @@ class LockupError(AssemblyError):
 
 class SimulationError(ToggledynError, RuntimeError):
     """The integration failed (non-finite state, non-positive generalized inertia, ...)."""
+
+
+class OptionError(ToggledynError, ValueError):
+    """A command-line option is invalid (out of range, unwritable output, ...)."""
+
+
+class MissingExtraError(ToggledynError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+
+class OutputError(ToggledynError, OSError):
+    """A result file could not be written (disk full, folder vanished, ...)."""

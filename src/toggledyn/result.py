@@ -9,6 +9,10 @@ from typing import Any
 
 import numpy as np
 
+#: The books' resolution: residuals are relative to the energy converted, but to no less
+#: than this share of the energy held (round-off of the stored energies).
+BOOKS_RESOLUTION = 1e-6
+
 
 @dataclass(frozen=True)
 class Event:
@@ -88,10 +92,14 @@ class SimulationResult:
         return float(np.max(np.abs(E - E[0])) / self._energy_scale())
 
     def _energy_scale(self) -> float:
+        """The energy converted (largest kinetic energy or energy released), but at
+        least :data:`BOOKS_RESOLUTION` of the energy held: a run a few ns long converts
+        almost nothing, and its round-off must not read as a residual of order 1."""
         T = self.channels["energy.kinetic"]
         V = self.channels["energy.potential"]
         released = float(np.max(np.abs(V - V[0])))
-        return max(float(np.max(np.abs(T))), released, 1e-300)
+        held = float(np.max(np.abs(V))) + float(np.max(np.abs(T)))
+        return max(float(np.max(np.abs(T))), released, BOOKS_RESOLUTION * held, 1e-300)
 
     @property
     def energy_released(self) -> float:
@@ -158,21 +166,38 @@ class SimulationResult:
     def to_json(self) -> str:
         return json.dumps(self.summary(), indent=2, default=_jsonable)
 
-    def to_dataframe(self) -> Any:
-        """All series as a pandas DataFrame indexed by time (pandas imported lazily)."""
-        import pandas as pd
-
+    def _columns(self) -> dict[str, Any]:
         data = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
         data.update(self.channels)
-        return pd.DataFrame(data).set_index("t")
+        return data
+
+    def to_dataframe(self) -> Any:
+        """All series as a pandas DataFrame indexed by time (pandas imported lazily;
+        needs the ``data`` extra)."""
+        from toggledyn.extras import require_extra
+
+        require_extra("data", "to_dataframe()")
+        import pandas as pd
+
+        return pd.DataFrame(self._columns()).set_index("t")
 
     def to_csv(self, path: str) -> None:
-        """Write all series to CSV (SI units; column names as in :attr:`channels`); the
-        file appears only when complete."""
+        """Write all series to CSV (SI units; first column ``t``, then the column names
+        of :attr:`channels`); the file appears only when complete.  Needs no pandas."""
+        import csv
+
         from toggledyn.fileio import atomic_write
 
-        df = self.to_dataframe()
-        atomic_write(path, df.to_csv)
+        data = self._columns()
+
+        def write(tmp: str) -> None:
+            with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh)
+                w.writerow(data)
+                w.writerows(zip(*(np.asarray(v).tolist() for v in data.values()),
+                                strict=True))
+
+        atomic_write(path, write)
 
     def plot(self, ax: Any = None, **kw: Any) -> Any:
         """θ(t) and output travel; see :func:`toggledyn.report.plots.plot_motion`."""

@@ -9,12 +9,20 @@ resumes an interrupted study without recomputing finished designs.
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import re
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
-from toggledyn.errors import ModelError
+from toggledyn import cli_options as opt
+from toggledyn.errors import ModelError, OptionError
+from toggledyn.text import dumps_json, echo
+
+#: Most local worker processes ``--workers`` takes.
+MAX_WORKERS = 1024
+#: A Dask scheduler address: ``tcp://host:port`` (or another Dask protocol), ``host:port``
+SCHEDULER = re.compile(r"^((tcp|tls|ws|wss|inproc|ucx)://)?[A-Za-z0-9._\-\[\]:]+$")
 
 
 def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -27,7 +35,8 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("study", help="the study file (.toml)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", metavar="DIR", help="write the study's plots (PNG) into DIR")
-    p.add_argument("--workers", type=int, metavar="N",
+    p.add_argument("--workers", type=opt.integer(1, MAX_WORKERS, "a number of workers"),
+                   metavar="N",
                    help="local worker processes (default: every core; 1 = in-process)")
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
@@ -36,7 +45,7 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "(default: STUDY.sqlite beside STUDY)")
     p.add_argument("--restart", action="store_true",
                    help="discard the results in the study file and start again")
-    p.add_argument("--limit", type=int, metavar="N",
+    p.add_argument("--limit", type=opt.integer(0, 10**9, "a number of designs"), metavar="N",
                    help="evaluate at most N new designs, then stop (rerun to continue)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_study)
@@ -47,12 +56,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     """Run the study of ``args`` and print its summary; returns the exit status."""
     from toggledyn.design.study import load_study, run_study
 
-    if args.workers is not None and args.workers < 1:
-        raise ModelError(f"--workers must be >= 1, got {args.workers}")
-    if args.limit is not None and args.limit < 0:
-        raise ModelError(f"--limit must be >= 0, got {args.limit}")
+    check_study_options(args)
     study = load_study(args.study)
     store = args.store or study.default_store_path()
+    opt.check_output_file(str(store), "--store" if args.store else "the study file")
     result = run_study(study, workers=args.workers, scheduler=args.scheduler, store=store,
                        restart=args.restart, progress=False if args.quiet else None,
                        limit=args.limit)
@@ -64,13 +71,41 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.json:
         out = result.as_dict()
         out["plots"] = plots
-        print(json.dumps(out, indent=2))
+        print(dumps_json(out))
         return 0
     for line in format_result(result):
         print(line)
     for p in plots:
         print(f"plot       {p}")
     return 0
+
+
+def check_study_options(args: argparse.Namespace) -> None:
+    """The checks of ``study`` before the study file is read: counts, the study path,
+    the outputs, the scheduler address and the extras the options need."""
+    if args.workers is not None and args.workers < 1:
+        raise ModelError(f"--workers must be >= 1, got {args.workers}")
+    if args.limit is not None and args.limit < 0:
+        raise ModelError(f"--limit must be >= 0, got {args.limit}")
+    p = Path(args.study)
+    if p.is_dir():
+        found = sorted(x.name for x in p.glob("*.toml"))[:5]
+        raise OptionError(f"STUDY {echo(args.study)} is a folder; give a study file (.toml)"
+                          + (f", e.g. one of {', '.join(found)}" if found else ""))
+    if getattr(args, "store", None) is not None:
+        opt.check_output_file(args.store, "--store")
+    opt.check_output_dir(getattr(args, "plot", None), "--plot")
+    if getattr(args, "plot", None) is not None:
+        opt.require_extra("plot", "--plot")
+    sched = getattr(args, "scheduler", None)
+    if sched is not None:
+        if not SCHEDULER.match(sched):
+            raise OptionError(f"--scheduler {echo(sched)}: expected a Dask scheduler address "
+                              "such as tcp://10.0.0.5:8786")
+        if args.workers is not None:
+            raise OptionError("--workers and --scheduler exclude each other: the cluster's "
+                              "workers run the study")
+        opt.require_extra("cluster", "--scheduler")
 
 
 # ----------------------------------------------------------------------------- text output

@@ -3,27 +3,45 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
 
+from toggledyn import cli_options as opt
 from toggledyn.breaker.results import BreakerResults
+from toggledyn.errors import OptionError
+from toggledyn.text import dumps_json, escape_mathtext, safe_filename
+
+#: ``--margin-tol``: the bracket width of the preload factor
+MARGIN_TOL = opt.number(1e-4, 0.5, what="a bracket width")
+#: ``--rtol`` of a breaker operation when only ``--atol`` is given, and --atol / --rtol
+RTOL_DEFAULT, ATOL_RATIO = 1e-9, 1e-3
 
 
 def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) -> None:
+    from toggledyn.cli import ALIGN_TIME, add_t_end
+
     p.add_argument("model", help="model file (TOML) or bundled example name")
     if sequence:
         p.add_argument("sequence", help="operations joined by '-', e.g. O-C-O")
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
-    p.add_argument("--rtol", type=float, default=None, help="integrator tolerance (1e-9)")
-    p.add_argument("--t-end", type=float, default=None, help="end time in s")
+    lo, hi = opt.RTOL_RANGE
+    p.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
+                   default=None, help=f"relative tolerance (default {RTOL_DEFAULT:g}; in "
+                   f"({lo:g}, {hi:g}])")
+    lo, hi = opt.ATOL_RANGE
+    p.add_argument("--atol", type=opt.number(lo, hi, what="a tolerance"), default=None,
+                   help=f"absolute tolerance (default --rtol × {ATOL_RATIO:g}; in "
+                   f"[{lo:g}, {hi:g}])")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    if sequence:  # a sequence takes no other option (its steps run to their stops)
+        return
+    add_t_end(p)
     p.add_argument("--no-margin", dest="margin", action="store_false",
                    help="skip the dynamic margin (closing: bisecting the closing-spring "
                         "preload takes about eight more simulations)")
-    p.add_argument("--margin-tol", type=float, default=0.01,
-                   help="bracket width of the preload factor (default 0.01)")
-    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--margin-tol", type=MARGIN_TOL, default=0.01,
+                   help="bracket width of the preload factor (default 0.01; 1e-4 … 0.5)")
     p.add_argument("--plot", metavar="DIR", help="write travel, speed, energy and Sankey plots")
     p.add_argument("--csv", metavar="FILE.csv", help="write every channel over time")
     p.add_argument("--measured", metavar="CURVE.csv",
@@ -31,8 +49,8 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
                         " units in the header, travel from the open position)")
     p.add_argument("--align", choices=("release", "touch", "separation"), default="release",
                    help="align the measured curve at release (t = 0) or at an event")
-    p.add_argument("--align-time", type=float, default=None,
-                   help="time of that event in the measured curve, ms")
+    p.add_argument("--align-time", type=ALIGN_TIME, default=None,
+                   help="time of that event in the measured curve, ms or with a unit")
     p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
 
 
@@ -120,15 +138,16 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
     br = mech.breaker
     from toggledyn.breaker.results import _speed
 
-    travel = {p.name: r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
-    speed = {p.name: _speed(r, p.travel) for p in br.poles}
-    evs = [(e.t, f"{e.kind} {e.name}") for e in r.events
+    esc = escape_mathtext  # names are the user's: drawn literally, never as mathtext
+    stem = safe_filename(b.operation, "operation")  # and never a path outside DIR
+    title = esc(f"{mech.name}: {b.operation}")
+    travel = {esc(p.name): r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
+    speed = {esc(p.name): _speed(r, p.travel) for p in br.poles}
+    evs = [(e.t, esc(f"{e.kind} {e.name}")) for e in r.events
            if e.kind in ("touch", "separation", "latched", "rest") and (
                e.kind != "touch" or e.name in {p.touch for p in br.poles})][:12]
-    files = [save_figure(plot_travel(r.t, travel, evs, title=f"{mech.name}: {b.operation}"),
-                         d / f"{b.operation}-travel.png"),
-             save_figure(plot_speed(r.t, speed, evs, title=f"{mech.name}: {b.operation}"),
-                         d / f"{b.operation}-speed.png")]
+    files = [save_figure(plot_travel(r.t, travel, evs, title=title), d / f"{stem}-travel.png"),
+             save_figure(plot_speed(r.t, speed, evs, title=title), d / f"{stem}-speed.png")]
     ch = r.channels
     terms: dict[str, Any] = {"kinetic": ch["energy.kinetic"]}
     import numpy as np
@@ -146,8 +165,8 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
     if b.ledger is not None and b.ledger.by_role("closing") > 0:
         names = [k for k, v in b.ledger.roles.items() if v == "closing"]
         rel = sum(ch[f"energy.element.{n}"][0] - ch[f"energy.element.{n}"] for n in names)
-    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation),
-                             d / f"{b.operation}-energy.png"))
+    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=esc(b.operation)),
+                             d / f"{stem}-energy.png"))
     if b.ledger is not None and b.ledger.by_role("closing") > 0:
         p = b.ledger.paper()
         L = b.ledger
@@ -157,20 +176,31 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
                  "kinetic at end": sum(L.kinetic_end.values())}
         other = {k: -v for k, v in L.released.items() if L.roles.get(k) not in (
             "closing", "opening", "contact") and abs(v) > 1e-12}
-        flows.update({f"stored in {k}": v for k, v in other.items()})
+        flows.update({esc(f"stored in {k}"): v for k, v in other.items()})
         files.append(save_figure(plot_sankey("E1 closing spring", p.E1, flows,
-                                             title=f"{mech.name}: energy distribution"),
-                                 d / f"{b.operation}-sankey.png"))
+                                             title=esc(f"{mech.name}: energy distribution")),
+                                 d / f"{stem}-sankey.png"))
     return files
 
 
 def _settings(args: argparse.Namespace) -> Any:
+    from toggledyn.cli import tolerances
     from toggledyn.dynamics.coupled import CoupledSettings
 
-    kw: dict[str, Any] = {}
-    if args.rtol is not None:
-        kw.update(rtol=args.rtol, atol=args.rtol * 1e-3)
-    return CoupledSettings(**kw)
+    return CoupledSettings(**tolerances(args, RTOL_DEFAULT, ATOL_RATIO))
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Everything about the options that can be checked before a simulation."""
+    from toggledyn.cli import check_outputs
+
+    if getattr(args, "measured", None) is None:
+        for name, val in (("--align-time", getattr(args, "align_time", None)),
+                          ("--measured-plot", getattr(args, "measured_plot", None))):
+            if val is not None:
+                raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
+    opt.check_input_file(getattr(args, "measured", None), "--measured")
+    check_outputs(args, plot_is_dir=True)
 
 
 def _run_one(args: argparse.Namespace, which: str) -> int:
@@ -178,6 +208,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
     from toggledyn.breaker.results import breaker_of, breaker_results
     from toggledyn.dynamics.coupled import simulate_coupled
 
+    _check_options(args)
     mech = td.load_model(args.model)
     br = breaker_of(mech)
     opname = br.closing if which == "closing" else br.opening
@@ -197,7 +228,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         from toggledyn.breaker.margin import dynamic_margin
 
         # the nominal run is the bracket's upper end when it used the default settings
-        same = args.rtol is None and args.t_end is None
+        same = args.rtol is None and args.atol is None and args.t_end is None
         dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b,
                             nominal_result=r if same else None, x_open=xo)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
@@ -230,7 +261,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
                   "plots": [str(f) for f in files]})
         if cmp is not None:
             d["measured"] = cmp.as_dict()
-        print(json.dumps(d, indent=2))
+        print(dumps_json(d))
         return 0
     print(f"model {mech.name}   friction: {args.friction}")
     print(format_results(b))
@@ -257,11 +288,11 @@ def cmd_sequence(args: argparse.Namespace) -> int:
     import toggledyn as td
     from toggledyn.breaker.sequence import run_sequence
 
+    _check_options(args)
     mech = td.load_model(args.model)
     sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args))
     if args.json:
-        print(json.dumps({"model": mech.name, "sequence": args.sequence, **sq.as_dict()},
-                         indent=2))
+        print(dumps_json({"model": mech.name, "sequence": args.sequence, **sq.as_dict()}))
         return 0
     for s in sq.steps:
         print(f"--- {s.letter}: {format_results(s.breaker)}")

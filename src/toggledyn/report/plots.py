@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from toggledyn.text import escape_mathtext
+
 if TYPE_CHECKING:
     from toggledyn.result import SimulationResult
 
@@ -51,7 +53,7 @@ def plot_motion(result: SimulationResult, ax: Any = None, output: str | None = N
     th, unit = _display("theta", result.theta, result.coordinate_unit)
     axes[0].plot(t_ms, th, color="C0")
     axes[0].set_ylabel(f"θ [{unit}]")
-    axes[0].set_title(f"{result.model} — {result.operation}")
+    axes[0].set_title(escape_mathtext(f"{result.model} — {result.operation}"))
     name = output or result.output
     if name and name in result.channels:
         y, u = _display(name, result.channels[name], result.coordinate_unit)

@@ -22,6 +22,7 @@ import numpy as np
 
 from toggledyn.report.plots import _pyplot
 from toggledyn.report.plots import save as _save
+from toggledyn.text import escape_mathtext, safe_filename
 
 if TYPE_CHECKING:
     from toggledyn.design.study import StudyResult, Variable
@@ -98,7 +99,8 @@ def plot_sweep(result: StudyResult) -> Any:
                     ax.set_xlabel(v.label)
                 if j == 0:
                     ax.set_ylabel(_resp_label(result, name))
-    fig.suptitle(f"{study.name} — sweep ({result.summary.get('method', '')})")
+    fig.suptitle(escape_mathtext(study.name)
+                 + f" — sweep ({result.summary.get('method', '')})")
     return fig
 
 
@@ -127,7 +129,7 @@ def plot_tornado(result: StudyResult) -> Any:
         ax.grid(True, axis="x", alpha=0.3)
     for ax in list(axes.flat)[len(names):]:
         ax.set_visible(False)
-    fig.suptitle(f"{study.name} — sensitivities (relative step "
+    fig.suptitle(escape_mathtext(study.name) + f" — sensitivities (relative step "
                  f"{result.summary['relative_step']:g})")
     return fig
 
@@ -155,7 +157,8 @@ def plot_histograms(result: StudyResult, names: list[str] | None = None,
         ax.set_visible(False)
     s = result.summary
     ci = s.get("ci", [math.nan, math.nan])
-    fig.suptitle(f"{result.study.name} — {s.get('samples', 0)} samples, P(fail) = "
+    fig.suptitle(escape_mathtext(result.study.name)
+                 + f" — {s.get('samples', 0)} samples, P(fail) = "
                  f"{s.get('p_fail', math.nan):.4g} [{ci[0]:.3g}, {ci[1]:.3g}] "
                  f"({100 * s.get('confidence', 0.95):.0f} %)")
     return fig
@@ -199,7 +202,8 @@ def plot_convergence(result: StudyResult) -> Any:
         ax3.set_ylabel("max constraint violation (normalized)", color="C3")
     ax2.set_xlabel("optimizer iteration")
     ax2.grid(True, alpha=0.3)
-    fig.suptitle(f"{result.study.name} — {s['method']} ({s['sense']} {obj})")
+    fig.suptitle(escape_mathtext(result.study.name)
+                 + f" — {s['method']} ({s['sense']} {obj})")
     return fig
 
 
@@ -221,7 +225,7 @@ def plot_bracket(result: StudyResult) -> Any:
     ax.set_ylabel("evaluation")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    fig.suptitle(f"{result.study.name} — least closing energy")
+    fig.suptitle(escape_mathtext(result.study.name) + " — least closing energy")
     return fig
 
 
@@ -247,7 +251,7 @@ def save_study_plots(result: StudyResult, directory: str | Path) -> list[Path]:
         figs.append(("bracket", plot_bracket(result)))
     out = []
     for tag, fig in figs:
-        p = d / f"{result.study.name}-{tag}.png"
+        p = d / f"{safe_filename(result.study.name, 'study')}-{tag}.png"
         save(fig, p)
         out.append(p)
     return out

@@ -3,27 +3,23 @@
 Registered by the main CLI as ``toggledyn validate MODEL [--operation NAME] [--step S]
 [--t-end T] [--plot FILE.png] [--json] [--tol-angle RAD] [--tol-reaction REL]``.
 Exit status 0 when every stated tolerance holds, 1 when one is exceeded; input errors
-raise :class:`toggledyn.errors.ModelError` (the main CLI prints them, status 2).
+raise :class:`toggledyn.errors.ToggledynError` (the main CLI prints them, status 2).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
 from typing import Any
 
-from toggledyn.errors import ModelError
+from toggledyn import cli_options as opt
+from toggledyn.errors import MissingExtraError, OptionError
+from toggledyn.text import dumps_json
 
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
+#: Exudyn's time step, s: (smallest, largest)
+STEP_RANGE = (1e-7, 1e-2)
+#: Most Exudyn steps over the compared motion
+MAX_STEPS = 1_000_000
+_positive = opt.number(0.0, None, lo_open=True, what="a positive number")
 
 
 def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,10 +27,12 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", help="model file (.toml) or bundled example name")
     parser.add_argument("--operation", "-o", default=None,
                         help="operation name (default: the first)")
-    parser.add_argument("--step", type=_positive, default=1e-5, metavar="S",
-                        help="Exudyn time step in s (default 1e-5; the largest step <= S "
-                        "that hits every comparison sample is used)")
-    parser.add_argument("--t-end", type=_positive, default=None, metavar="T",
+    parser.add_argument("--step", type=opt.quantity("time", *STEP_RANGE), default=1e-5,
+                        metavar="S",
+                        help="Exudyn time step, s or with a unit (default 1e-5; the largest "
+                        "step <= S that hits every comparison sample is used; 0.1 us … 10 ms)")
+    parser.add_argument("--t-end", type=opt.quantity("time", 0.0, opt.MAX_T_END_S,
+                                                     lo_open=True), default=None, metavar="T",
                         help="end time in s (default: the operation's first stop, impact "
                         "or t_end; with --t-end the stop conditions are ignored)")
     parser.add_argument("--friction", choices=("off", "coupled"), default="off",
@@ -44,13 +42,17 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--richardson", action="store_true",
                         help="also run Exudyn at twice the step and compare against the "
                         "Richardson-extrapolated reference")
-    parser.add_argument("--rtol", type=_positive, default=1e-12,
-                        help="toggledyn's adaptive relative tolerance (default 1e-12)")
+    lo, hi = opt.RTOL_RANGE
+    parser.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
+                        default=1e-12, help="toggledyn's adaptive relative tolerance "
+                        f"(default 1e-12; in ({lo:g}, {hi:g}])")
     parser.add_argument("--plot", metavar="FILE.png", default=None,
                         help="write an overlay plot of both engines")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--tol-angle", type=_positive, default=None, metavar="RAD",
-                        help="fail (exit 1) when an angle differs by more than RAD")
+    parser.add_argument("--tol-angle", type=opt.quantity("angle", 0.0, None, lo_open=True),
+                        default=None, metavar="RAD",
+                        help="fail (exit 1) when an angle differs by more than RAD (rad, or "
+                        "with a unit: '0.01 deg')")
     parser.add_argument("--tol-reaction", type=_positive, default=None, metavar="REL",
                         help="fail (exit 1) when a joint reaction differs by more than "
                         "REL times its peak")
@@ -68,7 +70,16 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from toggledyn.validate.compare import compare, exudyn_available
 
     if not exudyn_available():
-        raise ModelError("toggledyn validate needs Exudyn: pip install 'toggledyn[validate]'")
+        raise MissingExtraError("toggledyn validate needs Exudyn, which is not installed: "
+                                'pip install "toggledyn[validate]"')
+    if args.t_end is not None and args.t_end / args.step > MAX_STEPS:
+        raise OptionError(f"--step {opt.fmt_quantity(args.step, 'time')} makes "
+                          f"{args.t_end / args.step:,.0f} Exudyn steps over --t-end "
+                          f"{opt.fmt_quantity(args.t_end, 'time')}; at most {MAX_STEPS:,}: "
+                          "give a larger --step or a shorter --t-end")
+    opt.check_output_file(args.plot, "--plot", opt.PLOT_FORMATS)
+    if args.plot is not None:
+        opt.require_extra("plot", "--plot")
     mech = td.load_model(args.model)
     op = mech.operation(args.operation)
     c = compare(mech, op, step=args.step, t_end=args.t_end, friction=args.friction,
@@ -84,7 +95,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         d["passed"] = passed
         if args.plot:
             d["plot"] = args.plot
-        print(json.dumps(d, indent=2, default=str))
+        print(dumps_json(d))
         return 0 if passed else 1
     u = c.coordinate_unit
     print(f"model      {c.model}   operation {c.operation}   (toggledyn {c.toggledyn_version} "

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from toggledyn.errors import ModelError
+from toggledyn.text import escape_mathtext
 
 if TYPE_CHECKING:
     from toggledyn.validate.compare import Comparison
@@ -39,7 +40,8 @@ def plot_comparison(c: Comparison) -> Any:
     ax.plot(t, s["theta.toggledyn"] * k, "-", lw=2, label="toggledyn")
     ax.plot(t, s["theta.exudyn"] * k, "--", lw=1.2, label=f"Exudyn {c.engine_version}")
     ax.set_ylabel(f"θ [{u}]")
-    ax.set_title(f"{c.model} / {c.operation}: toggledyn vs Exudyn (friction {c.friction})")
+    ax.set_title(escape_mathtext(f"{c.model} / {c.operation}: toggledyn vs Exudyn "
+                                 f"(friction {c.friction})"))
     ax.legend()
     ax = axes[1]
     for name in sorted(n for n in s if n.endswith(".angle.toggledyn")):
