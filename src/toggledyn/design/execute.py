@@ -236,9 +236,20 @@ def evaluate_chunk(evaluator: Evaluator,
 
 
 def _worker_init() -> None:  # pragma: no cover - runs in worker processes
+    """Set up a worker process: Ctrl-C is the parent's to handle, SIGTERM ends the
+    worker at once (not a handler inherited from the parent), and on Linux the worker
+    is sent SIGTERM when its parent dies (no orphans after a kill -9 of the study)."""
     import signal
+    import sys
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform == "linux":
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM))
 
 
 def local_cores() -> int:
@@ -306,17 +317,17 @@ class Runner:
         self._pool.submit(int).result()  # launch the workers before any thread starts
 
     def _connect(self, scheduler: Any) -> None:
-        try:
-            from distributed import Client
-        except ImportError as exc:  # pragma: no cover - dask is a dependency
-            raise ModelError("running on a Dask cluster needs dask.distributed "
-                             "(pip install 'dask[distributed]')", "study") from exc
+        from toggledyn.extras import require_extra
+
+        require_extra("cluster", "running on a Dask cluster (--scheduler)")
+        from distributed import Client
+
         if isinstance(scheduler, Client):
             self._client = scheduler
         else:
             try:
                 self._client = Client(str(scheduler), timeout="20s")
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError, ValueError) as exc:
                 raise ModelError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}",
                                  "study") from None
             self._own_client = True
@@ -345,11 +356,18 @@ class Runner:
         """Shut the pool down and close a client this runner opened; ``abort`` (after
         an interruption) stops the worker processes without waiting for their work."""
         if self._pool is not None:
+            procs = list((getattr(self._pool, "_processes", None) or {}).values())
             if abort:
-                for p in list(getattr(self._pool, "_processes", {}).values()):
+                for p in procs:
                     p.terminate()
             self._pool.shutdown(wait=not abort, cancel_futures=True)
             self._pool = None
+            if abort:  # no worker outlives the study: wait briefly, then kill
+                for p in procs:
+                    p.join(timeout=2.0)
+                    if p.is_alive():
+                        p.kill()
+                        p.join(timeout=1.0)
         if self._client is not None and self._own_client:
             self._client.close()
         self._client = None
