@@ -59,6 +59,7 @@ def _check_run_options(args: argparse.Namespace) -> None:
                           ("--measured-plot", args.measured_plot)):
             if val is not None:
                 raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
+    args.measured = opt.resolve_curve(args.measured)
     opt.check_input_file(args.measured, "--measured")
     check_outputs(args)
 
@@ -527,12 +528,37 @@ def _signals() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
+#: Options that take a quantity, and the unit words that may follow their number as a
+#: separate argument (``--t-end 20 ms``).
+QUANTITY_OPTIONS = frozenset({"--dt", "--t-end", "--align-time", "--from", "--to",
+                              "--step", "--tol-angle"})
+UNIT_WORDS = frozenset({"s", "ms", "us", "µs", "ns", "min", "deg", "degree", "degrees",
+                        "rad", "mrad", "m", "mm", "cm", "um", "µm", "in", "inch"})
+
+
+def join_units(argv: Sequence[str]) -> list[str]:
+    """``argv`` with a quantity option's number and a following unit word joined into
+    one value (``--t-end 20 ms`` → ``--t-end '20 ms'``)."""
+    out = list(argv)
+    i = 0
+    while i + 2 < len(out):
+        if out[i] in QUANTITY_OPTIONS and out[i + 2] in UNIT_WORDS:
+            try:
+                float(out[i + 1])
+            except ValueError:
+                pass
+            else:
+                out[i + 1:i + 3] = [f"{out[i + 1]} {out[i + 2]}"]
+        i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit
     status: 0 done, 1 a stated tolerance exceeded (validate), 2 bad input, 130
     interrupted, 143 terminated."""
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(join_units(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # --help, --version, or an argument error (printed)
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     out = sys.stdout

@@ -33,7 +33,7 @@ from toggledyn.extras import require_extra
 
 __all__ = ["Coordinate", "check_input_file", "check_output_dir", "check_output_file",
            "check_rk4_step", "coordinate", "fmt_quantity", "integer", "number",
-           "quantity", "require_extra", "to_si_option"]
+           "quantity", "require_extra", "resolve_curve", "to_si_option"]
 from toggledyn.text import echo
 
 #: Most fixed RK4 steps one run may take (about 1 ms each: ~20 s).
@@ -319,6 +319,21 @@ def check_output_dir(path: str | None, option: str) -> None:
         raise OptionError(f"{option} {echo(path)} is a file; give a folder (it is created "
                           "if it does not exist)")
     _check_creatable(target, option, "dir")
+
+
+def resolve_curve(path: str | None) -> str | None:
+    """A ``--measured`` curve: ``path`` itself when it exists, else the bundled sample
+    curve of that name (``fourbar-toggle-travel.csv``, in ``toggledyn/examples/curves``)."""
+    if path is None or Path(path).exists():
+        return path
+    from importlib import resources
+
+    base = Path(str(resources.files("toggledyn.examples"))) / "curves"
+    for name in (path, f"{path}.csv"):
+        p = base / name
+        if Path(name).name == name and p.is_file():
+            return str(p)
+    return path
 
 
 def check_input_file(path: str | None, option: str) -> None:

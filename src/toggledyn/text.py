@@ -65,13 +65,13 @@ def safe_filename(name: object, fallback: str = "untitled", max_len: int = 100) 
     """``name`` as one safe file-name component.
 
     Letters, digits and ``._+-=@,`` are kept (accents are folded to ASCII); every other
-    run of characters, path separators included, becomes ``_``; leading dots are
-    removed (no hidden files, no ``..``); the result is at most ``max_len``
-    characters.  An empty result is ``fallback``.
+    run of characters, path separators included, separates parts joined by ``_``; the
+    leading dots of each part are removed (no hidden files, no ``..``); the result is at
+    most ``max_len`` characters.  An empty result is ``fallback``.
     """
     s = unicodedata.normalize("NFKD", str(name)).encode("ascii", "ignore").decode("ascii")
-    s = _UNSAFE_FILE.sub("_", s).strip("_ ").lstrip(".")
-    s = s[:max_len].rstrip(".")
+    parts = [p.lstrip(".") for p in _UNSAFE_FILE.split(s)]
+    s = "_".join(p for p in parts if p)[:max_len].rstrip("._")
     return s or fallback
 
 

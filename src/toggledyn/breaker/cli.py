@@ -199,7 +199,9 @@ def _check_options(args: argparse.Namespace) -> None:
                           ("--measured-plot", getattr(args, "measured_plot", None))):
             if val is not None:
                 raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
-    opt.check_input_file(getattr(args, "measured", None), "--measured")
+    if getattr(args, "measured", None) is not None:
+        args.measured = opt.resolve_curve(args.measured)
+        opt.check_input_file(args.measured, "--measured")
     check_outputs(args, plot_is_dir=True)
 
 
