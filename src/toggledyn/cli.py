@@ -23,10 +23,19 @@ from toggledyn.errors import OptionError, ToggledynError
 from toggledyn.text import dumps_json, for_terminal, shorten
 
 
-def _load(model: str) -> Any:
+def _load(model: str, operation: str | None = None) -> Any:
+    """The model of a MODEL argument (after checking ``--operation`` is not blank)."""
     import toggledyn as td
 
+    check_operation(operation)
     return td.load_model(model)
+
+
+def check_operation(operation: str | None) -> None:
+    """Refuse a blank ``--operation`` (it would silently pick the first operation)."""
+    if operation is not None and not operation.strip():
+        raise OptionError("--operation: expected an operation name, got an empty string "
+                          "(leave the option out for the model's first operation)")
 
 
 def tolerances(args: argparse.Namespace, rtol_default: float, atol_ratio: float
@@ -104,7 +113,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     import toggledyn as td
 
     _check_run_options(args)
-    mech = _load(args.model)
+    mech = _load(args.model, args.operation)
     from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled, simulate_coupled
 
     op = mech.operation(args.operation)
@@ -311,7 +320,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
     from toggledyn.dynamics.inverse import quasi_static_torque
 
     check_outputs(args)
-    mech = _load(args.model)
+    mech = _load(args.model, args.operation)
     dyn = td.Dynamics(mech, args.operation)
     op = dyn.op
     unit = "rad" if dyn.system.drive_kind == "revolute" else "m"

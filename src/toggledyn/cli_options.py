@@ -23,6 +23,7 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -120,6 +121,9 @@ def integer(lo: int | None = None, hi: int | None = None,
     return parse
 
 
+#: A number and one unit word (letters only: ``ms``, ``us``, ``µs``, ``deg``, ``mm``)
+_NUMBER_UNIT = re.compile(r"([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-zµμ°]+)")
+
 #: (SI unit name, display units as (name, factor from SI)) per dimension
 _DISPLAY: dict[str, tuple[tuple[str, float], ...]] = {
     "time": (("s", 1.0), ("ms", 1e-3), ("µs", 1e-6), ("ns", 1e-9)),
@@ -164,8 +168,15 @@ def to_si_option(text: str, dimension: str, bare_unit: str | None = None) -> flo
         if bare_unit is None:
             return v
         return to_si(f"{t} {bare_unit}", dimension, "option")
+    m = _NUMBER_UNIT.fullmatch(t)
+    if m is None:  # one number and one unit word: no bare unit, no '1 2 ms', no '1,5 ms'
+        raise argparse.ArgumentTypeError(
+            f"expected a {dimension} such as {ex} (one number and a unit) or a plain number "
+            f"({bare}), got {echo(text)}")
+    if not math.isfinite(float(m.group(1))):
+        raise argparse.ArgumentTypeError(f"expected a finite {dimension}, got {echo(text)}")
     try:
-        out = to_si(t, dimension, "option")
+        out = to_si(f"{m.group(1)} {m.group(2)}", dimension, "option")
     except ToggledynError:
         raise argparse.ArgumentTypeError(
             f"expected a {dimension} such as {ex} or a plain number ({bare}), got {echo(text)}"
@@ -302,6 +313,9 @@ def check_output_file(path: str | None, option: str,
         if fmt and fmt not in formats:
             raise OptionError(f"{option} {echo(path)}: cannot write the format {echo(fmt)}; "
                               f"use one of {', '.join('.' + f for f in formats)}")
+    if target.exists() and not target.is_file():
+        raise OptionError(f"{option} {echo(path)} exists and is not a regular file (a "
+                          "device, pipe or socket); give a file name")
     if target.exists() and not os.access(target, os.W_OK):
         raise OptionError(f"{option} {echo(path)} exists and is read-only; give another "
                           "file name or make it writable")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -164,7 +162,10 @@ class SimulationResult:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.summary(), indent=2, default=_jsonable)
+        """The summary as strict JSON (non-finite numbers as null)."""
+        from toggledyn.text import dumps_json
+
+        return dumps_json(self.summary())
 
     def _columns(self) -> dict[str, Any]:
         data = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
@@ -205,12 +206,3 @@ class SimulationResult:
 
         return plot_motion(self, ax=ax, **kw)
 
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    return str(o)

@@ -77,6 +77,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
                           f"{args.t_end / args.step:,.0f} Exudyn steps over --t-end "
                           f"{opt.fmt_quantity(args.t_end, 'time')}; at most {MAX_STEPS:,}: "
                           "give a larger --step or a shorter --t-end")
+    from toggledyn.cli import check_operation
+
+    check_operation(args.operation)
     opt.check_output_file(args.plot, "--plot", opt.PLOT_FORMATS)
     if args.plot is not None:
         opt.require_extra("plot", "--plot")
