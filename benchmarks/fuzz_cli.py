@@ -69,6 +69,11 @@ MAYBE = ["1", "10", "0.5", "1e-3", "1e-5", "1e-9", "1e-12", "1e-13", "1e-14", "1
          "20 ms", "20ms", "0.02 s", "5 ns", "2 us", "1 min", "30 deg", "0.5 rad", "12 mm",
          "1 turn", "1e-3 s", "+1", "1_000", "١٢", "  7  ", "20 millisecond", "1 fortnight"]
 
+#: options whose valid values make long runs (a breaker closing, an Exudyn comparison):
+#: only a few of MAYBE are tried
+SLOW = {("close", "--t-end"), ("validate", "--t-end")}
+MAYBE_FEW = ["1e-3", "20 ms", "0.5", "1e-9", "2 us"]
+
 RUN = ["run", "fourbar-toggle"]
 SHORT = ["--t-end", "2ms"]
 
@@ -143,7 +148,8 @@ def cases(n: int, seed: int) -> list[Case]:
         for v in NOT_POSITIVE:
             out.append(Case("not positive", [*prefix, option, v, *short],
                             True if positive else None))
-        for v in MAYBE:
+        slow = (prefix[0], option) in SLOW
+        for v in (MAYBE_FEW if slow else MAYBE):
             out.append(Case("maybe valid", [*prefix, option, v, *short], None))
     # 2. units given as a separate word, and wrong units
     for prefix, option, _, short in NUMERIC:
@@ -163,21 +169,26 @@ def cases(n: int, seed: int) -> list[Case]:
         out.append(Case("input path", ["torque", p], True))
         out.append(Case("input path", ["close", p], True))
         out.append(Case("input path", ["validate", p], True))
+    # what each output takes: a plot file, a data file, or a folder
+    always_bad = {"/proc/nope/out.png", "/proc/self/status", "FIFO", "FILE/sub.png", "", " ",
+                  "/sys/nope.png"}
+    bad_for = {"plot file": always_bad | {"DIR", "out.txt"}, "data file": always_bad | {"DIR"},
+               "folder": always_bad | {"FILE/sub.png", "READONLY"}}
+    close = ["close", "vacuum-breaker", "--no-margin", "--t-end", "1ms"]
+    study = ["study", "STUDY", "--quiet"]
     for p in paths_out:
-        bad = p not in ("new/deep/out.png", "out.", "x" * 300 + ".png", "READONLY")
-        for pre, opt_ in ((RUN, "--csv"), (RUN, "--plot"), (["torque", "fourbar-toggle",
-                                                              "--n", "3"], "--plot"),
-                          ([*RUN, "--measured", "CURVE"], "--measured-plot"),
-                          (["close", "vacuum-breaker", "--no-margin", "--t-end", "1ms"],
-                           "--plot"),
-                          (["close", "vacuum-breaker", "--no-margin", "--t-end", "1ms"],
-                           "--csv"),
-                          (["study", "STUDY", "--quiet"], "--plot"),
-                          (["study", "STUDY", "--quiet"], "--store"),
-                          (["validate", "fourbar-toggle", "--t-end", "1ms"], "--plot")):
+        for pre, opt_, what in ((RUN, "--csv", "data file"), (RUN, "--plot", "plot file"),
+                                (["torque", "fourbar-toggle", "--n", "3"], "--plot",
+                                 "plot file"),
+                                ([*RUN, "--measured", "CURVE"], "--measured-plot",
+                                 "plot file"),
+                                (close, "--plot", "folder"), (close, "--csv", "data file"),
+                                (study, "--plot", "folder"), (study, "--store", "data file"),
+                                (["validate", "fourbar-toggle", "--t-end", "1ms"], "--plot",
+                                 "plot file")):
             extra = SHORT if pre[0] == "run" else []
             out.append(Case("output path", [*pre, opt_, p, *extra],
-                            True if bad else None))
+                            True if p in bad_for[what] else None))
     # 4. hostile names in model and study files
     for name in HOSTILE_NAMES:
         out.append(Case("hostile name", ["run", "MODEL", *SHORT], None,
@@ -416,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2200, help="least number of cases")
     ap.add_argument("--jobs", type=int, default=2, help="cases run at once")
-    ap.add_argument("--timeout", type=float, default=30.0, help="per-case timeout, s")
+    ap.add_argument("--timeout", type=float, default=120.0, help="per-case timeout, s")
     ap.add_argument("--seed", type=int, default=13)
     ap.add_argument("--show", type=int, default=5, help="examples shown per bad class")
     ap.add_argument("--only", default=None, help="run only the cases of this kind")

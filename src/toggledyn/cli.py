@@ -16,6 +16,7 @@ import re
 import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
 from toggledyn import cli_options as opt
@@ -28,6 +29,12 @@ def _load(model: str, operation: str | None = None) -> Any:
     import toggledyn as td
 
     check_operation(operation)
+    try:
+        is_path = Path(model).exists()
+    except OSError:  # a name too long for the file system: not a file
+        is_path = False
+    if is_path:
+        opt.check_input_file(model, "MODEL")
     return td.load_model(model)
 
 
@@ -307,9 +314,13 @@ def add_tolerances(p: argparse.ArgumentParser, default: str) -> None:
 
 def add_t_end(p: argparse.ArgumentParser) -> None:
     """``--t-end``: a positive time up to :data:`~toggledyn.cli_options.MAX_T_END_S`."""
-    p.add_argument("--t-end", type=opt.quantity("time", 0.0, opt.MAX_T_END_S, lo_open=True),
-                   default=None, help="end time, s or with a unit ('20 ms'; default: the "
-                   f"model's; at most {opt.MAX_T_END_S:g} s)")
+    p.add_argument("--t-end", type=T_END, default=None, help="end time, s or with a unit "
+                   f"('20 ms'; default: the model's; {opt.MIN_T_END_S:g} … "
+                   f"{opt.MAX_T_END_S:g} s)")
+
+
+#: ``--t-end``: from a nanosecond to :data:`~toggledyn.cli_options.MAX_T_END_S`
+T_END = opt.quantity("time", opt.MIN_T_END_S, opt.MAX_T_END_S)
 
 
 def cmd_torque(args: argparse.Namespace) -> int:
@@ -577,6 +588,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(args.func(args))
     except ToggledynError as exc:
         print(f"toggledyn: error: {error_line(exc)}", file=sys.stderr)
+        return 2
+    except UnicodeDecodeError as exc:  # a file that is not text, found past the checks
+        print(f"toggledyn: error: a file is not UTF-8 text (byte 0x{exc.object[exc.start]:02x}"
+              f" at offset {exc.start}); save it as UTF-8", file=sys.stderr)
         return 2
     except OSError as exc:  # a file the checks could not foresee (disk full, vanished)
         where = f" {shorten(exc.filename)!r}" if getattr(exc, "filename", None) else ""

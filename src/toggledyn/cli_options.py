@@ -41,8 +41,9 @@ from toggledyn.text import echo
 MAX_RK4_STEPS = 20_000
 #: Fewest fixed RK4 steps over a run (fewer is not a simulation of the motion).
 MIN_RK4_STEPS = 10
-#: Longest simulated time the CLI accepts, s.
+#: Longest and shortest simulated time the CLI accepts, s.
 MAX_T_END_S = 10.0
+MIN_T_END_S = 1e-9
 #: Most positions of ``toggledyn torque``.
 MAX_POSITIONS = 10_001
 #: Tolerance ranges of the adaptive integrators: (lower, upper], and [lower, upper].
@@ -350,14 +351,40 @@ def resolve_curve(path: str | None) -> str | None:
     return path
 
 
+#: Largest input file (model, study, measured curve) the CLI reads, bytes.
+MAX_INPUT_BYTES = 100 * 2**20
+
+
 def check_input_file(path: str | None, option: str) -> None:
-    """Refuse an input file that does not exist, is a folder or cannot be read."""
+    """Refuse an input file that does not exist, is a folder, a device or pipe (reading
+    it could block for ever), cannot be read, is larger than :data:`MAX_INPUT_BYTES` or
+    is not UTF-8 text."""
     if path is None:
         return
     p = Path(path)
-    if not p.exists():
+    try:
+        exists = p.exists()
+    except OSError as exc:  # a name too long for the file system
+        raise OptionError(f"{option} {echo(path)}: {exc.strerror or exc}") from None
+    if not exists:
         raise OptionError(f"{option} {echo(path)}: no such file")
     if p.is_dir():
         raise OptionError(f"{option} {echo(path)} is a folder; give a file")
-    if not os.access(p, os.R_OK):
-        raise OptionError(f"{option} {echo(path)}: cannot read the file (permission denied)")
+    if not p.is_file():
+        raise OptionError(f"{option} {echo(path)} is not a regular file (a device, pipe or "
+                          "socket); give a text file")
+    try:
+        size = p.stat().st_size
+        if size > MAX_INPUT_BYTES:
+            raise OptionError(f"{option} {echo(path)} is {size / 2**20:.0f} MB; the most "
+                              f"toggledyn reads is {MAX_INPUT_BYTES // 2**20} MB")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise OptionError(f"{option} {echo(path)}: cannot read the file "
+                          f"({exc.strerror or exc})") from None
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise OptionError(f"{option} {echo(path)} is not UTF-8 text (byte "
+                          f"0x{data[exc.start]:02x} on line {line}); save it as UTF-8") from None

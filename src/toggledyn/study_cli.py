@@ -92,6 +92,8 @@ def check_study_options(args: argparse.Namespace) -> None:
         found = sorted(x.name for x in p.glob("*.toml"))[:5]
         raise OptionError(f"STUDY {echo(args.study)} is a folder; give a study file (.toml)"
                           + (f", e.g. one of {', '.join(found)}" if found else ""))
+    if p.exists():  # a missing study file is the loader's to report
+        opt.check_input_file(args.study, "STUDY")
     if getattr(args, "store", None) is not None:
         opt.check_output_file(args.store, "--store")
     opt.check_output_dir(getattr(args, "plot", None), "--plot")

@@ -31,8 +31,8 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="S",
                         help="Exudyn time step, s or with a unit (default 1e-5; the largest "
                         "step <= S that hits every comparison sample is used; 0.1 us … 10 ms)")
-    parser.add_argument("--t-end", type=opt.quantity("time", 0.0, opt.MAX_T_END_S,
-                                                     lo_open=True), default=None, metavar="T",
+    parser.add_argument("--t-end", type=opt.quantity("time", opt.MIN_T_END_S,
+                                                     opt.MAX_T_END_S), default=None, metavar="T",
                         help="end time in s (default: the operation's first stop, impact "
                         "or t_end; with --t-end the stop conditions are ignored)")
     parser.add_argument("--friction", choices=("off", "coupled"), default="off",
@@ -72,6 +72,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if not exudyn_available():
         raise MissingExtraError("toggledyn validate needs Exudyn, which is not installed: "
                                 'pip install "toggledyn[validate]"')
+    if args.t_end is not None and args.t_end < 10 * args.step:
+        raise OptionError(f"--t-end {opt.fmt_quantity(args.t_end, 'time')} is shorter than "
+                          f"10 Exudyn steps of {opt.fmt_quantity(args.step, 'time')}: give a "
+                          "longer --t-end or a smaller --step")
     if args.t_end is not None and args.t_end / args.step > MAX_STEPS:
         raise OptionError(f"--step {opt.fmt_quantity(args.step, 'time')} makes "
                           f"{args.t_end / args.step:,.0f} Exudyn steps over --t-end "
