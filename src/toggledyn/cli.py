@@ -75,6 +75,10 @@ def _check_run_options(args: argparse.Namespace) -> None:
                           ("--measured-plot", args.measured_plot)):
             if val is not None:
                 raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
+    if args.align_time is not None and args.align == "release":
+        raise OptionError("--align-time is the time of the --align event in the measured "
+                          "curve; with --align release both curves start at t = 0: name "
+                          "the event with --align, or leave --align-time out")
     args.measured = opt.resolve_curve(args.measured)
     opt.check_input_file(args.measured, "--measured")
     check_outputs(args)
@@ -175,8 +179,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             channel == "theta" and res.coordinate_unit == "rad") else "length"
         curve = load_curve(args.measured, quantity=quantity)
         cmp = compare_curve(res, curve, channel, align=args.align,
-                            event_time_measured=None if args.align_time is None
-                            else args.align_time * 1e-3)
+                            event_time_measured=args.align_time)  # s (the option's type)
         summary["measured"] = cmp.as_dict()
         if args.measured_plot:
             from toggledyn.report.plots import plot_curve_comparison, save

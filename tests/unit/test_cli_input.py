@@ -262,3 +262,29 @@ def test_a_huge_value_is_echoed_short(capsys: pytest.CaptureFixture[str]) -> Non
     line = _error(["run", "m" * 100_000 + ".toml"], capsys)
     assert len(line) < 700
     assert "more characters" in line
+
+
+@pytest.mark.parametrize("unit", ["", " ms", "s"])
+def test_align_time_is_ms_or_a_unit(unit: str, tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """A measured curve recorded 2 ms late: ``--align-time`` of the stop event, a plain
+    number (ms, as documented), with ``ms`` or in ``s``, lines it up with the simulation;
+    with ``--align release`` the option would be ignored, so it is an error."""
+    import numpy as np
+
+    res = toggledyn.simulate(toggledyn.load_model("fourbar-toggle"), friction="off")
+    stop = next(e for e in res.events if e.kind == "stop")
+    t = np.linspace(0.0, res.t[-1], 40)
+    y = np.degrees(np.interp(t, res.t, res.channels["body.rocker.angle"]))
+    curve = tmp_path / "c.csv"
+    curve.write_text("t [ms],angle [deg]\n" + "\n".join(
+        f"{float(ti + 0.002) * 1e3!r},{float(yi)!r}" for ti, yi in zip(t, y, strict=True))
+        + "\n")
+    at = (stop.t + 0.002) * (1.0 if unit == "s" else 1e3)
+    argv = ["run", "fourbar-toggle", "--friction", "off", "--json", "--measured", str(curve),
+            "--align-time", f"{at!r}{unit}"]
+    assert main([*argv, "--align", stop.name]) == 0
+    m = _strict(capsys.readouterr().out)["measured"]
+    assert m["shift_s"] == pytest.approx(-0.002, abs=1e-12)
+    assert m["max_abs"] < 1e-9
+    assert "--align-time is the time of the --align event" in _error(argv, capsys)

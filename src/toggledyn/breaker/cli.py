@@ -199,6 +199,10 @@ def _check_options(args: argparse.Namespace) -> None:
                           ("--measured-plot", getattr(args, "measured_plot", None))):
             if val is not None:
                 raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
+    if getattr(args, "align_time", None) is not None and args.align == "release":
+        raise OptionError("--align-time is the time of the --align event in the measured "
+                          "curve; with --align release both curves start at t = 0: give "
+                          "--align touch or separation, or leave --align-time out")
     if getattr(args, "measured", None) is not None:
         args.measured = opt.resolve_curve(args.measured)
         opt.check_input_file(args.measured, "--measured")
@@ -248,8 +252,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
             align = next((e.name for e in r.events if e.kind == align and e.name == touch),
                          align)
         cmp = compare_curve(r, curve, f"travel.{br.poles[0].name}", align=align,
-                            event_time_measured=None if args.align_time is None
-                            else args.align_time * 1e-3)
+                            event_time_measured=args.align_time)  # s (the option's type)
         if args.measured_plot:
             from toggledyn.report.plots import plot_curve_comparison, save
 
