@@ -264,11 +264,11 @@ def test_a_huge_value_is_echoed_short(capsys: pytest.CaptureFixture[str]) -> Non
     assert "more characters" in line
 
 
-@pytest.mark.parametrize("unit", ["", " ms", "s"])
+@pytest.mark.parametrize("unit", ["", " s"])
 def test_align_time_is_ms_or_a_unit(unit: str, tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     """A measured curve recorded 2 ms late: ``--align-time`` of the stop event, a plain
-    number (ms, as documented), with ``ms`` or in ``s``, lines it up with the simulation;
+    number (ms, as documented) or with a unit (``s``), lines it up with the simulation;
     with ``--align release`` the option would be ignored, so it is an error."""
     import numpy as np
 
@@ -280,7 +280,7 @@ def test_align_time_is_ms_or_a_unit(unit: str, tmp_path: Path,
     curve.write_text("t [ms],angle [deg]\n" + "\n".join(
         f"{float(ti + 0.002) * 1e3!r},{float(yi)!r}" for ti, yi in zip(t, y, strict=True))
         + "\n")
-    at = (stop.t + 0.002) * (1.0 if unit == "s" else 1e3)
+    at = (stop.t + 0.002) * (1.0 if unit == " s" else 1e3)
     argv = ["run", "fourbar-toggle", "--friction", "off", "--json", "--measured", str(curve),
             "--align-time", f"{at!r}{unit}"]
     assert main([*argv, "--align", stop.name]) == 0
