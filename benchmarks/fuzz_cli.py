@@ -53,6 +53,7 @@ class Case:
     argv: list[str]
     invalid: bool | None = True
     files: dict[str, str] = field(default_factory=dict)
+    target: str | None = None  # the option (or argument) a clean error should name
 
 
 #: values that are never a valid number for any option
@@ -144,13 +145,13 @@ def cases(n: int, seed: int) -> list[Case]:
     # 1. numbers: every numeric option with never-valid, not-positive and maybe values
     for prefix, option, positive, short in NUMERIC:
         for v in NEVER:
-            out.append(Case("bad number", [*prefix, option, v, *short], True))
+            out.append(Case("bad number", [*prefix, option, v, *short], True, target=option))
         for v in NOT_POSITIVE:
             out.append(Case("not positive", [*prefix, option, v, *short],
-                            True if positive else None))
+                            True if positive else None, target=option))
         slow = (prefix[0], option) in SLOW
         for v in (MAYBE_FEW if slow else MAYBE):
-            out.append(Case("maybe valid", [*prefix, option, v, *short], None))
+            out.append(Case("maybe valid", [*prefix, option, v, *short], None, target=option))
     # 2. units given as a separate word, and wrong units
     for prefix, option, _, short in NUMERIC:
         for v, unit in (("20", "ms"), ("2", "kg"), ("1", "parsec"), ("-3", "ms"),
@@ -163,12 +164,13 @@ def cases(n: int, seed: int) -> list[Case]:
                  "out.txt", "out.", "", " ", "x" * 300 + ".png", "new/deep/out.png",
                  "/sys/nope.png", "READONLY"]
     for p in paths_in:
-        out.append(Case("input path", ["run", p, *SHORT], True))
-        out.append(Case("input path", [*RUN, "--measured", p, *SHORT], True))
-        out.append(Case("input path", ["study", p], True))
-        out.append(Case("input path", ["torque", p], True))
-        out.append(Case("input path", ["close", p], True))
-        out.append(Case("input path", ["validate", p], True))
+        named = p[:40]  # a clean error echoes the path (or its start)
+        out.append(Case("input path", ["run", p, *SHORT], True, target=named))
+        out.append(Case("input path", [*RUN, "--measured", p, *SHORT], True, target=named))
+        out.append(Case("input path", ["study", p], True, target=named))
+        out.append(Case("input path", ["torque", p], True, target=named))
+        out.append(Case("input path", ["close", p], True, target=named))
+        out.append(Case("input path", ["validate", p], True, target=named))
     # what each output takes: a plot file, a data file, or a folder
     always_bad = {"/proc/nope/out.png", "/proc/self/status", "FIFO", "FILE/sub.png", "", " ",
                   "/sys/nope.png"}
@@ -188,7 +190,7 @@ def cases(n: int, seed: int) -> list[Case]:
                                  "plot file")):
             extra = SHORT if pre[0] == "run" else []
             out.append(Case("output path", [*pre, opt_, p, *extra],
-                            True if p in bad_for[what] else None))
+                            True if p in bad_for[what] else None, target=opt_))
     # 4. hostile names in model and study files
     for name in HOSTILE_NAMES:
         out.append(Case("hostile name", ["run", "MODEL", *SHORT], None,
@@ -330,7 +332,7 @@ def classify(case: Case, code: int | None, out: str, err: str, strays: list[str]
         lines = [ln for ln in err.strip().splitlines() if ln.strip()]
         if len(lines) == 1 and lines[0].startswith("toggledyn") and "error:" in lines[0] \
                 and len(lines[0]) < 1000:
-            return "clean", lines[0][:160]
+            return "clean", lines[0]
         return "unclean", (err.strip()[:160] or "exit 2 without a message")
     if code in (0, 1) and not (code == 1 and case.argv[:1] != ["validate"]):
         if case.invalid:
@@ -450,12 +452,28 @@ def main(argv: list[str] | None = None) -> int:
     for case, cls, _, _ in results:
         table[case.kind][cls] += 1
         table["all"][cls] += 1
+    named: dict[str, list[int]] = collections.defaultdict(lambda: [0, 0])
+    unnamed = []
+    for case, cls, why, _ in results:
+        if cls == "clean" and case.target is not None:
+            hit = case.target in why or case.target.strip() == ""
+            for k in (case.kind, "all"):
+                named[k][0] += hit
+                named[k][1] += 1
+            if not hit:
+                unnamed.append((case, why))
     w = max(len(k) for k in table)
-    print(f"{'kind':<{w}} " + " ".join(f"{c:>9}" for c in classes) + "      n")
+    print(f"{'kind':<{w}} " + " ".join(f"{c:>9}" for c in classes) + "      n  names it")
     for kind in [*sorted(k for k in table if k != "all"), "all"]:
         row = table[kind]
+        hit, tot = named.get(kind, (0, 0))
+        share = f"{100 * hit / tot:7.1f} %" if tot else "        –"
         print(f"{kind:<{w}} " + " ".join(f"{row[c]:>9}" for c in classes)
-              + f" {sum(row.values()):>6}")
+              + f" {sum(row.values()):>6} {share}")
+    print("names it: share of the clean errors of cases with one target option or path "
+          "whose message names that option (or echoes the path)")
+    for case, why in unnamed[:a.show]:
+        print(f"  not named: toggledyn {' '.join(case.argv)[:100]}\n      -> {why[:200]}")
     slow = max(results, key=lambda r: r[3])
     print(f"{len(results)} invocations in {wall:.0f} s; slowest {slow[3]:.1f} s: "
           f"{' '.join(slow[0].argv)[:100]}")

@@ -24,7 +24,7 @@ from toggledyn.errors import OptionError, ToggledynError
 from toggledyn.text import dumps_json, for_terminal, shorten
 
 
-def _load(model: str, operation: str | None = None) -> Any:
+def load_model_arg(model: str, operation: str | None = None) -> Any:
     """The model of a MODEL argument (after checking ``--operation`` is not blank)."""
     import toggledyn as td
 
@@ -124,7 +124,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     import toggledyn as td
 
     _check_run_options(args)
-    mech = _load(args.model, args.operation)
+    mech = load_model_arg(args.model, args.operation)
     from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled, simulate_coupled
 
     op = mech.operation(args.operation)
@@ -334,7 +334,7 @@ def cmd_torque(args: argparse.Namespace) -> int:
     from toggledyn.dynamics.inverse import quasi_static_torque
 
     check_outputs(args)
-    mech = _load(args.model, args.operation)
+    mech = load_model_arg(args.model, args.operation)
     dyn = td.Dynamics(mech, args.operation)
     op = dyn.op
     unit = "rad" if dyn.system.drive_kind == "revolute" else "m"
@@ -474,7 +474,7 @@ def _unit_hint(message: str) -> str:
         with contextlib.suppress(Exception):
             if len(m.group(1)) < 12 and registry().parse_units(m.group(1)) is not None:
                 return ("; write a value and its unit as one argument, e.g. "
-                        f"--t-end '20 {m.group(1)}' or 20{m.group(1)}")
+                        f"'20 {m.group(1)}' or 20{m.group(1)}")
     return ""
 
 

@@ -75,11 +75,15 @@ def safe_filename(name: object, fallback: str = "untitled", max_len: int = 100) 
     return s or fallback
 
 
-def escape_mathtext(text: object) -> str:
+#: Characters of a plot title or label (a longer one is cut: unreadable, and slow to lay out)
+TITLE_LIMIT = 160
+
+
+def escape_mathtext(text: object, limit: int = TITLE_LIMIT) -> str:
     """``text`` for a matplotlib title or label drawn literally: every ``$`` escaped
     (``\\$``), so that mathtext does not parse (and fail on) a user's name; control
-    characters escaped as for the terminal."""
-    return for_terminal(text, keep_newlines=True).replace("$", r"\$")
+    characters escaped as for the terminal; at most about ``limit`` characters."""
+    return shorten(for_terminal(text, keep_newlines=True), limit).replace("$", r"\$")
 
 
 def json_ready(o: Any) -> Any:

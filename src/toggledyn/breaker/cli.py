@@ -210,12 +210,12 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def _run_one(args: argparse.Namespace, which: str) -> int:
-    import toggledyn as td
     from toggledyn.breaker.results import breaker_of, breaker_results
+    from toggledyn.cli import load_model_arg
     from toggledyn.dynamics.coupled import simulate_coupled
 
     _check_options(args)
-    mech = td.load_model(args.model)
+    mech = load_model_arg(args.model)
     br = breaker_of(mech)
     opname = br.closing if which == "closing" else br.opening
     if opname is None:
@@ -290,11 +290,11 @@ def cmd_open(args: argparse.Namespace) -> int:
 
 def cmd_sequence(args: argparse.Namespace) -> int:
     """Run an operating sequence such as O-C-O back to back."""
-    import toggledyn as td
     from toggledyn.breaker.sequence import run_sequence
+    from toggledyn.cli import load_model_arg
 
     _check_options(args)
-    mech = td.load_model(args.model)
+    mech = load_model_arg(args.model)
     sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args))
     if args.json:
         print(dumps_json({"model": mech.name, "sequence": args.sequence, **sq.as_dict()}))

@@ -66,7 +66,6 @@ def _fmt_tol(value: float, tol: float | None) -> str:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Compare toggledyn with the Exudyn multibody engine on one operation."""
-    import toggledyn as td
     from toggledyn.validate.compare import compare, exudyn_available
 
     if not exudyn_available():
@@ -81,13 +80,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
                           f"{args.t_end / args.step:,.0f} Exudyn steps over --t-end "
                           f"{opt.fmt_quantity(args.t_end, 'time')}; at most {MAX_STEPS:,}: "
                           "give a larger --step or a shorter --t-end")
-    from toggledyn.cli import check_operation
-
-    check_operation(args.operation)
+    from toggledyn.cli import load_model_arg
     opt.check_output_file(args.plot, "--plot", opt.PLOT_FORMATS)
     if args.plot is not None:
         opt.require_extra("plot", "--plot")
-    mech = td.load_model(args.model)
+    mech = load_model_arg(args.model, args.operation)
     op = mech.operation(args.operation)
     c = compare(mech, op, step=args.step, t_end=args.t_end, friction=args.friction,
                 richardson=args.richardson, rtol=args.rtol)
