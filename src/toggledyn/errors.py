@@ -49,3 +49,15 @@ class FrictionLockError(SimulationError):
 
 class GuardError(SimulationError):
     """A simulation exceeded its evaluation-count or wall-time guard."""
+
+
+class OptionError(ToggledynError, ValueError):
+    """A command-line option is invalid (out of range, unwritable output, ...)."""
+
+
+class MissingExtraError(ToggledynError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+
+class OutputError(ToggledynError, OSError):
+    """A result file could not be written (disk full, folder vanished, ...)."""

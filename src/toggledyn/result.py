@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+#: The books' resolution: residuals are relative to the energy converted, but to no less
+#: than this share of the energy held (round-off of the stored energies).
+BOOKS_RESOLUTION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -101,10 +103,14 @@ class SimulationResult:
         return float(np.max(np.abs(E - E[0])) / self._energy_scale())
 
     def _energy_scale(self) -> float:
+        """The energy converted (largest kinetic energy or energy released), but at
+        least :data:`BOOKS_RESOLUTION` of the energy held: a run a few ns long converts
+        almost nothing, and its round-off must not read as a residual of order 1."""
         T = self.channels["energy.kinetic"]
         V = self.channels["energy.potential"]
         released = float(np.max(np.abs(V - V[0])))
-        return max(float(np.max(np.abs(T))), released, 1e-300)
+        held = float(np.max(np.abs(V))) + float(np.max(np.abs(T)))
+        return max(float(np.max(np.abs(T))), released, BOOKS_RESOLUTION * held, 1e-300)
 
     @property
     def energy_released(self) -> float:
@@ -169,7 +175,10 @@ class SimulationResult:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.summary(), indent=2, default=_jsonable)
+        """The summary as strict JSON (non-finite numbers as null)."""
+        from toggledyn.text import dumps_json
+
+        return dumps_json(self.summary())
 
     def units(self, mech: Any = None) -> dict[str, str]:
         """The SI unit of every series (``t``, ``theta``, ``omega``, ``alpha`` and each
@@ -179,50 +188,55 @@ class SimulationResult:
         the mechanism ``mech``: without it their unit is "?"."""
         return channel_units(self, mech)
 
+    def _columns(self) -> dict[str, Any]:
+        data = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
+        data.update(self.channels)
+        return data
+
     def to_dataframe(self, mech: Any = None) -> Any:
         """All series as a pandas DataFrame indexed by time ``t`` (s), columns named as the
         channels; ``df.attrs["units"]`` maps every column (and ``t``) to its SI unit
         (see :meth:`units`; ``mech`` resolves the element-dependent ones).  pandas is
-        imported lazily."""
+        imported lazily (the ``data`` extra)."""
+        from toggledyn.extras import require_extra
+
+        require_extra("data", "to_dataframe()")
         import pandas as pd
 
-        data = {"t": self.t, "theta": self.theta, "omega": self.omega, "alpha": self.alpha}
-        data.update(self.channels)
-        df = pd.DataFrame(data).set_index("t")
+        df = pd.DataFrame(self._columns()).set_index("t")
         df.attrs["units"] = self.units(mech)
         return df
 
     def to_csv(self, path: str, mech: Any = None) -> None:
         """Write all series to CSV, SI units, each header naming its unit
         (``t [s]``, ``theta [rad]``, ``spring.drive.force [N]`` — as a measured curve's
-        header does; see :meth:`units`); the file appears only when complete."""
+        header does; see :meth:`units`); the file appears only when complete.  Needs
+        no pandas."""
+        import csv
+
         from toggledyn.fileio import atomic_write
 
-        df = self.to_dataframe(mech)
-        units = df.attrs["units"]
+        data = self._columns()
+        units = self.units(mech)
 
         def head(name: str) -> str:
             u = units.get(name, "")
             return f"{name} [{u}]" if u else name
-        df = df.rename(columns=head)
-        df.index.name = head("t")
-        atomic_write(path, df.to_csv)
+
+        def write(tmp: str) -> None:
+            with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh)
+                w.writerow([head(n) for n in data])
+                w.writerows(zip(*(np.asarray(v).tolist() for v in data.values()),
+                                strict=True))
+
+        atomic_write(path, write)
 
     def plot(self, ax: Any = None, **kw: Any) -> Any:
         """θ(t) and output travel; see :func:`toggledyn.report.plots.plot_motion`."""
         from toggledyn.report.plots import plot_motion
 
         return plot_motion(self, ax=ax, **kw)
-
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    return str(o)
 
 
 def channel_units(result: SimulationResult, mech: Any = None) -> dict[str, str]:

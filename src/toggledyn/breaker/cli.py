@@ -3,30 +3,48 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
 
+from toggledyn import cli_options as opt
 from toggledyn.breaker.results import BreakerResults
+from toggledyn.errors import OptionError
+from toggledyn.text import dumps_json, escape_mathtext, safe_filename
+
+#: ``--margin-tol``: the bracket width of the preload factor
+MARGIN_TOL = opt.number(1e-4, 0.5, what="a bracket width")
+#: ``--rtol`` of a breaker operation when only ``--atol`` is given, and --atol / --rtol
+RTOL_DEFAULT, ATOL_RATIO = 1e-9, 1e-3
 
 
 def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) -> None:
+    from toggledyn.cli import ALIGN_TIME, add_t_end
+
     p.add_argument("model", help="model file (TOML) or bundled example name")
     if sequence:
         p.add_argument("sequence", help="operations joined by '-', e.g. O-C-O")
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
-    p.add_argument("--rtol", type=float, default=None, help="integrator tolerance (1e-9)")
-    p.add_argument("--t-end", type=float, default=None, help="end time in s")
+    lo, hi = opt.RTOL_RANGE
+    p.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
+                   default=None, help=f"relative tolerance (default {RTOL_DEFAULT:g}; in "
+                   f"({lo:g}, {hi:g}])")
+    lo, hi = opt.ATOL_RANGE
+    p.add_argument("--atol", type=opt.number(lo, hi, what="a tolerance"), default=None,
+                   help=f"absolute tolerance (default --rtol × {ATOL_RATIO:g}; in "
+                   f"[{lo:g}, {hi:g}])")
     p.add_argument("--engine", choices=("auto", "tabulated", "coupled"), default="auto",
                    help="auto (default): the compiled tabulated engine where it models the "
                         "operation, else the coupled engine; the one that ran is printed")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    if sequence:  # a sequence takes no other option (its steps run to their stops)
+        return
+    add_t_end(p)
     p.add_argument("--no-margin", dest="margin", action="store_false",
                    help="skip the dynamic margin (closing: bisecting the closing-spring "
                         "preload takes about eight more simulations)")
-    p.add_argument("--margin-tol", type=float, default=0.01,
-                   help="bracket width of the preload factor (default 0.01)")
-    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--margin-tol", type=MARGIN_TOL, default=0.01,
+                   help="bracket width of the preload factor (default 0.01; 1e-4 … 0.5)")
     p.add_argument("--plot", metavar="DIR", help="write travel, speed, energy and Sankey plots")
     p.add_argument("--csv", metavar="FILE.csv", help="write every channel over time")
     p.add_argument("--measured", metavar="CURVE.csv",
@@ -34,8 +52,8 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
                         " units in the header, travel from the open position)")
     p.add_argument("--align", choices=("release", "touch", "separation"), default="release",
                    help="align the measured curve at release (t = 0) or at an event")
-    p.add_argument("--align-time", type=float, default=None,
-                   help="time of that event in the measured curve, ms")
+    p.add_argument("--align-time", type=ALIGN_TIME, default=None,
+                   help="time of that event in the measured curve, ms or with a unit")
     p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
     if not sequence:
         p.add_argument("--spec", metavar="SPEC.toml",
@@ -128,18 +146,19 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
     br = mech.breaker
     from toggledyn.breaker.results import _speed
 
-    travel = {p.name: r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
-    speed = {p.name: _speed(r, p.travel) for p in br.poles}
+    esc = escape_mathtext  # names are the user's: drawn literally, never as mathtext
+    stem = safe_filename(b.operation, "operation")  # and never a path outside DIR
+    title = esc(f"{mech.name}: {b.operation}")
+    travel = {esc(p.name): r[f"travel.{p.name}"] for p in br.poles}  # added by _run_one
+    speed = {esc(p.name): _speed(r, p.travel) for p in br.poles}
     from toggledyn.report.plots import merge_events
 
-    evs = merge_events([(e.t, e.kind, e.name) for e in r.events
+    evs = merge_events([(e.t, e.kind, esc(e.name)) for e in r.events
                         if e.kind in ("touch", "separation", "latched", "rest", "impact") and (
                             e.kind != "touch" or e.name in {p.touch for p in br.poles})],
                        float(r.t[-1] - r.t[0]))
-    files = [save_figure(plot_travel(r.t, travel, evs, title=f"{mech.name}: {b.operation}"),
-                         d / f"{b.operation}-travel.png"),
-             save_figure(plot_speed(r.t, speed, evs, title=f"{mech.name}: {b.operation}"),
-                         d / f"{b.operation}-speed.png")]
+    files = [save_figure(plot_travel(r.t, travel, evs, title=title), d / f"{stem}-travel.png"),
+             save_figure(plot_speed(r.t, speed, evs, title=title), d / f"{stem}-speed.png")]
     # every term of the books (energy held in compliant contacts included): the stack
     # sums to the released energy to the books' residual
     from toggledyn.report.breaker_plots import energy_stack_terms
@@ -149,9 +168,9 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
                                     [c.name for c in mech.contacts],
                                     "closing" if closing else None)
     label = "released by closing spring" if closing else "released by springs and loads"
-    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=b.operation,
+    files.append(save_figure(plot_energy_stack(r.t, terms, rel, title=esc(b.operation),
                                                signed=True, released_label=label),
-                             d / f"{b.operation}-energy.png"))
+                             d / f"{stem}-energy.png"))
     if b.ledger is not None and b.ledger.by_role("closing") > 0:
         p = b.ledger.paper()
         L = b.ledger
@@ -161,29 +180,47 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
                  "kinetic at end": sum(L.kinetic_end.values())}
         other = {k: -v for k, v in L.released.items() if L.roles.get(k) not in (
             "closing", "opening", "contact") and abs(v) > 1e-12}
-        flows.update({f"stored in {k}": v for k, v in other.items()})
+        flows.update({esc(f"stored in {k}"): v for k, v in other.items()})
         files.append(save_figure(plot_sankey("E1 closing spring", p.E1, flows,
-                                             title=f"{mech.name}: energy distribution"),
-                                 d / f"{b.operation}-sankey.png"))
+                                             title=esc(f"{mech.name}: energy distribution")),
+                                 d / f"{stem}-sankey.png"))
     return files
 
 
 def _settings(args: argparse.Namespace) -> Any:
+    from toggledyn.cli import tolerances
     from toggledyn.dynamics.coupled import CoupledSettings
 
-    kw: dict[str, Any] = {}
-    if args.rtol is not None:
-        kw.update(rtol=args.rtol, atol=args.rtol * 1e-3)
-    return CoupledSettings(**kw)
+    return CoupledSettings(**tolerances(args, RTOL_DEFAULT, ATOL_RATIO))
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Everything about the options that can be checked before a simulation."""
+    from toggledyn.cli import check_outputs
+
+    if getattr(args, "measured", None) is None:
+        for name, val in (("--align-time", getattr(args, "align_time", None)),
+                          ("--measured-plot", getattr(args, "measured_plot", None))):
+            if val is not None:
+                raise OptionError(f"{name} applies to a comparison: add --measured CURVE.csv")
+    if getattr(args, "align_time", None) is not None and args.align == "release":
+        raise OptionError("--align-time is the time of the --align event in the measured "
+                          "curve; with --align release both curves start at t = 0: give "
+                          "--align touch or separation, or leave --align-time out")
+    if getattr(args, "measured", None) is not None:
+        args.measured = opt.resolve_curve(args.measured)
+        opt.check_input_file(args.measured, "--measured")
+    check_outputs(args, plot_is_dir=True)
 
 
 def _run_one(args: argparse.Namespace, which: str) -> int:
-    import toggledyn as td
     from toggledyn.breaker.analyser import analyse, format_report, tolerances_of
     from toggledyn.breaker.results import breaker_of, breaker_results
+    from toggledyn.cli import load_model_arg
     from toggledyn.dynamics.engine import simulate_operation
 
-    mech = td.load_model(args.model)
+    _check_options(args)
+    mech = load_model_arg(args.model)
     br = breaker_of(mech)
     tol = tolerances_of(mech, args.spec)  # read before simulating: a bad spec fails fast
     if args.spec is not None and tol is not None and tol.for_kind(which) is None:
@@ -210,10 +247,10 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         from toggledyn.design.margin import dynamic_margin
 
         # the nominal run is the bracket's upper end when it used the default settings
-        same = args.rtol is None and args.t_end is None
+        same = args.rtol is None and args.atol is None and args.t_end is None
         dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b,
                             nominal_result=r if same else None, x_open=xo,
-                            engine=args.engine)
+                            engine=args.engine, rtol=_settings(args).rtol)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
     rep = None
@@ -232,8 +269,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
             align = next((e.name for e in r.events if e.kind == align and e.name == touch),
                          align)
         cmp = compare_curve(r, curve, f"travel.{br.poles[0].name}", align=align,
-                            event_time_measured=None if args.align_time is None
-                            else args.align_time * 1e-3)
+                            event_time_measured=args.align_time)  # s (the option's type)
         if args.measured_plot:
             from toggledyn.report.plots import plot_curve_comparison, save
 
@@ -251,7 +287,7 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
             d["measured"] = cmp.as_dict()
         if rep is not None:
             d["analyser"] = rep.as_dict()
-        print(json.dumps(d, indent=2))
+        print(dumps_json(d))
         return 0
     print(f"model {mech.name}   friction: {args.friction}   engine: "
           f"{r.settings.get('engine', '?')}")
@@ -278,15 +314,15 @@ def cmd_open(args: argparse.Namespace) -> int:
 
 def cmd_sequence(args: argparse.Namespace) -> int:
     """Run an operating sequence such as O-C-O back to back."""
-    import toggledyn as td
     from toggledyn.breaker.sequence import run_sequence
+    from toggledyn.cli import load_model_arg
 
-    mech = td.load_model(args.model)
+    _check_options(args)
+    mech = load_model_arg(args.model)
     sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args),
                       engine=args.engine)
     if args.json:
-        print(json.dumps({"model": mech.name, "sequence": args.sequence, **sq.as_dict()},
-                         indent=2))
+        print(dumps_json({"model": mech.name, "sequence": args.sequence, **sq.as_dict()}))
         return 0
     for s in sq.steps:
         print(f"--- {s.letter}: {format_results(s.breaker)}")
