@@ -156,7 +156,7 @@ def test_missing_extras_name_the_extra(monkeypatch: pytest.MonkeyPatch, tmp_path
         res.to_dataframe()
     res.to_csv(str(tmp_path / "no-pandas.csv"))  # CSV needs no pandas
     header = (tmp_path / "no-pandas.csv").read_text().splitlines()[0].split(",")
-    assert header[:4] == ["t", "theta", "omega", "alpha"]
+    assert header[:4] == ["t [s]", "theta [rad]", "omega [rad/s]", "alpha [rad/s²]"]
 
 
 def test_units_rtol_atol_and_strict_json(capsys: pytest.CaptureFixture[str]) -> None:

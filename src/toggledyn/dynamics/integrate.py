@@ -391,6 +391,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         if g0 <= 1e-12 * max(1.0, dyn.path.scale):
             sides[name] = 1.0  # starting on the stop: only a motion into it is an impact
     status, msg = "t_end", f"reached t_end = {tf:g} s"
+    zero_phases = 0
     for _ in range(max_phases):
         if y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
@@ -448,9 +449,23 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         ph.e_impact = sum(e.data["loss_J"] for e in impacts)
         phases.append(ph)
         events += evs
+        t_phase = t
         t, y = end.t, end.y.copy()
         sides = {}
         if end.kind == "stall":
+            # a stall at the instant the phase began, twice running: the net moment
+            # reverses as soon as the motion starts either way — friction self-locks
+            zero_phases = zero_phases + 1 if t - t_phase <= 1e-15 * max(1.0, t) else 0
+            if zero_phases >= 2:
+                events.append(Event("stuck", "stuck", t, float(y[0]), 0.0,
+                                    "friction self-locks: the motion stalls as soon as it "
+                                    "starts, in either direction"))
+                at = describe_coordinate([dyn.op.coordinate],
+                                         [dyn.system.drive_kind == "revolute"])(y)
+                status, msg = "stuck", (f"friction self-locks at {at.split(' (')[0]} "
+                                        f"(t = {t:.6g} s): lower the friction coefficients "
+                                        "or pin radii, or move the dead centre")
+                break
             y[1] = 0.0
             events.append(Event("stall", "stall", t, float(y[0]), 0.0,
                                 "theta' reached zero and static friction holds"))
@@ -717,7 +732,7 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
     """
     t_all, y_all, d_all, F_all, e_all = [], [], [], [], []
     t_final = phases[-1].t1
-    for k, ph in enumerate(phases):
+    for ph in phases:
         if ph.dense is not None:
             n = max(2, round(integ.n_out * (ph.t1 - ph.t0) / max(t_final, 1e-300)))  # type: ignore[union-attr]
             tev = [e.t for e in events if ph.t0 <= e.t <= ph.t1]
@@ -726,8 +741,9 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
             F = None
         else:
             ts, ys, F = ph.ts, ph.ys, ph.F
-        if (k > 0 and len(ts) and ts[0] <= t_all[-1][-1]
-                and np.allclose(ys[:2, 0], y_all[-1][:2, -1], rtol=1e-9, atol=1e-12)):
+        last = next((j for j in range(len(t_all) - 1, -1, -1) if len(t_all[j])), None)
+        if (last is not None and len(ts) and ts[0] <= t_all[last][-1]
+                and np.allclose(ys[:2, 0], y_all[last][:2, -1], rtol=1e-9, atol=1e-12)):
             ts, ys = ts[1:], ys[:, 1:]  # the restart sample is the previous phase's last
             if F is not None:
                 F = F[:, 1:]
