@@ -49,7 +49,7 @@ class Limits:
     run)."""
 
     max_evaluations: int = 2_000_000
-    max_wall_s: float = 600.0
+    max_wall_s: float = 120.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_evaluations, int) and self.max_evaluations > 0):
