@@ -300,9 +300,17 @@ def _check_creatable(target: Path, option: str, what: str) -> None:
 def check_output_file(path: str | None, option: str,
                       formats: tuple[str, ...] | None = None) -> None:
     """Refuse an output file path that cannot be written (a folder, a read-only file,
-    a folder without write permission) or, with ``formats``, has an unknown suffix."""
+    a folder without write permission, a name too long) or, with ``formats``, has an
+    unknown suffix."""
     if path is None:
         return
+    try:
+        _check_output_file(path, option, formats)
+    except OSError as exc:  # the file system refuses the name itself
+        raise OptionError(f"{option} {echo(path)}: {exc.strerror or exc}") from None
+
+
+def _check_output_file(path: str, option: str, formats: tuple[str, ...] | None) -> None:
     if not str(path).strip():
         raise OptionError(f"{option}: expected a file name, got an empty string")
     target = Path(path)
@@ -327,6 +335,13 @@ def check_output_dir(path: str | None, option: str) -> None:
     """Refuse an output folder that is a file or cannot be created or written."""
     if path is None:
         return
+    try:
+        _check_output_dir(path, option)
+    except OSError as exc:  # the file system refuses the name itself
+        raise OptionError(f"{option} {echo(path)}: {exc.strerror or exc}") from None
+
+
+def _check_output_dir(path: str, option: str) -> None:
     if not str(path).strip():
         raise OptionError(f"{option}: expected a folder name, got an empty string")
     target = Path(path)

@@ -81,6 +81,8 @@ def _strict(text: str) -> Any:
     (["run", "fourbar-toggle", "--t-end", "x" * 5000], "more characters"),
     (["run", "fourbar-toggle", "--align-time", "3"], "--align-time applies to a comparison"),
     (["run", "fourbar-toggle", "--measured", "no-such-curve.csv"], "no such file"),
+    (["run", "fourbar-toggle", "--csv", "x" * 300], "--csv 'xxx"),
+    (["run", "fourbar-toggle", "--operation", " "], "--operation: expected an operation name"),
     (["torque", "fourbar-toggle", "--n", "0"], "--n: expected a number of positions at "
                                                "least 2 and at most 10001, got '0'"),
     (["torque", "fourbar-toggle", "--n", "1e9"], "--n"),
