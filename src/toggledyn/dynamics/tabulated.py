@@ -38,13 +38,23 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import CubicSpline
 
 from toggledyn.dynamics import _kernel as kern
-from toggledyn.dynamics.coupled import CONTACT_LAWS, CoupledOperation, _channel_bodies
-from toggledyn.errors import ModelError
-from toggledyn.kinematics.channels import coefficient, evaluate
-from toggledyn.model.channels import parse_output
+from toggledyn.dynamics.coupled import (
+    CONTACT_LAWS,
+    CoupledOperation,
+    _channel_bodies,
+    partition,
+)
+from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.kinetostatics import Kinetostatics
+from toggledyn.errors import LockupError, ModelError
+from toggledyn.kinematics.batch import BatchKinematics, GridStates
+from toggledyn.kinematics.channels import coefficient, evaluate, joint_coordinate
+from toggledyn.kinematics.system import KinState, System
+from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
     Damper,
     Force,
@@ -109,6 +119,328 @@ def geometry_key(mech: Mechanism, operation: str) -> tuple:
             mech.operations, tuple(forces), contacts, stops, operation)
 
 
+# ====================================================================== table building
+def _drawn_coordinates(mech: Mechanism, op: Operation) -> dict[str, float]:
+    """Each assembly's coordinate (rad or m, offset included) at the drawing position."""
+    s = System(mech, op)
+    q = s.drawn_q()
+    z = np.zeros_like(q)
+    ks = KinState(0.0, q, z, z, *s.points(q), 1.0)
+    return {p.coordinate: joint_coordinate(s, p.coordinate, ks)[0] + p.offset
+            for p in partition(mech, op)}
+
+
+def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
+                    like: tuple[np.ndarray, np.ndarray] | None = None
+                    ) -> tuple[GridStates, list[tuple[int, float]]]:
+    """The states of assembly ``d``'s branch on ``nodes`` uniform nodes of [lo, hi]
+    (rad or m) and its lock-ups there, as (direction, θ) pairs.
+
+    The branch is followed over the grid by batched continuation
+    (:meth:`BatchKinematics.march`, a few milliseconds).  When it cannot reach every
+    node — a lock-up or turning point inside [lo, hi] — the exact path locates the
+    lock-up as it always has (:meth:`Path.scan`), the grid stops ``2e-7 scale`` short
+    of it and its nodes are solved by :meth:`Path.states`.
+
+    ``like``: (grid, configurations (N, nq)) of a nearby geometry: on the same grid
+    they seed the solve (one batched Newton solve of every node instead of the
+    march)."""
+    path = d.path
+    grid = np.linspace(lo, hi, nodes)
+    i0 = int(np.argmin(np.abs(grid - path.theta0)))
+    try:
+        ks = path.state(float(grid[i0]))
+        guess = None
+        if like is not None and np.array_equal(like[0], grid) \
+                and like[1].shape[1] == ks.q.shape[0]:
+            guess = like[1]
+        elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
+            guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
+        gs, complete = BatchKinematics(d.system).march(grid, i0, ks.q, path.tol, path.scale,
+                                                       guess=guess)
+    except LockupError:
+        gs, complete = None, False
+    if complete and gs is not None:
+        return gs, []
+    path.scan(lo, hi)
+    margin = 1e-7 * scale
+    lims: list[tuple[int, float]] = []
+    for direction, lim in path.limits.items():
+        if direction > 0:
+            hi = min(hi, lim.theta - 2 * margin)
+        else:
+            lo = max(lo, lim.theta + 2 * margin)
+        lims.append((direction, lim.theta - direction * margin))
+    return GridStates.stack(path.states(np.linspace(lo, hi, nodes))), lims
+
+
+def _spline_coefficients(x: np.ndarray, y: np.ndarray,
+                         out: np.ndarray | None = None) -> np.ndarray:
+    """The not-a-knot cubic spline through the columns of ``y`` (N, ncol) on the uniform
+    grid ``x`` (N,), as the kernel reads it: coefficients (N − 1, 4, ncol) of
+    c₀ dx³ + c₁ dx² + c₂ dx + c₃ on each interval (dx = θ − node).  The same spline as
+    :class:`scipy.interpolate.CubicSpline` with its default end conditions (equal to
+    it to rounding), its node slopes from one tridiagonal solve (compiled).  ``out``:
+    a flat array of (N − 1)·4·ncol to fill (returned reshaped)."""
+    n = len(x)
+    c = np.empty((n - 1, 4, y.shape[1])) if out is None else out.reshape(n - 1, 4, y.shape[1])
+    if n < 4:
+        c[:] = np.transpose(CubicSpline(x, y, axis=0).c, (1, 0, 2))
+        return c
+    _not_a_knot(float((x[-1] - x[0]) / (n - 1)), np.ascontiguousarray(y, dtype=float), c)
+    return c
+
+
+@njit(cache=True, error_model="numpy")
+def _not_a_knot(h: float, y: np.ndarray, c: np.ndarray) -> None:  # pragma: no cover - jit
+    """Fill ``c`` (see :func:`_spline_coefficients`) for node spacing ``h``.  The node
+    slopes s solve  s₀ + 2 s₁ = (5 Δ₀ + Δ₁)/2,  sᵢ₋₁ + 4 sᵢ + sᵢ₊₁ = 3 (Δᵢ₋₁ + Δᵢ),
+    2 sₙ₋₂ + sₙ₋₁ = (Δₙ₋₃ + 5 Δₙ₋₂)/2 (not-a-knot ends; Δᵢ the chord slopes), by
+    Gaussian elimination of the tridiagonal system (Thomas)."""
+    n, m = y.shape
+    cp = np.empty(n)
+    s = np.empty((n, m))
+    cp[0] = 2.0
+    for j in range(m):
+        d0 = (y[1, j] - y[0, j]) / h
+        d1 = (y[2, j] - y[1, j]) / h
+        s[0, j] = 0.5 * (5.0 * d0 + d1)
+    for i in range(1, n):
+        a = 2.0 if i == n - 1 else 1.0
+        b = 1.0 if i == n - 1 else 4.0
+        den = b - a * cp[i - 1]
+        cp[i] = (0.0 if i == n - 1 else 1.0) / den
+        for j in range(m):
+            if i == n - 1:
+                d = 0.5 * ((y[n - 2, j] - y[n - 3, j]) + 5.0 * (y[n - 1, j] - y[n - 2, j])) / h
+            else:
+                d = 3.0 * (y[i + 1, j] - y[i - 1, j]) / h
+            s[i, j] = (d - a * s[i - 1, j]) / den
+    for i in range(n - 2, -1, -1):
+        for j in range(m):
+            s[i, j] -= cp[i] * s[i + 1, j]
+    for i in range(n - 1):
+        for j in range(m):
+            dl = (y[i + 1, j] - y[i, j]) / h
+            t = (s[i, j] + s[i + 1, j] - 2.0 * dl) / h
+            c[i, 0, j] = t / h
+            c[i, 1, j] = (dl - s[i, j]) / h - t
+            c[i, 2, j] = s[i, j]
+            c[i, 3, j] = y[i, j]
+
+
+class _BatchRows:
+    """The kinematics an assembly's table columns need, at all its nodes at once
+    (:class:`~toggledyn.kinematics.batch.BatchKinematics`): the fast provider."""
+
+    def __init__(self, d: Dynamics, kin: Kinetostatics, gs: GridStates) -> None:
+        self.s = d.system
+        self.bk = BatchKinematics(d.system)
+        self.kin = kin
+        self.theta, self.q, self.h, self.hp = gs.theta, gs.q, gs.h, gs.hp
+        self.P, self.rel, self.Jinv = gs.P, gs.rel, gs.Jinv
+
+    def inertia(self) -> tuple[np.ndarray, np.ndarray]:
+        m = self.s.mass_diag
+        return (self.h * self.h) @ m, (self.h * self.hp) @ m
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.bk.pose(self.q)
+
+    def coeffs(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.bk.coeffs(self.h)
+
+    def point_coeffs(self) -> np.ndarray:
+        return self.bk.point_coeffs(self.rel, self.h)
+
+    def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
+        return self.bk.channel(ch, self.theta, self.q, self.h)
+
+    def rates(self) -> np.ndarray:
+        return self.bk.joint_rates(self.kin.joints, self.q, self.h, self.P,  # type: ignore[arg-type]
+                                   self.rel)
+
+    def wrenches(self) -> np.ndarray:
+        return self.bk.unit_wrenches(self.kin.joints, self.q, self.P,  # type: ignore[arg-type]
+                                     self.rel)
+
+    def kinetic(self) -> np.ndarray:
+        return self.bk.kinetic_coefficients(self.h)
+
+
+class _ExactRows(_BatchRows):
+    """The same quantities from the exact provider: a position solve per coordinate
+    (:meth:`Path.state`) and the per-state definitions of :class:`System`,
+    :class:`Dynamics`, :class:`Kinetostatics` and the channels — the reference the
+    tables are checked against (:func:`table_errors`)."""
+
+    def __init__(self, d: Dynamics, kin: Kinetostatics, thetas: np.ndarray) -> None:
+        self.d = d
+        self.states = [d.path.state(float(t)) for t in thetas]
+        super().__init__(d, kin, GridStates.stack(self.states))
+
+    def inertia(self) -> tuple[np.ndarray, np.ndarray]:
+        ic = np.array([self.d.inertia_terms(ks) for ks in self.states])
+        return ic[:, 0], ic[:, 1]
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        pr = [self.s.ext_pose(ks.q) for ks in self.states]
+        return np.array([r for r, _ in pr]), np.array([p for _, p in pr])
+
+    def coeffs(self) -> tuple[np.ndarray, np.ndarray]:
+        pr = [self.s.ext_coeff(ks.h) for ks in self.states]
+        return np.array([r for r, _ in pr]), np.array([p for _, p in pr])
+
+    def point_coeffs(self) -> np.ndarray:
+        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h) for ks in self.states])
+
+    def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
+        return (np.array([evaluate(ch, self.s, ks, 0.0, None) for ks in self.states]),
+                np.array([coefficient(ch, self.s, ks) for ks in self.states]))
+
+    def rates(self) -> np.ndarray:
+        return np.array([self.kin.rates(ks) for ks in self.states])
+
+    def wrenches(self) -> np.ndarray:
+        return np.array([self.kin._unit_wrenches(ks) for ks in self.states])
+
+    def kinetic(self) -> np.ndarray:
+        return np.array([self.d.kinetic_energy(ks, 1.0) for ks in self.states])
+
+
+@dataclass
+class _AsmSpec:
+    """The columns of one assembly's table (see the module docstring), by the names the
+    layout uses: ``I``, ``C`` (kg·m² or kg), ``Vg`` (J), ``Mg`` (N·m or N); ``p{i}``
+    position (m) and dP/dθ of force point i; ``r{ri}`` angle (rad) and coefficient of a
+    torsion element's joint; ``s{si}`` / ``c{ci}`` value and coefficient of a stop /
+    tabulated channel; ``j{ji}`` a joint's relative rate; and the reaction maps
+    (multipliers, N or N·m, per unit load): ``Lg`` gravity, ``La`` θ'', ``Lw`` θ'²,
+    ``L{i}`` unit x and y forces at force point i, ``Lr{ri}`` a unit torque on a
+    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji; ``kin`` each
+    body's kinetic energy per unit θ'² (J·s²)."""
+
+    dyn: Dynamics
+    kin: Kinetostatics
+    points: list[tuple[int, int, int]]  # (force point i, its point index, its body)
+    rotary: list[tuple[int, int, int, np.ndarray]]  # (ri, body a, body b, unit torque)
+    stops: list[tuple[int, Channel, float]]  # (si, channel, sign)
+    joints: list[int]  # ji of kin.joints, in order
+    chans: list[tuple[int, Channel]]  # (ci, channel)
+    fric: bool
+    Qg: np.ndarray  # gravity's generalized forces (N)
+
+    def rows(self, kp: _BatchRows) -> dict[str, np.ndarray]:
+        """Every column block at the provider's coordinates: name → (N, width)."""
+        s = self.dyn.system
+        out: dict[str, np.ndarray] = {}
+        I, C = kp.inertia()
+        out["I"], out["C"] = I[:, None], C[:, None]
+        r, phi = kp.pose()
+        _hr, hphi = kp.coeffs()
+        grav = np.asarray(s.mech.gravity, float)
+        out["Vg"] = (-((r[:, :s.nb] @ grav) @ s.mass))[:, None]
+        out["Mg"] = (kp.h @ self.Qg)[:, None]
+        vco = kp.point_coeffs()
+        for i, ip, _ in self.points:
+            out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, ip]])
+        for ri, ia, ib, _ in self.rotary:
+            out[f"r{ri}"] = np.column_stack([phi[:, ib] - phi[:, ia], hphi[:, ib] - hphi[:, ia]])
+        for si, ch, sign in self.stops:
+            out[f"s{si}"] = sign * np.column_stack(kp.channel(ch))
+        if self.fric or self.kin.nj:
+            rates = kp.rates()
+            for pos, ji in enumerate(self.joints):
+                out[f"j{ji}"] = rates[:, pos:pos + 1]
+        if self.kin.nj:
+            # the multipliers per unit load: J⁻ᵀ applied to every load vector at once,
+            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints
+            n = len(kp.theta)
+            mb = s.mass_diag
+            loads: list[tuple[str, np.ndarray]] = [
+                ("Lg", np.broadcast_to(self.Qg, (n, s.nq))), ("La", -mb * kp.h),
+                ("Lw", -mb * kp.hp)]
+            for i, ip, bi in self.points:
+                if bi >= s.nb:
+                    continue
+                ux = np.zeros((n, s.nq))
+                uy = np.zeros((n, s.nq))
+                ux[:, 3 * bi] = 1.0
+                ux[:, 3 * bi + 2] = -kp.rel[:, ip, 1]
+                uy[:, 3 * bi + 1] = 1.0
+                uy[:, 3 * bi + 2] = kp.rel[:, ip, 0]
+                loads += [(f"L{i}", ux), (f"L{i}", uy)]
+            loads += [(f"Lr{ri}", np.broadcast_to(u, (n, s.nq))) for ri, _, _, u in self.rotary]
+            G = kp.wrenches()
+            loads += [(f"LG{ji}", G[:, :, pos]) for pos, ji in enumerate(self.joints)]
+            V = np.stack([v for _, v in loads], axis=2)  # (N, nq, loads)
+            lam = np.transpose(kp.Jinv[:, :, :s.n_constraints], (0, 2, 1)) @ V
+            for m, (name, _) in enumerate(loads):
+                out[name] = lam[:, :, m] if name not in out else \
+                    np.hstack([out[name], lam[:, :, m]])
+        for ci, ch in self.chans:
+            out[f"c{ci}"] = np.column_stack(kp.channel(ch))
+        out["kin"] = kp.kinetic()
+        return out
+
+
+def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
+              mine: list[int], my_r: list[tuple[int, str]], my_s: list[tuple[int, HardStop]],
+              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool) -> _AsmSpec:
+    """Compile the column blocks of assembly ``d`` (indices are the operation's)."""
+    s = d.system
+    points = []
+    for i in mine:
+        ip = s.point_index[refs[i]]
+        points.append((i, ip, int(s._pb[ip])))
+    rotary = []
+    for ri, jn in my_r:
+        j = mech.joint(jn)
+        u = np.zeros(s.nq)
+        for ref, sg in ((j.b, 1.0), (j.a, -1.0)):  # type: ignore[union-attr]
+            b = ref.split(".")[0]
+            if b in s.body_index:
+                u[3 * s.body_index[b] + 2] += sg
+        rotary.append((ri, s.ext_index[j.a.split(".")[0]],  # type: ignore[union-attr]
+                       s.ext_index[j.b.split(".")[0]], u))  # type: ignore[union-attr]
+    stops = [(si, parse_output(d.mech, hs.output, f"hard stop {hs.name}"),
+              1.0 if hs.min is not None else -1.0) for si, hs in my_s]
+    grav = np.asarray(mech.gravity, float)
+    Qg = np.zeros(s.nq)
+    Qg[0::3] = s.mass * grav[0]
+    Qg[1::3] = s.mass * grav[1]
+    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg)
+
+
+def table_errors(tab: TabulatedOperation, *, every: int = 1,
+                 assemblies: tuple[int, ...] | None = None) -> list[dict[str, float]]:
+    """The error control of the tables against the exact provider: at the midpoints
+    between grid nodes (every ``every``-th), where a cubic spline errs most, each
+    column as the kernel interpolates it against the exact kinematics there (a
+    position solve per point, :class:`_ExactRows`).  Returns, per assembly (those in
+    ``assemblies``, default all; the others get an empty dict), column block name →
+    the largest error relative to the block's largest magnitude (a block's entries
+    share a unit; the absolute error for a block that is zero throughout)."""
+    out: list[dict[str, float]] = []
+    for k in range(tab.n):
+        if assemblies is not None and k not in assemblies:
+            out.append({})
+            continue
+        d, kin = tab.co.dyn[k], tab.co.kin[k]
+        grid = tab.grids[k]
+        mids = (0.5 * (grid[:-1] + grid[1:]))[::every]
+        exact = tab._specs[k].rows(_ExactRows(d, kin, mids))
+        got = np.array([tab._row(k, float(t)) for t in mids])
+        errs: dict[str, float] = {}
+        for name, c0 in tab.layout[k]["col"].items():
+            ref = exact[name]
+            scale = float(np.max(np.abs(ref)))
+            diff = float(np.max(np.abs(got[:, c0:c0 + ref.shape[1]] - ref)))
+            errs[name] = diff / scale if scale > 0 else diff
+        out.append(errs)
+    return out
+
+
 @dataclass
 class TabRun:
     """The outcome of one design: status, events, final state and the books."""
@@ -136,13 +468,23 @@ class TabulatedOperation:
     ``rtol`` / ``atol``: the integrator's tolerances; ``channels``: further channels to
     tabulate (travel channels of the breaker's poles are always included);
     ``marks``: ``(channel, level, direction)`` crossings to time exactly, the level
-    measured from the channel's value at the start.
+    measured from the channel's value at the start; ``like``: the tables of a nearby
+    geometry of the same operation (a design study's base model), whose node
+    configurations seed the position solve — the tables do not depend on it, only
+    the time to build them.
+
+    Building the tables takes a few tens of milliseconds: the assemblies are
+    assembled at their drawing, each branch is solved on its grid by batched
+    continuation and every column is computed for all nodes at once
+    (:mod:`toggledyn.kinematics.batch`); :func:`table_errors` checks them against the
+    exact provider.
     """
 
     def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
                  friction: str = "coupled", nodes: int = 1201, rtol: float = 1e-8,
                  atol: float = 1e-11, channels: tuple[str, ...] = (),
-                 marks: tuple[tuple[str, float, int], ...] = ()) -> None:
+                 marks: tuple[tuple[str, float, int], ...] = (),
+                 like: TabulatedOperation | None = None) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
@@ -151,9 +493,18 @@ class TabulatedOperation:
         self.mech, self.op, self.friction = mech, op, friction
         self.rtol, self.atol = float(rtol), float(atol)
         self.key = geometry_key(mech, op.name)
-        co = CoupledOperation(mech, op, friction=friction)
+        # each assembly is assembled at its drawing (one Newton solve, no continuation)
+        # and without the start's settle: the tables depend on the geometry only, and
+        # every design's start is settled by the kernel (:meth:`start`)
+        drawn = _drawn_coordinates(mech, op)
+        co = CoupledOperation(mech, op, friction=friction, free_lengths={}, theta0s=drawn)
         self.co = co
         n = co.n
+        # the tables are centred on the declared starts, and on the drawing for the
+        # assemblies that start in static equilibrium
+        eq = [p.theta0 is None for p in co.parts]
+        centre = np.array([drawn[p.coordinate] if e else float(p.theta0)  # type: ignore[arg-type]
+                           for p, e in zip(co.parts, eq, strict=True)])
         self.n = n
         self.assemblies = [p.coordinate for p in co.parts]
         first = mech.operations[0] if mech.operations else op
@@ -173,7 +524,7 @@ class TabulatedOperation:
         self.refs = refs
         owner = co.owner
         fixed_sys = co.dyn[0].system
-        ks_fixed = co.dyn[0].path.state(float(co.theta0[0]))
+        ks_fixed = co.dyn[0].path.state(float(co.dyn[0].path.theta0))
         p_asm = np.array([owner.get(r.split(".")[0], -1) for r in refs], dtype=np.int64)
         p_fix = np.zeros((len(refs), 2))
         for i, r in enumerate(refs):
@@ -217,31 +568,29 @@ class TabulatedOperation:
             ch_asm[ci] = k
         self.lam_rows = []
         self.limits: list[tuple[int, float, int]] = []
+        self._specs: list[_AsmSpec] = []
+        self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         for k in range(n):
             d = co.dyn[k]
             s = d.system
             kin = co.kin[k]
-            th0 = float(co.theta0[k])
+            th0 = float(centre[k])
             span = 0.5 * math.pi if s.drive_kind == "revolute" else 1.0 * d.path.scale
-            lo, hi = th0 - span, th0 + span
-            d.path.scan(lo, hi)
-            margin = 1e-7 * co.scale[k]
-            for direction, lim in d.path.limits.items():
-                if direction > 0:
-                    hi = min(hi, lim.theta - 2 * margin)
-                else:
-                    lo = max(lo, lim.theta + 2 * margin)
-                self.limits.append((k, lim.theta - direction * margin, direction))
-            grid = np.linspace(lo, hi, nodes)
-            states = d.path.states(grid)
+            seed = None
+            if like is not None and like.assemblies == [p.coordinate for p in co.parts]:
+                seed = (like.grids[k], like.node_q[k])
+            gs, lims = _branch_on_grid(d, th0 - span, th0 + span, nodes, float(co.scale[k]),
+                                       seed)
+            self.node_q.append(gs.q)
+            for direction, lim_theta in lims:
+                self.limits.append((k, lim_theta, direction))
+            grid = gs.theta
             self.grids.append(grid)
-            self.ranges.append((lo, hi))
-            nq = s.nq
+            self.ranges.append((float(grid[0]), float(grid[-1])))
             ncon = s.n_constraints
             self.lam_rows.append(ncon)
             fr = bool(co.fric[k])
             lamt = kin.nj > 0  # reaction maps: for friction and for the reactions' peaks
-            mb = s.mass_diag
             mine = [i for i in range(len(refs)) if p_asm[i] == k]
             my_r = []
             for ri, f in enumerate(self.r_list):
@@ -254,74 +603,12 @@ class TabulatedOperation:
             my_s = [si for si, (kk, _) in enumerate(self.s_list) if kk == k]
             my_j = [ji for ji, (kk, _) in enumerate(self.j_list) if kk == k]
             my_ch = [ci for ci in range(len(chans)) if ch_k[ci] == k]
-            grav = np.asarray(mech.gravity, float)
-            Qg = np.zeros(nq)
-            Qg[0::3] = s.mass * grav[0]
-            Qg[1::3] = s.mass * grav[1]
-            rows: dict[str, list[np.ndarray]] = {}
-
-            def put(name: str, v: Any, rows: dict[str, list[np.ndarray]] = rows) -> None:
-                rows.setdefault(name, []).append(np.atleast_1d(np.asarray(v, float)))
-            stop_ch = [(parse_output(d.mech, hs.output, f"hard stop {hs.name}"), hs)
-                       for si in my_s for hs in [self.s_list[si][1]]]
-            out_ch = [parse_output(mech, chans[ci]) for ci in my_ch]
-            for ks in states:
-                I, C = d.inertia_terms(ks)
-                r_, _phi = s.ext_pose(ks.q)
-                put("I", I)
-                put("C", C)
-                put("Vg", -float(np.sum(s.mass * (r_[:s.nb] @ grav))))
-                put("Mg", float(ks.h @ Qg))
-                vco = s.point_velocity_coeff(ks.rel, ks.h)
-                for i in mine:
-                    ip = s.point_index[refs[i]]
-                    put(f"p{i}", [ks.P[ip, 0], ks.P[ip, 1], vco[ip, 0], vco[ip, 1]])
-                _hr, hphi = s.ext_coeff(ks.h)
-                for ri in my_r:
-                    j = mech.joint(self.r_list[ri].joint)
-                    ia = s.ext_index[j.a.split(".")[0]]
-                    ib = s.ext_index[j.b.split(".")[0]]
-                    put(f"r{ri}", [_phi[ib] - _phi[ia], hphi[ib] - hphi[ia]])
-                for (ch, hs), si in zip(stop_ch, my_s, strict=True):
-                    sign = 1.0 if hs.min is not None else -1.0
-                    put(f"s{si}", [sign * evaluate(ch, s, ks, 0.0, None),
-                                   sign * coefficient(ch, s, ks)])
-                if fr or kin.nj:
-                    rates = kin.rates(ks)
-                    for ji in my_j:
-                        put(f"j{ji}", rates[my_j.index(ji)])
-                if lamt:
-                    assert ks.Jinv is not None
-                    JT = ks.Jinv.T[:ncon]
-                    put("Lg", JT @ Qg)
-                    put("La", -JT @ (mb * ks.h))
-                    put("Lw", -JT @ (mb * ks.hp))
-                    for i in mine:
-                        ip = s.point_index[refs[i]]
-                        bi = int(s._pb[ip])
-                        if bi >= s.nb:
-                            continue
-                        ux = np.zeros(nq)
-                        uy = np.zeros(nq)
-                        ux[3 * bi] = 1.0
-                        ux[3 * bi + 2] = -ks.rel[ip, 1]
-                        uy[3 * bi + 1] = 1.0
-                        uy[3 * bi + 2] = ks.rel[ip, 0]
-                        put(f"L{i}", np.concatenate([JT @ ux, JT @ uy]))
-                    for ri in my_r:
-                        j = mech.joint(self.r_list[ri].joint)
-                        u = np.zeros(nq)
-                        for ref, sg in ((j.b, 1.0), (j.a, -1.0)):
-                            b = ref.split(".")[0]
-                            if b in s.body_index:
-                                u[3 * s.body_index[b] + 2] += sg
-                        put(f"Lr{ri}", JT @ u)
-                    G = kin._unit_wrenches(ks)
-                    for ji in my_j:
-                        put(f"LG{ji}", JT @ G[:, my_j.index(ji)])
-                for ch, ci in zip(out_ch, my_ch, strict=True):
-                    put(f"c{ci}", [evaluate(ch, s, ks, 0.0, None), coefficient(ch, s, ks)])
-                put("kin", d.kinetic_energy(ks, 1.0))
+            spec = _asm_spec(d, kin, mech, refs, mine,
+                             [(ri, self.r_list[ri].joint) for ri in my_r],
+                             [(si, self.s_list[si][1]) for si in my_s], my_j,
+                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr)
+            self._specs.append(spec)
+            rows = spec.rows(_BatchRows(d, kin, gs))
             # column layout: what the right-hand side reads first, the rest after
             order_rhs = ["I", "C", "Vg", "Mg"] + [f"p{i}" for i in mine] + \
                 [f"r{ri}" for ri in my_r] + [f"s{si}" for si in my_s] + \
@@ -334,14 +621,14 @@ class TabulatedOperation:
             blocks_r, blocks_p = [], []
             c0 = 0
             for name in order_rhs:
-                a = np.array(rows[name])
+                a = rows[name]
                 col[name] = c0
                 c0 += a.shape[1]
                 blocks_r.append(a)
             n_rhs = c0
             n_nofric = col["Lg"] if lamt else c0
             for name in order_post:
-                a = np.array(rows[name])
+                a = rows[name]
                 col[name] = c0
                 c0 += a.shape[1]
                 blocks_p.append(a)
@@ -377,22 +664,17 @@ class TabulatedOperation:
         self.layout = layout
         self.body_names = [b for lay in layout for b in lay["bodies"]]
         # ------------------------------------------------ spline coefficients
-        coef_parts = []
         tab_off = np.zeros(n, dtype=np.int64)
-        tab_nint = np.zeros(n, dtype=np.int64)
-        tab_ncol = np.zeros(n, dtype=np.int64)
+        tab_nint = np.array([len(g) - 1 for g in self.grids], dtype=np.int64)
+        tab_ncol = np.array([lay["ncol"] for lay in layout], dtype=np.int64)
         tab_lo = np.zeros(n)
         tab_h = np.zeros(n)
-        off = 0
+        tab_off[1:] = np.cumsum(4 * tab_nint * tab_ncol)[:-1]
+        coef = np.empty(int(np.sum(4 * tab_nint * tab_ncol)))
         for k in range(n):
             data = np.concatenate(cols_rhs[k] + cols_post[k], axis=1)
-            cs = CubicSpline(self.grids[k], data, axis=0)
-            c = np.ascontiguousarray(np.transpose(cs.c, (1, 0, 2)))  # (nint, 4, ncol)
-            coef_parts.append(c.ravel())
-            tab_off[k] = off
-            off += c.size
-            tab_nint[k] = c.shape[0]
-            tab_ncol[k] = c.shape[2]
+            size = int(4 * tab_nint[k] * tab_ncol[k])
+            _spline_coefficients(self.grids[k], data, out=coef[tab_off[k]:tab_off[k] + size])
             tab_lo[k] = self.grids[k][0]
             tab_h[k] = (self.grids[k][-1] - self.grids[k][0]) / (len(self.grids[k]) - 1)
         nlam = np.array([lay["nlam"] for lay in layout], dtype=np.int64)
@@ -496,14 +778,14 @@ class TabulatedOperation:
                              sizes["rl"], sizes["rh"], sizes["rk"], sizes["rp"], len(lq),
                              len(self.latch_bodies),
                              *(first[b] for b in kern.BLOCKS), MI, MF,
-                             np.concatenate(coef_parts))
+                             coef)
         self._ints = ints
         # per-assembly n_rhs may differ: the kernel reads ncol_rhs columns of each,
         # so pad the request to each table's own width
         self.ncol_max = int(tab_ncol.max())
-        self.equilibrium = np.array(co.equilibrium, dtype=np.bool_)
+        self.equilibrium = np.array(eq, dtype=np.bool_)
         self.scale = np.array(co.scale, float)
-        self.theta_start_guess = co.theta0.copy()  # declared starts; equilibrium guesses
+        self.theta_start_guess = centre.copy()  # declared starts; equilibrium guesses
         self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
 
     # ------------------------------------------------------------------ checks

@@ -4,13 +4,67 @@ The same constraint equations as :class:`~toggledyn.kinematics.system.System`, w
 for a leading batch dimension (``q`` of shape ``(N, nq)``), so that Newton's method and
 the coefficient solves for a whole set of θ values cost a few array operations instead
 of a Python loop.  Used to record the samples of a simulation and to tabulate a design.
+
+Besides the position solve: :meth:`BatchKinematics.march` follows the assembly branch
+over a whole grid of coordinates by batched continuation (a few Newton solves of many
+nodes each instead of one per node), and the coefficients a table needs at every node
+(point positions and dP/dθ of any point, joint coordinates and channels with their
+coefficients, joint relative rates, the generalized forces of unit joint friction
+actions, the bodies' kinetic coefficients) are the per-state definitions of
+:class:`~toggledyn.kinematics.system.System`, :mod:`toggledyn.kinematics.channels` and
+:class:`~toggledyn.dynamics.kinetostatics.Kinetostatics` with a leading batch axis.
+
+Units: SI (m, rad; coefficients per unit of the generalized coordinate, rad or m).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Protocol
+
 import numpy as np
 
 from toggledyn.kinematics.system import System
+from toggledyn.model.channels import Channel
+from toggledyn.model.elements import Prismatic
+
+
+class JointSpec(Protocol):
+    """What the joint-rate and unit-wrench functions read of a joint (the fields of
+    :class:`~toggledyn.dynamics.kinetostatics.JointFriction`)."""
+
+    kind: str  # "revolute" | "prismatic"
+    a: int  # extended body index (revolute: a; prismatic: guide)
+    b: int  # extended body index (revolute: b; prismatic: slider)
+    p_slider: int  # point index of the slider point (prismatic)
+    axis: tuple[float, float]
+
+
+@dataclass
+class GridStates:
+    """The kinematic states of one assembly branch at the nodes ``theta`` (N,):
+    coordinates ``q`` (N, nq), coefficients ``h``, ``hp``, indexed points ``P`` and their
+    CG-relative vectors ``rel`` (N, np, 2), ``detJ`` (N,) and ``Jinv`` (N, nq, nq) — the
+    arrays of :class:`~toggledyn.kinematics.system.KinState` stacked."""
+
+    theta: np.ndarray
+    q: np.ndarray
+    h: np.ndarray
+    hp: np.ndarray
+    P: np.ndarray
+    rel: np.ndarray
+    detJ: np.ndarray
+    Jinv: np.ndarray
+
+    @classmethod
+    def stack(cls, states: list) -> GridStates:  # type: ignore[type-arg]
+        """From a list of :class:`~toggledyn.kinematics.system.KinState`."""
+        return cls(np.array([k.theta for k in states], float),
+                   np.array([k.q for k in states]), np.array([k.h for k in states]),
+                   np.array([k.hp for k in states]), np.array([k.P for k in states]),
+                   np.array([k.rel for k in states]),
+                   np.array([k.detJ for k in states], float),
+                   np.array([k.Jinv for k in states]))
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -151,20 +205,28 @@ class BatchKinematics:
                                                 gb, sb, P, rel, hr, hphi)
         return out
 
-    def solve(self, theta: np.ndarray, q: np.ndarray, tol: float, maxit: int = 12):  # type: ignore[no-untyped-def]
+    def solve(self, theta: np.ndarray, q: np.ndarray, tol: float, maxit: int = 12,  # type: ignore[no-untyped-def]
+              tight: float | None = None):
         """Newton from the predictors ``q`` for every θ; then h and h'.
+
+        A row is solved when its residual is below ``tol``; the iterations go on to
+        ``tight`` (default ``tol``) while they may, so that the configurations are
+        accurate well below ``tol`` when the predictors were far.
 
         Returns (ok mask, q, h, hp, P, rel, detJ, Jinv).
         """
         q = q.copy()
+        tight = tol if tight is None else min(tight, tol)
         ok = np.zeros(len(theta), dtype=bool)
-        for _ in range(maxit):
+        for it in range(maxit + 1):
             F, _r, phi, P, rel = self.residual(q, theta)
             J = self.jacobian(phi, P, rel)
-            ok = np.max(np.abs(F), axis=1) < tol
-            if ok.all():
+            res = np.max(np.abs(F), axis=1)
+            ok = res < tol
+            done = res < tight
+            if done.all() or it == maxit:
                 break
-            todo = ~ok & np.all(np.isfinite(F), axis=1)
+            todo = ~done & np.all(np.isfinite(F), axis=1)
             if not todo.any():
                 break
             try:
@@ -172,9 +234,220 @@ class BatchKinematics:
             except np.linalg.LinAlgError:
                 break
         Jinv = np.full_like(J, np.nan)
-        good = ok & (np.abs(np.linalg.det(J)) > 0)
-        if good.any():
+        det = np.linalg.det(J)
+        good = ok & (np.abs(det) > 0)
+        if good.all():
+            Jinv = np.linalg.inv(J)
+        elif good.any():
             Jinv[good] = np.linalg.inv(J[good])
         h = Jinv[:, :, -1].copy()
         hp = -np.einsum("nij,nj->ni", Jinv, self.gamma(phi, P, rel, h))
-        return good, q, h, hp, P, rel, np.linalg.det(J), Jinv
+        return good, q, h, hp, P, rel, det, Jinv
+
+    # ------------------------------------------------------------ continuation
+    def march(self, thetas: np.ndarray, i0: int, q0: np.ndarray, tol: float, scale: float,
+              width: int = 24, max_width: int = 200,
+              guess: np.ndarray | None = None) -> tuple[GridStates | None, bool]:
+        """The branch through the configuration ``q0`` (solved at ``thetas[i0]``) at every
+        node of the sorted grid ``thetas``, by batched continuation outwards from node
+        ``i0``: each round predicts the next ``width`` nodes on each side by a Taylor step
+        from the last accepted node and solves them in one batched Newton solve.  A node
+        is accepted when it converged, keeps the sign of det J and lies within the
+        branch-jump bound of :class:`~toggledyn.kinematics.path.Path` (0.05 rad,
+        0.05 ``scale``) of the Taylor step from its neighbour; the width doubles after a
+        fully accepted round and shrinks after a partial one.
+
+        ``guess`` (N, nq): configurations near the solution at every node (a nearby
+        geometry's, or the exact Taylor line of a body translating on a fixed guide):
+        all nodes are first solved at once from it, and kept when every node passes the
+        same tests against its neighbour; otherwise the march runs.
+
+        Returns (states, complete): ``complete`` is False when some node could not be
+        reached on the branch (a lock-up or a turning point inside the grid); the
+        states are then None.
+        """
+        n = len(thetas)
+        ang = np.zeros(self.s.nq, bool)
+        ang[2::3] = True
+        bound = np.where(ang, 0.05, 0.05 * scale)
+        if guess is not None:
+            res = self.solve(thetas, np.asarray(guess, float), tol, tight=1e-2 * tol)
+            good, q, h, hp, P, rel, det, Ji = res
+            dt = np.diff(thetas)[:, None]
+            jump = np.abs(q[1:] - (q[:-1] + h[:-1] * dt + 0.5 * hp[:-1] * dt * dt))
+            if (good.all() and np.all(np.sign(det) == np.sign(det[i0]))
+                    and np.all(jump <= bound) and np.all(np.abs(q[i0] - q0) <= bound)):
+                return GridStates(np.asarray(thetas, float), q, h, hp, P, rel, det, Ji), True
+        nq = self.s.nq
+        npt = len(self.s._pb)
+        Q = np.full((n, nq), np.nan)
+        H, HP = np.full((n, nq), np.nan), np.full((n, nq), np.nan)
+        PP, RR = np.zeros((n, npt, 2)), np.zeros((n, npt, 2))
+        DET, JI = np.zeros(n), np.zeros((n, nq, nq))
+
+        def keep(idx: np.ndarray, res: tuple, sel: np.ndarray) -> None:
+            _, q, h, hp, P, rel, det, Ji = res
+            Q[idx], H[idx], HP[idx] = q[sel], h[sel], hp[sel]
+            PP[idx], RR[idx], DET[idx], JI[idx] = P[sel], rel[sel], det[sel], Ji[sel]
+        res0 = self.solve(thetas[i0:i0 + 1], np.asarray(q0, float)[None], tol, tight=1e-2 * tol)
+        if not res0[0][0]:
+            return None, False
+        keep(np.array([i0]), res0, np.array([0]))
+        front = {+1: i0, -1: i0}
+        w = {+1: width, -1: width}
+        open_ = {d for d in (+1, -1) if (i0 < n - 1 if d > 0 else i0 > 0)}
+        while open_:
+            segs: list[tuple[int, np.ndarray]] = []
+            preds = []
+            for d in sorted(open_):
+                f = front[d]
+                end = min(n - 1, f + w[d]) if d > 0 else max(0, f - w[d])
+                idx = np.arange(f + d, end + d, d)
+                dt = thetas[idx] - thetas[f]
+                preds.append(Q[f] + H[f] * dt[:, None] + 0.5 * HP[f] * (dt * dt)[:, None])
+                segs.append((d, idx))
+            all_idx = np.concatenate([idx for _, idx in segs])
+            res = self.solve(thetas[all_idx], np.concatenate(preds), tol, tight=1e-2 * tol)
+            good, q, h, hp, _P, _rel, det, _ = res
+            start = 0
+            for d, idx in segs:
+                sl = slice(start, start + len(idx))
+                start += len(idx)
+                f = front[d]
+                # each node against the Taylor step from the one before it
+                prev_q = np.vstack([Q[f][None], q[sl][:-1]])
+                prev_h = np.vstack([H[f][None], h[sl][:-1]])
+                prev_hp = np.vstack([HP[f][None], hp[sl][:-1]])
+                prev_t = np.concatenate([[thetas[f]], thetas[idx][:-1]])
+                dt = (thetas[idx] - prev_t)[:, None]
+                jump = np.abs(q[sl] - (prev_q + prev_h * dt + 0.5 * prev_hp * dt * dt))
+                ok = (good[sl] & (np.sign(det[sl]) == np.sign(DET[f]))
+                      & np.all(jump <= bound, axis=1))
+                a = len(idx) if ok.all() else int(np.argmin(ok))
+                if a:
+                    keep(idx[:a], res, np.arange(sl.start, sl.start + a))
+                    front[d] = int(idx[a - 1])
+                if a == len(idx):
+                    w[d] = min(2 * w[d], max_width)
+                elif a == 0 and w[d] == 1:
+                    return None, False
+                else:
+                    w[d] = max(1, a if a else w[d] // 2)
+                if front[d] == (n - 1 if d > 0 else 0):
+                    open_.discard(d)
+        return GridStates(np.asarray(thetas, float), Q, H, HP, PP, RR, DET, JI), True
+
+    # ------------------------------------------------------------ coefficients
+    def point_coeffs(self, rel: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """dP/dθ of every indexed point (N, np, 2), m/rad — as
+        :meth:`System.point_velocity_coeff`."""
+        hr, hphi = self.coeffs(h)
+        pb = self.s._pb
+        return hr[:, pb] + _perp(rel) * hphi[:, pb][..., None]
+
+    def point_states(self, ref: str, q: np.ndarray,
+                     h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Position (N, 2) m and dP/dθ (N, 2) of any point ``"body.point"`` — as
+        :meth:`System.point_state`."""
+        bi, loc = self.s.local_point(ref, ref)
+        r, phi = self.pose(q)
+        hr, hphi = self.coeffs(h)
+        rl = _turn(loc, phi[:, bi])
+        return r[:, bi] + rl, hr[:, bi] + _perp(rl) * hphi[:, bi, None]
+
+    def joint_coordinate(self, joint: str, q: np.ndarray,
+                         h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(value, d value/dθ) of a joint's relative coordinate (rad or m), (N,) each —
+        as :func:`toggledyn.kinematics.channels.joint_coordinate`."""
+        s = self.s
+        j = s.mech.joint(joint)
+        _, phi = self.pose(q)
+        _, hphi = self.coeffs(h)
+        if isinstance(j, Prismatic):
+            Pg, vg = self.point_states(j.guide, q, h)
+            Ps, vs = self.point_states(j.slider, q, h)
+            gb = s.ext_index[j.guide.split(".")[0]]
+            u = np.array(j.axis, float) / np.hypot(*j.axis)
+            uG = _turn(u, phi[:, gb])
+            d = Ps - Pg
+            return (np.sum(uG * d, -1),
+                    np.sum(_perp(uG) * d, -1) * hphi[:, gb] + np.sum(uG * (vs - vg), -1))
+        ba = s.ext_index[j.a.split(".")[0]]
+        bb = s.ext_index[j.b.split(".")[0]]
+        return phi[:, bb] - phi[:, ba], hphi[:, bb] - hphi[:, ba]
+
+    def channel(self, ch: Channel, theta: np.ndarray, q: np.ndarray,
+                h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(value, d value/dθ) of a geometric channel (``theta``, ``body``, ``point``,
+        ``joint``), (N,) each — as :func:`toggledyn.kinematics.channels.evaluate` and
+        :func:`~toggledyn.kinematics.channels.coefficient`."""
+        if ch.kind == "theta":
+            return np.asarray(theta, float).copy(), np.ones(len(theta))
+        if ch.kind == "body":
+            body, what = ch.args
+            i = self.s.ext_index[body]
+            r, phi = self.pose(q)
+            hr, hphi = self.coeffs(h)
+            if what == "angle":
+                return phi[:, i].copy(), hphi[:, i].copy()
+            c = 0 if what == "x" else 1
+            return r[:, i, c].copy(), hr[:, i, c].copy()
+        if ch.kind == "point":
+            body, point, what = ch.args
+            P, v = self.point_states(f"{body}.{point}", q, h)
+            c = 0 if what == "x" else 1
+            return P[:, c].copy(), v[:, c].copy()
+        if ch.kind == "joint":
+            return self.joint_coordinate(ch.args[0], q, h)
+        raise ValueError(f"channel {ch.name!r} is not a geometric channel")
+
+    def joint_rates(self, joints: list[JointSpec], q: np.ndarray, h: np.ndarray,
+                    P: np.ndarray, rel: np.ndarray) -> np.ndarray:
+        """Relative rotation (rad/rad) or sliding (m/rad) coefficient of every joint,
+        (N, nj) — as :meth:`Kinetostatics.rates`."""
+        r, phi = self.pose(q)
+        hr, hphi = self.coeffs(h)
+        out = np.empty((q.shape[0], len(joints)))
+        for k, jf in enumerate(joints):
+            if jf.kind == "revolute":
+                out[:, k] = hphi[:, jf.b] - hphi[:, jf.a]
+            else:
+                uG = _turn(np.asarray(jf.axis, float), phi[:, jf.a])
+                ip = jf.p_slider
+                bs = self.s._pb[ip]
+                vs = hr[:, bs] + _perp(rel[:, ip]) * hphi[:, bs, None]
+                dg = P[:, ip] - r[:, jf.a]
+                vg = hr[:, jf.a] + _perp(dg) * hphi[:, jf.a, None]
+                out[:, k] = np.sum(uG * (vs - vg), -1)
+        return out
+
+    def unit_wrenches(self, joints: list[JointSpec], q: np.ndarray, P: np.ndarray,
+                      rel: np.ndarray) -> np.ndarray:
+        """Generalized forces (N, nq, nj) of a unit friction action at each joint — as
+        :meth:`Kinetostatics._unit_wrenches`: +1 N·m on body b and −1 N·m on body a
+        (revolute); +1 N along the guide axis on the slider and −1 N on the guide at the
+        same point (prismatic)."""
+        s = self.s
+        n, nb = q.shape[0], s.nb
+        W = np.zeros((n, len(joints), nb + 1 + len(s.fixed), 3))
+        r, phi = self.pose(q)
+        for k, jf in enumerate(joints):
+            if jf.kind == "revolute":
+                W[:, k, jf.b, 2] = 1.0
+                W[:, k, jf.a, 2] = -1.0
+            else:
+                uG = _turn(np.asarray(jf.axis, float), phi[:, jf.a])
+                ip = jf.p_slider
+                rs = rel[:, ip]
+                W[:, k, jf.b, :2] += uG
+                W[:, k, jf.b, 2] += rs[:, 0] * uG[:, 1] - rs[:, 1] * uG[:, 0]
+                dg = P[:, ip] - r[:, jf.a]
+                W[:, k, jf.a, :2] -= uG
+                W[:, k, jf.a, 2] -= dg[:, 0] * uG[:, 1] - dg[:, 1] * uG[:, 0]
+        return np.transpose(W[:, :, :nb].reshape(n, len(joints), -1), (0, 2, 1))
+
+    def kinetic_coefficients(self, h: np.ndarray) -> np.ndarray:
+        """Each free body's kinetic energy per unit θ'² (N, nb), J/(rad/s)² — as
+        :meth:`Dynamics.kinetic_energy` at θ' = 1."""
+        m = self.s.mass_diag
+        return 0.5 * np.sum((m * h * h).reshape(h.shape[0], self.s.nb, 3), axis=2)
