@@ -183,6 +183,13 @@ class ModelEvaluator:
                                 {**opts, "t_end": 1e-4}, text=self.model_text, base=base)
 
     def __call__(self, design: Mapping[str, float]) -> dict[str, float]:
+        return self.evaluate_with_engine(design)[0]
+
+    def evaluate_with_engine(self, design: Mapping[str, float]
+                             ) -> tuple[dict[str, float], str]:
+        """The responses of ``design`` and the engine that computed them (the labels of
+        :mod:`toggledyn.design.fast`: ``"tabulated"``, ``"tabulated:geometry"``,
+        ``"exact"``, ``"exact:fallback(reason)"``)."""
         from toggledyn.design.responses import compute_responses
 
         opts = dict(self.options)
@@ -190,43 +197,52 @@ class ModelEvaluator:
             opts["closing_springs"] = list(self.closing_springs)
         engine = opts.pop("engine", "auto")
         mech = self.mechanism(design)
+        label = "exact"
         if engine == "tabulated" or (engine == "auto" and self._coupled()):
-            from toggledyn.design.fast import tabulated_responses
+            from toggledyn.design.fast import tabulated_run
 
-            out = tabulated_responses(mech, self.operation, self.responses, opts,
-                                      text=self.model_text,
-                                      base=cached_model(self.model_text, self.model_name))
+            out, why = tabulated_run(mech, self.operation, self.responses, opts,
+                                     text=self.model_text,
+                                     base=cached_model(self.model_text, self.model_name))
             if out is not None:
-                return out
+                return out, why
             if engine == "tabulated":
-                raise ModelError("the tabulated engine cannot evaluate this design (its "
-                                 "geometry, a response or an option needs the coupled engine); "
+                raise ModelError(f"the tabulated engine cannot evaluate this design ({why}); "
                                  "set engine = 'auto' or 'coupled' in [simulation]", "study")
-        return compute_responses(mech, self.operation, self.responses, opts)
+            label = f"exact:fallback({why})"
+        return compute_responses(mech, self.operation, self.responses, opts), label
 
 
 @dataclass(frozen=True)
 class Outcome:
     """What became of one design: ``status`` ``"ok"`` with its ``responses`` or
-    ``"failed"`` with the ``error`` message; ``elapsed_s`` its evaluation time (s)."""
+    ``"failed"`` with the ``error`` message; ``elapsed_s`` its evaluation time (s);
+    ``engine`` the engine that computed it, when the evaluator says (see
+    :meth:`ModelEvaluator.evaluate_with_engine`)."""
 
     key: str
     responses: dict[str, float]
     status: str
     error: str | None
     elapsed_s: float
+    engine: str = ""
 
 
 def evaluate_one(evaluator: Evaluator, key: str, design: Mapping[str, float]) -> Outcome:
     """Evaluate one design; a :class:`ToggledynError` becomes a failed outcome."""
     t0 = time.perf_counter()
+    engine = ""
     try:
-        raw = evaluator(design)
+        with_engine = getattr(evaluator, "evaluate_with_engine", None)
+        if with_engine is not None:
+            raw, engine = with_engine(design)
+        else:
+            raw = evaluator(design)
         resp = {str(k): float(v) for k, v in raw.items()}
     except ToggledynError as exc:
         return Outcome(key, {}, "failed", f"{type(exc).__name__}: {exc}",
-                       time.perf_counter() - t0)
-    return Outcome(key, resp, "ok", None, time.perf_counter() - t0)
+                       time.perf_counter() - t0, engine)
+    return Outcome(key, resp, "ok", None, time.perf_counter() - t0, engine)
 
 
 def evaluate_chunk(evaluator: Evaluator,

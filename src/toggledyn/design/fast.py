@@ -7,17 +7,28 @@ variant from the tabulated engine, with the same definitions as
 :func:`toggledyn.breaker.results.breaker_results` (the window crossings, touch and
 separation instants are located exactly as events instead of being interpolated on
 the 801 recorded samples).  :data:`SUPPORTED` lists the responses it computes; a study
-that asks for another one, or a design the engine cannot tabulate (another geometry,
-a coordinate beyond the tables), is evaluated with the coupled engine instead.
+that asks for another one, or a design the engine cannot run (a coordinate beyond the
+tables), is evaluated with the coupled engine instead, and :func:`tabulated_run` says
+so.
 
-The tables are built once per process and model (:func:`tabulated_for`), in about a
-second; the compiled kernel is cached on disk by numba.
+The tables of the study's model are built once per process (:func:`tabulated_for`); a
+design that changes the geometry (a point, a link length, a mass, an inertia) gets
+tables of its own (:func:`tables_for_design`, a few tens of milliseconds, seeded by the
+model's tables and kept in a small LRU cache by geometry).  The compiled kernel is
+cached on disk by numba.
+
+Engine labels (:func:`tabulated_run`, and each study design's
+:class:`~toggledyn.design.execute.Outcome`): ``"tabulated"`` (the model's tables),
+``"tabulated:geometry"`` (tables built for the design's geometry), ``"exact"`` (the
+coupled or single-assembly engine), ``"exact:fallback(…)"`` (the tabulated engine was
+chosen but could not run the design, with the reason).
 """
 
 from __future__ import annotations
 
 import hashlib
 import math
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -25,7 +36,13 @@ import numpy as np
 
 from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
 from toggledyn.design.responses import book_response
-from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError, unsupported
+from toggledyn.dynamics.tabulated import (
+    TabRun,
+    TabulatedOperation,
+    TabulationError,
+    geometry_key,
+    unsupported,
+)
 from toggledyn.energy import Ledger
 from toggledyn.model.elements import Mechanism, Spring
 
@@ -44,6 +61,10 @@ SUPPORTED: frozenset[str] = frozenset({
 RTOL, ATOL = 1e-5, 1e-8
 
 _TABS: dict[tuple, TabulatedOperation | TabulationError] = {}
+#: tables of design geometries other than the model's, most recently used last
+_GEOMETRIES: OrderedDict[tuple, TabulatedOperation | TabulationError] = OrderedDict()
+#: how many design geometries' tables a process keeps (about 15 MB each)
+GEOMETRY_CACHE = 4
 
 
 def _kind(mech: Mechanism, op: str) -> str | None:
@@ -82,23 +103,51 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
     key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), op, friction, rtol)
     hit = _TABS.get(key)
     if hit is None:
-        marks: list[tuple[str, float, int]] = []
-        kind = _kind(mech, op)
-        br = mech.breaker
-        if br is not None and kind is not None:
-            win = br.closing_window if kind == "closing" else br.opening_window
-            if win is not None:
-                sgn = 1 if kind == "closing" else -1
-                for p in br.poles:
-                    marks += [(p.travel, sgn * win[0], sgn), (p.travel, sgn * win[1], sgn)]
-        try:
-            hit = TabulatedOperation(mech, op, friction=friction, rtol=rtol,
-                                     atol=rtol * ATOL / RTOL, marks=tuple(marks))
-        except TabulationError as exc:
-            hit = exc
+        hit = _build(mech, op, friction, rtol, None)
         if len(_TABS) >= 8:
             _TABS.clear()
         _TABS[key] = hit
+    if isinstance(hit, TabulationError):
+        raise hit
+    return hit
+
+
+def _build(mech: Mechanism, op: str, friction: str, rtol: float,
+           like: TabulatedOperation | None) -> TabulatedOperation | TabulationError:
+    """The tables of ``mech`` with the breaker's window marks (or why not)."""
+    marks: list[tuple[str, float, int]] = []
+    kind = _kind(mech, op)
+    br = mech.breaker
+    if br is not None and kind is not None:
+        win = br.closing_window if kind == "closing" else br.opening_window
+        if win is not None:
+            sgn = 1 if kind == "closing" else -1
+            for p in br.poles:
+                marks += [(p.travel, sgn * win[0], sgn), (p.travel, sgn * win[1], sgn)]
+    try:
+        return TabulatedOperation(mech, op, friction=friction, rtol=rtol,
+                                  atol=rtol * ATOL / RTOL, marks=tuple(marks), like=like)
+    except TabulationError as exc:
+        return exc
+
+
+def tables_for_design(mech: Mechanism, tab: TabulatedOperation) -> TabulatedOperation:
+    """Tables for design ``mech``: ``tab`` itself when the design has its geometry, else
+    tables built for the design's geometry (seeded by ``tab``; kept in an LRU cache of
+    :data:`GEOMETRY_CACHE` geometries).  Raises :class:`TabulationError` when the
+    design's geometry cannot be tabulated."""
+    gk = geometry_key(mech, tab.op.name)
+    if gk == tab.key:
+        return tab
+    key = (id(tab), hashlib.sha256(repr(gk).encode()).hexdigest())
+    hit = _GEOMETRIES.get(key)
+    if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
+        hit = _build(mech, tab.op.name, tab.friction, tab.rtol, tab)
+        _GEOMETRIES[key] = hit
+        while len(_GEOMETRIES) > GEOMETRY_CACHE:
+            _GEOMETRIES.popitem(last=False)
+    else:
+        _GEOMETRIES.move_to_end(key)
     if isinstance(hit, TabulationError):
         raise hit
     return hit
@@ -234,29 +283,42 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
                         base: Mechanism | None = None) -> dict[str, float] | None:
     """The named responses of design ``mech`` from the tabulated engine, or None when
     this design or these responses need the coupled engine (see the module docstring).
-    ``base``: the model the tables are built from (default ``mech``)."""
+    ``base``: the model the tables are built from (default ``mech``); a design with
+    another geometry gets tables of its own (:func:`tables_for_design`)."""
+    return tabulated_run(mech, operation, names, options, text=text, base=base)[0]
+
+
+def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
+                  options: Mapping[str, Any], *, text: str | None = None,
+                  base: Mechanism | None = None) -> tuple[dict[str, float] | None, str]:
+    """:func:`tabulated_responses` with the engine that ran: (responses, label) — the
+    label ``"tabulated"`` or ``"tabulated:geometry"`` with the responses, or the
+    reason the tabulated engine cannot run the design with None."""
     if any(nm not in SUPPORTED for nm in names):
-        return None
+        return None, "a response the tabulated engine does not compute"
     if options.get("method", "adaptive") != "adaptive" or (options.get("t_end") is not None \
             and not float(options["t_end"]) > 0):
-        return None
+        return None, "a fixed-step method or no t_end"
     friction = options.get("friction", "coupled")
     if friction not in ("coupled", "off"):
-        return None
+        return None, f"friction {friction!r}"
     rtol = float(options.get("rtol") or RTOL)
     src = base if base is not None else mech
     op = operation or src.operations[0].name
     try:
-        tab = tabulated_for(src, op, friction=friction, rtol=rtol, text=text)
+        model_tab = tabulated_for(src, op, friction=friction, rtol=rtol, text=text)
+        tab = tables_for_design(mech, model_tab)
         t_end = options.get("t_end")
         p = tab.start(mech, t_end=None if t_end is None else float(t_end))
-    except TabulationError:
-        return None
+    except TabulationError as exc:
+        return None, str(exc)
+    engine = "tabulated" if tab is model_tab else "tabulated:geometry"
     if "latch_load_N" in names and not tab.latch_ok:
-        return None
+        return None, "the latch load of a locked guide"
     run = tab.run(p, reactions="peak_reaction_N" in names or "latch_load_N" in names)
     if run.status in ("range", "max_steps", "failed", "max_events"):
-        return None
+        return None, f"run status {run.status!r}" + (
+            " (the motion leaves the tabulated range)" if run.status == "range" else "")
     if run.status == "selflock":
         from toggledyn.errors import SimulationError
 
@@ -279,7 +341,7 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             v = max(run.latch_loads.values()) if run.latch_loads else math.nan
         elif name in _BREAKER:
             if kind is None:
-                return None
+                return None, "a breaker response of an operation that is not the breaker's"
             if name == "efficiency_eq5_pct":
                 v = book_response(name, book, options)
             else:
@@ -309,6 +371,6 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
         elif name == "peak_reaction_N":
             v = max(run.peak_loads.values()) if run.peak_loads else math.nan
         else:  # pragma: no cover - SUPPORTED guards
-            return None
+            return None, f"response {name!r}"
         out[name] = float(v)
-    return out
+    return out, engine

@@ -413,14 +413,19 @@ def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
 
 
 def table_errors(tab: TabulatedOperation, *, every: int = 1,
-                 assemblies: tuple[int, ...] | None = None) -> list[dict[str, float]]:
+                 assemblies: tuple[int, ...] | None = None,
+                 near_lockup: float = 0.0) -> list[dict[str, float]]:
     """The error control of the tables against the exact provider: at the midpoints
     between grid nodes (every ``every``-th), where a cubic spline errs most, each
     column as the kernel interpolates it against the exact kinematics there (a
     position solve per point, :class:`_ExactRows`).  Returns, per assembly (those in
     ``assemblies``, default all; the others get an empty dict), column block name →
     the largest error relative to the block's largest magnitude (a block's entries
-    share a unit; the absolute error for a block that is zero throughout)."""
+    share a unit; the absolute error for a block that is zero throughout).
+
+    ``near_lockup`` (rad or m): leave out the midpoints this close to a lock-up that
+    ends a table, where I(θ) and the coefficients grow without bound and no polynomial
+    follows them (the error there is large; the motion rarely gets there)."""
     out: list[dict[str, float]] = []
     for k in range(tab.n):
         if assemblies is not None and k not in assemblies:
@@ -429,6 +434,9 @@ def table_errors(tab: TabulatedOperation, *, every: int = 1,
         d, kin = tab.co.dyn[k], tab.co.kin[k]
         grid = tab.grids[k]
         mids = (0.5 * (grid[:-1] + grid[1:]))[::every]
+        for kk, lim, _ in tab.limits:
+            if kk == k:
+                mids = mids[np.abs(mids - lim) > near_lockup]
         exact = tab._specs[k].rows(_ExactRows(d, kin, mids))
         got = np.array([tab._row(k, float(t)) for t in mids])
         errs: dict[str, float] = {}
