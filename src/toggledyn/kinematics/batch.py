@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from toggledyn.kinematics.system import System
 from toggledyn.model.channels import Channel
@@ -78,6 +79,100 @@ def _turn(u: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Vectors u (2,) turned by angles phi (N,): shape (N, 2)."""
     c, s = np.cos(phi), np.sin(phi)
     return np.stack([c * u[0] - s * u[1], s * u[0] + c * u[1]], -1)
+
+
+@njit(cache=True, error_model="numpy")
+def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - jit
+    """x with A[i] x[i] = b[i] for a stack of small square systems (N, n, n), (N, n):
+    Gaussian elimination with partial pivoting (NaN rows for a singular matrix)."""
+    N, n, _ = A.shape
+    x = np.empty((N, n))
+    M = np.empty((n, n))
+    y = np.empty(n)
+    for k in range(N):
+        M[:, :] = A[k]
+        y[:] = b[k]
+        bad = False
+        for c in range(n):
+            p = c
+            big = abs(M[c, c])
+            for r in range(c + 1, n):
+                if abs(M[r, c]) > big:
+                    big = abs(M[r, c])
+                    p = r
+            if big == 0.0:
+                bad = True
+                break
+            if p != c:
+                for j in range(n):
+                    M[c, j], M[p, j] = M[p, j], M[c, j]
+                y[c], y[p] = y[p], y[c]
+            for r in range(c + 1, n):
+                f = M[r, c] / M[c, c]
+                if f != 0.0:
+                    for j in range(c + 1, n):
+                        M[r, j] -= f * M[c, j]
+                    y[r] -= f * y[c]
+        if bad:
+            x[k, :] = np.nan
+            continue
+        for c in range(n - 1, -1, -1):
+            acc = y[c]
+            for j in range(c + 1, n):
+                acc -= M[c, j] * x[k, j]
+            x[k, c] = acc / M[c, c]
+    return x
+
+
+@njit(cache=True, error_model="numpy")
+def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - jit
+    """Inverses and determinants of a stack of small square matrices (N, n, n):
+    Gauss–Jordan elimination with partial pivoting (det 0 and a NaN inverse for a
+    singular matrix)."""
+    N, n, _ = A.shape
+    inv = np.empty((N, n, n))
+    det = np.empty(N)
+    M = np.empty((n, n))
+    R = np.empty((n, n))
+    for k in range(N):
+        M[:, :] = A[k]
+        R[:, :] = 0.0
+        for i in range(n):
+            R[i, i] = 1.0
+        d = 1.0
+        for c in range(n):
+            p = c
+            big = abs(M[c, c])
+            for r in range(c + 1, n):
+                if abs(M[r, c]) > big:
+                    big = abs(M[r, c])
+                    p = r
+            if big == 0.0:
+                d = 0.0
+                break
+            if p != c:
+                d = -d
+                for j in range(n):
+                    M[c, j], M[p, j] = M[p, j], M[c, j]
+                    R[c, j], R[p, j] = R[p, j], R[c, j]
+            piv = M[c, c]
+            d *= piv
+            for j in range(n):
+                M[c, j] /= piv
+                R[c, j] /= piv
+            for r in range(n):
+                if r != c:
+                    f = M[r, c]
+                    if f != 0.0:
+                        for j in range(n):
+                            M[r, j] -= f * M[c, j]
+                            R[r, j] -= f * R[c, j]
+        det[k] = d
+        if d == 0.0:
+            inv[k, :, :] = np.nan
+        else:
+            inv[k, :, :] = R
+    return inv, det
 
 
 class BatchKinematics:
@@ -229,17 +324,14 @@ class BatchKinematics:
             todo = ~done & np.all(np.isfinite(F), axis=1)
             if not todo.any():
                 break
-            try:
-                q[todo] -= np.linalg.solve(J[todo], F[todo][..., None])[..., 0]
-            except np.linalg.LinAlgError:
+            rows = np.nonzero(todo)[0]
+            dq = _lu_solve(np.ascontiguousarray(J[rows]), np.ascontiguousarray(F[rows]))
+            fin = np.all(np.isfinite(dq), axis=1)  # a singular Jacobian: row stays unsolved
+            if not fin.any():
                 break
-        Jinv = np.full_like(J, np.nan)
-        det = np.linalg.det(J)
+            q[rows[fin]] -= dq[fin]
+        Jinv, det = _inv_det(np.ascontiguousarray(J))
         good = ok & (np.abs(det) > 0)
-        if good.all():
-            Jinv = np.linalg.inv(J)
-        elif good.any():
-            Jinv[good] = np.linalg.inv(J[good])
         h = Jinv[:, :, -1].copy()
         hp = -np.einsum("nij,nj->ni", Jinv, self.gamma(phi, P, rel, h))
         return good, q, h, hp, P, rel, det, Jinv
