@@ -139,7 +139,8 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation) -> TabulatedOper
     gk = geometry_key(mech, tab.op.name)
     if gk == tab.key:
         return tab
-    key = (id(tab), hashlib.sha256(repr(gk).encode()).hexdigest())
+    key = (id(tab), tab.op.name, tab.friction, tab.rtol, tab.marks and tuple(tab.marks),
+           hashlib.sha256(repr(gk).encode()).hexdigest())
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
         hit = _build(mech, tab.op.name, tab.friction, tab.rtol, tab)

@@ -373,11 +373,10 @@ class _AsmSpec:
             loads += [(f"Lr{ri}", np.broadcast_to(u, (n, s.nq))) for ri, _, _, u in self.rotary]
             G = kp.wrenches()
             loads += [(f"LG{ji}", G[:, :, pos]) for pos, ji in enumerate(self.joints)]
-            V = np.stack([v for _, v in loads], axis=2)  # (N, nq, loads)
-            lam = np.transpose(kp.Jinv[:, :, :s.n_constraints], (0, 2, 1)) @ V
+            V = np.stack([v for _, v in loads], axis=1)  # (N, loads, nq)
+            lam = V @ kp.Jinv[:, :, :s.n_constraints]  # (N, loads, n_constraints)
             for m, (name, _) in enumerate(loads):
-                out[name] = lam[:, :, m] if name not in out else \
-                    np.hstack([out[name], lam[:, :, m]])
+                out[name] = lam[:, m] if name not in out else np.hstack([out[name], lam[:, m]])
         for ci, ch in self.chans:
             out[f"c{ci}"] = np.column_stack(kp.channel(ch))
         out["kin"] = kp.kinetic()
