@@ -18,7 +18,7 @@ import pytest
 
 import toggledyn as td
 from toggledyn.design.execute import ModelEvaluator
-from toggledyn.design.fast import tabulated_responses
+from toggledyn.design.fast import tabulated_responses, tabulated_run
 from toggledyn.design.responses import compute_responses, scale_closing_energy
 from toggledyn.dynamics.tabulated import TabulatedOperation, TabulationError
 from toggledyn.errors import ModelError
@@ -157,17 +157,21 @@ def test_what_it_cannot_tabulate_is_refused(mech: td.Mechanism) -> None:
 
     from toggledyn.design.variables import variant
 
-    heavier = variant(mech, {"bodies.shaft.mass": 3.3})
+    heavier = variant(mech, {"bodies.crank.inertia": 3.0e-3})
     tab = TabulatedOperation(mech, "close")
     with pytest.raises(TabulationError, match="geometry"):
         tab.params(heavier)
-    # studies then fall back to the coupled engine, or refuse when told to use this one
-    assert tabulated_responses(heavier, "close", ["latched"], {"friction": "coupled"},
-                               base=mech) is None
+    # a study gives such a design tables of its own (tests/validation/test_fast_tables.py)
+    out, engine = tabulated_run(heavier, "close", ["latched"], {"friction": "coupled"},
+                                base=mech)
+    assert out is not None
+    assert engine == "tabulated:geometry"
+    # what it cannot run falls back to the coupled engine, or is refused when told to
+    # use this engine
     assert tabulated_responses(mech, "close", ["t_final_s", "no_such_response"], {}) is None
     text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
     ev = ModelEvaluator(text, "vacuum-breaker", "close", ("latched",),
-                        (("engine", "tabulated"), ("t_end", 0.004)))
+                        (("engine", "tabulated"), ("t_end", 0.004), ("method", "rk4")))
     with pytest.raises(ModelError, match="tabulated engine cannot"):
         ev({"bodies.shaft.mass": 3.3})
     tabled = replace(mech, forces=tuple(

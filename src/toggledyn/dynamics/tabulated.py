@@ -21,13 +21,25 @@ design from them: the force laws, Coulomb friction (consistent with the reaction
 solved by fixed-point iteration at every evaluation, as the coupled engine does) and
 every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
 
-What it does not model it refuses with :class:`TabulationError` (applied forces
-and torques, tabulated spring laws, stop conditions, spring channels on stops, a
-geometry other than the tabulated one); a design that leaves the tabulated range of
-an assembly's coordinate comes back with status ``"range"``.  The design studies run
-such designs with the coupled engine instead (:mod:`toggledyn.design.fast`).
+The tables are built for all nodes at once: each assembly is assembled at its drawing,
+its branch is followed over the grid by batched continuation and every column is
+computed for all nodes in a few array operations (:mod:`toggledyn.kinematics.batch`),
+the splines by one compiled tridiagonal solve — a few tens of milliseconds for the
+reference breaker, so a design that changes the geometry gets tables of its own
+(:func:`toggledyn.design.fast.tables_for_design`).  :func:`table_errors` is their error
+control: every column against the exact provider (a position solve and the per-state
+coefficients at each point) between the nodes.
 
-Agreement with the coupled engine is a test (``tests/validation/test_tabulated.py``).
+What it does not model it refuses with :class:`TabulationError` (applied forces
+and torques, tabulated spring laws, stop conditions, spring channels on stops; and
+in :meth:`TabulatedOperation.params`, a design of another geometry than the tables');
+a design that leaves the tabulated range of an assembly's coordinate comes back with
+status ``"range"``.  The design studies run such designs with the coupled engine
+instead and say so (:mod:`toggledyn.design.fast`).
+
+Agreement with the coupled engine is a test (``tests/validation/test_tabulated.py``),
+and so is agreement of the tables with the exact provider for geometric variants
+(``tests/validation/test_fast_tables.py``).
 """
 
 from __future__ import annotations

@@ -301,12 +301,15 @@ class BatchKinematics:
         return out
 
     def solve(self, theta: np.ndarray, q: np.ndarray, tol: float, maxit: int = 12,  # type: ignore[no-untyped-def]
-              tight: float | None = None):
+              tight: float | None = None, compiled: bool = False):
         """Newton from the predictors ``q`` for every θ; then h and h'.
 
         A row is solved when its residual is below ``tol``; the iterations go on to
         ``tight`` (default ``tol``) while they may, so that the configurations are
-        accurate well below ``tol`` when the predictors were far.
+        accurate well below ``tol`` when the predictors were far.  ``compiled``: the
+        linear algebra by the compiled routines of this module (half the time of
+        :mod:`numpy.linalg` for stacks of small matrices; compiled on first use and
+        cached on disk) instead of numpy's.
 
         Returns (ok mask, q, h, hp, P, rel, detJ, Jinv).
         """
@@ -324,14 +327,27 @@ class BatchKinematics:
             todo = ~done & np.all(np.isfinite(F), axis=1)
             if not todo.any():
                 break
-            rows = np.nonzero(todo)[0]
-            dq = _lu_solve(np.ascontiguousarray(J[rows]), np.ascontiguousarray(F[rows]))
-            fin = np.all(np.isfinite(dq), axis=1)  # a singular Jacobian: row stays unsolved
-            if not fin.any():
+            if compiled:
+                rows = np.nonzero(todo)[0]
+                dq = _lu_solve(np.ascontiguousarray(J[rows]), np.ascontiguousarray(F[rows]))
+                fin = np.all(np.isfinite(dq), axis=1)  # singular: the row stays unsolved
+                if not fin.any():
+                    break
+                q[rows[fin]] -= dq[fin]
+                continue
+            try:
+                q[todo] -= np.linalg.solve(J[todo], F[todo][..., None])[..., 0]
+            except np.linalg.LinAlgError:
                 break
-            q[rows[fin]] -= dq[fin]
-        Jinv, det = _inv_det(np.ascontiguousarray(J))
-        good = ok & (np.abs(det) > 0)
+        if compiled:
+            Jinv, det = _inv_det(np.ascontiguousarray(J))
+            good = ok & (np.abs(det) > 0)
+        else:
+            Jinv = np.full_like(J, np.nan)
+            det = np.linalg.det(J)
+            good = ok & (np.abs(det) > 0)
+            if good.any():
+                Jinv[good] = np.linalg.inv(J[good])
         h = Jinv[:, :, -1].copy()
         hp = -np.einsum("nij,nj->ni", Jinv, self.gamma(phi, P, rel, h))
         return good, q, h, hp, P, rel, det, Jinv
@@ -359,11 +375,12 @@ class BatchKinematics:
         states are then None.
         """
         n = len(thetas)
+        fine = {"tight": 1e-2 * tol, "compiled": True}
         ang = np.zeros(self.s.nq, bool)
         ang[2::3] = True
         bound = np.where(ang, 0.05, 0.05 * scale)
         if guess is not None:
-            res = self.solve(thetas, np.asarray(guess, float), tol, tight=1e-2 * tol)
+            res = self.solve(thetas, np.asarray(guess, float), tol, **fine)
             good, q, h, hp, P, rel, det, Ji = res
             dt = np.diff(thetas)[:, None]
             jump = np.abs(q[1:] - (q[:-1] + h[:-1] * dt + 0.5 * hp[:-1] * dt * dt))
@@ -381,7 +398,7 @@ class BatchKinematics:
             _, q, h, hp, P, rel, det, Ji = res
             Q[idx], H[idx], HP[idx] = q[sel], h[sel], hp[sel]
             PP[idx], RR[idx], DET[idx], JI[idx] = P[sel], rel[sel], det[sel], Ji[sel]
-        res0 = self.solve(thetas[i0:i0 + 1], np.asarray(q0, float)[None], tol, tight=1e-2 * tol)
+        res0 = self.solve(thetas[i0:i0 + 1], np.asarray(q0, float)[None], tol, **fine)
         if not res0[0][0]:
             return None, False
         keep(np.array([i0]), res0, np.array([0]))
@@ -399,7 +416,7 @@ class BatchKinematics:
                 preds.append(Q[f] + H[f] * dt[:, None] + 0.5 * HP[f] * (dt * dt)[:, None])
                 segs.append((d, idx))
             all_idx = np.concatenate([idx for _, idx in segs])
-            res = self.solve(thetas[all_idx], np.concatenate(preds), tol, tight=1e-2 * tol)
+            res = self.solve(thetas[all_idx], np.concatenate(preds), tol, **fine)
             good, q, h, hp, _P, _rel, det, _ = res
             start = 0
             for d, idx in segs:
