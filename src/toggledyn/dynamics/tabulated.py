@@ -44,6 +44,7 @@ and so is agreement of the tables with the exact provider for geometric variants
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -342,6 +343,44 @@ class _AsmSpec:
     fric: bool
     Qg: np.ndarray  # gravity's generalized forces (N)
 
+    def fingerprint(self, lo: float, hi: float, nodes: int) -> str:
+        """A digest equal for two assemblies exactly when their tables on ``nodes`` nodes
+        of [lo, hi] are equal: every number the assembly's position solve, its branch
+        and its columns read (masses and inertias, body-frame points, the fixed bodies'
+        poses, joints, the driver, the drawing the branch starts from, gravity) and the
+        column blocks."""
+        s = self.dyn.system
+        h = hashlib.sha256()
+        arrays = [s.mass_diag, s._pb, s._ps, s.r_fixed, s.phi_fixed, s.rev_a, s.rev_b,
+                  s.drawn_q(), np.asarray(s.mech.gravity, float), self.Qg,
+                  np.array([lo, hi, nodes, s.op.offset], float)]
+        arrays += [np.array([pg, ps, gb, sb, *u, phi0], float)
+                   for pg, ps, gb, sb, u, phi0 in s.pri]
+        arrays += [u for _, _, _, u in self.rotary]
+        for a in arrays:
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+        drive = s.drive_bodies if s.drive_kind == "revolute" else s.drive_prismatic[:4]
+        locals_ = [(ch.name, s.local_point(f"{ch.args[0]}.{ch.args[1]}", ch.name)[0],
+                    tuple(s.local_point(f"{ch.args[0]}.{ch.args[1]}", ch.name)[1]))
+                   for _, ch, _ in self.stops if ch.kind == "point"]
+        locals_ += [(ch.name, s.local_point(f"{ch.args[0]}.{ch.args[1]}", ch.name)[0],
+                     tuple(s.local_point(f"{ch.args[0]}.{ch.args[1]}", ch.name)[1]))
+                    for _, ch in self.chans if ch.kind == "point"]
+        for ch in [c for _, c, _ in self.stops] + [c for _, c in self.chans]:
+            j = s.mech.joint(ch.args[0]) if ch.kind == "joint" else None
+            if isinstance(j, Prismatic):
+                locals_.append((ch.name, tuple(j.axis),
+                                *(tuple(s.local_point(r, ch.name)[1]) for r in (j.guide,
+                                                                               j.slider))))
+        h.update(repr((s.drive_kind, tuple(int(x) for x in drive),
+                       sorted(s.point_index.items()), sorted(s.ext_index.items()),
+                       self.points, [(ri, ia, ib) for ri, ia, ib, _ in self.rotary],
+                       [(si, ch.name, sg) for si, ch, sg in self.stops], self.joints,
+                       [(ci, ch.name) for ci, ch in self.chans], self.fric,
+                       [(jf.name, jf.kind, jf.a, jf.b, jf.p_slider, jf.axis)
+                        for jf in self.kin.joints], locals_)).encode())
+        return h.hexdigest()
+
     def rows(self, kp: _BatchRows) -> dict[str, np.ndarray]:
         """Every column block at the provider's coordinates: name → (N, width)."""
         s = self.dyn.system
@@ -588,24 +627,16 @@ class TabulatedOperation:
         self.lam_rows = []
         self.limits: list[tuple[int, float, int]] = []
         self._specs: list[_AsmSpec] = []
+        self._fingerprints: list[str] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
+        reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
             s = d.system
             kin = co.kin[k]
             th0 = float(centre[k])
             span = 0.5 * math.pi if s.drive_kind == "revolute" else 1.0 * d.path.scale
-            seed = None
-            if like is not None and like.assemblies == [p.coordinate for p in co.parts]:
-                seed = (like.grids[k], like.node_q[k])
-            gs, lims = _branch_on_grid(d, th0 - span, th0 + span, nodes, float(co.scale[k]),
-                                       seed)
-            self.node_q.append(gs.q)
-            for direction, lim_theta in lims:
-                self.limits.append((k, lim_theta, direction))
-            grid = gs.theta
-            self.grids.append(grid)
-            self.ranges.append((float(grid[0]), float(grid[-1])))
+            lo, hi = th0 - span, th0 + span
             ncon = s.n_constraints
             self.lam_rows.append(ncon)
             fr = bool(co.fric[k])
@@ -627,6 +658,32 @@ class TabulatedOperation:
                              [(si, self.s_list[si][1]) for si in my_s], my_j,
                              [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr)
             self._specs.append(spec)
+            fp = spec.fingerprint(lo, hi, nodes)
+            self._fingerprints.append(fp)
+            same = like is not None and like.assemblies == [p.coordinate for p in co.parts]
+            if same and like is not None and like._fingerprints[k] == fp:
+                # this assembly's geometry is the nearby one's: its table is too
+                self.node_q.append(like.node_q[k])
+                self.limits += [lim for lim in like.limits if lim[0] == k]
+                self.grids.append(like.grids[k])
+                self.ranges.append(like.ranges[k])
+                lay = like.layout[k]
+                layout.append(lay)
+                cols_rhs.append([])
+                cols_post.append([])
+                reused.append(k)
+                col = lay["col"]
+                self._table_columns(k, col, mine, my_r, my_s, my_j, my_ch, p_col, p_lam,
+                                    r_asm, r_col, r_lam, s_col, j_col, j_row, j_G, ch_col)
+                continue
+            seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
+            gs, lims = _branch_on_grid(d, lo, hi, nodes, float(co.scale[k]), seed)
+            self.node_q.append(gs.q)
+            for direction, lim_theta in lims:
+                self.limits.append((k, lim_theta, direction))
+            grid = gs.theta
+            self.grids.append(grid)
+            self.ranges.append((float(grid[0]), float(grid[-1])))
             rows = spec.rows(_BatchRows(d, kin, gs))
             # column layout: what the right-hand side reads first, the rest after
             order_rhs = ["I", "C", "Vg", "Mg"] + [f"p{i}" for i in mine] + \
@@ -657,23 +714,8 @@ class TabulatedOperation:
                            "fric": fr,
                            "nlam": ncon, "nbody": s.nb,
                            "bodies": [b.name for b in s.free]})
-            for i in mine:
-                p_col[i] = col[f"p{i}"]
-                p_lam[i] = col.get(f"L{i}", -1)
-            for ri in my_r:
-                r_asm[ri] = k
-                r_col[ri] = col[f"r{ri}"]
-                r_lam[ri] = col.get(f"Lr{ri}", -1)
-            for si in my_s:
-                s_col[si] = col[f"s{si}"]
-                self.s_sign[si] = 1.0 if self.s_list[si][1].min is not None else -1.0
-            for ji in my_j:
-                jf = self.j_list[ji][1]
-                j_col[ji] = col.get(f"j{ji}", -1)
-                j_row[ji] = jf.rows.start
-                j_G[ji] = col.get(f"LG{ji}", -1)
-            for ci in my_ch:
-                ch_col[ci] = col[f"c{ci}"]
+            self._table_columns(k, col, mine, my_r, my_s, my_j, my_ch, p_col, p_lam, r_asm,
+                                r_col, r_lam, s_col, j_col, j_row, j_G, ch_col)
         # constant angles of joint elements on fixed bodies
         for ri, f in enumerate(self.r_list):
             if r_asm[ri] < 0:
@@ -691,9 +733,14 @@ class TabulatedOperation:
         tab_off[1:] = np.cumsum(4 * tab_nint * tab_ncol)[:-1]
         coef = np.empty(int(np.sum(4 * tab_nint * tab_ncol)))
         for k in range(n):
-            data = np.concatenate(cols_rhs[k] + cols_post[k], axis=1)
             size = int(4 * tab_nint[k] * tab_ncol[k])
-            _spline_coefficients(self.grids[k], data, out=coef[tab_off[k]:tab_off[k] + size])
+            if k in reused and like is not None:
+                o = int(like._ints["tab_off"][k])
+                coef[tab_off[k]:tab_off[k] + size] = like.model.coef[o:o + size]
+            else:
+                data = np.concatenate(cols_rhs[k] + cols_post[k], axis=1)
+                _spline_coefficients(self.grids[k], data,
+                                     out=coef[tab_off[k]:tab_off[k] + size])
             tab_lo[k] = self.grids[k][0]
             tab_h[k] = (self.grids[k][-1] - self.grids[k][0]) / (len(self.grids[k]) - 1)
         nlam = np.array([lay["nlam"] for lay in layout], dtype=np.int64)
@@ -806,6 +853,31 @@ class TabulatedOperation:
         self.scale = np.array(co.scale, float)
         self.theta_start_guess = centre.copy()  # declared starts; equilibrium guesses
         self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
+
+    def _table_columns(self, k: int, col: dict[str, int], mine: list[int], my_r: list[int],
+                       my_s: list[int], my_j: list[int], my_ch: list[int],
+                       p_col: np.ndarray, p_lam: np.ndarray, r_asm: np.ndarray,
+                       r_col: np.ndarray, r_lam: np.ndarray, s_col: np.ndarray,
+                       j_col: np.ndarray, j_row: np.ndarray, j_G: np.ndarray,
+                       ch_col: np.ndarray) -> None:
+        """Where each element of assembly k finds its columns in the table (in place)."""
+        for i in mine:
+            p_col[i] = col[f"p{i}"]
+            p_lam[i] = col.get(f"L{i}", -1)
+        for ri in my_r:
+            r_asm[ri] = k
+            r_col[ri] = col[f"r{ri}"]
+            r_lam[ri] = col.get(f"Lr{ri}", -1)
+        for si in my_s:
+            s_col[si] = col[f"s{si}"]
+            self.s_sign[si] = 1.0 if self.s_list[si][1].min is not None else -1.0
+        for ji in my_j:
+            jf = self.j_list[ji][1]
+            j_col[ji] = col.get(f"j{ji}", -1)
+            j_row[ji] = jf.rows.start
+            j_G[ji] = col.get(f"LG{ji}", -1)
+        for ci in my_ch:
+            ch_col[ci] = col[f"c{ci}"]
 
     # ------------------------------------------------------------------ checks
     @staticmethod
