@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 import toggledyn as td
+from toggledyn.design import fast
 from toggledyn.design.execute import ModelEvaluator, evaluate_one
 from toggledyn.design.fast import tabulated_run
 from toggledyn.design.responses import compute_responses
@@ -127,3 +128,32 @@ def test_study_outcomes_record_the_engine(mech: td.Mechanism) -> None:
     assert (geo.status, geo.engine) == ("ok", "tabulated:geometry")
     assert math.isfinite(geo.responses["closing_time_s"])
     assert geo.responses["closing_time_s"] != spring.responses["closing_time_s"]
+
+
+def test_a_motion_that_leaves_the_tables_gets_wider_ones(
+        mech: td.Mechanism, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Model tables over ±4.5° of the crank only: the closing leaves them, and the design
+    is run again on tables twice the default range (same node spacing) instead of
+    falling back — with the answer of the default tables."""
+    names = ["latched", "closing_time_s", "contact_speed_at_touch_m_s"]
+    ref, engine = tabulated_run(mech, "close", names, {"friction": "coupled"})
+    assert engine == "tabulated"
+    assert ref is not None
+    narrow = fast._build(mech, "close", "coupled", fast.RTOL, None, span=0.05)
+    assert isinstance(narrow, TabulatedOperation)
+    run = narrow.run(narrow.start(mech))
+    assert run.status == "range"
+    monkeypatch.setattr(fast, "tabulated_for", lambda *a, **k: narrow)
+    out, engine = tabulated_run(mech, "close", names, {"friction": "coupled"})
+    assert engine == "tabulated:wide"
+    assert out is not None
+    wide = fast.tables_for_design(mech, narrow, span=fast.WIDER)
+    lo, hi = wide.ranges[0]
+    assert hi - lo == pytest.approx(2 * math.pi)
+    step = math.pi / 1200  # the default spacing: 1201 nodes over ±90°
+    assert np.diff(wide.grids[0]) == pytest.approx(step, rel=1e-9)
+    assert np.diff(narrow.grids[0]) == pytest.approx(step, rel=1e-9)
+    assert out["latched"] == ref["latched"] == 1.0
+    assert out["closing_time_s"] == pytest.approx(ref["closing_time_s"], rel=1e-5)
+    assert out["contact_speed_at_touch_m_s"] == pytest.approx(
+        ref["contact_speed_at_touch_m_s"], rel=1e-4)

@@ -19,7 +19,9 @@ cached on disk by numba.
 
 Engine labels (:func:`tabulated_run`, and each study design's
 :class:`~toggledyn.design.execute.Outcome`): ``"tabulated"`` (the model's tables),
-``"tabulated:geometry"`` (tables built for the design's geometry), ``"exact"`` (the
+``"tabulated:geometry"`` (tables built for the design's geometry),
+``"tabulated:wide"`` (tables over a :data:`WIDER` range, for a design whose motion left
+the default one), ``"exact"`` (the
 coupled or single-assembly engine), ``"exact:fallback(…)"`` (the tabulated engine was
 chosen but could not run the design, with the reason).
 """
@@ -65,6 +67,8 @@ _TABS: dict[tuple, TabulatedOperation | TabulationError] = {}
 _GEOMETRIES: OrderedDict[tuple, TabulatedOperation | TabulationError] = OrderedDict()
 #: how many design geometries' tables a process keeps (about 15 MB each)
 GEOMETRY_CACHE = 4
+#: the range factor of the tables a design gets when its motion leaves the model's
+WIDER = 2.0
 
 
 def _kind(mech: Mechanism, op: str) -> str | None:
@@ -113,8 +117,10 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
 
 
 def _build(mech: Mechanism, op: str, friction: str, rtol: float,
-           like: TabulatedOperation | None) -> TabulatedOperation | TabulationError:
-    """The tables of ``mech`` with the breaker's window marks (or why not)."""
+           like: TabulatedOperation | None, span: float = 1.0
+           ) -> TabulatedOperation | TabulationError:
+    """The tables of ``mech`` with the breaker's window marks (or why not); ``span``
+    a factor on the tabulated range (with as many more nodes: the same spacing)."""
     marks: list[tuple[str, float, int]] = []
     kind = _kind(mech, op)
     br = mech.breaker
@@ -125,25 +131,31 @@ def _build(mech: Mechanism, op: str, friction: str, rtol: float,
             for p in br.poles:
                 marks += [(p.travel, sgn * win[0], sgn), (p.travel, sgn * win[1], sgn)]
     try:
+        nodes = 1 + round(1200 * span)
+        seed = like if like is not None and span == like.span else None
         return TabulatedOperation(mech, op, friction=friction, rtol=rtol,
-                                  atol=rtol * ATOL / RTOL, marks=tuple(marks), like=like)
+                                  atol=rtol * ATOL / RTOL, marks=tuple(marks), like=seed,
+                                  span=span, nodes=nodes)
     except TabulationError as exc:
         return exc
 
 
-def tables_for_design(mech: Mechanism, tab: TabulatedOperation) -> TabulatedOperation:
+def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
+                      span: float | None = None) -> TabulatedOperation:
     """Tables for design ``mech``: ``tab`` itself when the design has its geometry, else
     tables built for the design's geometry (seeded by ``tab``; kept in an LRU cache of
-    :data:`GEOMETRY_CACHE` geometries).  Raises :class:`TabulationError` when the
-    design's geometry cannot be tabulated."""
+    :data:`GEOMETRY_CACHE` geometries).  ``span``: the range factor of the tables
+    (default ``tab``'s; :data:`WIDER` for a design whose motion leaves them).  Raises
+    :class:`TabulationError` when the design's geometry cannot be tabulated."""
     gk = geometry_key(mech, tab.op.name)
-    if gk == tab.key:
+    span = tab.span if span is None else float(span)
+    if gk == tab.key and span == tab.span:
         return tab
     key = (id(tab), tab.op.name, tab.friction, tab.rtol, tab.marks and tuple(tab.marks),
-           hashlib.sha256(repr(gk).encode()).hexdigest())
+           span, hashlib.sha256(repr(gk).encode()).hexdigest())
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
-        hit = _build(mech, tab.op.name, tab.friction, tab.rtol, tab)
+        hit = _build(mech, tab.op.name, tab.friction, tab.rtol, tab, span)
         _GEOMETRIES[key] = hit
         while len(_GEOMETRIES) > GEOMETRY_CACHE:
             _GEOMETRIES.popitem(last=False)
@@ -316,7 +328,16 @@ def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
     engine = "tabulated" if tab is model_tab else "tabulated:geometry"
     if "latch_load_N" in names and not tab.latch_ok:
         return None, "the latch load of a locked guide"
-    run = tab.run(p, reactions="peak_reaction_N" in names or "latch_load_N" in names)
+    reactions = "peak_reaction_N" in names or "latch_load_N" in names
+    run = tab.run(p, reactions=reactions)
+    if run.status == "range":  # the motion leaves the tables: once more on wider ones
+        try:
+            tab = tables_for_design(mech, model_tab, span=WIDER)
+            p = tab.start(mech, t_end=None if t_end is None else float(t_end))
+        except TabulationError as exc:
+            return None, f"the motion leaves the tabulated range ({exc})"
+        engine = "tabulated:wide"
+        run = tab.run(p, reactions=reactions)
     if run.status in ("range", "max_steps", "failed", "max_events"):
         return None, f"run status {run.status!r}" + (
             " (the motion leaves the tabulated range)" if run.status == "range" else "")

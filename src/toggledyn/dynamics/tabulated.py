@@ -529,7 +529,9 @@ class TabulatedOperation:
     measured from the channel's value at the start; ``like``: the tables of a nearby
     geometry of the same operation (a design study's base model), whose node
     configurations seed the position solve — the tables do not depend on it, only
-    the time to build them.
+    the time to build them; ``span``: a factor on the tabulated range, by default
+    ±90° about the start for a revolute coordinate and ± the mechanism's size for a
+    sliding one (stopped short of a lock-up).
 
     Building the tables takes a few tens of milliseconds: the assemblies are
     assembled at their drawing, each branch is solved on its grid by batched
@@ -542,12 +544,14 @@ class TabulatedOperation:
                  friction: str = "coupled", nodes: int = 1201, rtol: float = 1e-8,
                  atol: float = 1e-11, channels: tuple[str, ...] = (),
                  marks: tuple[tuple[str, float, int], ...] = (),
-                 like: TabulatedOperation | None = None) -> None:
+                 like: TabulatedOperation | None = None, span: float = 1.0) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
         self._check(mech, op)
+        span_factor = float(span)
+        self.span = span_factor
         self.mech, self.op, self.friction = mech, op, friction
         self.rtol, self.atol = float(rtol), float(atol)
         self.key = geometry_key(mech, op.name)
@@ -635,7 +639,8 @@ class TabulatedOperation:
             s = d.system
             kin = co.kin[k]
             th0 = float(centre[k])
-            span = 0.5 * math.pi if s.drive_kind == "revolute" else 1.0 * d.path.scale
+            span = float(span_factor) * (0.5 * math.pi if s.drive_kind == "revolute"
+                                         else 1.0 * d.path.scale)
             lo, hi = th0 - span, th0 + span
             ncon = s.n_constraints
             self.lam_rows.append(ncon)
