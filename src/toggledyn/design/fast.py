@@ -7,17 +7,30 @@ variant from the tabulated engine, with the same definitions as
 :func:`toggledyn.breaker.results.breaker_results` (the window crossings, touch and
 separation instants are located exactly as events instead of being interpolated on
 the 801 recorded samples).  :data:`SUPPORTED` lists the responses it computes; a study
-that asks for another one, or a design the engine cannot tabulate (another geometry,
-a coordinate beyond the tables), is evaluated with the coupled engine instead.
+that asks for another one, or a design the engine cannot run (a coordinate beyond the
+tables), is evaluated with the coupled engine instead, and :func:`tabulated_run` says
+so.
 
-The tables are built once per process and model (:func:`tabulated_for`), in about a
-second; the compiled kernel is cached on disk by numba.
+The tables of the study's model are built once per process (:func:`tabulated_for`); a
+design that changes the geometry (a point, a link length, a mass, an inertia) gets
+tables of its own (:func:`tables_for_design`, a few tens of milliseconds, seeded by the
+model's tables and kept in a small LRU cache by geometry).  The compiled kernel is
+cached on disk by numba.
+
+Engine labels (:func:`tabulated_run`, and each study design's
+:class:`~toggledyn.design.execute.Outcome`): ``"tabulated"`` (the model's tables),
+``"tabulated:geometry"`` (tables built for the design's geometry),
+``"tabulated:wide"`` (tables over a :data:`WIDER` range, for a design whose motion left
+the default one), ``"exact"`` (the
+coupled or single-assembly engine), ``"exact:fallback(…)"`` (the tabulated engine was
+chosen but could not run the design, with the reason).
 """
 
 from __future__ import annotations
 
 import hashlib
 import math
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -25,7 +38,13 @@ import numpy as np
 
 from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
 from toggledyn.design.responses import book_response
-from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation, TabulationError, unsupported
+from toggledyn.dynamics.tabulated import (
+    TabRun,
+    TabulatedOperation,
+    TabulationError,
+    geometry_key,
+    unsupported,
+)
 from toggledyn.energy import Ledger
 from toggledyn.model.elements import Mechanism, Spring
 
@@ -44,6 +63,12 @@ SUPPORTED: frozenset[str] = frozenset({
 RTOL, ATOL = 1e-5, 1e-8
 
 _TABS: dict[tuple, TabulationError] = {}
+#: tables of design geometries other than the model's, most recently used last
+_GEOMETRIES: OrderedDict[tuple, TabulatedOperation | TabulationError] = OrderedDict()
+#: how many design geometries' tables a process keeps (about 15 MB each)
+GEOMETRY_CACHE = 4
+#: the range factor of the tables a design gets when its motion leaves the model's
+WIDER = 2.0
 
 
 def _kind(mech: Mechanism, op: str) -> str | None:
@@ -78,7 +103,7 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
     """The tabulated operation of ``mech``, shared with every command of the process
     (:func:`toggledyn.dynamics.engine.tables_for`; ``text`` — the model file's text —
     keys the cache).  Raises :class:`TabulationError` when the model cannot be
-    tabulated; the tolerances are the run's (set on its parameters)."""
+    tabulated; the tolerances are each run's (set on its parameters)."""
     from toggledyn.dynamics.engine import tables_for
 
     op = operation or mech.operations[0].name
@@ -93,6 +118,37 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
             _TABS.clear()
         _TABS[key] = exc
         raise
+
+
+def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
+                      span: float | None = None) -> TabulatedOperation:
+    """Tables for design ``mech``: ``tab`` itself when the design has its geometry, else
+    tables built for the design's geometry (seeded by ``tab``; kept in an LRU cache of
+    :data:`GEOMETRY_CACHE` geometries).  ``span``: the range factor of the tables
+    (default ``tab``'s; :data:`WIDER` for a design whose motion leaves them).  Raises
+    :class:`TabulationError` when the design's geometry cannot be tabulated."""
+    gk = geometry_key(mech, tab.op.name)
+    span = tab.span if span is None else float(span)
+    if gk == tab.key and span == tab.span:
+        return tab
+    key = (id(tab), tab.op.name, tab.friction, tab.rtol, tab.marks and tuple(tab.marks),
+           span, hashlib.sha256(repr(gk).encode()).hexdigest())
+    hit = _GEOMETRIES.get(key)
+    if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
+        from toggledyn.dynamics.engine import build_tables
+
+        try:
+            hit = build_tables(mech, tab.op.name, friction=tab.friction, like=tab, span=span)
+        except TabulationError as exc:
+            hit = exc
+        _GEOMETRIES[key] = hit
+        while len(_GEOMETRIES) > GEOMETRY_CACHE:
+            _GEOMETRIES.popitem(last=False)
+    else:
+        _GEOMETRIES.move_to_end(key)
+    if isinstance(hit, TabulationError):
+        raise hit
+    return hit
 
 
 def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
@@ -225,30 +281,53 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
                         base: Mechanism | None = None) -> dict[str, float] | None:
     """The named responses of design ``mech`` from the tabulated engine, or None when
     this design or these responses need the coupled engine (see the module docstring).
-    ``base``: the model the tables are built from (default ``mech``)."""
+    ``base``: the model the tables are built from (default ``mech``); a design with
+    another geometry gets tables of its own (:func:`tables_for_design`)."""
+    return tabulated_run(mech, operation, names, options, text=text, base=base)[0]
+
+
+def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
+                  options: Mapping[str, Any], *, text: str | None = None,
+                  base: Mechanism | None = None) -> tuple[dict[str, float] | None, str]:
+    """:func:`tabulated_responses` with the engine that ran: (responses, label) — the
+    label ``"tabulated"`` or ``"tabulated:geometry"`` with the responses, or the
+    reason the tabulated engine cannot run the design with None."""
     if any(nm not in SUPPORTED for nm in names):
-        return None
+        return None, "a response the tabulated engine does not compute"
     if options.get("method", "adaptive") != "adaptive" or (options.get("t_end") is not None \
             and not float(options["t_end"]) > 0):
-        return None
+        return None, "a fixed-step method or no t_end"
     friction = options.get("friction", "coupled")
     if friction not in ("coupled", "off"):
-        return None
+        return None, f"friction {friction!r}"
     rtol = float(options.get("rtol") or RTOL)
     src = base if base is not None else mech
     op = operation or src.operations[0].name
     try:
-        tab = tabulated_for(src, op, friction=friction, text=text)
+        model_tab = tabulated_for(src, op, friction=friction, text=text)
+        tab = tables_for_design(mech, model_tab)
         t_end = options.get("t_end")
         p = tab.start(mech, t_end=None if t_end is None else float(t_end))
         p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
-    except TabulationError:
-        return None
+    except TabulationError as exc:
+        return None, str(exc)
+    engine = "tabulated" if tab is model_tab else "tabulated:geometry"
     if "latch_load_N" in names and not tab.latch_ok:
-        return None
-    run = tab.run(p, reactions="peak_reaction_N" in names or "latch_load_N" in names)
+        return None, "the latch load of a locked guide"
+    reactions = "peak_reaction_N" in names or "latch_load_N" in names
+    run = tab.run(p, reactions=reactions)
+    if run.status == "range":  # the motion leaves the tables: once more on wider ones
+        try:
+            tab = tables_for_design(mech, model_tab, span=WIDER)
+            p = tab.start(mech, t_end=None if t_end is None else float(t_end))
+            p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
+        except TabulationError as exc:
+            return None, f"the motion leaves the tabulated range ({exc})"
+        engine = "tabulated:wide"
+        run = tab.run(p, reactions=reactions)
     if run.status in ("range", "max_steps", "failed", "max_events"):
-        return None
+        return None, f"run status {run.status!r}" + (
+            " (the motion leaves the tabulated range)" if run.status == "range" else "")
     if run.status == "selflock":
         from toggledyn.errors import SimulationError
 
@@ -271,7 +350,7 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
             v = max(run.latch_loads.values()) if run.latch_loads else math.nan
         elif name in _BREAKER:
             if kind is None:
-                return None
+                return None, "a breaker response of an operation that is not the breaker's"
             if name == "efficiency_eq5_pct":
                 v = book_response(name, book, options)
             else:
@@ -301,6 +380,6 @@ def tabulated_responses(mech: Mechanism, operation: str | None, names: Sequence[
         elif name == "peak_reaction_N":
             v = max(run.peak_loads.values()) if run.peak_loads else math.nan
         else:  # pragma: no cover - SUPPORTED guards
-            return None
+            return None, f"response {name!r}"
         out[name] = float(v)
-    return out
+    return out, engine

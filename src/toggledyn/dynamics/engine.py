@@ -57,19 +57,32 @@ def window_marks(mech: Mechanism, operation: str) -> tuple[tuple[str, float, int
     return tuple(marks)
 
 
+def build_tables(mech: Mechanism, operation: str, *, friction: str = "coupled",
+                 like: TabulatedOperation | None = None, span: float = 1.0
+                 ) -> TabulatedOperation:
+    """New tables of ``operation`` of ``mech`` with the breaker's window marks; ``like``
+    a nearby geometry's tables to seed the branch (and to take unchanged assemblies'
+    tables from), ``span`` a factor on the tabulated range (with as many more nodes:
+    the same spacing).  Raises ``TabulationError`` for a model the tables do not take."""
+    from toggledyn.dynamics.tabulated import TabulatedOperation
+
+    nodes = 1 + round(1200 * span)
+    seed = like if like is not None and span == like.span else None
+    return TabulatedOperation(mech, operation, friction=friction,
+                              marks=window_marks(mech, operation), like=seed, span=span,
+                              nodes=nodes)
+
+
 def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
                text: str | None = None) -> TabulatedOperation:
     """The tabulated operation of ``mech`` (built once per process; ``text`` — the model
     file's text — keys the cache, else the model's description).  Raises
     ``TabulationError`` for a model the tables do not take (check
     :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
-    from toggledyn.dynamics.tabulated import TabulatedOperation
-
     key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), operation, friction)
     tab = _TABLES.get(key)
     if tab is None:
-        tab = TabulatedOperation(mech, operation, friction=friction,
-                                 marks=window_marks(mech, operation))
+        tab = build_tables(mech, operation, friction=friction)
         if len(_TABLES) >= 8:
             _TABLES.pop(next(iter(_TABLES)))
         _TABLES[key] = tab
