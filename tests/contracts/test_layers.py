@@ -7,23 +7,21 @@ to the report layer and the breaker subcommands of the CLI are the listed except
 
 from __future__ import annotations
 
-import shutil
+import os
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_layer_contract_is_kept() -> None:
-    exe = shutil.which("lint-imports")
-    if exe is None:  # pragma: no cover - import-linter is in the test extras
-        pytest.fail("import-linter is not installed: pip install '.[test]'")
-    env = {"PYTHONPATH": str(ROOT / "src"), "PATH": str(Path(sys.executable).parent)}
-    run = subprocess.run([exe, "--config", str(ROOT / "pyproject.toml")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=120, env=env)
+    code = ("import sys; from importlinter.cli import lint_imports_command; "
+            "sys.argv = ['lint-imports', '--config', sys.argv[1]]; "
+            "sys.exit(lint_imports_command())")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    run = subprocess.run([sys.executable, "-c", code, str(ROOT / "pyproject.toml")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
     assert "1 kept, 0 broken" in run.stdout
 
