@@ -49,7 +49,8 @@ def moved(mech: td.Mechanism, dx: float, dy: float, alpha: float) -> td.Mechanis
 
 
 def scaled(mech: td.Mechanism, s: float) -> td.Mechanism:
-    """Every length times ``s``; centroidal inertias times s²; masses unchanged."""
+    """Every length times ``s`` (pin radii included); centroidal inertias times s²;
+    masses unchanged."""
     def sc(p: tuple[float, float]) -> tuple[float, float]:
         return (p[0] * s, p[1] * s)
 
@@ -60,8 +61,10 @@ def scaled(mech: td.Mechanism, s: float) -> td.Mechanism:
     forces = tuple(dataclasses.replace(f, free_length=f.free_length * s)
                    if isinstance(f, td.Spring) and f.free_length is not None else f
                    for f in mech.forces)
+    joints = tuple(dataclasses.replace(j, pin_radius=j.pin_radius * s)
+                   if getattr(j, "pin_radius", None) else j for j in mech.joints)
     return dataclasses.replace(mech, ground={k: sc(v) for k, v in mech.ground.items()},
-                               bodies=bodies, forces=forces)
+                               bodies=bodies, forces=forces, joints=joints)
 
 
 def _quantities(mech: td.Mechanism, shift: float = 0.0) -> np.ndarray:
