@@ -88,7 +88,8 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
     closing, see the module docstring), ``"tabulated"`` (an error where it cannot) or
     ``"coupled"``; ``rtol`` the tabulated engine's relative tolerance.
     ``simulate(mech, operation)`` returns a result for the other factors (default
-    :func:`toggledyn.simulate` with ``friction``; giving it selects that engine);
+    :func:`toggledyn.simulate` with ``friction`` on the coupled engine; giving it selects
+    that engine);
     ``nominal`` the already computed breaker results of the unscaled design and
     ``nominal_result`` its simulation (reused for the factor 1 when given);
     ``x_open`` the poles' open positions.
@@ -101,7 +102,8 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
                          "dynamic margin")
     br = breaker_of(mech)
     op = br.closing or mech.operations[0].name
-    sim = simulate or (lambda m, o: td.simulate(m, o, friction=friction))
+    # the factors the tables do not decide run on the coupled engine (the reference)
+    sim = simulate or (lambda m, o: td.simulate(m, o, friction=friction, engine="coupled"))
     xo = x_open if x_open is not None else open_positions(mech)
     latched_theta: list[float] = []
     engines: list[tuple[float, str]] = []
