@@ -156,7 +156,10 @@ def compare_curve(result: SimulationResult, curve: MeasuredCurve, channel: str, 
                              "measurement (event_time_measured)", "curve comparison")
         shift = evs[0].t - event_time_measured
     tm = curve.t + shift
-    inside = (tm >= result.t[0]) & (tm <= result.t[-1])
+    # a measured sample that the shift's round-off puts a hair outside the run still
+    # counts (1e-9 of the run's span): alignment must not drop the curve's first point
+    eps = 1e-9 * float(result.t[-1] - result.t[0])
+    inside = (tm >= result.t[0] - eps) & (tm <= result.t[-1] + eps)
     if inside.sum() < 2:
         raise ModelError("the measured and simulated curves do not overlap in time",
                          "curve comparison")

@@ -103,7 +103,7 @@ def test_geometric_design_runs_on_its_own_tables_and_agrees_with_coupled(
     fast, engine = tabulated_run(m, "close", names, {"friction": "coupled"}, base=mech)
     assert engine == "tabulated:geometry"
     assert fast is not None
-    ref = compute_responses(m, "close", names, {"friction": "coupled"})
+    ref = compute_responses(m, "close", names, {"friction": "coupled", "engine": "coupled"})
     assert ref["latched"] == 1.0
     assert fast["latched"] == ref["latched"]
     assert fast["breaker_closed"] == ref["breaker_closed"]

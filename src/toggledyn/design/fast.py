@@ -104,10 +104,10 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
     (:func:`toggledyn.dynamics.engine.tables_for`; ``text`` — the model file's text —
     keys the cache).  Raises :class:`TabulationError` when the model cannot be
     tabulated; the tolerances are each run's (set on its parameters)."""
-    from toggledyn.dynamics.engine import tables_for
+    from toggledyn.dynamics.engine import tables_for, tables_key
 
     op = operation or mech.operations[0].name
-    key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), op, friction)
+    key = tables_key(mech, op, friction, text)
     hit = _TABS.get(key)
     if isinstance(hit, TabulationError):
         raise hit

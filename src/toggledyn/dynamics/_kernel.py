@@ -687,9 +687,26 @@ def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
     rec_n[0] = i + 1
 
 
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7):
+    """The seven stages of the step that ended at the last record (for the
+    Dormand–Prince continuous extension of that step)."""
+    i = rec_n[0] - 1
+    if i < 0 or i >= rec_k.shape[0] or rec_n[1]:
+        return
+    for j in range(k1.shape[0]):
+        rec_k[i, 0, j] = k1[j]
+        rec_k[i, 1, j] = k2[j]
+        rec_k[i, 2, j] = k3[j]
+        rec_k[i, 3, j] = k4[j]
+        rec_k[i, 4, j] = k5[j]
+        rec_k[i, 5, j] = k6[j]
+        rec_k[i, 6, j] = k7[j]
+
+
 @njit(cache=True, error_model="numpy", boundscheck=False, nogil=True)
 def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reactions,
-             rec_t, rec_y, rec_dy, rec_m, rec_n):
+             rec_t, rec_y, rec_dy, rec_m, rec_n, rec_k):
     """Integrate one operation of one design.
 
     Fills the event log (kind, index, t, state, value) and ``track`` (0: largest kinetic
@@ -697,7 +714,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     ``reactions``, 3 + j: largest load of joint j, N — at every step's end and middle and
     on arrival at every event); with room in ``rec_t`` also the trajectory: every
     accepted step's end and every arrival at an event, (t, y, y', mode) — see
-    :func:`_record` — for dense output by cubic Hermite interpolation; returns
+    :func:`_record` — with the step's seven stages in ``rec_k`` for the dense output
+    (the Dormand–Prince continuous extension); returns
     (status, number of events, t_final, final state, accepted steps)."""
     MI, MF, coef = m.MI, m.MF, m.coef
     c_par, s_par = p.c_par, p.s_par
@@ -982,6 +1000,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt, yi)
                 _record(rec_t, rec_y, rec_dy, rec_m, rec_n, tmin, yi, k7, w, n, nc, e_imp,
                         False)
+                _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7)
                 T = 0.0  # the kinetic energy on arrival (before an impact takes it)
                 for k in range(n):
                     T += 0.5 * w.Ivec[k] * (0.0 if w.held[k] else yi[n + k] ** 2)
@@ -1000,6 +1019,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 y[i] = y1[i]
                 dy0[i] = k7[i]
             _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, False)
+            _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7)
             for i in range(ncond):
                 gs[i] = ge[i]
             # tracking at the step end (the last stage evaluated here)

@@ -73,13 +73,26 @@ def build_tables(mech: Mechanism, operation: str, *, friction: str = "coupled",
                               nodes=nodes)
 
 
+def tables_key(mech: Mechanism, operation: str, friction: str,
+               text: str | None = None) -> tuple:
+    """What a model's tables depend on: its geometry and element topology
+    (:func:`~toggledyn.dynamics.tabulated.geometry_key`), the operation, the friction
+    scheme and the timed window marks — not the force laws, which each run sets.
+    ``text`` (a model file's text) adds the file to the key."""
+    from toggledyn.dynamics.tabulated import geometry_key
+
+    g = hashlib.sha256(repr(geometry_key(mech, operation)).encode()).hexdigest()
+    t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
+    return (g, t, operation, friction, window_marks(mech, operation))
+
+
 def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
                text: str | None = None) -> TabulatedOperation:
-    """The tabulated operation of ``mech`` (built once per process; ``text`` — the model
-    file's text — keys the cache, else the model's description).  Raises
+    """The tabulated operation of ``mech`` (built once per process for each
+    :func:`tables_key`: designs that differ only in force laws share them).  Raises
     ``TabulationError`` for a model the tables do not take (check
     :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
-    key = (hashlib.sha256((text or repr(mech)).encode()).hexdigest(), operation, friction)
+    key = tables_key(mech, operation, friction, text)
     tab = _TABLES.get(key)
     if tab is None:
         tab = build_tables(mech, operation, friction=friction)
@@ -136,4 +149,13 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
         res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "
                                     f"t = {run.t_final:.6g} s; the coupled engine ran it")
         return res
-    return result_of(tab, run, tab.co, n_out=settings.n_out, friction=friction)
+    if tab.mech is mech:
+        co = tab.co
+    else:  # the same geometry with other force laws: the recorder takes this design's
+        from toggledyn.dynamics.coupled import CoupledOperation
+
+        co = CoupledOperation(mech, op, friction=friction, free_lengths={},
+                              theta0s={p.coordinate: float(th)
+                                       for p, th in zip(tab.co.parts, tab.co.theta0,
+                                                        strict=True)})
+    return result_of(tab, run, co, n_out=settings.n_out, friction=friction)

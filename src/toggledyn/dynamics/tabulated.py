@@ -520,7 +520,7 @@ class TabRun:
     start: dict[str, Any] = field(default_factory=dict)
     end: dict[str, Any] = field(default_factory=dict)
     params: Any = None
-    #: (t, y, y', mode) of every record when the run kept its trajectory (see
+    #: (t, y, y', mode, stages) of every record when the run kept its trajectory (see
     #: :func:`toggledyn.dynamics._kernel._record`)
     trajectory: tuple[np.ndarray, ...] | None = None
 
@@ -1027,7 +1027,8 @@ class TabulatedOperation:
         cap = int(record)
         while True:
             rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
-                   np.empty((cap, 2 * self.n + m.nc + 2)), np.zeros(2, np.int64))
+                   np.empty((cap, 2 * self.n + m.nc + 2)), np.zeros(2, np.int64),
+                   np.zeros((cap, 7, m.ny)))
             run = self._run(p, w, reactions, rec)
             if not rec[4][1]:
                 break
@@ -1035,7 +1036,7 @@ class TabulatedOperation:
         if cap:
             k = int(rec[4][0])
             run.trajectory = (rec[0][:k].copy(), rec[1][:k].copy(), rec[2][:k].copy(),
-                              rec[3][:k].copy())
+                              rec[3][:k].copy(), rec[5][:k].copy())
         return run
 
     def _run(self, p: Any, w: Any, reactions: bool, rec: tuple[np.ndarray, ...]) -> TabRun:

@@ -2,15 +2,16 @@
 
 The kernel (:mod:`toggledyn.dynamics._kernel`) integrates a design from its tables and,
 when asked, keeps its trajectory: every accepted step's end and every arrival at an
-event as (t, y, y′, mode).  :func:`result_of` turns that record into the same pieces
-the coupled engine produces (stretches of constant mode with a dense output — here the
-cubic Hermite interpolant of the records), its events into the coupled engine's events
-(same kinds, names and data: impacts with their speeds, loss and Rayleigh split,
-latching, rest and release, stall and stick, touch and separation), and records the
-result's channels with the coupled engine's recorder, which evaluates the exact
-kinematics and reactions at every output sample.  So the integration runs on the
-tables (fast) and every reported number comes from the exact provider; consumers
-(the ledger, the breaker results, the plots) see one result type whichever engine ran.
+event as (t, y, y′, mode), with the step's stages.  :func:`result_of` turns that record
+into the pieces the coupled engine produces (stretches of constant mode with a dense
+output — here the Dormand–Prince continuous extension of each recorded step), its
+events into the coupled engine's events (same kinds, names and data: impacts with
+their speeds, loss and Rayleigh split, latching, rest and release, stall and stick,
+touch and separation), and records the result's channels with the coupled engine's
+recorder, which evaluates the exact kinematics and reactions at every output sample.
+So the integration runs on the tables (fast) and every reported number comes from the
+exact provider; consumers (the ledger, the breaker results, the plots) see one result
+type whichever engine ran.
 
 Units: SI (s, rad or m, J).
 """
@@ -34,25 +35,40 @@ _STATUS = {"t_end": "t_end", "rest": "rest", "stuck": "stuck", "stalled": "stall
            "lockup": "lockup", "max_events": "max_events"}
 
 
-class _Hermite:
-    """Piecewise cubic Hermite interpolant of records (t, y, y′) of one piece:
+#: the Dormand–Prince 5(4) continuous extension (Dormand & Prince 1986, as in Hairer,
+#: Nørsett & Wanner, *Solving ODEs I*, II.6): on a step of length h from y₀ with stages
+#: K (7 × ny, the last one f at the step's end), y(t₀ + s h) = y₀ + h Kᵀ P [s, s², s³, s⁴]
+_P = np.array([
+    [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0, 0, 0, 0],
+    [0, 131558114200 / 32700410799, -68118460800 / 10900136933,
+     87487479700 / 32700410799],
+    [0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0, 127303824393 / 49829197408, -318862633887 / 49829197408,
+     701980252875 / 199316789632],
+    [0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
+
+
+class _DenseDP5:
+    """The kernel's dense output over one piece: the continuous extension of each of
+    its accepted steps, from the records (t, y) and each step's stages K;
     ``self(ts)`` → states of shape (ny, len(ts))."""
 
-    def __init__(self, t: np.ndarray, y: np.ndarray, dy: np.ndarray) -> None:
-        self.t, self.y, self.dy = t, y, dy
+    def __init__(self, t: np.ndarray, y: np.ndarray, K: np.ndarray) -> None:
+        self.t, self.y = t, y
+        self.Q = np.einsum("jsn,sp->jnp", K, _P)  # per step: ny × 4 (step j ends at t[j])
 
     def __call__(self, ts: np.ndarray) -> np.ndarray:
         ts = np.atleast_1d(np.asarray(ts, float))
-        t, y, dy = self.t, self.y, self.dy
-        i = np.clip(np.searchsorted(t, ts, side="right") - 1, 0, len(t) - 2)
-        h = t[i + 1] - t[i]
-        s = np.where(h > 0, (ts - t[i]) / np.where(h > 0, h, 1.0), 0.0)[:, None]
-        hh = h[:, None]
-        h00 = 2 * s**3 - 3 * s**2 + 1
-        h10 = s**3 - 2 * s**2 + s
-        h01 = -2 * s**3 + 3 * s**2
-        h11 = s**3 - s**2
-        out = h00 * y[i] + h10 * hh * dy[i] + h01 * y[i + 1] + h11 * hh * dy[i + 1]
+        t, y = self.t, self.y
+        j = np.clip(np.searchsorted(t, ts, side="left"), 1, len(t) - 1)  # step ending at t[j]
+        h = t[j] - t[j - 1]
+        s = np.where(h > 0, (ts - t[j - 1]) / np.where(h > 0, h, 1.0), 1.0)
+        powers = np.stack([s, s**2, s**3, s**4], axis=-1)  # (m, 4)
+        out = y[j - 1] + h[:, None] * np.einsum("mnp,mp->mn", self.Q[j], powers)
+        exact = ts == t[j]
+        out[exact] = y[j[exact]]
         return out.T
 
 
@@ -60,9 +76,16 @@ def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
     from toggledyn.dynamics.coupled import _Piece
 
     assert run.trajectory is not None
-    T, Y, DY, MODE = run.trajectory
+    T, Y, _DY, MODE, K = run.trajectory
     n, nc = tab.n, tab.model.nc
-    new = MODE[:, 2 * n + nc + kern.REC_NEW] > 0.5
+    flag = 2 * n + nc + kern.REC_NEW
+    # a restart that changes neither the state nor the mode (after a travel mark, which
+    # the kernel times as an event) continues the piece, as in the coupled engine
+    same = np.r_[False, (T[1:] == T[:-1]) & np.all(Y[1:] == Y[:-1], axis=1)
+                 & np.all(MODE[1:, :flag] == MODE[:-1, :flag], axis=1)]
+    keep = ~(same & (MODE[:, flag] > 0.5))
+    T, Y, MODE, K = T[keep], Y[keep], MODE[keep], K[keep]
+    new = MODE[:, flag] > 0.5
     starts = [*list(np.flatnonzero(new)), len(T)]
     pieces = []
     for a, b in itertools.pairwise(starts):
@@ -72,7 +95,7 @@ def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
         v_in = mode[2 * n:2 * n + nc].copy()
         e_imp = float(mode[2 * n + nc + kern.REC_EIMP])
         if b - a >= 2 and T[b - 1] > T[a]:
-            sol = _Hermite(T[a:b], Y[a:b], DY[a:b])
+            sol = _DenseDP5(T[a:b], Y[a:b], K[a:b])
             pieces.append(_Piece(float(T[a]), float(T[b - 1]), sol, Y[a].copy(), direction,
                                  held, v_in, e_imp))
         else:
@@ -146,6 +169,19 @@ def _events(tab: TabulatedOperation, co: CoupledOperation, run: TabRun) -> list[
     return out
 
 
+def free_lengths_of(tab: TabulatedOperation, p: Any) -> dict[str, float]:
+    """The free lengths (m) and free angles (rad) of the springs and torsion springs in
+    the kernel parameters ``p`` of a design (as settled from the preloads by
+    :meth:`TabulatedOperation.start`)."""
+    from toggledyn.model.elements import Spring, TorsionSpring
+
+    fl = {f.name: float(p.e_par[i, 1]) for i, f in enumerate(tab.e_list)
+          if isinstance(f, Spring)}
+    fl.update({f.name: float(p.r_par[i, 1]) for i, f in enumerate(tab.r_list)
+               if isinstance(f, TorsionSpring)})
+    return fl
+
+
 def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
               n_out: int = 801, friction: str = "coupled") -> SimulationResult:
     """The :class:`SimulationResult` of a kernel run that kept its trajectory
@@ -155,6 +191,7 @@ def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
 
     if run.trajectory is None:
         raise ValueError("the run kept no trajectory: run it with record > 0")
+    co.set_free_lengths(free_lengths_of(tab, run.params))  # the kernel's settled start
     pieces = _pieces(tab, run)
     events = _events(tab, co, run)
     status = _STATUS.get(run.status, run.status)
