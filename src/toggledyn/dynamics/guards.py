@@ -24,6 +24,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,11 +36,39 @@ from toggledyn.errors import (
     SimulationError,
 )
 
-__all__ = ["TRIAL_FAILURES", "GuardError", "GuardedRhs", "Limits", "describe_coordinate"]
+if TYPE_CHECKING:
+    from toggledyn.kinematics.path import Path
+
+__all__ = ["REACH_STEPS", "TRIAL_FAILURES", "GuardError", "GuardedRhs", "Limits",
+           "check_reach", "describe_coordinate"]
 
 #: model failures that, at a trial stage, only mean "this step is too long"
 TRIAL_FAILURES: tuple[type[BaseException], ...] = (AssemblyError, FrictionLockError,
                                                      FloatingPointError, ZeroDivisionError)
+
+
+#: how far beyond the solved range of a branch a trial stage may lie, in anchor steps of
+#: the path (2° each for a revolute coordinate: half a turn)
+REACH_STEPS = 90
+
+
+def check_reach(path: Path, theta: float, where: str, steps: int = REACH_STEPS) -> None:
+    """Refuse a trial coordinate ``theta`` (rad or m) far beyond the solved range.
+
+    Reaching θ walks the branch there anchor by anchor, one Newton solve per
+    ``path.step``; a trial stage of an embedded Runge–Kutta step taken with a huge
+    acceleration can lie thousands of radians off the motion, and that single
+    evaluation would take minutes — out of reach of the wall-time guard, which checks
+    between evaluations.  More than ``steps`` anchor steps beyond :meth:`Path.range`
+    raises :class:`~toggledyn.errors.AssemblyError`, a trial failure: the step shrinks.
+    The accepted motion extends the solved range as it goes, so it is never refused.
+    """
+    lo, hi = path.range()
+    reach = steps * path.step
+    if theta > hi + reach or theta < lo - reach:
+        raise AssemblyError(
+            f"{where}: trial coordinate {theta:.6g} lies more than {steps} path steps "
+            f"({reach:.3g}) beyond the solved range [{lo:.6g}, {hi:.6g}]", theta=theta)
 
 
 @dataclass(frozen=True)

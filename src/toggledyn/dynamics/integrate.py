@@ -35,7 +35,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
-from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
+from toggledyn.dynamics.guards import GuardedRhs, Limits, check_reach, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
@@ -133,6 +133,8 @@ class _Model:
         self.F_lag = np.zeros(self.nj)
         self.clamped = False  # set when a trial state lay past a known lock-up
         self.guard: GuardedRhs | None = None  # the guarded rhs the steppers call
+        # adaptive runs: refuse trial stages far beyond the solved branch (check_reach)
+        self.check_reach = False
         self.table: EomTable | None = None
         if table_step is not None and tabulable(dyn, self.friction != "off"):
             self.table = EomTable(dyn, table_step)
@@ -169,7 +171,12 @@ class _Model:
         return self._rhs_exact(t, y)
 
     def _rhs_exact(self, t: float, y: np.ndarray) -> np.ndarray:
-        g, st = self.evaluate(float(y[0]), float(y[1]))
+        theta = float(y[0])
+        path = self.dyn.path
+        if self.check_reach and not any(d * (theta - lim.theta) >= 0
+                                        for d, lim in path.limits.items()):
+            check_reach(path, theta, f"operation {self.dyn.op.name!r}")
+        g, st = self.evaluate(theta, float(y[1]))
         out = np.zeros(self.ny)
         out[0] = y[1]
         out[2] = g.forces.power_loss
@@ -347,6 +354,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
     for attempt in range(4):
         model = _Model(dyn, friction, getattr(integrator, "table_step", None))
+        model.check_reach = isinstance(integrator, Adaptive)
         model.guard = GuardedRhs(
             model.rhs, where=f"operation {op.name!r}", limits=limits, started=started,
             describe=describe_coordinate([op.coordinate], [dyn.system.drive_kind == "revolute"]))
