@@ -24,7 +24,11 @@ Each case runs ``toggledyn.simulate(mech)`` at default settings in its own proce
 whether the energy books closed, ``closure_residual_rel < 1e-6``), aborted by a
 ``SimulationError`` (its message), any other exception (its traceback), or timeout.
 Runs whose result reports ``rejected_trial_stages > 0`` are the runs in which a trial
-stage of the stepper failed — before commit 0546138 such a failure aborted the run.
+stage of the stepper failed (friction with no consistent solution, no assembly, a
+non-finite derivative) or lay too far beyond the solved branch
+(:func:`toggledyn.dynamics.guards.check_reach`) — before commit 0546138 the first kind
+aborted the run ("the mechanism self-locks" at a coordinate off the motion) and the
+second walked the branch there anchor by anchor, for minutes.
 
 The generator (:func:`make_case`) is also imported by
 ``tests/validation/test_trial_stages.py``: a case is fixed by ``(seed, index)``.

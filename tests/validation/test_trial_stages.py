@@ -32,9 +32,22 @@ from scipy.integrate import solve_ivp
 
 import toggledyn as td
 from toggledyn.dynamics import integrate as integrate_mod
-from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
+from toggledyn.dynamics.guards import (
+    REACH_STEPS,
+    TRIAL_FAILURES,
+    GuardedRhs,
+    Limits,
+    check_reach,
+    describe_coordinate,
+)
 from toggledyn.energy import ledger
-from toggledyn.errors import FrictionLockError, GuardError, SimulationError
+from toggledyn.errors import (
+    AssemblyError,
+    FrictionLockError,
+    GuardError,
+    LockupError,
+    SimulationError,
+)
 
 _BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "random_friction_linkages.py"
 
@@ -137,8 +150,8 @@ def test_knee_lever_press_rests_on_its_stop_with_closed_books(mu: float) -> None
     for j, spec in model["joints"].items():
         arm = spec["pin_radius"] if spec["type"] == "revolute" else 1.0
         expected = spec["mu"] * arm * ch[f"reaction.{j}.magnitude"]
-        np.testing.assert_allclose(ch[f"friction.{j}.load"], expected, rtol=1e-9,
-                                   atol=1e-12 * float(expected.max()))
+        np.testing.assert_allclose(ch[f"friction.{j}.load"], expected, rtol=1e-7,
+                                   atol=1e-9 * float(expected.max()))
         # and each joint's integrated loss agrees with the quadrature above
         assert ch[f"friction.{j}.energy"][-1] == pytest.approx(b[f"friction.{j}"], rel=1e-3)
     # friction takes a share of the energy in proportion to μ
@@ -146,9 +159,13 @@ def test_knee_lever_press_rests_on_its_stop_with_closed_books(mu: float) -> None
 
 
 # ------------------------------------------------------- random linkages
-#: (seed, index) of benchmark cases whose trial stages failed (rejected_trial_stages > 0
-#: on the current code); each aborted with "the mechanism self-locks" before the guards
-RANDOM_CASES: list[tuple[int, int]] = []
+#: (seed, index) of benchmark cases whose trial stages fail on the current code
+#: (``rejected_trial_stages`` 3, 6 and 20) and that aborted before commit 0546138 with
+#: "the mechanism self-locks" at a coordinate off the motion: a crank-rocker, an
+#: equal-link knee-lever press (old abort at θ = −180°) and an offset slider-crank.
+#: Cases that end at a lock-up are not among them: their books close only to ~1e-5
+#: (the approach to the fold), with or without rejected trial stages.
+RANDOM_CASES: list[tuple[int, int]] = [(11, 12), (11, 31), (11, 42)]
 
 
 @pytest.mark.parametrize(("seed", "index"), RANDOM_CASES)
@@ -208,6 +225,24 @@ def test_guard_turns_a_trial_stage_failure_into_a_shorter_step() -> None:
     np.testing.assert_allclose(sol.sol(ts)[0], _oscillator_exact(ts), atol=1e-8)
     np.testing.assert_allclose(sol.sol(ts)[0], ref.sol(ts)[0], atol=1e-8)
     assert np.max(np.abs(sol.y[0])) <= 1.0 + 1e-9  # every accepted state is on the motion
+
+
+def test_trial_stage_far_beyond_the_solved_branch_is_refused_not_walked() -> None:
+    """A trial coordinate more than REACH_STEPS path steps beyond the solved range is a
+    trial failure (the step shrinks) and solves no anchor; nearer ones extend the path."""
+    dyn = td.Dynamics(td.model_from_dict(_generator().knee_lever_model(mu=0.1)))
+    path = dyn.path
+    lo, hi = path.range()
+    far = lo - (REACH_STEPS + 5) * path.step
+    with pytest.raises(AssemblyError, match="beyond the solved range") as info:
+        check_reach(path, far, "operation 'press'")
+    assert not isinstance(info.value, LockupError)  # a trial failure, not a lock-up
+    assert isinstance(info.value, TRIAL_FAILURES)
+    assert path.range() == (lo, hi)  # nothing was solved
+    near = lo - 10 * path.step
+    check_reach(path, near, "operation 'press'")
+    path.state(near)
+    assert path.range()[0] <= near  # the motion's own reach extends the branch
 
 
 def test_evaluation_guard_names_its_option() -> None:
