@@ -184,6 +184,20 @@ def test_random_linkage_with_failing_trial_stages_completes(seed: int, index: in
     assert res.channels["energy.kinetic"].max() > 0.0
 
 
+@pytest.mark.parametrize(("seed", "index"), [(11, 114)])
+def test_kink_touched_at_a_restart_does_not_chatter(seed: int, index: int) -> None:
+    """An in-line slider-crank (μ = 0.0021) whose guide edge-load kink is touched, not
+    crossed, right after a restart: it used to restart there until "more than 10000
+    restarts at force-law kinks"; it must run to t_end with closed books."""
+    case = _generator().make_case(seed, index)
+    mech = td.model_from_dict(case.model)
+    res = td.simulate(mech)
+    assert res.status == "t_end", res.message
+    assert res.t[-1] == pytest.approx(case.model["operations"][0]["t_end"], rel=1e-12)
+    assert res.closure_residual_rel < 1e-6
+    assert ledger(res, mech).residual_rel < 1e-6
+
+
 # ----------------------------------------------------------------- guards
 _W, _Z = 10.0, 0.1  # rad/s, damping ratio of the test oscillator
 

@@ -564,7 +564,7 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
         # same instant (several coincide at a dead centre: a joint's rotation reverses
         # where a slider's normal force changes sign)
         k = max(0, sol.y.shape[1] - 2)
-        just_fired = {}
+        previous, just_fired = just_fired, {}
         for jdx, cj in enumerate(allc):
             if cj.kind != "kink":
                 continue
@@ -573,6 +573,12 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
             if jdx == i or (g_prev != 0 and (g_now * g_prev <= 0
                                              or abs(g_now) <= 1e-6 * abs(g_prev))):
                 just_fired[jdx] = -math.copysign(1.0, g_prev) if g_prev != 0 else 1.0
+        if te - t_start <= 1e-12 * max(1.0, abs(te)) and i in previous:
+            # the kink fired again at the restart point itself: it was touched, not
+            # crossed, and the side taken for the restart was wrong (g_prev above is the
+            # restart state's own value, ≈ 0): restart on the other side instead of
+            # restarting here until the restart limit
+            just_fired[i] = -previous[i]
         t_start, y = te, ye.copy()
     else:  # pragma: no cover - a defence against chattering kinks
         raise SimulationError(
