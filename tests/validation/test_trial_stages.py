@@ -198,6 +198,23 @@ def test_kink_touched_at_a_restart_does_not_chatter(seed: int, index: int) -> No
     assert ledger(res, mech).residual_rel < 1e-6
 
 
+def test_friction_lock_at_the_start_is_reported_there() -> None:
+    """A double-rocker (μ = 0.024) released at −66.6° that static friction cannot hold
+    but in which no motion is consistent with Coulomb friction: it used to abort with
+    "self-locks at θ = −1.24829" (a trial stage), then, once trial stages were guarded,
+    to restart 200 empty phases and fail with an IndexError; it is a friction lock at
+    the start, reported as ``stuck`` at the start coordinate."""
+    case = _generator().make_case(11, 117)
+    theta0 = case.model["operations"][0]["theta0"]
+    res = td.simulate(td.model_from_dict(case.model))
+    assert res.status == "stuck", res.message
+    assert "self-locks" in res.message
+    assert res.events[-1].kind == "stuck"
+    assert res.events[-1].theta == pytest.approx(theta0, abs=1e-9)
+    np.testing.assert_allclose(res.theta, theta0, atol=1e-9)
+    assert res.settings["rejected_trial_stages"] > 0
+
+
 # ----------------------------------------------------------------- guards
 _W, _Z = 10.0, 0.1  # rad/s, damping ratio of the test oscillator
 

@@ -448,8 +448,25 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         ph.e_impact = sum(e.data["loss_J"] for e in impacts)
         phases.append(ph)
         events += evs
+        from_rest = y[1] == 0.0 and end.t - t <= 1e-12 * max(1.0, abs(end.t))
         t, y = end.t, end.y.copy()
         sides = {}
+        if end.kind == "stall" and from_rest and model.friction != "off":
+            # from rest the net moment drives the motion one way and static friction does
+            # not hold it, yet no motion that way is consistent with Coulomb friction (it
+            # stalls at once): a friction lock on the motion — it stays where it is
+            Mnet = dyn.at(float(y[0]), 0.0).M
+            first = not any(p.t1 > p.t0 for p in phases)
+            kind = "stuck" if first else "stalled"
+            detail = (f"drive moment {abs(Mnet):.6g} exceeds the static friction capacity, but "
+                      "no motion in its direction is consistent with Coulomb friction: the "
+                      "mechanism self-locks (friction lock)")
+            events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+                                {"drive_moment": abs(Mnet)}))
+            status = kind
+            msg = (f"{'does not start' if first else 'stalled and sticks'} at "
+                   f"theta = {y[0]:.6g}: {detail}")
+            break
         if end.kind == "stall":
             y[1] = 0.0
             events.append(Event("stall", "stall", t, float(y[0]), 0.0,
@@ -723,6 +740,7 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
     """
     t_all, y_all, d_all, F_all, e_all = [], [], [], [], []
     t_final = phases[-1].t1
+    last: tuple[float, np.ndarray] | None = None  # the last sample kept (a phase may be empty)
     for k, ph in enumerate(phases):
         if ph.dense is not None:
             n = max(2, round(integ.n_out * (ph.t1 - ph.t0) / max(t_final, 1e-300)))  # type: ignore[union-attr]
@@ -732,11 +750,13 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
             F = None
         else:
             ts, ys, F = ph.ts, ph.ys, ph.F
-        if (k > 0 and len(ts) and ts[0] <= t_all[-1][-1]
-                and np.allclose(ys[:2, 0], y_all[-1][:2, -1], rtol=1e-9, atol=1e-12)):
+        if (k > 0 and len(ts) and last is not None and ts[0] <= last[0]
+                and np.allclose(ys[:2, 0], last[1], rtol=1e-9, atol=1e-12)):
             ts, ys = ts[1:], ys[:, 1:]  # the restart sample is the previous phase's last
             if F is not None:
                 F = F[:, 1:]
+        if len(ts):
+            last = (float(ts[-1]), ys[:2, -1])
         t_all.append(ts)
         y_all.append(ys)
         d_all.append(np.full(len(ts), ph.direction))
