@@ -35,7 +35,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from toggledyn.dynamics.generalized import Dynamics
-from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
+from toggledyn.dynamics.guards import GuardedRhs, Limits, check_reach, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
@@ -134,6 +134,8 @@ class _Model:
         self.F_lag = np.zeros(self.nj)
         self.clamped = False  # set when a trial state lay past a known lock-up
         self.guard: GuardedRhs | None = None  # the guarded rhs the steppers call
+        # adaptive runs: refuse trial stages far beyond the solved branch (check_reach)
+        self.check_reach = False
         self.table: EomTable | None = None
         if table_step is not None and tabulable(dyn, self.friction != "off"):
             self.table = EomTable(dyn, table_step)
@@ -170,7 +172,12 @@ class _Model:
         return self._rhs_exact(t, y)
 
     def _rhs_exact(self, t: float, y: np.ndarray) -> np.ndarray:
-        g, st = self.evaluate(float(y[0]), float(y[1]))
+        theta = float(y[0])
+        path = self.dyn.path
+        if self.check_reach and not any(d * (theta - lim.theta) >= 0
+                                        for d, lim in path.limits.items()):
+            check_reach(path, theta, f"operation {self.dyn.op.name!r}")
+        g, st = self.evaluate(theta, float(y[1]))
         out = np.zeros(self.ny)
         out[0] = y[1]
         out[2] = g.forces.power_loss
@@ -355,6 +362,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
     for attempt in range(4):
         model = _Model(dyn, friction, getattr(integrator, "table_step", None))
+        model.check_reach = isinstance(integrator, Adaptive)
         model.guard = GuardedRhs(
             model.rhs, where=f"operation {op.name!r}", limits=limits, started=started,
             describe=describe_coordinate([op.coordinate], [dyn.system.drive_kind == "revolute"]))
@@ -391,7 +399,6 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         if g0 <= 1e-12 * max(1.0, dyn.path.scale):
             sides[name] = 1.0  # starting on the stop: only a motion into it is an impact
     status, msg = "t_end", f"reached t_end = {tf:g} s"
-    zero_phases = 0
     for _ in range(max_phases):
         if y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
@@ -449,23 +456,28 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         ph.e_impact = sum(e.data["loss_J"] for e in impacts)
         phases.append(ph)
         events += evs
-        t_phase = t
+        from_rest = y[1] == 0.0 and end.t - t <= 1e-12 * max(1.0, abs(end.t))
         t, y = end.t, end.y.copy()
         sides = {}
+        if end.kind == "stall" and from_rest and model.friction != "off":
+            # from rest the net moment drives the motion one way and static friction does
+            # not hold it, yet no motion that way is consistent with Coulomb friction (it
+            # stalls at once): a friction lock on the motion — it stays where it is
+            Mnet = dyn.at(float(y[0]), 0.0).M
+            first = not any(p.t1 > p.t0 for p in phases)
+            kind = "stuck" if first else "stalled"
+            detail = (f"drive moment {abs(Mnet):.6g} exceeds the static friction capacity, but "
+                      "no motion in its direction is consistent with Coulomb friction: the "
+                      "mechanism self-locks (friction lock)")
+            events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+                                {"drive_moment": abs(Mnet)}))
+            status = kind
+            at = describe_coordinate([dyn.op.coordinate],
+                                     [dyn.system.drive_kind == "revolute"])(y).split(" (")[0]
+            msg = (f"{'does not start' if first else 'stalled and sticks'} at {at}: {detail}; "
+                   "lower the friction coefficients or pin radii, or move the dead centre")
+            break
         if end.kind == "stall":
-            # a stall at the instant the phase began, twice running: the net moment
-            # reverses as soon as the motion starts either way — friction self-locks
-            zero_phases = zero_phases + 1 if t - t_phase <= 1e-15 * max(1.0, t) else 0
-            if zero_phases >= 2:
-                events.append(Event("stuck", "stuck", t, float(y[0]), 0.0,
-                                    "friction self-locks: the motion stalls as soon as it "
-                                    "starts, in either direction"))
-                at = describe_coordinate([dyn.op.coordinate],
-                                         [dyn.system.drive_kind == "revolute"])(y)
-                status, msg = "stuck", (f"friction self-locks at {at.split(' (')[0]} "
-                                        f"(t = {t:.6g} s): lower the friction coefficients "
-                                        "or pin radii, or move the dead centre")
-                break
             y[1] = 0.0
             events.append(Event("stall", "stall", t, float(y[0]), 0.0,
                                 "theta' reached zero and static friction holds"))
@@ -579,7 +591,7 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
         # same instant (several coincide at a dead centre: a joint's rotation reverses
         # where a slider's normal force changes sign)
         k = max(0, sol.y.shape[1] - 2)
-        just_fired = {}
+        previous, just_fired = just_fired, {}
         for jdx, cj in enumerate(allc):
             if cj.kind != "kink":
                 continue
@@ -588,6 +600,12 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
             if jdx == i or (g_prev != 0 and (g_now * g_prev <= 0
                                              or abs(g_now) <= 1e-6 * abs(g_prev))):
                 just_fired[jdx] = -math.copysign(1.0, g_prev) if g_prev != 0 else 1.0
+        if te - t_start <= 1e-12 * max(1.0, abs(te)) and i in previous:
+            # the kink fired again at the restart point itself: it was touched, not
+            # crossed, and the side taken for the restart was wrong (g_prev above is the
+            # restart state's own value, ≈ 0): restart on the other side instead of
+            # restarting here until the restart limit
+            just_fired[i] = -previous[i]
         t_start, y = te, ye.copy()
     else:  # pragma: no cover - a defence against chattering kinks
         raise SimulationError(
@@ -732,7 +750,8 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
     """
     t_all, y_all, d_all, F_all, e_all = [], [], [], [], []
     t_final = phases[-1].t1
-    for ph in phases:
+    last: tuple[float, np.ndarray] | None = None  # the last sample kept (a phase may be empty)
+    for k, ph in enumerate(phases):
         if ph.dense is not None:
             n = max(2, round(integ.n_out * (ph.t1 - ph.t0) / max(t_final, 1e-300)))  # type: ignore[union-attr]
             tev = [e.t for e in events if ph.t0 <= e.t <= ph.t1]
@@ -741,12 +760,13 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
             F = None
         else:
             ts, ys, F = ph.ts, ph.ys, ph.F
-        last = next((j for j in range(len(t_all) - 1, -1, -1) if len(t_all[j])), None)
-        if (last is not None and len(ts) and ts[0] <= t_all[last][-1]
-                and np.allclose(ys[:2, 0], y_all[last][:2, -1], rtol=1e-9, atol=1e-12)):
+        if (k > 0 and len(ts) and last is not None and ts[0] <= last[0]
+                and np.allclose(ys[:2, 0], last[1], rtol=1e-9, atol=1e-12)):
             ts, ys = ts[1:], ys[:, 1:]  # the restart sample is the previous phase's last
             if F is not None:
                 F = F[:, 1:]
+        if len(ts):
+            last = (float(ts[-1]), ys[:2, -1])
         t_all.append(ts)
         y_all.append(ys)
         d_all.append(np.full(len(ts), ph.direction))
