@@ -1,6 +1,7 @@
 """Timing of one closing of the reference breaker with coupled friction, contacts and
-impacts: the coupled engine, and the tabulated engine the design studies use (median
-of several runs each, ratios in the same process).
+impacts: the coupled engine, the compiled engine as every command runs it (kernel
+integration, the result recorded by the exact provider) and the bare kernel the design
+studies use (median of several runs each, ratios in the same process).
 
     python benchmarks/bench_breaker.py [--runs 3]
 
@@ -34,14 +35,22 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
     mech = td.load_model("vacuum-breaker")
-    t_off, _ = _time(lambda: td.simulate(mech, "close", friction="off"), args.runs)
-    t_cl, r = _time(lambda: td.simulate(mech, "close", friction="coupled"), args.runs)
-    t_op, _ = _time(lambda: td.simulate(mech, "open", friction="coupled"), args.runs)
+    def sim(op: str, friction: str, engine: str = "coupled") -> td.SimulationResult:
+        return td.simulate(mech, op, friction=friction, engine=engine)
+
+    t_off, _ = _time(lambda: sim("close", "off"), args.runs)
+    t_cl, r = _time(lambda: sim("close", "coupled"), args.runs)
+    t_op, _ = _time(lambda: sim("open", "coupled"), args.runs)
+    sim("close", "coupled", "tabulated")  # the tables, built once per process
+    t_rec, rr = _time(lambda: sim("close", "coupled", "tabulated"), args.runs)
     b = breaker_results(r, mech)  # type: ignore[arg-type]
     print(f"coupled engine, closing, coupled friction: median {t_cl:.2f} s over {args.runs} "
           f"runs ({len(r.t)} samples, {len(r.events)} events)")  # type: ignore[attr-defined]
     print(f"coupled engine, closing, friction off:     median {t_off:.2f} s")
     print(f"coupled engine, opening, coupled friction: median {t_op:.2f} s")
+    print(f"compiled engine as the commands run it (rtol 1e-9, result recorded by the exact "
+          f"provider): closing median {t_rec:.3f} s ({len(rr.t)} samples), "
+          f"{t_cl / t_rec:.1f}x the coupled engine")
     print(f"  closing time {b.closing_time_s * 1e3:.3f} ms, touch speed "
           f"{b.contact_speed_at_touch_m_s:.4f} m/s, books closed to {b.closure_residual_rel:.1e}")
     t0 = time.perf_counter()
