@@ -191,3 +191,21 @@ def test_study_report_of_a_minimum_energy_search(tmp_path: Path) -> None:
     n_ok = sum(e["success"] for e in res.summary["evaluations"])
     assert len(fig["data"][0]["x"]) == n_ok  # the designs that succeed
     assert len(fig["data"][1]["x"]) == len(res.summary["evaluations"]) - n_ok
+
+
+def test_report_with_the_dynamic_margin(tmp_path: Path) -> None:
+    """``report --margin`` brackets the closing-spring preload and writes the margin: the
+    bracket the coupled engine also finds on the reference breaker (×0.9563 fails,
+    ×0.9617 latches; tests/validation/test_tabulated.py checks both ends there)."""
+    from toggledyn.cli import main
+
+    out = tmp_path / "margin.html"
+    assert main(["report", "vacuum-breaker", "--operation", "close", "--margin",
+                 "-o", str(out)]) == 0
+    text = out.read_text(encoding="utf-8")
+    m = re.search(r"dynamic margin\s+([0-9.]+) % of the closing spring.*?preload "
+                  r"×([0-9.]+), fails at ×([0-9.]+)", text)
+    assert m is not None
+    pct, ok, fails = (float(g) for g in m.groups())
+    assert 0.9563 <= fails < ok <= 0.9617 + 1e-4
+    assert 0.0 < pct < 10.0

@@ -90,7 +90,7 @@ def cmd_report(args: argparse.Namespace) -> int:
             if args.margin and kind == "closing":
                 from dataclasses import replace
 
-                from toggledyn.breaker.margin import dynamic_margin
+                from toggledyn.design.margin import dynamic_margin
 
                 dm = dynamic_margin(mech, friction=args.friction, nominal=b, nominal_result=r,
                                     x_open=xo)
