@@ -25,6 +25,7 @@ import numpy as np
 import scipy
 
 import toggledyn as td
+from toggledyn.dynamics.coupled import needs_coupled
 from toggledyn.validate import cases, compare, exudyn_version
 from toggledyn.validate.exudyn_model import ExudynSettings, build
 
@@ -33,6 +34,19 @@ TOL_ANGLE = 1e-5  # rad
 TOL_REACTION = 5e-4  # of peak
 FRICTION_STEPS = (2e-5, 1e-5, 5e-6)
 
+
+
+
+def _one_assembly_examples() -> list[str]:
+    """The bundled examples the Exudyn builder models (one assembly, no compliant
+    contacts); the breaker is validated against the coupled and single-assembly engines
+    instead (tests/validation/test_coupled.py, test_one_result.py)."""
+    out = []
+    for name in td.example_names():
+        mech = td.load_model(name)
+        if not needs_coupled(mech, mech.operations[0]):
+            out.append(name)
+    return out
 
 def _e(v: float | None, digits: int = 2) -> str:
     return "–" if v is None else f"{v:.{digits}e}"
@@ -56,7 +70,7 @@ def examples_frictionless(lines: list[str]) -> None:
               "models neither).  Energy: max |ΔE_toggledyn − ΔE_Exudyn| / max kinetic "
               "energy, ΔE the change of T + V since the start.", ""]
     rows, joints = [], []
-    for name in td.example_names():
+    for name in _one_assembly_examples():
         c = compare(td.load_model(name), step=STEP)
         rows.append([name, c.operation, c.end_reason, f"{c.t_end * 1e3:.3f}",
                      f"{c.step_used:.3e} ({c.n_steps})", _e(c.max_angle_diff_rad),
@@ -84,7 +98,7 @@ def examples_richardson(lines: list[str]) -> None:
               "toggledyn's difference from the reference lying far below it shows the "
               "remaining difference in section 1 is Exudyn's time-discretization error.", ""]
     rows = []
-    for name in td.example_names():
+    for name in _one_assembly_examples():
         c = compare(td.load_model(name), step=STEP, richardson=True)
         rows.append([name, f"{c.step_used:.3e}", _e(c.max_angle_diff_rad),
                      _e(c.exudyn_error_angle_rad), _e(c.max_reaction_diff_rel),
@@ -111,7 +125,7 @@ def friction(lines: list[str]) -> None:
         "no friction while toggledyn applies it in the direction of the impending "
         "motion).", ""]
     rows = []
-    for name in td.example_names():
+    for name in _one_assembly_examples():
         mech = td.load_model(name)
         prev = None
         for h in FRICTION_STEPS:
