@@ -313,7 +313,7 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=opt.quantity("time", 0.0, 1.0, lo_open=True), default=None,
                    help="RK4 step, s or with a unit ('10 us', 1e-5; default: run time / "
                    f"2000; at most {opt.MAX_RK4_STEPS:,} steps)")
-    add_tolerances(p, "adaptive")
+    add_tolerances(p, "relative tolerance of the adaptive integrator")
     add_t_end(p)
     p.add_argument("--friction", choices=("coupled", "lagged", "off"), default="coupled",
                    help="joint friction: consistent with the reactions at every evaluation "
@@ -338,15 +338,17 @@ def _add_run(p: argparse.ArgumentParser) -> None:
 ALIGN_TIME = opt.quantity("time", -1e3, 1e3, bare_unit="ms")
 
 
-def add_tolerances(p: argparse.ArgumentParser, default: str) -> None:
-    """``--rtol`` and ``--atol`` of an adaptive integrator."""
+def add_tolerances(p: argparse.ArgumentParser, rtol_help: str,
+                   atol_ratio: float = 1e-2) -> None:
+    """``--rtol`` and ``--atol`` of an adaptive integrator (``rtol_help`` says what the
+    relative tolerance is and its default; --atol defaults to --rtol × ``atol_ratio``)."""
     lo, hi = opt.RTOL_RANGE
     p.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
-                   default=None, help=f"relative tolerance of the {default} integrator, in "
-                   f"({lo:g}, {hi:g}]")
+                   default=None, help=f"{rtol_help}, in ({lo:g}, {hi:g}]")
     lo, hi = opt.ATOL_RANGE
     p.add_argument("--atol", type=opt.number(lo, hi, what="a tolerance"), default=None,
-                   help=f"absolute tolerance, in [{lo:g}, {hi:g}] (default: --rtol × 1e-2)")
+                   help=f"absolute tolerance, in [{lo:g}, {hi:g}] (default: --rtol × "
+                   f"{atol_ratio:g})")
 
 
 def add_t_end(p: argparse.ArgumentParser) -> None:

@@ -19,20 +19,13 @@ RTOL_DEFAULT, ATOL_RATIO = 1e-9, 1e-3
 
 
 def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) -> None:
-    from toggledyn.cli import ALIGN_TIME, add_t_end
+    from toggledyn.cli import ALIGN_TIME, add_t_end, add_tolerances
 
     p.add_argument("model", help="model file (TOML) or bundled example name")
     if sequence:
         p.add_argument("sequence", help="operations joined by '-', e.g. O-C-O")
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
-    lo, hi = opt.RTOL_RANGE
-    p.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
-                   default=None, help=f"relative tolerance (default {RTOL_DEFAULT:g}; in "
-                   f"({lo:g}, {hi:g}])")
-    lo, hi = opt.ATOL_RANGE
-    p.add_argument("--atol", type=opt.number(lo, hi, what="a tolerance"), default=None,
-                   help=f"absolute tolerance (default --rtol × {ATOL_RATIO:g}; in "
-                   f"[{lo:g}, {hi:g}])")
+    add_tolerances(p, f"relative tolerance (default {RTOL_DEFAULT:g})", ATOL_RATIO)
     p.add_argument("--engine", choices=("auto", "tabulated", "coupled"), default="auto",
                    help="auto (default): the compiled tabulated engine where it models the "
                         "operation, else the coupled engine; the one that ran is printed")

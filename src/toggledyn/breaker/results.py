@@ -188,11 +188,8 @@ def breaker_results(result: SimulationResult, mech: Mechanism, *,
     if x_open is None:
         x_open = open_positions(mech)
     if kind is None:
-        if result.operation == br.closing:
-            kind = "closing"
-        elif result.operation == br.opening:
-            kind = "opening"
-        else:
+        kind = br.kind_of(result.operation)
+        if kind is None:
             p0 = br.poles[0]
             x = result[p0.travel]
             kind = "closing" if x[-1] >= x[0] else "opening"

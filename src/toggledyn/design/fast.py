@@ -43,7 +43,6 @@ from toggledyn.dynamics.tabulated import (
     TabulatedOperation,
     TabulationError,
     geometry_key,
-    unsupported,
 )
 from toggledyn.energy import Ledger
 from toggledyn.model.elements import Mechanism, Spring
@@ -62,7 +61,6 @@ SUPPORTED: frozenset[str] = frozenset({
 #: default tolerances of the tabulated engine in studies (relative, absolute)
 RTOL, ATOL = 1e-5, 1e-8
 
-_TABS: dict[tuple, TabulationError] = {}
 #: tables of design geometries other than the model's, most recently used last
 _GEOMETRIES: OrderedDict[tuple, TabulatedOperation | TabulationError] = OrderedDict()
 #: how many design geometries' tables a process keeps (about 15 MB each)
@@ -71,31 +69,20 @@ GEOMETRY_CACHE = 4
 WIDER = 2.0
 
 
-def _kind(mech: Mechanism, op: str) -> str | None:
-    br = mech.breaker
-    if br is None:
-        return None
-    if op == br.closing:
-        return "closing"
-    if op == br.opening:
-        return "opening"
-    return None
-
-
 def tabulated_capability(mech: Mechanism, operation: str | None, *,
                          friction: str = "coupled") -> str | None:
     """Whether the tabulated engine is the engine for ``operation`` of ``mech``: None
     when it is (the operation needs the coupled engine — contacts or several
-    assemblies — and every element is one the tables model), else why not."""
+    assemblies — and :func:`toggledyn.dynamics.engine.refusal` has no objection), else
+    why not."""
     from toggledyn.dynamics.coupled import needs_coupled
+    from toggledyn.dynamics.engine import refusal
 
     op = mech.operation(operation) if operation else mech.operations[0]
-    if friction not in ("coupled", "off"):
-        return f"friction {friction!r} (the tabulated engine takes 'coupled' or 'off')"
     if not needs_coupled(mech, op):
         return (f"operation {op.name} has one assembly and no contacts: the single-assembly "
                 "engine runs it")
-    return unsupported(mech, op)
+    return refusal(mech, op, friction=friction)
 
 
 def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "coupled",
@@ -104,20 +91,10 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
     (:func:`toggledyn.dynamics.engine.tables_for`; ``text`` — the model file's text —
     keys the cache).  Raises :class:`TabulationError` when the model cannot be
     tabulated; the tolerances are each run's (set on its parameters)."""
-    from toggledyn.dynamics.engine import tables_for, tables_key
+    from toggledyn.dynamics.engine import tables_for
 
-    op = operation or mech.operations[0].name
-    key = tables_key(mech, op, friction, text)
-    hit = _TABS.get(key)
-    if isinstance(hit, TabulationError):
-        raise hit
-    try:
-        return tables_for(mech, op, friction=friction, text=text)
-    except TabulationError as exc:  # remembered: a model refused once is refused fast
-        if len(_TABS) >= 8:
-            _TABS.clear()
-        _TABS[key] = exc
-        raise
+    return tables_for(mech, operation or mech.operations[0].name, friction=friction,
+                      text=text)
 
 
 def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
@@ -340,7 +317,7 @@ def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
         raise ModelError("the start lies beyond a hard stop; start inside the allowed range",
                          f"operation {op}")
     book = ledger_of(tab, run, mech)
-    kind = _kind(mech, op)
+    kind = mech.breaker.kind_of(op) if mech.breaker is not None else None
     brk = breaker_numbers(tab, run, mech, kind) if kind is not None and any(
         nm in _BREAKER and nm != "latch_load_N" for nm in names) else {}
     out: dict[str, float] = {}

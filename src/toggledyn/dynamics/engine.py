@@ -34,17 +34,14 @@ if TYPE_CHECKING:
 
 ENGINES = ("auto", "tabulated", "coupled")
 
-_TABLES: dict[tuple, TabulatedOperation] = {}
+_TABLES: dict[tuple, TabulatedOperation | Exception] = {}
 
 
 def window_marks(mech: Mechanism, operation: str) -> tuple[tuple[str, float, int], ...]:
     """The travel-window crossings of a breaker operation that the kernel times as
     events: (pole travel channel, level from the start in m, direction)."""
     br = mech.breaker
-    if br is None:
-        return ()
-    kind = "closing" if operation == br.closing else (
-        "opening" if operation == br.opening else None)
+    kind = br.kind_of(operation) if br is not None else None
     if kind is None:
         return ()
     win = br.closing_window if kind == "closing" else br.opening_window
@@ -92,14 +89,38 @@ def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
     :func:`tables_key`: designs that differ only in force laws share them).  Raises
     ``TabulationError`` for a model the tables do not take (check
     :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
+    from toggledyn.dynamics.tabulated import TabulationError
+
     key = tables_key(mech, operation, friction, text)
     tab = _TABLES.get(key)
     if tab is None:
-        tab = build_tables(mech, operation, friction=friction)
+        try:
+            tab = build_tables(mech, operation, friction=friction)
+        except TabulationError as exc:  # remembered: a model refused once is refused fast
+            tab = exc
         if len(_TABLES) >= 8:
             _TABLES.pop(next(iter(_TABLES)))
         _TABLES[key] = tab
+    if isinstance(tab, TabulationError):
+        raise tab
     return tab
+
+
+def refusal(mech: Mechanism, op: Operation, *, friction: str = "coupled",
+            method: str = "DOP853", overrides: bool = False) -> str | None:
+    """The rule, declared once: None when the tabulated engine runs ``op`` of ``mech``
+    (every element one the tables model, a friction scheme and method the kernel
+    has, no stop-condition or start-state ``overrides``), else why not, as a phrase."""
+    from toggledyn.dynamics.tabulated import unsupported
+
+    why = unsupported(mech, op)
+    if why is None and friction not in ("coupled", "off"):
+        why = f"friction {friction!r} (the tabulated engine takes 'coupled' or 'off')"
+    if why is None and overrides:
+        why = "explicit stop conditions or start-state overrides"
+    if why is None and method != "DOP853":
+        why = f"integration method {method!r} (the kernel is Dormand–Prince)"
+    return why
 
 
 def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSettings,
@@ -113,20 +134,14 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
     module docstring's rule picks; the arguments are those of
     :func:`toggledyn.dynamics.coupled.simulate_coupled`."""
     from toggledyn.dynamics.coupled import simulate_coupled
-    from toggledyn.dynamics.tabulated import unsupported
 
     if engine not in ENGINES:
         raise ModelError(f"engine must be one of {', '.join(ENGINES)}; got {engine!r}",
                          "simulation")
     why = None
     if engine != "coupled":
-        why = unsupported(mech, op)
-        if why is None and friction not in ("coupled", "off"):
-            why = f"friction {friction!r}"
-        if why is None and (stops is not None or theta0s or omega0s):
-            why = "explicit stop conditions or start-state overrides"
-        if why is None and settings.method != "DOP853":
-            why = f"integration method {settings.method!r} (the kernel is Dormand–Prince)"
+        why = refusal(mech, op, friction=friction, method=settings.method,
+                      overrides=stops is not None or bool(theta0s) or bool(omega0s))
         if why is not None and engine == "tabulated":
             raise ModelError(f"the tabulated engine cannot run this: {why}; use engine "
                              "'auto' or 'coupled'", f"operation {op.name}")

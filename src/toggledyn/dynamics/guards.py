@@ -164,9 +164,11 @@ class GuardedRhs:
             f"{self.describe(y)} ({message}); every step beyond fails{why}")
 
 
-def describe_coordinate(names: list[str], revolute: list[bool]) -> Callable[[np.ndarray], str]:
+def describe_coordinate(names: list[str], revolute: list[bool], *,
+                        rates: bool = True) -> Callable[[np.ndarray], str]:
     """A state formatter for messages: each assembly's coordinate in the model's units
-    (degrees for a revolute coordinate, millimetres for a sliding one) and its rate."""
+    (degrees for a revolute coordinate, millimetres for a sliding one) and, with
+    ``rates``, its rate."""
     n = len(names)
 
     def describe(y: np.ndarray) -> str:
@@ -174,9 +176,10 @@ def describe_coordinate(names: list[str], revolute: list[bool]) -> Callable[[np.
         for k in range(n):
             th, om = float(y[k]), float(y[n + k])
             if revolute[k]:
-                parts.append(f"{names[k]} = {math.degrees(th):.6g} deg "
-                             f"({math.degrees(om):.6g} deg/s)")
+                text = f"{names[k]} = {math.degrees(th):.6g} deg"
+                rate = f" ({math.degrees(om):.6g} deg/s)"
             else:
-                parts.append(f"{names[k]} = {th * 1e3:.6g} mm ({om * 1e3:.6g} mm/s)")
+                text, rate = f"{names[k]} = {th * 1e3:.6g} mm", f" ({om * 1e3:.6g} mm/s)"
+            parts.append(text + rate if rates else text)
         return ", ".join(parts)
     return describe

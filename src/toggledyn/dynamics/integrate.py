@@ -473,7 +473,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                                 {"drive_moment": abs(Mnet)}))
             status = kind
             at = describe_coordinate([dyn.op.coordinate],
-                                     [dyn.system.drive_kind == "revolute"])(y).split(" (")[0]
+                                     [dyn.system.drive_kind == "revolute"], rates=False)(y)
             msg = (f"{'does not start' if first else 'stalled and sticks'} at {at}: {detail}; "
                    "lower the friction coefficients or pin radii, or move the dead centre")
             break

@@ -1092,7 +1092,7 @@ class TabulatedOperation:
         if code == kern.EV_RELEASE:
             return f"leaves {self.s_list[idx][1].name}"
         if code == kern.EV_BREAKAWAY:
-            return "breaks away"
+            return f"breaks away {self.assemblies[idx]}"
         if code in (kern.EV_TOUCH, kern.EV_SEPARATION):
             return self.c_list[idx].name
         if code == kern.EV_MARK:

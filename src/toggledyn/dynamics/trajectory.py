@@ -31,9 +31,6 @@ if TYPE_CHECKING:
     from toggledyn.dynamics.coupled import CoupledOperation
     from toggledyn.dynamics.tabulated import TabRun, TabulatedOperation
 
-_STATUS = {"t_end": "t_end", "rest": "rest", "stuck": "stuck", "stalled": "stalled",
-           "lockup": "lockup", "max_events": "max_events"}
-
 
 #: the Dormand–Prince 5(4) continuous extension (Dormand & Prince 1986, as in Hairer,
 #: Nørsett & Wanner, *Solving ODEs I*, II.6): on a step of length h from y₀ with stages
@@ -135,8 +132,9 @@ def _events(tab: TabulatedOperation, co: CoupledOperation, run: TabRun) -> list[
             out.append(Event("rest", name, t, float(y[k]), 0.0,
                              f"{coord[k]} held against the stop", {"assembly": coord[k]}))
         elif kind == "release":
-            if name == "breaks away":
-                k = next((i for i in range(n) if coord[i] in name), 0)
+            if name.startswith("breaks away "):  # the kernel names the assembly
+                k = coord.index(name[len("breaks away "):])
+                name = "breaks away"
             else:
                 k = stop_asm[name[len("leaves "):]]
             out.append(Event("release", name, t, float(y[k]), 0.0, f"{coord[k]} released",
@@ -194,7 +192,7 @@ def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
     co.set_free_lengths(free_lengths_of(tab, run.params))  # the kernel's settled start
     pieces = _pieces(tab, run)
     events = _events(tab, co, run)
-    status = _STATUS.get(run.status, run.status)
+    status = run.status
     t = run.t_final
     if status in ("rest", "stuck", "stalled"):
         if status == "rest":

@@ -363,6 +363,15 @@ class Breaker:
     opening_window: tuple[float, float] | None = None
     tolerances: Any = None
 
+    def kind_of(self, operation: str | None) -> str | None:
+        """``"closing"`` or ``"opening"`` when ``operation`` is the table's closing or
+        opening operation, else None."""
+        if operation is not None and operation == self.closing:
+            return "closing"
+        if operation is not None and operation == self.opening:
+            return "opening"
+        return None
+
 
 @dataclass(frozen=True)
 class Mechanism:

@@ -52,7 +52,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     import toggledyn as td
     from toggledyn.breaker.analyser import analyse, tolerances_of
     from toggledyn.breaker.results import breaker_results, open_positions
-    from toggledyn.dynamics.coupled import needs_coupled, simulate_coupled
+    from toggledyn.dynamics.coupled import needs_coupled
     from toggledyn.examples import resolve_model
     from toggledyn.report.html import (
         check_dependencies,
@@ -75,15 +75,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     xo = open_positions(mech) if br is not None else None
     reports = []
     for op in ops:
-        kind = None
-        if br is not None:
-            kind = "closing" if op.name == br.closing else "opening" if op.name == br.opening \
-                else None
-        if kind is not None:
-            r = simulate_coupled(mech, op.name, friction=args.friction)
-        else:
-            dyn = None if needs_coupled(mech, op) else td.Dynamics(mech, op.name)
-            r = td.simulate(mech, op, dynamics=dyn, friction=args.friction)
+        kind = br.kind_of(op.name) if br is not None else None
+        # a breaker operation: the engine rule of toggledyn.dynamics.engine picks
+        dyn = None if needs_coupled(mech, op) else td.Dynamics(mech, op.name)
+        r = td.simulate(mech, op, dynamics=dyn, friction=args.friction)
         b = rep = None
         if kind is not None:
             b = breaker_results(r, mech, x_open=xo, kind=kind)
