@@ -23,7 +23,9 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
 
     p.add_argument("model", help="model file (TOML) or bundled example name")
     if sequence:
-        p.add_argument("sequence", help="operations joined by '-', e.g. O-C-O")
+        p.add_argument("sequence", help="operations O, C and CO joined by '-', with dead "
+                                        "times (s, ms, min) between them, e.g. O-C-O or "
+                                        "O-0.3s-CO-3min-CO")
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
     add_tolerances(p, f"relative tolerance (default {RTOL_DEFAULT:g})", ATOL_RATIO)
     p.add_argument("--engine", choices=("auto", "tabulated", "coupled"), default="auto",
@@ -305,21 +307,65 @@ def cmd_open(args: argparse.Namespace) -> int:
     return _run_one(args, "opening")
 
 
+def format_summary(sq: Any) -> str:
+    """The sequence's summary table (one row per operation, the energy columns summed)
+    and its books, as text."""
+    head = (f"{'step':<6}{'op':<4}{'start s':>11}{'time ms':>9}{'speed m/s':>10}"
+            f"{'closed':>7}{'latched':>8}{'released J':>11}{'stored J':>10}"
+            f"{'dissip. J':>10}{'recharge J':>11}")
+    lines = [f"summary of {sq.sequence}", head, "-" * len(head)]
+    for r in sq.rows():
+        tag = f"{r['step']} {r['part']}" if r["part"] != r["operation"] else str(r["step"])
+        yes = {True: "yes", False: "no"}
+        lines.append(
+            f"{tag:<6}{r['operation']:<4}{r['start_s']:>11.4f}{_fmt(r['time_s'], 1e3, 2):>9}"
+            f"{_fmt(r['speed_m_s']):>10}{yes[r['closed']]:>7}"
+            f"{yes[r['latched']] if r['kind'] == 'closing' else '':>8}"
+            f"{_fmt(r['released_J'], 1, 3):>11}{_fmt(r['stored_J'], 1, 3):>10}"
+            f"{_fmt(r['dissipated_J'], 1, 3):>10}{_fmt(r['recharge_J'], 1, 3):>11}")
+    t = sq.totals()
+    lines += ["-" * len(head),
+              f"{'total':<45}{t['released_J']:>11.3f}{t['stored_J']:>10.3f}"
+              f"{t['dissipated_J']:>10.3f}{t['recharge_J']:>11.3f}"]
+    bk = sq.books()
+    kin = bk["kinetic_change_J"] + bk["kinetic_between_J"]
+    lines.append(f"books of the sequence: recharge work {bk['recharge_work_J']:.4f} J − rise of "
+                 f"stored energy {bk['held_change_J']:.4f} J = dissipated "
+                 f"{bk['dissipated_J']:.4f} J + kinetic {kin:.3g} J; residual "
+                 f"{bk['residual_J']:.3g} J "
+                 f"(relative {bk['residual_rel']:.2e})")
+    rt = sq.recharge_time_s
+    lines.append("closing-spring recharge: " + (
+        f"{rt:g} s ([breaker] recharge_time), complete before every closing" if rt is not None
+        else "no [breaker] recharge_time declared: dead times not checked against it"))
+    return "\n".join(lines)
+
+
 def cmd_sequence(args: argparse.Namespace) -> int:
-    """Run an operating sequence such as O-C-O back to back."""
-    from toggledyn.breaker.sequence import run_sequence
+    """Run an operating sequence such as O-C-O or O-0.3s-CO-3min-CO."""
+    from toggledyn.breaker.sequence import parse_sequence, run_sequence
     from toggledyn.cli import load_model_arg
 
     _check_options(args)
+    parse_sequence(args.sequence)  # a bad sequence fails before the model is read
     mech = load_model_arg(args.model)
     sq = run_sequence(mech, args.sequence, friction=args.friction, settings=_settings(args),
                       engine=args.engine)
     if args.json:
-        print(dumps_json({"model": mech.name, "sequence": args.sequence, **sq.as_dict()}))
+        print(dumps_json({"model": mech.name, **sq.as_dict()}))
         return 0
+    print(f"model {mech.name}   sequence {args.sequence}   friction: {args.friction}")
     for s in sq.steps:
-        print(f"--- {s.letter}: {format_results(s.breaker)}")
-        if s.return_work_J:
+        part = f" ({s.letter} of {s.part})" if s.part != s.letter else ""
+        dead = f", {s.dead_time_s:g} s after the previous operation" if s.dead_time_s else ""
+        print(f"--- step {s.step}{part}: {s.operation} at t = {s.start_s:.4f} s on the sequence "
+              f"clock{dead}   engine: {s.result.settings.get('engine', '?')}")
+        if s.part == "CO" and s.letter == "O":
+            print(f"  open command as the close latched; the close's kinetic energy then "
+                  f"{s.kinetic_at_command_J:.2g} J (not carried over)")
+        if s.returned:
             print(f"  return before this operation (recharge, latch reset): "
                   f"{s.return_work_J:.4f} J of work done on the springs")
+        print(format_results(s.breaker))
+    print(format_summary(sq))
     return 0

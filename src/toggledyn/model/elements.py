@@ -354,7 +354,10 @@ class Breaker:
     operations and the travel windows (m, as travel from the open position) over which
     average closing and opening speeds are taken (None: 10 %–90 % of the stroke);
     ``tolerances``: the analyser's windows from ``[breaker.tolerances]``
-    (:class:`toggledyn.model.tolerances.ToleranceSpec`), or None."""
+    (:class:`toggledyn.model.tolerances.ToleranceSpec`), or None; ``recharge_time``:
+    the charging motor's time to recharge the closing spring after a closing (s), or
+    None when the model does not declare it (operating sequences then do not check
+    their dead times against it)."""
 
     poles: tuple[Pole, ...]
     closing: str | None = None
@@ -362,6 +365,7 @@ class Breaker:
     closing_window: tuple[float, float] | None = None
     opening_window: tuple[float, float] | None = None
     tolerances: Any = None
+    recharge_time: float | None = None
 
     def kind_of(self, operation: str | None) -> str | None:
         """``"closing"`` or ``"opening"`` when ``operation`` is the table's closing or

@@ -446,8 +446,8 @@ def _breaker(b: Any) -> Breaker:
     w = "breaker"
     if not isinstance(b, Mapping):
         raise ModelError(f"breaker must be a table, got {type(b).__name__} {shown(b)}", w)
-    _keys(b, {"poles", "closing", "opening", "closing_window", "opening_window", "tolerances"},
-          {"poles"}, w)
+    _keys(b, {"poles", "closing", "opening", "closing_window", "opening_window", "tolerances",
+              "recharge_time"}, {"poles"}, w)
     poles = []
     for pname, p in _table(b, "poles", w + ".poles", "[breaker.poles.pole1]").items():
         wp = f"{w}.poles.{pname}"
@@ -469,7 +469,9 @@ def _breaker(b: Any) -> Breaker:
     return Breaker(tuple(poles), closing=_opt_str(b.get("closing"), w + ".closing", "close"),
                    opening=_opt_str(b.get("opening"), w + ".opening", "open"),
                    closing_window=window("closing_window"),
-                   opening_window=window("opening_window"), tolerances=tolerances)
+                   opening_window=window("opening_window"), tolerances=tolerances,
+                   recharge_time=to_si(b["recharge_time"], "time", w + ".recharge_time")
+                   if "recharge_time" in b else None)
 
 
 def _bad_row(where: str, k: int) -> tuple[float, float]:

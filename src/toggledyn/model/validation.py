@@ -403,6 +403,9 @@ def check_mechanism(mech: Mechanism) -> None:
             if opname is not None and opname not in op_names:
                 raise ModelError(f"{label} operation {shown(opname)} is not an operation of the "
                                  f"model; operations: {', '.join(sorted(op_names))}", where)
+        if br.recharge_time is not None and not br.recharge_time > 0.0:
+            raise ModelError(f"recharge_time must be a positive time such as '10 s', got "
+                             f"{shown(br.recharge_time)} s", f"{where}.recharge_time")
         for label, win in (("closing_window", br.closing_window),
                            ("opening_window", br.opening_window)):
             if win is not None and not (win[0] < win[1]):
