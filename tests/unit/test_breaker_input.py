@@ -14,7 +14,11 @@ from toggledyn.model.loader import model_from_dict
 
 
 def _data() -> dict:
-    return tomllib.loads(example_path("vacuum-breaker").read_text())
+    """The reference model as a flat dict: its [groups.pole] written out (every pole's
+    element a table of its own, as in a file without groups)."""
+    from toggledyn.model.groups import expand_groups
+
+    return expand_groups(tomllib.loads(example_path("vacuum-breaker").read_text()))[0]
 
 
 @pytest.mark.parametrize(("edit", "words"), [

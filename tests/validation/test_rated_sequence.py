@@ -16,14 +16,18 @@ from toggledyn.breaker.sequence import SequenceResult, run_sequence
 from toggledyn.cli import main
 from toggledyn.dynamics.coupled import CoupledSettings
 
-RTOL = 1e-6  # looser than the commands' 1e-9: the coupled openings run in seconds
+# looser than the commands' 1e-9 and friction off: the opening that starts where the
+# close left the mechanism runs on the coupled engine, seconds per run; what is tested
+# here is the sequence (clock, summary, books), the friction law has tests of its own
+RTOL = 1e-6
+FRICTION = "coupled"
 BOOKS = 2e-5  # the books close to the integration tolerance (about 3e-6 at RTOL)
 
 
 @pytest.fixture(scope="module")
 def sq() -> SequenceResult:
     mech = td.load_model("vacuum-breaker")
-    return run_sequence(mech, "O-0.3s-CO", friction="coupled",
+    return run_sequence(mech, "O-0.3s-CO", friction=FRICTION,
                         settings=CoupledSettings(rtol=RTOL, atol=RTOL * 1e-3))
 
 

@@ -42,7 +42,7 @@ SCHEMA_VERSION = 1
 
 _TOP_KEYS = {"schema_version", "name", "description", "gravity", "ground", "bodies", "joints",
              "springs", "torsion_springs", "loads", "dampers", "rotary_dampers", "operations",
-             "hard_stops", "contacts", "breaker"}
+             "hard_stops", "contacts", "breaker", "groups"}
 
 
 def _keys(table: Mapping[str, Any], allowed: set[str], required: set[str], where: str) -> None:
@@ -176,8 +176,29 @@ def read_toml(path: Path, what: str, error: type[ModelError] = ModelError) -> di
 
 
 def model_from_dict(data: Mapping[str, Any], default_name: str = "model") -> Mechanism:
-    """Build a :class:`Mechanism` from the parsed contents of a model file."""
-    _keys(data, _TOP_KEYS, {"bodies", "joints"}, "model")
+    """Build a :class:`Mechanism` from the parsed contents of a model file; its
+    ``[groups.NAME]`` are written out first (:mod:`toggledyn.model.groups`), and an
+    error in an element a group made names the group and the instance."""
+    from toggledyn.model.groups import expand_groups
+
+    _keys(data, _TOP_KEYS, set(), "model")
+    if "groups" not in data:
+        return _model_from_dict(data, default_name)
+    flat, origin = expand_groups(data)
+    try:
+        return _model_from_dict(flat, default_name)
+    except ModelError as exc:
+        el = exc.element or ""
+        src = next((w for k, w in origin.items() if el == k or el.startswith(k + ".")), None)
+        if src is None:
+            raise
+        text = str(exc)
+        text = text[len(el) + 2:] if text.startswith(el + ": ") else text
+        raise type(exc)(text, f"{el} (from {src})") from None
+
+
+def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
+    _keys(data, _TOP_KEYS - {"groups"}, {"bodies", "joints"}, "model")
     ver = data.get("schema_version", SCHEMA_VERSION)
     if isinstance(ver, bool) or ver != SCHEMA_VERSION:
         raise ModelError(f"schema_version {shown(ver)} is not supported; this toggledyn reads "
