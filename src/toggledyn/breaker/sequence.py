@@ -19,7 +19,7 @@ The sequence clock (s, from the release of the first operation):
   the close did not latch, at the end of the close's run.  The opening simulation
   starts from the state the close's run ended in; the kinetic energy the close still
   had at its latched instant (the motion of that state not carried over, J) is
-  reported as ``kinetic_at_command_J``, for the reference model about 3e-9 J.
+  reported as ``kinetic_at_command_J``, for the reference model about 5e-10 J.
 
 Each operation starts from the state the previous one left (``start = "previous"``):
 its locked bodies are held where they were, the moving bodies start where they came
@@ -29,7 +29,8 @@ linkage to the operation's declared start; the work of that return (the change o
 every element's stored energy between the previous end and the new start) is booked
 as ``return_work_J``, so the books of the whole sequence close.
 
-The recharge begins when a closing latches (or its run ends, if it did not latch);
+The sequence starts with the closing spring charged.  The recharge begins when a
+closing latches (or its run ends, if it did not latch);
 a model declaring ``[breaker] recharge_time`` gets an error naming the step when the
 next closing would start before the recharge is complete.
 """
