@@ -307,6 +307,11 @@ def cmd_open(args: argparse.Namespace) -> int:
     return _run_one(args, "opening")
 
 
+def _shown(v: float) -> float:
+    """``v`` for a 3-decimal column: rounding-level values (|v| < 5e-4) shown as 0."""
+    return 0.0 if abs(v) < 5e-4 else v
+
+
 def format_summary(sq: Any) -> str:
     """The sequence's summary table (one row per operation, the energy columns summed)
     and its books, as text."""
@@ -322,7 +327,7 @@ def format_summary(sq: Any) -> str:
             f"{_fmt(r['speed_m_s']):>10}{yes[r['closed']]:>7}"
             f"{yes[r['latched']] if r['kind'] == 'closing' else '':>8}"
             f"{_fmt(r['released_J'], 1, 3):>11}{_fmt(r['stored_J'], 1, 3):>10}"
-            f"{_fmt(r['dissipated_J'], 1, 3):>10}{_fmt(r['recharge_J'], 1, 3):>11}")
+            f"{_fmt(r['dissipated_J'], 1, 3):>10}{_fmt(_shown(r['recharge_J']), 1, 3):>11}")
     t = sq.totals()
     lines += ["-" * len(head),
               f"{'total':<45}{t['released_J']:>11.3f}{t['stored_J']:>10.3f}"
