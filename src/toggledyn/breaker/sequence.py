@@ -80,12 +80,15 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
                  settings: Any = None, engine: str = "auto") -> SequenceResult:
     """Run ``sequence`` (letters ``O`` and ``C`` joined by ``-``, e.g. ``"O-C-O"``) on a
     breaker model; O and C are the ``[breaker]`` table's opening and closing operations.
-    A step with a declared start runs on the engine :mod:`toggledyn.dynamics.engine`
-    picks (``engine``); a step that starts where the previous one left runs on the
-    coupled engine, from that state.
+    Every step runs on the engine :mod:`toggledyn.dynamics.engine` picks (``engine``):
+    a step with a declared start from that start, a step that starts where the previous
+    one left from that state (its coordinate where it was left, the assemblies that
+    start in equilibrium settled from where they were left, the free lengths of the
+    model's first operation).
     """
-    from toggledyn.dynamics.coupled import CoupledOperation, CoupledSettings, simulate_coupled
+    from toggledyn.dynamics.coupled import CoupledOperation, CoupledSettings
     from toggledyn.dynamics.engine import simulate_operation
+    from toggledyn.dynamics.tabulated import drawn_coordinates
 
     br = breaker_of(mech)
     letters = [s.strip().upper() for s in sequence.replace(",", "-").split("-") if s.strip()]
@@ -108,19 +111,15 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
         op = mech.operation(names[c])
         if prev is None or op.start == "declared":
             m_used = mech
-            co = None  # a declared start: the engine rule of dynamics.engine picks
-        else:
-            m_used = _final_poses(prev_mech, prev)
-            from toggledyn.kinematics.system import System
-
-            s0 = System(m_used, replace(op, theta0=0.0))  # the coordinate where it was left
-            thetas = {op.coordinate: s0.coordinate(s0.drawn_q())}
-            co = CoupledOperation(m_used, op, free_lengths=free_lengths, theta0s=thetas,
-                                  friction=friction)
-        if co is None:
             r = simulate_operation(mech, op, settings=opt, friction=friction, engine=engine)
-        else:  # the state the previous step left: the coupled engine continues from it
-            r = simulate_coupled(m_used, op, settings=opt, friction=friction, compiled=co)
+        else:  # the state the previous step left
+            m_used = _final_poses(prev_mech, prev)
+            left = drawn_coordinates(m_used, op)  # every assembly's coordinate there
+            r = simulate_operation(mech, op, settings=opt, friction=friction, engine=engine,
+                                   theta0s={op.coordinate: left[op.coordinate]},
+                                   guesses={k: v for k, v in left.items()
+                                            if k != op.coordinate},
+                                   free_lengths=free_lengths)
         res = breaker_results(r, m_used, x_open=x_open,
                               kind="closing" if c == "C" else "opening")
         v0 = _spring_potential(r, 0)

@@ -212,13 +212,16 @@ class CoupledOperation:
 
     ``free_lengths``: resolved spring free lengths (default: from the preloads at the
     start of the model's first operation, with equilibrium starts solved);
-    ``theta0s``: start coordinates by coordinate joint name (override the operation's).
+    ``theta0s``: start coordinates by coordinate joint name (override the operation's);
+    ``guesses``: start guesses of the assemblies that start in static equilibrium, by
+    coordinate joint name (default: their drawn coordinates).
     """
 
     def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
                  free_lengths: Mapping[str, float] | None = None,
                  theta0s: Mapping[str, float] | None = None,
-                 friction: str = "coupled") -> None:
+                 friction: str = "coupled",
+                 guesses: Mapping[str, float] | None = None) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.mech, self.op = mech, op
         self.parts = partition(mech, op)
@@ -277,6 +280,8 @@ class CoupledOperation:
                             forces=tuple(internal[k]), operations=(sub_op,),  # type: ignore[arg-type]
                             hard_stops=tuple(stops[k]), gravity=mech.gravity)
             th = theta0s.get(p.coordinate, p.theta0)
+            if th is None and guesses:
+                th = guesses.get(p.coordinate)
             if th is None:
                 from toggledyn.kinematics.system import System
 

@@ -128,49 +128,62 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                        stops: Sequence[StopCondition] | None = None,
                        theta0s: Mapping[str, float] | None = None,
                        omega0s: Mapping[str, float] | None = None,
+                       free_lengths: Mapping[str, float] | None = None,
+                       guesses: Mapping[str, float] | None = None,
                        limits: Limits | None = None,
                        engine: str = "auto") -> SimulationResult:
     """Simulate ``op`` of ``mech`` (several assemblies or contacts) on the engine the
     module docstring's rule picks; the arguments are those of
-    :func:`toggledyn.dynamics.coupled.simulate_coupled`."""
-    from toggledyn.dynamics.coupled import simulate_coupled
+    :func:`toggledyn.dynamics.coupled.simulate_coupled`, plus ``guesses``: start
+    guesses (rad or m, by coordinate joint name) of the assemblies that start in
+    equilibrium — e.g. where a previous operation left them.  A start given by
+    ``theta0s``/``omega0s``/``free_lengths`` runs on the tabulated engine as a declared
+    start does."""
+    from toggledyn.dynamics.coupled import CoupledOperation, simulate_coupled
 
     if engine not in ENGINES:
         raise ModelError(f"engine must be one of {', '.join(ENGINES)}; got {engine!r}",
                          "simulation")
+    started = bool(theta0s or omega0s or free_lengths is not None or guesses)
+
+    def coupled() -> SimulationResult:
+        co = None
+        if started:
+            co = CoupledOperation(mech, op, free_lengths=free_lengths, theta0s=theta0s,
+                                  friction=friction, guesses=guesses)
+        return simulate_coupled(mech, op, settings=settings, friction=friction, t_end=t_end,
+                                stops=stops, compiled=co, theta0s=theta0s, omega0s=omega0s,
+                                limits=limits)
+
     why = None
     if engine != "coupled":
         why = refusal(mech, op, friction=friction, method=settings.method,
-                      overrides=stops is not None or bool(theta0s) or bool(omega0s))
+                      overrides=stops is not None)
         if why is not None and engine == "tabulated":
             raise ModelError(f"the tabulated engine cannot run this: {why}; use engine "
                              "'auto' or 'coupled'", f"operation {op.name}")
     if engine == "coupled" or why is not None:
-        res = simulate_coupled(mech, op, settings=settings, friction=friction, t_end=t_end,
-                               stops=stops, theta0s=theta0s, omega0s=omega0s, limits=limits)
+        res = coupled()
         if why is not None:
             res.settings["tabulated_refused"] = why
         return res
     from toggledyn.dynamics.trajectory import result_of
 
     tab = tables_for(mech, op.name, friction=friction)
-    p = tab.start(mech, t_end=t_end)
+    p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
+                  omega0s=omega0s, guesses=guesses)
     p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
                    max_events=int(settings.max_events))
     run = tab.run(p, record=4096)
     if run.status in ("range", "max_steps", "failed", "selflock", "start"):
-        res = simulate_coupled(mech, op, settings=settings, friction=friction, t_end=t_end,
-                               limits=limits)
+        res = coupled()
         res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "
                                     f"t = {run.t_final:.6g} s; the coupled engine ran it")
         return res
-    if tab.mech is mech:
+    if tab.mech is mech and not started:
         co = tab.co
-    else:  # the same geometry with other force laws: the recorder takes this design's
-        from toggledyn.dynamics.coupled import CoupledOperation
-
+    else:  # other force laws or another start: the recorder takes this design's
         co = CoupledOperation(mech, op, friction=friction, free_lengths={},
-                              theta0s={p.coordinate: float(th)
-                                       for p, th in zip(tab.co.parts, tab.co.theta0,
-                                                        strict=True)})
+                              theta0s={part.coordinate: float(th) for part, th
+                                       in zip(tab.co.parts, p.theta0, strict=True)})
     return result_of(tab, run, co, n_out=settings.n_out, friction=friction)

@@ -137,7 +137,7 @@ def geometry_key(mech: Mechanism, operation: str) -> tuple:
 
 
 # ====================================================================== table building
-def _drawn_coordinates(mech: Mechanism, op: Operation) -> dict[str, float]:
+def drawn_coordinates(mech: Mechanism, op: Operation) -> dict[str, float]:
     """Each assembly's coordinate (rad or m, offset included) at the drawing position."""
     s = System(mech, op)
     q = s.drawn_q()
@@ -568,7 +568,7 @@ class TabulatedOperation:
         # each assembly is assembled at its drawing (one Newton solve, no continuation)
         # and without the start's settle: the tables depend on the geometry only, and
         # every design's start is settled by the kernel (:meth:`start`)
-        drawn = _drawn_coordinates(mech, op)
+        drawn = drawn_coordinates(mech, op)
         co = CoupledOperation(mech, op, friction=friction, free_lengths={}, theta0s=drawn)
         self.co = co
         n = co.n
@@ -979,10 +979,26 @@ class TabulatedOperation:
                       np.zeros((max(m.np_, 1), 6)), np.zeros(m.ny), np.zeros(n, np.bool_))
 
     def start(self, mech: Mechanism, *, t_end: float | None = None,
-              free_lengths: Mapping[str, float] | None = None) -> Any:
+              free_lengths: Mapping[str, float] | None = None,
+              theta0s: Mapping[str, float] | None = None,
+              omega0s: Mapping[str, float] | None = None,
+              guesses: Mapping[str, float] | None = None) -> Any:
         """Kernel parameters of design ``mech`` with its start settled as the coupled
         engine does: free lengths from the preloads at the start of the model's first
-        operation, assemblies without a declared start in static equilibrium."""
+        operation, assemblies without a declared start in static equilibrium.
+
+        ``theta0s`` / ``omega0s``: start coordinates (rad or m) and rates (rad/s or m/s)
+        by coordinate joint name, overriding the operation's (an assembly given a start
+        coordinate no longer starts in equilibrium); ``guesses``: start guesses of the
+        assemblies that still do (default: their drawn coordinates) — as
+        :class:`~toggledyn.dynamics.coupled.CoupledOperation` takes them."""
+        for what, given in (("theta0s", theta0s), ("omega0s", omega0s),
+                            ("guesses", guesses)):
+            unknown = sorted(set(given or {}) - set(self.assemblies))
+            if unknown:
+                raise ModelError(f"{what} names {', '.join(unknown)}, which is no assembly's "
+                                 f"coordinate (they are {', '.join(self.assemblies)})",
+                                 f"operation {self.op.name}")
         p, e_pre, r_pre = self.params(mech, t_end=t_end)
         w = self.work()
         if self.model.nc:
@@ -1000,13 +1016,19 @@ class TabulatedOperation:
             update = False
         else:
             update = True
-        # equilibrium assemblies start from their drawn coordinate
-        for k in range(self.n):
-            if self.equilibrium[k]:
-                p.theta0[k] = self._drawn[k]
-        res = kern.settle(self.model, p, w, self.equilibrium, update, e_pre, r_pre, self.scale)
-        if self.equilibrium.any() and not res <= 1e-8 * max(1.0, res):
-            names = ", ".join(self.assemblies[k] for k in range(self.n) if self.equilibrium[k])
+        # equilibrium assemblies start from their drawn coordinate (or the guess given)
+        eq = self.equilibrium.copy()
+        for k, name in enumerate(self.assemblies):
+            if theta0s and name in theta0s:
+                p.theta0[k] = float(theta0s[name])
+                eq[k] = False
+            elif eq[k]:
+                p.theta0[k] = float((guesses or {}).get(name, self._drawn[k]))
+            if omega0s and name in omega0s:
+                p.omega0[k] = float(omega0s[name])
+        res = kern.settle(self.model, p, w, eq, update, e_pre, r_pre, self.scale)
+        if eq.any() and not res <= 1e-8 * max(1.0, res):
+            names = ", ".join(self.assemblies[k] for k in range(self.n) if eq[k])
             raise ModelError(f"no static equilibrium found for the assemblies on {names} at "
                              f"the start (residual {res:.3g})", f"operation {self.op.name}")
         for i, f in enumerate(self.e_list):
