@@ -50,8 +50,14 @@ def test_reference_model_is_the_same_mechanism() -> None:
 
 
 def test_reference_model_closes_with_the_same_numbers() -> None:
+    from toggledyn.dynamics import engine
+
     old, new = td.load_model(FLAT), td.load_model("vacuum-breaker")
-    ra, rb = td.simulate(old, "close"), td.simulate(new, "close")
+    # each model from scratch: its own tables, not the other's from the process's cache
+    engine._TABLES.clear()
+    ra = td.simulate(old, "close")
+    engine._TABLES.clear()
+    rb = td.simulate(new, "close")
     assert ra.settings["engine"] == rb.settings["engine"]
     assert (ra.t == rb.t).all()
     for k in ("joint.guide1.coordinate", "assembly.crank_pivot.theta", "energy.kinetic"):

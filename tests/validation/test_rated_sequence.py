@@ -16,12 +16,9 @@ from toggledyn.breaker.sequence import SequenceResult, run_sequence
 from toggledyn.cli import main
 from toggledyn.dynamics.coupled import CoupledSettings
 
-# looser than the commands' 1e-9 and friction off: the opening that starts where the
-# close left the mechanism runs on the coupled engine, seconds per run; what is tested
-# here is the sequence (clock, summary, books), the friction law has tests of its own
-RTOL = 1e-6
+RTOL = 1e-9  # the commands' default
 FRICTION = "coupled"
-BOOKS = 2e-5  # the books close to the integration tolerance (about 3e-6 at RTOL)
+BOOKS = 1e-6  # the books close to the integration tolerance
 
 
 @pytest.fixture(scope="module")
