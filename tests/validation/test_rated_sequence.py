@@ -86,10 +86,15 @@ def test_summary_is_the_sum_of_its_operations(sq: SequenceResult) -> None:
         "dissipated_J": tot["dissipated_J"] - lost, "recharge_J": tot["recharge_J"] - work}
     print("summary - sum of operations (J):", residuals)
     assert max(abs(v) for v in residuals.values()) <= 1e-12 * released
-    # the closing released about what the paper's books call E1, the recharge put back
+    # by hand: the closing spring (tension, 10 kN/m, 1050 N at the closing's declared
+    # start, the model's first operation) shortening by dL releases P dL - k dL^2 / 2
     c = sq.steps[1]
-    assert abs(c.breaker.ledger.paper().E1 - 38.96) <= 0.05
-    assert c.return_work_J > 30.0
+    L = c.result["spring.closing.length"]
+    dL = float(L[0] - L[-1])
+    e1 = 1050.0 * dL - 0.5 * 1e4 * dL**2
+    released = c.breaker.ledger.paper().E1
+    assert released == pytest.approx(e1, rel=1e-9)
+    assert c.return_work_J > e1  # the recharge puts it back, and resets the trip latch
 
 
 def test_books_of_the_whole_sequence_close(sq: SequenceResult) -> None:

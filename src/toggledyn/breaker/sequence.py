@@ -264,6 +264,7 @@ class SequenceResult:
             "steps": [{"letter": s.letter, "operation": s.operation, "step": s.step,
                        "part": s.part, "start_s": s.start_s, "dead_time_s": s.dead_time_s,
                        "duration_s": s.duration_s,
+                       "engine": s.result.settings.get("engine"),
                        "kinetic_at_command_J": s.kinetic_at_command_J,
                        "returned": s.returned,
                        "return_work_J": s.return_work_J,
