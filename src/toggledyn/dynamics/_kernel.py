@@ -64,7 +64,7 @@ EV_TOUCH, EV_SEPARATION, EV_MARK, EV_LOCKUP, EV_TEND, EV_BREAKAWAY = 6, 7, 8, 9,
 EV_STALLED = 12
 # run status
 ST_TEND, ST_REST, ST_LOCKUP, ST_STUCK, ST_STALLED, ST_MAXEV = 0, 1, 2, 3, 4, 5
-ST_RANGE, ST_SELFLOCK, ST_START, ST_MAXSTEP, ST_FAILED = 6, 7, 8, 9, 10
+ST_RANGE, ST_SELFLOCK, ST_START, ST_MAXSTEP, ST_FAILED, ST_WALL = 6, 7, 8, 9, 10, 11
 # condition kinds
 C_IMPACT, C_ARM, C_LOCKUP, C_STALL, C_TOUCH, C_PART, C_MARK, C_RELEASE = 0, 1, 2, 3, 4, 5, 6, 7
 
@@ -107,7 +107,7 @@ def interp(MI, MF, coef, ra, k, theta, ncol, out):
     return ok
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+@njit(cache=True, error_model="numpy", boundscheck=False)
 def _point(MI, MF, rp, vals, ip, omega):
     """Position, velocity (m, m/s) and dP/dθ of point ip."""
     k = MI[rp + ip, 0]
@@ -118,7 +118,7 @@ def _point(MI, MF, rp, vals, ip, omega):
     return vals[k, c], vals[k, c + 1], dx * omega[k], dy * omega[k], dx, dy
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+@njit(cache=True, error_model="numpy", boundscheck=False)
 def spring_law(mode, k, L0, gap, delta_len):
     """(tension N, potential J) of a linear spring at length L (delta_len = L − L0)."""
     if mode == 0:
@@ -408,13 +408,16 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
 
 Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
                            "pw", "held", "direction", "v_in", "mk_base", "fp", "sg", "pt",
-                           "scratch", "lk"])
+                           "scratch", "lk", "stop"])
+# ``stop``: a one-element int array; a nonzero value set from outside (the wall-time
+# watchdog of :meth:`TabulatedOperation.run`, another thread: the integrator releases the
+# GIL) ends the run with status ST_WALL at the next check (every 64 attempted steps)
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def moment_nofric(m, p, w, y, k):
     """Generalized moment of assembly k at y without friction (N·m or N)."""
-    forces(m, p, w, y, False, 0, w.scratch, False)
+    forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
     return w.Mg[k]
 
 
@@ -439,7 +442,7 @@ def stick_check(m, p, w, y, k):
     """(sticks, |M|, static capacity) of assembly k at rest at y."""
     MI = m.MI
     j_par = p.j_par
-    forces(m, p, w, y, False, 1, w.scratch, False)
+    forces(m, p, w, y, np.bool_(False), np.int64(1), w.scratch, np.bool_(False))
     M = w.Mg[k]
     if M == 0.0:
         return True, 0.0, 0.0
@@ -486,7 +489,7 @@ def stick_check(m, p, w, y, k):
 @njit(cache=True, error_model="numpy", boundscheck=False)
 def refresh(m, p, w, y):
     """Bring the tables (w.vals) and the frictionless moments (w.Mg) up to state y."""
-    forces(m, p, w, y, False, 0, w.scratch, False)
+    forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False)
@@ -597,23 +600,23 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     ny = y.shape[0]
     for i in range(ny):
         yt[i] = y[i] + h * A21 * k1[i]
-    forces(m, p, w, yt, friction, 1 if friction else 0, k2, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k2, np.bool_(True))[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-    forces(m, p, w, yt, friction, 1 if friction else 0, k3, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k3, np.bool_(True))[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-    forces(m, p, w, yt, friction, 1 if friction else 0, k4, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k4, np.bool_(True))[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-    forces(m, p, w, yt, friction, 1 if friction else 0, k5, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k5, np.bool_(True))[1]
     for i in range(ny):
         yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
                             + A65 * k5[i])
-    forces(m, p, w, yt, friction, 1 if friction else 0, k6, True)[1]
+    forces(m, p, w, yt, friction, 1 if friction else 0, k6, np.bool_(True))[1]
     for i in range(ny):
         y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
-    st = forces(m, p, w, y1, friction, 1 if friction else 0, k7, True)[1]
+    st = forces(m, p, w, y1, friction, 1 if friction else 0, k7, np.bool_(True))[1]
     err = 0.0
     for i in range(ny):
         e_ = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
@@ -628,7 +631,7 @@ def _track_loads(m, p, w, y, friction, track):
     force and the edge load 2|M|/length of a prismatic one, N) into the maxima
     track[3 + j]."""
     MI = m.MI
-    forces(m, p, w, y, friction, 2, w.scratch, False)
+    forces(m, p, w, y, friction, np.int64(2), w.scratch, np.bool_(False))
     for j in range(m.nj):
         k = MI[m.rj + j, 0]
         if MI[m.ra + k, 10] < 0:
@@ -663,7 +666,7 @@ def _track_loads(m, p, w, y, friction, track):
 REC_EIMP, REC_NEW = 0, 1
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+@njit(cache=True, error_model="numpy", boundscheck=False)
 def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
     """Append the state (t, y, y') and the mode to the trajectory record (when one is
     kept: ``rec_t`` has room); ``new`` marks the first record of a piece (after a jump
@@ -687,7 +690,7 @@ def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
     rec_n[0] = i + 1
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+@njit(cache=True, error_model="numpy", boundscheck=False)
 def _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7):
     """The seven stages of the step that ended at the last record (for the
     Dormand–Prince continuous extension of that step)."""
@@ -876,20 +879,20 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
         for i in range(ncond):
             side[i] = 0.0
         # ---- E0 and the first derivative
-        st = forces(m, p, w, y, friction, 1 if friction else 0, dy0, True)[1]
+        st = forces(m, p, w, y, friction, 1 if friction else 0, dy0, np.bool_(True))[1]
         if st == 1:
             return ST_RANGE, nev, t, y, steps
         if st == 2:
             return ST_SELFLOCK, nev, t, y, steps
-        _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, True)
+        _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, np.bool_(True))
         if first_piece:
-            Vs, _ = forces(m, p, w, y, False, 0, w.scratch, False)
+            Vs, _ = forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
             T0 = 0.0
             for k in range(n):
                 T0 += 0.5 * w.Ivec[k] * y[n + k] ** 2
             E0 = T0 + Vs
             track[2] = E0
-            forces(m, p, w, y, friction, 1 if friction else 0, dy0, True)[1]
+            forces(m, p, w, y, friction, 1 if friction else 0, dy0, np.bool_(True))[1]
             first_piece = False
         if h == 0.0:
             sc = 0.0
@@ -916,6 +919,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 h = 0.02 * tf
             if steps > p.max_steps:
                 return ST_MAXSTEP, nev, t, y, steps
+            if (steps & 63) == 0 and w.stop[0] != 0:
+                return ST_WALL, nev, t, y, steps
             for i in range(ny):
                 k1[i] = dy0[i]
             err, st = _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1)
@@ -999,7 +1004,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 # located it; the state there gets the step's accuracy)
                 _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt, yi)
                 _record(rec_t, rec_y, rec_dy, rec_m, rec_n, tmin, yi, k7, w, n, nc, e_imp,
-                        False)
+                        np.bool_(False))
                 _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7)
                 T = 0.0  # the kinetic energy on arrival (before an impact takes it)
                 for k in range(n):
@@ -1018,7 +1023,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 yprev[i] = y[i]
                 y[i] = y1[i]
                 dy0[i] = k7[i]
-            _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, False)
+            _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, np.bool_(False))
             _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7)
             for i in range(ncond):
                 gs[i] = ge[i]
@@ -1033,7 +1038,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             Tm = 0.0
             for k in range(n):
                 if not w.held[k]:
-                    interp(MI, MF, coef, m.ra, k, yi[k], 1, yt2)
+                    interp(MI, MF, coef, m.ra, k, yi[k], np.int64(1), yt2)
                     Tm += 0.5 * yt2[k, 0] * yi[n + k] ** 2
             if track[0] < Tm:
                 track[0] = Tm
@@ -1093,7 +1098,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     settle = abs(v_after) < s_par[s, 1]
                     if not settle:
                         y[n + k] = -e * w_in
-                        forces(m, p, w, y, friction, 1 if friction else 0, k2, True)[1]
+                        forces(m, p, w, y, friction, 1 if friction else 0, k2, np.bool_(True))[1]
                         acc = gp * w.alpha[k]
                         settle = acc < 0 and 2.0 * abs(v_after) / -acc < 1e-6 * tf
                         y[n + k] = w_in
@@ -1186,8 +1191,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     else:
         status = ST_MAXEV
     # final tracking: closure
-    forces(m, p, w, y, False, 0, w.scratch, False)
-    _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, w.scratch, w, n, nc, e_imp, True)
+    forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
+    _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, w.scratch, w, n, nc, e_imp, np.bool_(True))
     return status, nev, t, y, steps
 
 

@@ -174,7 +174,17 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                   omega0s=omega0s, guesses=guesses)
     p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
                    max_events=int(settings.max_events))
-    run = tab.run(p, record=4096)
+    from toggledyn.dynamics.guards import GuardError, Limits, describe_coordinate
+
+    wall = (limits or Limits()).max_wall_s
+    run = tab.run(p, record=4096, max_wall_s=wall)
+    if run.status == "wall":
+        where = describe_coordinate(tab.assemblies, [d.system.drive_kind == "revolute"
+                                                     for d in tab.co.dyn])(run.y_final)
+        raise GuardError(
+            f"operation {op.name!r}: the simulation ran longer than {wall:g} s of wall time "
+            f"(guard max_wall_s) and reached t = {run.t_final:.6g} s, {where}; loosen "
+            "rtol/atol, shorten t_end or raise max_wall_s")
     if run.status in ("range", "max_steps", "failed", "selflock", "start"):
         res = coupled()
         res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "

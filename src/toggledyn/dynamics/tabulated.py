@@ -47,6 +47,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -86,7 +87,7 @@ STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
           kern.ST_STUCK: "stuck",
           kern.ST_STALLED: "stalled", kern.ST_MAXEV: "max_events", kern.ST_RANGE: "range",
           kern.ST_SELFLOCK: "selflock", kern.ST_START: "start", kern.ST_MAXSTEP: "max_steps",
-          kern.ST_FAILED: "failed"}
+          kern.ST_FAILED: "failed", kern.ST_WALL: "wall"}
 
 
 _log = logging.getLogger("toggledyn")
@@ -976,7 +977,8 @@ class TabulatedOperation:
                       np.zeros(max(m.nc, 1)), np.zeros(2), np.zeros(n, np.bool_), np.ones(n),
                       np.zeros(max(m.nc, 1)), np.zeros(max(m.nmk, 1)),
                       np.zeros(2 * max(m.np_, 1)), np.zeros(max(m.nj, 1)),
-                      np.zeros((max(m.np_, 1), 6)), np.zeros(m.ny), np.zeros(n, np.bool_))
+                      np.zeros((max(m.np_, 1), 6)), np.zeros(m.ny), np.zeros(n, np.bool_),
+                      np.zeros(1, np.int64))
 
     def start(self, mech: Mechanism, *, t_end: float | None = None,
               free_lengths: Mapping[str, float] | None = None,
@@ -1039,22 +1041,35 @@ class TabulatedOperation:
         return p
 
     def run(self, p: Any, w: Any = None, *, reactions: bool = False,
-            record: int = 0) -> TabRun:
+            record: int = 0, max_wall_s: float | None = None) -> TabRun:
         """Simulate the design with kernel parameters ``p`` (from :meth:`start`);
         ``reactions``: also track every joint's largest load (``TabRun.peak_loads``);
         ``record``: keep the trajectory (room for that many records, grown as needed;
-        ``TabRun.trajectory``)."""
+        ``TabRun.trajectory``); ``max_wall_s``: the wall-time guard (s) — a watchdog
+        thread ends a longer run with status ``"wall"`` (the step guard is
+        ``p.max_steps``)."""
         m = self.model
         w = w if w is not None else self.work()
         cap = int(record)
-        while True:
-            rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
-                   np.empty((cap, 2 * self.n + m.nc + 2)), np.zeros(2, np.int64),
-                   np.zeros((cap, 7, m.ny)))
-            run = self._run(p, w, reactions, rec)
-            if not rec[4][1]:
-                break
-            cap *= 4
+        w.stop[0] = 0
+        watchdog = None
+        if max_wall_s is not None:
+            watchdog = threading.Timer(float(max_wall_s), w.stop.fill, (1,))
+            watchdog.daemon = True
+            watchdog.start()
+        try:
+            while True:
+                rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
+                       np.empty((cap, 2 * self.n + m.nc + 2)), np.zeros(2, np.int64),
+                       np.zeros((cap, 7, m.ny)))
+                run = self._run(p, w, reactions, rec)
+                if not rec[4][1] or run.status == "wall":
+                    break
+                cap *= 4
+        finally:
+            if watchdog is not None:
+                watchdog.cancel()
+            w.stop[0] = 0
         if cap:
             k = int(rec[4][0])
             run.trajectory = (rec[0][:k].copy(), rec[1][:k].copy(), rec[2][:k].copy(),
