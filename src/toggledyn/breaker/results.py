@@ -18,8 +18,9 @@ operation), in m, positive towards closed.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -176,6 +177,101 @@ def _contact_springs(mech: Mechanism, pole: Pole) -> list[Spring]:
             and ({f.a.split(".")[0], f.b.split(".")[0]} & bodies)]
 
 
+@dataclass(frozen=True)
+class RunEvent:
+    """One event of a run as the breaker numbers read it: kind and name as the engines
+    report them, time (s), the approach speed of a touch (m/s) and the assembly an
+    event of a stop or latch belongs to; ``index`` is the view's own handle."""
+
+    kind: str
+    name: str
+    t: float
+    speed: float = math.nan
+    assembly: str | None = None
+    index: int = -1
+
+
+class RunView(Protocol):
+    """What the breaker numbers read from one simulated operation — a sampled
+    :class:`~toggledyn.result.SimulationResult` (:class:`ResultView`) or the compiled
+    engine's run (``toggledyn.design.fast.KernelView``).  Lengths in m, forces in N,
+    times in s."""
+
+    status: str
+    events: Sequence[RunEvent]
+    primary: str | None  # the first assembly's coordinate (the latch and toggle stop)
+
+    def spring_length_at(self, spring: str, ev: RunEvent) -> float:
+        """The spring's length at the event."""
+
+    def final_spring(self, spring: str) -> tuple[float, float]:
+        """(length, force) of the spring at the end of the run."""
+
+    def final_contact_force(self, contact: str) -> float:
+        """The contact's force at the end of the run."""
+
+    def travel_at(self, pole: Pole, ev: RunEvent) -> tuple[float, float]:
+        """(travel from open, its rate) of the pole at the event."""
+
+    def crossing(self, pole: Pole, level: float, kind: str) -> float:
+        """The first time the pole's travel from where the run started, in the
+        operation's direction, reaches ``level`` (NaN when not known)."""
+
+    def extremes(self, pole: Pole) -> tuple[float, float, float, float]:
+        """(first, last, largest, smallest) travel from open over the run (NaN where
+        the view does not know)."""
+
+
+class ResultView:
+    """:class:`RunView` of a sampled result (every event time is a sample)."""
+
+    def __init__(self, result: SimulationResult, x_open: dict[str, float]) -> None:
+        self.result, self.x_open = result, x_open
+        self.status = result.status
+        assemblies = result.settings.get("assemblies")
+        self.primary = assemblies[0] if isinstance(assemblies, list) and assemblies else None
+        events = []
+        for e in result.events:
+            d = e.data
+            speed = float(d.get("approach_speed_m_s", abs(d.get("gap_speed_before", 0.0)))) \
+                if e.kind in ("touch", "impact") else math.nan
+            events.append(RunEvent(e.kind, e.name, e.t, speed, d.get("assembly")))
+        self.events = events
+
+    def _at(self, channel: str, t: float) -> float:
+        return float(np.interp(t, self.result.t, self.result[channel]))
+
+    def spring_length_at(self, spring: str, ev: RunEvent) -> float:
+        return self._at(f"spring.{spring}.length", ev.t)
+
+    def final_spring(self, spring: str) -> tuple[float, float]:
+        r = self.result
+        return float(r[f"spring.{spring}.length"][-1]), float(r[f"spring.{spring}.force"][-1])
+
+    def final_contact_force(self, contact: str) -> float:
+        return float(self.result[f"contact.{contact}.force"][-1])
+
+    def _x(self, pole: Pole) -> np.ndarray:
+        if pole.travel not in self.result.channels:
+            raise ModelError(f"the result has no channel {pole.travel!r} (pole {pole.name}); "
+                             "simulate the model with its [breaker] table", "breaker")
+        return self.result[pole.travel] - self.x_open[pole.name]
+
+    def travel_at(self, pole: Pole, ev: RunEvent) -> tuple[float, float]:
+        t = self.result.t
+        return (float(np.interp(ev.t, t, self._x(pole))),
+                float(np.interp(ev.t, t, _speed(self.result, pole.travel))))
+
+    def crossing(self, pole: Pole, level: float, kind: str) -> float:
+        x = self._x(pole)
+        trv = x if kind == "closing" else float(x[0]) - x
+        return _crossing_time(self.result.t, trv, level)
+
+    def extremes(self, pole: Pole) -> tuple[float, float, float, float]:
+        x = self._x(pole)
+        return float(x[0]), float(x[-1]), float(np.max(x)), float(np.min(x))
+
+
 def breaker_results(result: SimulationResult, mech: Mechanism, *,
                     x_open: dict[str, float] | None = None,
                     kind: str | None = None) -> BreakerResults:
@@ -193,20 +289,30 @@ def breaker_results(result: SimulationResult, mech: Mechanism, *,
             p0 = br.poles[0]
             x = result[p0.travel]
             kind = "closing" if x[-1] >= x[0] else "opening"
-    t = result.t
-    ev = result.events
+    peaks = {k.split(".")[1]: float(np.max(v)) for k, v in result.channels.items()
+             if k.startswith("reaction.") and k.endswith(".magnitude")}
+    latch = [float(np.max(v)) for k, v in result.channels.items()
+             if k.startswith("latch.") and k.endswith(".magnitude")]
+    return breaker_numbers(ResultView(result, x_open), mech, kind, operation=result.operation,
+                           books=ledger(result, mech), peak_reactions=peaks,
+                           latch_peak=max(latch) if latch else math.nan)
+
+
+def breaker_numbers(view: RunView, mech: Mechanism, kind: str, *, operation: str,
+                    books: Ledger | None, peak_reactions: dict[str, float] | None = None,
+                    latch_peak: float = math.nan) -> BreakerResults:
+    """The breaker results of one operation read from ``view`` (the one implementation
+    every engine's results go through); ``kind``: ``"closing"`` or ``"opening"``;
+    ``books``: the run's energy ledger."""
+    br = breaker_of(mech)
+    ev = view.events
+    contacts = {c.name for c in mech.contacts}
     poles: list[PoleResult] = []
     for p in br.poles:
-        if p.travel not in result.channels:
-            raise ModelError(f"the result has no channel {p.travel!r} (pole {p.name}); "
-                             "simulate the model with its [breaker] table", "breaker")
-        x = result[p.travel] - x_open[p.name]  # travel from open, m
-        v = _speed(result, p.travel)
         touches = [e for e in ev if e.name == p.touch and e.kind in ("touch", "impact")]
         seps = [e for e in ev if e.name == p.touch and e.kind in ("separation", "release")]
-        is_contact = any(c.name == p.touch for c in mech.contacts)
-        if is_contact:
-            F_end = float(result[f"contact.{p.touch}.force"][-1])
+        if p.touch in contacts:
+            F_end = view.final_contact_force(p.touch)
             closed_end = F_end > 0.0
         else:
             last = max((e for e in ev if e.name == p.touch or e.name.endswith(p.touch)),
@@ -214,64 +320,56 @@ def breaker_results(result: SimulationResult, mech: Mechanism, *,
             closed_end = bool(last is not None and last.kind in ("impact", "rest"))
             F_end = math.nan
         springs = _contact_springs(mech, p)
+        x_first, x_last, x_max, x_min = view.extremes(p)
         if kind == "closing":
             t_touch = touches[0].t if touches else math.nan
-            v_touch = math.nan
-            if touches:
-                d = touches[0].data
-                v_touch = float(d.get("approach_speed_m_s", abs(d.get("gap_speed_before", 0.0))))
-            gap = float(np.interp(t_touch, t, x)) if touches else float(np.max(x))
-            w0, w1 = br.closing_window or (0.1 * gap, 0.9 * gap)
-            ta, tb = _crossing_time(t, x, w0), _crossing_time(t, x, w1)
+            v_touch = touches[0].speed if touches else math.nan
+            if br.closing_window is not None:
+                w0, w1 = br.closing_window
+            else:  # 10 % … 90 % of the travel to touch
+                gap = view.travel_at(p, touches[0])[0] if touches else x_max
+                w0, w1 = 0.1 * gap, 0.9 * gap
+            ta, tb = view.crossing(p, w0, kind), view.crossing(p, w1, kind)
             avg = (w1 - w0) / (tb - ta) if tb > ta else math.nan
             wipe = math.nan
             if touches and springs:
-                L = result[f"spring.{springs[0].name}.length"]
-                wipe = float(np.interp(t_touch, t, L) - L[-1])
+                wipe = view.spring_length_at(springs[0].name, touches[0]) - \
+                    view.final_spring(springs[0].name)[0]
             if math.isnan(F_end) and springs:
-                F_end = abs(float(result[f"spring.{springs[0].name}.force"][-1]))
+                F_end = abs(view.final_spring(springs[0].name)[1])
             after = [e for e in seps if touches and e.t > t_touch]
             retouch = list(touches[1:])
             bounce_dur = (retouch[-1].t - t_touch) if retouch and after else 0.0
-            over = float(np.max(x) - x[-1]) if touches else math.nan
+            over = x_max - x_last if touches else math.nan
             poles.append(PoleResult(p.name, t_touch, v_touch, avg, wipe, F_end, over,
                                     len(after), bounce_dur, closed_at_end=closed_end))
         else:
-            closed_x = float(x[0])
-            trv = closed_x - x  # travel from the closed position towards open
             t_sep = seps[0].t if seps else math.nan
-            v_sep = abs(float(np.interp(t_sep, t, v))) if seps else math.nan
-            stroke = closed_x
-            w0, w1 = br.opening_window or (0.1 * stroke, 0.9 * stroke)
-            ta, tb = _crossing_time(t, trv, w0), _crossing_time(t, trv, w1)
+            v_sep = abs(view.travel_at(p, seps[0])[1]) if seps else math.nan
+            w0, w1 = br.opening_window or (0.1 * x_first, 0.9 * x_first)
+            ta, tb = view.crossing(p, w0, kind), view.crossing(p, w1, kind)
             avg = (w1 - w0) / (tb - ta) if tb > ta else math.nan
-            over = float(-np.min(x)) if np.min(x) < 0 else 0.0
+            over = (-x_min if x_min < 0 else 0.0) if math.isfinite(x_min) else math.nan
             poles.append(PoleResult(p.name, average_speed_m_s=avg, overtravel_m=over,
                                     separation_time_s=t_sep, separation_speed_m_s=v_sep,
                                     closed_at_end=closed_end,
                                     contact_force_N=F_end if closed_end else 0.0))
-    peaks = {k.split(".")[1]: float(np.max(v)) for k, v in result.channels.items()
-             if k.startswith("reaction.") and k.endswith(".magnitude")}
-    latch = [float(np.max(v)) for k, v in result.channels.items()
-             if k.startswith("latch.") and k.endswith(".magnitude")]
-    led = ledger(result, mech)
-    stuck = result.status in ("stuck", "stalled", "lockup")
+    stuck = view.status in ("stuck", "stalled", "lockup")
     closed = all(p.closed_at_end for p in poles) and not stuck
-    primary = result.settings.get("assemblies", [None])[0] if isinstance(
-        result.settings.get("assemblies"), list) else None
     latched_ev = [e for e in ev if e.kind == "latched"]
-    rest_ev = [e for e in ev if e.kind == "rest" and e.data.get("assembly") == primary
+    rest_ev = [e for e in ev if e.kind == "rest" and e.assembly == view.primary
                and e.name.startswith("rests on")]
-    released = [e for e in ev if e.kind == "release" and e.data.get("assembly") == primary]
+    released = [e for e in ev if e.kind == "release" and e.assembly == view.primary]
     held_end = bool(rest_ev) and (not released or released[-1].t < rest_ev[-1].t)
     latched = closed and (bool(latched_ev) or held_end) if kind == "closing" else False
     t_latched = (latched_ev[0].t if latched_ev else rest_ev[-1].t) if latched else math.nan
     common: dict[str, Any] = {
-        "operation": result.operation, "kind": kind, "status": result.status,
+        "operation": operation, "kind": kind, "status": view.status,
         "closed": closed if kind == "closing" else all(p.closed_at_end for p in poles),
-        "latched": latched, "poles": tuple(poles), "peak_reactions_N": peaks,
-        "latch_load_peak_N": max(latch) if latch else math.nan,
-        "closure_residual_rel": led.residual_rel, "ledger": led}
+        "latched": latched, "poles": tuple(poles),
+        "peak_reactions_N": dict(peak_reactions or {}), "latch_load_peak_N": latch_peak,
+        "closure_residual_rel": books.residual_rel if books is not None else math.nan,
+        "ledger": books}
     if kind == "closing":
         tt = [p.touch_time_s for p in poles]
         w = br.closing_window or (math.nan, math.nan)

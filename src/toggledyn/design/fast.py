@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from toggledyn.breaker.results import RunEvent, breaker_numbers
 from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
 from toggledyn.design.responses import book_response
 from toggledyn.dynamics.tabulated import (
@@ -45,7 +46,7 @@ from toggledyn.dynamics.tabulated import (
     geometry_key,
 )
 from toggledyn.energy import Ledger
-from toggledyn.model.elements import Mechanism, Spring
+from toggledyn.model.elements import Mechanism, Pole, Spring
 
 #: responses the tabulated engine computes
 SUPPORTED: frozenset[str] = frozenset({
@@ -155,98 +156,72 @@ def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
                   impacts, float(y[2 * n]), roles, contacts)
 
 
-def _pole_springs(tab: TabulatedOperation, mech: Mechanism, travel: str) -> list[int]:
-    from toggledyn.dynamics.coupled import _channel_bodies
+class KernelView:
+    """The compiled engine's run as the breaker numbers read it
+    (:class:`toggledyn.breaker.results.RunView`): its events and their states straight
+    from the kernel, lengths, forces and travel from the tables, window crossings from
+    the kernel's travel marks (timed as events).  Travel is measured from where the run
+    started (the open position for a closing from its declared start); the travel's
+    extremes are not tracked (NaN), nor is the approach speed of an impact on a stop."""
 
-    bodies = _channel_bodies(mech, travel)
-    return [i for i, f in enumerate(tab.e_list) if isinstance(f, Spring) and f.role == "contact"
-            and ({f.a.split(".")[0], f.b.split(".")[0]} & bodies)]
+    def __init__(self, tab: TabulatedOperation, run: TabRun) -> None:
+        self.tab, self.run = tab, run
+        self.status = run.status
+        self.primary: str | None = tab.assemblies[0]
+        stop_asm = {hs.name: tab.assemblies[k] for k, hs in tab.s_list}
+        events = []
+        for i, (kind, name, t, _y, v) in enumerate(run.events):
+            asm = None
+            if kind == "rest" and name.startswith("rests on "):
+                asm = stop_asm.get(name[len("rests on "):])
+            elif kind == "release" and name.startswith("breaks away "):
+                asm, name = name[len("breaks away "):], "breaks away"
+            elif kind == "release" and name.startswith("leaves "):
+                asm = stop_asm.get(name[len("leaves "):])
+            elif kind in ("latched", "impact"):
+                asm = stop_asm.get(name)
+            events.append(RunEvent(kind, name, t, v if kind == "touch" else math.nan, asm, i))
+        self.events = events
+        self._springs = {f.name: i for i, f in enumerate(tab.e_list)}
+        self._contacts = {c.name: i for i, c in enumerate(tab.c_list)}
+        self._marks = {name: t for kind, name, t, _y, _v in run.events if kind == "mark"}
+        self._x0: dict[str, float] = {}
 
+    def spring_length_at(self, spring: str, ev: RunEvent) -> float:
+        wk = self.tab.work()
+        wk.v_in[:] = self.run.end["v_in"]
+        at = self.tab.report(self.run.params, wk, self.run.events[ev.index][3])
+        return float(at["e_len"][self._springs[spring]])
 
-def breaker_numbers(tab: TabulatedOperation, run: TabRun, mech: Mechanism,
-                    kind: str) -> dict[str, float]:
-    """The breaker results of a tabulated run, by response name."""
-    br = mech.breaker
-    assert br is not None
-    ev = run.events
-    cnames = [c.name for c in tab.c_list]
-    poles: list[dict[str, float]] = []
-    wk = tab.work()
-    wk.v_in[:] = run.end["v_in"]
-    for p in br.poles:
-        touches = [x for x in ev if x[1] == p.touch and x[0] in ("touch", "impact")]
-        seps = [x for x in ev if x[1] == p.touch and x[0] == "separation"]
-        if p.touch in cnames:
-            F_end = float(run.end["c_force"][cnames.index(p.touch)])
-            closed_end = F_end > 0.0
-        else:
-            last = max((x for x in ev if x[1] == p.touch or x[1].endswith(p.touch)),
-                       key=lambda x: x[2], default=None)
-            closed_end = bool(last is not None and last[0] in ("impact", "rest"))
-            F_end = math.nan
-        springs = _pole_springs(tab, mech, p.travel)
-        marks = {x[1]: x[2] for x in ev if x[0] == "mark" and x[1].startswith(p.travel + "@")}
-        row: dict[str, float] = {"closed_end": float(closed_end)}
-        win = br.closing_window if kind == "closing" else br.opening_window
+    def final_spring(self, spring: str) -> tuple[float, float]:
+        i = self._springs[spring]
+        return float(self.run.end["e_len"][i]), float(self.run.end["e_force"][i])
+
+    def final_contact_force(self, contact: str) -> float:
+        return float(self.run.end["c_force"][self._contacts[contact]])
+
+    def travel_at(self, pole: Pole, ev: RunEvent) -> tuple[float, float]:
+        if pole.travel not in self._x0:
+            self._x0[pole.travel] = self.tab.channel(pole.travel, self.run.y_start)[0]
+        x, v = self.tab.channel(pole.travel, self.run.events[ev.index][3])
+        return x - self._x0[pole.travel], v
+
+    def crossing(self, pole: Pole, level: float, kind: str) -> float:
         sgn = 1.0 if kind == "closing" else -1.0
-        avg = math.nan
-        if win is not None:
-            ta = marks.get(f"{p.travel}@{sgn * win[0]:.9g}", math.nan)
-            tb = marks.get(f"{p.travel}@{sgn * win[1]:.9g}", math.nan)
-            avg = (win[1] - win[0]) / (tb - ta) if tb > ta else math.nan
-        row["avg"] = avg
-        if kind == "closing":
-            t_touch = touches[0][2] if touches else math.nan
-            v_touch = touches[0][4] if touches and touches[0][0] == "touch" else math.nan
-            wipe = math.nan
-            if touches and springs:
-                at = tab.report(run.params, wk, touches[0][3])
-                wipe = float(at["e_len"][springs[0]] - run.end["e_len"][springs[0]])
-            if math.isnan(F_end) and springs:
-                F_end = abs(float(run.end["e_force"][springs[0]]))
-            after = [x for x in seps if touches and x[2] > t_touch]
-            retouch = touches[1:]
-            row.update(t_touch=t_touch, v_touch=v_touch, wipe=wipe, F_end=F_end,
-                       bounces=float(len(after)),
-                       bounce_dur=(retouch[-1][2] - t_touch) if retouch and after else 0.0)
-        else:
-            t_sep = seps[0][2] if seps else math.nan
-            v_sep = abs(tab.channel(p.travel, seps[0][3])[1]) if seps else math.nan
-            row.update(t_sep=t_sep, v_sep=v_sep)
-        poles.append(row)
-    stuck = run.status in ("stuck", "stalled", "lockup")
-    closed_all = all(r["closed_end"] for r in poles)
-    out: dict[str, float] = {}
-    if kind == "closing":
-        closed = closed_all and not stuck
-        primary = 0
-        rest = [x for x in ev if x[0] == "rest" and x[1].startswith("rests on ")
-                and _stop_asm(tab, x[1][len("rests on "):]) == primary]
-        rel = [x for x in ev if x[0] == "release" and x[1].startswith("leaves ")
-               and _stop_asm(tab, x[1][len("leaves "):]) == primary]
-        latched_ev = [x for x in ev if x[0] == "latched"]
-        held_end = bool(rest) and (not rel or rel[-1][2] < rest[-1][2])
-        latched = closed and (bool(latched_ev) or held_end)
-        tt = [r["t_touch"] for r in poles]
-        out.update(
-            latched=float(latched), breaker_closed=float(closed),
-            closing_time_s=max(tt) if all(map(math.isfinite, tt)) else math.nan,
-            time_to_latched_s=((latched_ev[0][2] if latched_ev else rest[-1][2])
-                               if latched else math.nan),
-            contact_speed_at_touch_m_s=float(np.mean([r["v_touch"] for r in poles])),
-            average_speed_m_s=float(np.mean([r["avg"] for r in poles])),
-            wipe_m=min(r["wipe"] for r in poles),
-            contact_force_N=min(r["F_end"] for r in poles),
-            bounce_count=max(r["bounces"] for r in poles),
-            bounce_duration_s=max(r["bounce_dur"] for r in poles))
-    else:
-        ts = [r["t_sep"] for r in poles]
-        out.update(
-            latched=0.0, breaker_closed=float(closed_all),
-            opening_time_s=max(ts) if all(map(math.isfinite, ts)) else math.nan,
-            speed_at_separation_m_s=float(np.mean([r["v_sep"] for r in poles])),
-            opening_speed_m_s=float(np.mean([r["avg"] for r in poles])))
-    return out
+        return self._marks.get(f"{pole.travel}@{sgn * level:.9g}", math.nan)
+
+    def extremes(self, pole: Pole) -> tuple[float, float, float, float]:
+        return math.nan, math.nan, math.nan, math.nan
+
+
+def breaker_responses(tab: TabulatedOperation, run: TabRun, mech: Mechanism, kind: str,
+                      book: Ledger | None = None) -> dict[str, float]:
+    """The breaker responses of a tabulated run, by response name — read by
+    :func:`toggledyn.breaker.results.breaker_numbers`, as every engine's are."""
+    brk = breaker_numbers(KernelView(tab, run), mech, kind, operation=tab.op.name,
+                          books=book)
+    return {name: float(getattr(brk, attr)) for name, (_u, _d, attr) in _BREAKER.items()
+            if attr and name != "latch_load_N"}
 
 
 def _stop_asm(tab: TabulatedOperation, name: str) -> int:
@@ -318,7 +293,7 @@ def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
                          f"operation {op}")
     book = ledger_of(tab, run, mech)
     kind = mech.breaker.kind_of(op) if mech.breaker is not None else None
-    brk = breaker_numbers(tab, run, mech, kind) if kind is not None and any(
+    brk = breaker_responses(tab, run, mech, kind, book) if kind is not None and any(
         nm in _BREAKER and nm != "latch_load_N" for nm in names) else {}
     out: dict[str, float] = {}
     n = tab.n
