@@ -151,8 +151,10 @@ class AnalyserReport:
 
 def _travel_from_start(result: SimulationResult, channel: str, x_open: float,
                        kind: str) -> np.ndarray:
-    x = result[channel] - x_open  # travel from the open position, m
-    return x if kind == "closing" else x[0] - x
+    from toggledyn.breaker.results import pole_travel
+
+    x = result[channel]
+    return pole_travel(x, x_open=x_open, x_start=float(x[0]), kind=kind)
 
 
 def _cross(t: np.ndarray, s: np.ndarray, level: float, after: float = -math.inf) -> float:

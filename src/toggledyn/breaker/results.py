@@ -126,6 +126,15 @@ def open_positions(mech: Mechanism) -> dict[str, float]:
     return out
 
 
+def pole_travel(x: np.ndarray, *, x_open: float, x_start: float, kind: str) -> np.ndarray:
+    """A pole's travel (m) from its travel channel's values ``x`` (m), as breaker
+    analysers show it: for a closing, from the open position ``x_open`` (the channel at
+    the start of the closing), positive towards closed; for an opening, from the
+    operation's start ``x_start`` (closed), positive along the motion (towards open)."""
+    x = np.asarray(x, float)
+    return x - x_open if kind == "closing" else x_start - x
+
+
 def _channel_at(co: Any, name: str, thetas: np.ndarray) -> float:
     from toggledyn.dynamics.coupled import _channel_bodies
     from toggledyn.kinematics.channels import evaluate

@@ -86,15 +86,17 @@ def tabulated_capability(mech: Mechanism, operation: str | None, *,
 
 
 def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "coupled",
-                  text: str | None = None) -> TabulatedOperation:
+                  text: str | None = None, channels: tuple[str, ...] = ()
+                  ) -> TabulatedOperation:
     """The tabulated operation of ``mech``, shared with every command of the process
     (:func:`toggledyn.dynamics.engine.tables_for`; ``text`` — the model file's text —
-    keys the cache).  Raises :class:`TabulationError` when the model cannot be
-    tabulated; the tolerances are each run's (set on its parameters)."""
+    keys the cache; ``channels`` further channels to tabulate).  Raises
+    :class:`TabulationError` when the model cannot be tabulated; the tolerances are each
+    run's (set on its parameters)."""
     from toggledyn.dynamics.engine import tables_for
 
     return tables_for(mech, operation or mech.operations[0].name, friction=friction,
-                      text=text)
+                      text=text, channels=tuple(channels))
 
 
 def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
@@ -115,7 +117,8 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
         from toggledyn.dynamics.engine import build_tables
 
         try:
-            hit = build_tables(mech, tab.op.name, friction=tab.friction, like=tab, span=span)
+            hit = build_tables(mech, tab.op.name, friction=tab.friction, like=tab, span=span,
+                               channels=tuple(tab.channels))
         except TabulationError as exc:
             hit = exc
         _GEOMETRIES[key] = hit
@@ -271,51 +274,14 @@ def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
     reason the tabulated engine cannot run the design with None."""
     if any(nm not in SUPPORTED for nm in names):
         return None, "a response the tabulated engine does not compute"
-    if options.get("method", "adaptive") != "adaptive" or (options.get("t_end") is not None \
-            and not float(options["t_end"]) > 0):
-        return None, "a fixed-step method or no t_end"
-    friction = options.get("friction", "coupled")
-    if friction not in ("coupled", "off"):
-        return None, f"friction {friction!r}"
-    rtol = float(options.get("rtol") or RTOL)
-    src = base if base is not None else mech
-    op = operation or src.operations[0].name
-    try:
-        model_tab = tabulated_for(src, op, friction=friction, text=text)
-        tab = tables_for_design(mech, model_tab)
-        t_end = options.get("t_end")
-        p = tab.start(mech, t_end=None if t_end is None else float(t_end))
-        p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
-    except TabulationError as exc:
-        return None, str(exc)
-    engine = "tabulated" if tab is model_tab else "tabulated:geometry"
-    if "latch_load_N" in names and not tab.latch_ok:
+    if "latch_load_N" in names and not _latch_ok(mech, operation, options, text, base):
         return None, "the latch load of a locked guide"
     reactions = "peak_reaction_N" in names or "latch_load_N" in names
-    run = tab.run(p, reactions=reactions)
-    if run.status == "range":  # the motion leaves the tables: once more on wider ones
-        try:
-            tab = tables_for_design(mech, model_tab, span=WIDER)
-            p = tab.start(mech, t_end=None if t_end is None else float(t_end))
-            p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
-        except TabulationError as exc:
-            return None, f"the motion leaves the tabulated range ({exc})"
-        engine = "tabulated:wide"
-        run = tab.run(p, reactions=reactions)
-    if run.status in ("range", "max_steps", "failed", "max_events"):
-        return None, f"run status {run.status!r}" + (
-            " (the motion leaves the tabulated range)" if run.status == "range" else "")
-    if run.status == "selflock":
-        from toggledyn.errors import SimulationError
-
-        raise SimulationError(f"operation {op!r}: joint friction has no consistent solution "
-                              "(the mechanism self-locks); lower the friction coefficients "
-                              "or pin radii, or move the dead centre")
-    if run.status == "start":
-        from toggledyn.errors import ModelError
-
-        raise ModelError("the start lies beyond a hard stop; start inside the allowed range",
-                         f"operation {op}")
+    tab, run, engine = tabulated_motion(mech, operation, options, text=text, base=base,
+                                        reactions=reactions)
+    if run is None:
+        return None, engine
+    op = tab.op.name
     book = ledger_of(tab, run, mech)
     kind = mech.breaker.kind_of(op) if mech.breaker is not None else None
     brk = breaker_numbers(tab, run, mech, kind) if kind is not None and any(
@@ -360,3 +326,71 @@ def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
             return None, f"response {name!r}"
         out[name] = float(v)
     return out, engine
+
+
+def _latch_ok(mech: Mechanism, operation: str | None, options: Mapping[str, Any],
+              text: str | None, base: Mechanism | None) -> bool:
+    """Whether the model's tables track the latch load (a locked guide's is not)."""
+    src = base if base is not None else mech
+    try:
+        tab = tabulated_for(src, operation or src.operations[0].name,
+                            friction=options.get("friction", "coupled"), text=text)
+    except TabulationError:
+        return True  # the motion's own refusal says why
+    return bool(tab.latch_ok)
+
+
+def tabulated_motion(mech: Mechanism, operation: str | None, options: Mapping[str, Any], *,
+                     text: str | None = None, base: Mechanism | None = None,
+                     reactions: bool = False, record: int = 0,
+                     channels: tuple[str, ...] = ()
+                     ) -> tuple[Any, TabRun | None, str]:
+    """One kernel run of design ``mech`` on the tables of ``base`` (or tables of the
+    design's own geometry, or wider ones when the motion leaves them): (tables, run,
+    engine label), or (None, None, why) when the tabulated engine cannot run it
+    (see :func:`tabulated_run`).  ``record``: keep the trajectory (records to start
+    with); ``channels``: further channels the tables must carry.  Raises the errors a
+    self-locking mechanism or a start beyond a hard stop raise on every engine."""
+    if options.get("method", "adaptive") != "adaptive" or (options.get("t_end") is not None \
+            and not float(options["t_end"]) > 0):
+        return None, None, "a fixed-step method or no t_end"
+    friction = options.get("friction", "coupled")
+    if friction not in ("coupled", "off"):
+        return None, None, f"friction {friction!r}"
+    rtol = float(options.get("rtol") or RTOL)
+    src = base if base is not None else mech
+    op = operation or src.operations[0].name
+    t_end = options.get("t_end")
+    try:
+        model_tab = tabulated_for(src, op, friction=friction, text=text, channels=channels)
+        tab = tables_for_design(mech, model_tab)
+        p = tab.start(mech, t_end=None if t_end is None else float(t_end))
+        p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
+    except TabulationError as exc:
+        return None, None, str(exc)
+    engine = "tabulated" if tab is model_tab else "tabulated:geometry"
+    run = tab.run(p, reactions=reactions, record=record)
+    if run.status == "range":  # the motion leaves the tables: once more on wider ones
+        try:
+            tab = tables_for_design(mech, model_tab, span=WIDER)
+            p = tab.start(mech, t_end=None if t_end is None else float(t_end))
+            p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
+        except TabulationError as exc:
+            return None, None, f"the motion leaves the tabulated range ({exc})"
+        engine = "tabulated:wide"
+        run = tab.run(p, reactions=reactions, record=record)
+    if run.status in ("range", "max_steps", "failed", "max_events"):
+        return None, None, f"run status {run.status!r}" + (
+            " (the motion leaves the tabulated range)" if run.status == "range" else "")
+    if run.status == "selflock":
+        from toggledyn.errors import SimulationError
+
+        raise SimulationError(f"operation {op!r}: joint friction has no consistent solution "
+                              "(the mechanism self-locks); lower the friction coefficients "
+                              "or pin radii, or move the dead centre")
+    if run.status == "start":
+        from toggledyn.errors import ModelError
+
+        raise ModelError("the start lies beyond a hard stop; start inside the allowed range",
+                         f"operation {op}")
+    return tab, run, engine

@@ -48,17 +48,19 @@ from toggledyn.model.units import (
 )
 
 SCHEMA_VERSION = 1
-KINDS = ("sweep", "sensitivity", "optimize", "minimum-energy", "montecarlo")
+KINDS = ("sweep", "sensitivity", "optimize", "minimum-energy", "montecarlo", "fit")
 
 #: the table of settings each kind reads (at most one per study)
 _KIND_TABLE = {"sweep": "sampling", "sensitivity": "sensitivity", "optimize": "optimize",
-               "minimum-energy": "minimum_energy", "montecarlo": "montecarlo"}
+               "minimum-energy": "minimum_energy", "montecarlo": "montecarlo", "fit": "fit"}
 _TOP_KEYS = {"schema_version", "kind", "name", "description", "model", "operation",
-             "responses", "variables", "set", "simulation", "closing", *_KIND_TABLE.values()}
+             "responses", "variables", "set", "simulation", "closing", "measured",
+             "parameters", *_KIND_TABLE.values()}
 _VAR_KEYS = {
     "sweep": {"path", "lower", "upper", "n", "values", "unit"},
     "sensitivity": {"path", "value", "step", "unit"},
     "optimize": {"path", "lower", "upper", "start", "unit"},
+    "fit": {"path", "lower", "upper", "start", "unit"},
     "montecarlo": {"path", "distribution", "mean", "sd", "lower", "upper", "nominal",
                    "tolerance", "shape", "sigmas", "unit"},
 }
@@ -256,8 +258,13 @@ class Study:
                 names.append(n)
         return tuple(names)
 
-    def evaluator(self) -> ModelEvaluator:
-        """The default evaluator: simulate the model variant of each design."""
+    def evaluator(self) -> Any:
+        """The default evaluator: simulate the model variant of each design (for a fit,
+        its residuals against the measured curves: :mod:`toggledyn.design.fit`)."""
+        if self.kind == "fit":
+            from toggledyn.design.fit import fit_evaluator
+
+            return fit_evaluator(self)
         return ModelEvaluator(self.model_text, self.model_path.stem, self.operation,
                               self.evaluated_responses,
                               tuple(sorted(self.simulation.items())),
@@ -560,7 +567,7 @@ def _variables(raw: Any, kind: str, mech: Mechanism, where: str,
         def q(key: str, _t: Mapping[str, Any] = t, _w: str = w, _d: str = dim) -> float:
             return _quantity(_t[key], _d, f"{_w}.{key}")
 
-        if kind in ("sweep", "optimize"):
+        if kind in ("sweep", "optimize", "fit"):
             if "lower" in t:
                 kw["lower"] = q("lower")
             if "upper" in t:
@@ -583,9 +590,10 @@ def _variables(raw: Any, kind: str, mech: Mechanism, where: str,
                 raise StudyError("a sweep variable needs lower and upper (and n), or values", w)
             if "n" in t:
                 kw["n"] = _int(t["n"], f"{w}.n", 2)
-        elif kind == "optimize":
+        elif kind in ("optimize", "fit"):
             if "lower" not in kw:
-                raise StudyError("an optimization variable needs lower and upper bounds", w)
+                what = "an optimization variable" if kind == "optimize" else "a fit parameter"
+                raise StudyError(f"{what} needs lower and upper bounds", w)
             start = q("start") if "start" in t else nominal
             if not kw["lower"] <= start <= kw["upper"]:
                 raise StudyError(f"the start {start:g} lies outside the bounds [{kw['lower']:g}, "
@@ -743,13 +751,26 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
                              relaxation_mode=ev["relaxation_mode"],
                              closing_springs=ev["closing_springs"])
 
-    variables = _variables(data.get("variables"), kind, base_mech, f"{where}: variables", ev)
-    config = _kind_config(kind, kind_table, variables, registry, base_mech, ev,
-                          f"{where}: [{_KIND_TABLE[kind]}]")
+    vkey = "parameters" if kind == "fit" else "variables"
+    for key in ({"variables"} if kind == "fit" else {"parameters", "measured"}):
+        if key in data:
+            raise StudyError(f"[[{key}]] belongs to kind 'fit' (its parameters are "
+                             "[[parameters]], its curves [[measured]])" if key != "variables"
+                             else "a fit study names its unknowns in [[parameters]], not "
+                             "[[variables]]", where)
+    variables = _variables(data.get(vkey), kind, base_mech, f"{where}: {vkey}", ev)
+    if kind == "fit":
+        from toggledyn.design.fit import fit_config
+
+        config = fit_config(data, base, variables, base_mech, simulation, ev, operation,
+                            where)
+    else:
+        config = _kind_config(kind, kind_table, variables, registry, base_mech, ev,
+                              f"{where}: [{_KIND_TABLE[kind]}]")
     if kind == "montecarlo":
         variables = variables + config.pop("drift_variables")
-    if kind in ("sweep", "sensitivity", "optimize") and not variables:
-        raise StudyError(f"a {kind} study needs at least one [[variables]] entry", where)
+    if kind in ("sweep", "sensitivity", "optimize", "fit") and not variables:
+        raise StudyError(f"a {kind} study needs at least one [[{vkey}]] entry", where)
     if kind == "montecarlo" and not variables:
         raise StudyError("a montecarlo study needs [[variables]] with distributions, or "
                          "[montecarlo.friction_growth] / [montecarlo.spring_relaxation]", where)
@@ -782,7 +803,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
 def _config_json(config: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in config.items():
-        if isinstance(v, tuple) and v and isinstance(v[0], Criterion):
+        if isinstance(v, tuple) and v and hasattr(v[0], "as_dict"):
             out[k] = [c.as_dict() for c in v]
         elif isinstance(v, tuple):
             out[k] = list(v)
@@ -1535,9 +1556,15 @@ def _mc_summary(sess: _Session, recs: Sequence[Record]) -> dict[str, Any]:
             "error_messages": sorted({r.error or "" for r in errors})[:10]}
 
 
+def _run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
+    from toggledyn.design.fit import run_fit
+
+    return run_fit(sess)
+
+
 _KINDS: dict[str, Callable[[_Session], tuple[list[Record], dict[str, Any]]]] = {
     "sweep": _run_sweep, "sensitivity": _run_sensitivity, "optimize": _run_optimize,
-    "minimum-energy": _run_minimum_energy, "montecarlo": _run_montecarlo}
+    "minimum-energy": _run_minimum_energy, "montecarlo": _run_montecarlo, "fit": _run_fit}
 
 _PARTIAL: dict[str, Callable[[_Session, Sequence[Record]], dict[str, Any]]] = {
     "sweep": lambda s, r: _sweep_summary(s, r), "montecarlo": _mc_summary}

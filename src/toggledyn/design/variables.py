@@ -242,3 +242,30 @@ def variant(mech: Mechanism, changes: Mapping[str, Any]) -> Mechanism:
         else:
             out = replace(out, forces=tuple(new if f is obj else f for f in out.forces))
     return out
+
+
+def set_in_file_data(data: dict[str, Any], path: str, value: float) -> None:
+    """Set the number at ``path`` to ``value`` (SI, written as a plain number) in a
+    parsed model file ``data`` (the dict ``tomllib`` returns), in place: the same
+    path grammar as :func:`get_value`, with named elements found in their table
+    (``[springs.drive]``) or in an array of tables by ``name`` (``[[operations]]``).
+    Raises :class:`ModelError` when the file does not spell the path."""
+    table, name, fld, sub, idx = _split(path)
+    where = "fitted model file"
+    try:
+        if table in ("gravity", "ground"):
+            holder = data[table] if table == "gravity" else data["ground"][name]
+            holder[idx if idx is not None else 1] = float(value)
+            return
+        group = data[table]
+        item = (next(x for x in group if x.get("name") == name) if isinstance(group, list)
+                else group[name])
+        if fld == "points":
+            item["points"][sub][idx] = float(value)
+        elif idx is not None:
+            item[fld][idx] = float(value)
+        else:
+            item[fld] = float(value)
+    except (KeyError, IndexError, TypeError, StopIteration):
+        raise ModelError(f"the model file does not spell {path!r} as a value of its own; "
+                         "it cannot be written back", where) from None

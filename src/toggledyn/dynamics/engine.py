@@ -55,47 +55,51 @@ def window_marks(mech: Mechanism, operation: str) -> tuple[tuple[str, float, int
 
 
 def build_tables(mech: Mechanism, operation: str, *, friction: str = "coupled",
-                 like: TabulatedOperation | None = None, span: float = 1.0
-                 ) -> TabulatedOperation:
+                 like: TabulatedOperation | None = None, span: float = 1.0,
+                 channels: tuple[str, ...] = ()) -> TabulatedOperation:
     """New tables of ``operation`` of ``mech`` with the breaker's window marks; ``like``
     a nearby geometry's tables to seed the branch (and to take unchanged assemblies'
     tables from), ``span`` a factor on the tabulated range (with as many more nodes:
-    the same spacing).  Raises ``TabulationError`` for a model the tables do not take."""
+    the same spacing), ``channels`` further channels to tabulate (besides the poles'
+    travels).  Raises ``TabulationError`` for a model the tables do not take."""
     from toggledyn.dynamics.tabulated import TabulatedOperation
 
     nodes = 1 + round(1200 * span)
     seed = like if like is not None and span == like.span else None
     return TabulatedOperation(mech, operation, friction=friction,
                               marks=window_marks(mech, operation), like=seed, span=span,
-                              nodes=nodes)
+                              nodes=nodes, channels=tuple(channels))
 
 
 def tables_key(mech: Mechanism, operation: str, friction: str,
-               text: str | None = None) -> tuple:
+               text: str | None = None, channels: tuple[str, ...] = ()) -> tuple:
     """What a model's tables depend on: its geometry and element topology
     (:func:`~toggledyn.dynamics.tabulated.geometry_key`), the operation, the friction
     scheme and the timed window marks — not the force laws, which each run sets.
-    ``text`` (a model file's text) adds the file to the key."""
+    ``text`` (a model file's text) adds the file to the key; ``channels`` the further
+    tabulated channels."""
     from toggledyn.dynamics.tabulated import geometry_key
 
     g = hashlib.sha256(repr(geometry_key(mech, operation)).encode()).hexdigest()
     t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
-    return (g, t, operation, friction, window_marks(mech, operation))
+    return (g, t, operation, friction, window_marks(mech, operation), tuple(channels))
 
 
 def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
-               text: str | None = None) -> TabulatedOperation:
+               text: str | None = None, channels: tuple[str, ...] = ()
+               ) -> TabulatedOperation:
     """The tabulated operation of ``mech`` (built once per process for each
-    :func:`tables_key`: designs that differ only in force laws share them).  Raises
+    :func:`tables_key`: designs that differ only in force laws share them), with the
+    further ``channels`` tabulated.  Raises
     ``TabulationError`` for a model the tables do not take (check
     :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
     from toggledyn.dynamics.tabulated import TabulationError
 
-    key = tables_key(mech, operation, friction, text)
+    key = tables_key(mech, operation, friction, text, tuple(channels))
     tab = _TABLES.get(key)
     if tab is None:
         try:
-            tab = build_tables(mech, operation, friction=friction)
+            tab = build_tables(mech, operation, friction=friction, channels=tuple(channels))
         except TabulationError as exc:  # remembered: a model refused once is refused fast
             tab = exc
         if len(_TABLES) >= 8:

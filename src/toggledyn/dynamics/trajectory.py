@@ -214,3 +214,74 @@ def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
                          "recorded_by": "exact", "integrator": "kernel-dopri5",
                          "table_nodes": len(tab.grids[0]), "steps": run.steps})
     return res
+
+
+#: the provider :func:`channels_at` declares: channel values from the tables' splines
+TABLE_PROVIDER = "table"
+
+
+def states_at(tab: TabulatedOperation, run: TabRun, t: np.ndarray) -> np.ndarray:
+    """The kernel's state y (shape ``(ny, len(t))``) at the times ``t`` (s) of a run that
+    kept its trajectory, from the Dormand–Prince continuous extension of its recorded
+    steps (the same pieces :func:`result_of` records from).  A time before the release
+    (t < 0) takes the start state, a time after the run's end its final state; at an
+    event's instant the state after the event is taken."""
+    if run.trajectory is None:
+        raise ValueError("the run kept no trajectory: run it with record > 0")
+    ts = np.atleast_1d(np.asarray(t, float))
+    out = np.empty((len(run.y_start), len(ts)))
+    out[:, :] = np.asarray(run.y_final, float)[:, None]
+    before = ts < 0.0
+    out[:, before] = np.asarray(run.y_start, float)[:, None]
+    pieces = _pieces(tab, run)
+    starts = np.array([pc.t0 for pc in pieces])
+    inside = ~before & (ts <= run.t_final)
+    # the last piece that starts at or before each time (after an event: the new one)
+    which = np.searchsorted(starts, ts, side="right") - 1
+    for j, pc in enumerate(pieces):
+        sel = np.flatnonzero(inside & (which == j))
+        if not sel.size:
+            continue
+        if pc.sol is None:
+            out[:, sel] = pc.y0[:, None]
+        else:
+            out[:, sel] = pc.sol(np.clip(ts[sel], pc.t0, pc.t1))
+    return out
+
+
+def channels_at(tab: TabulatedOperation, run: TabRun, names: list[str] | tuple[str, ...],
+                t: np.ndarray) -> np.ndarray:
+    """Channel values (SI: m or rad; shape ``(len(names), len(t))``) at the times ``t``
+    (s) of a kernel run that kept its trajectory, provider :data:`TABLE_PROVIDER`: each
+    assembly's coordinate from the dense output (:func:`states_at`), each channel from
+    the cubic spline the tables hold of it over its assembly's coordinate (the tables
+    reproduce the exact kinematics to about 1e-10 of each column's magnitude,
+    :func:`toggledyn.dynamics.tabulated.table_errors`).  ``names``: channels the tables
+    carry (``tab.channels``: the breaker's pole travels and the channels the tables
+    were built with), or ``"theta"`` (the first assembly's coordinate).  Costs
+    microseconds per sample instead of the exact provider's position solve."""
+    y = states_at(tab, run, t)
+    out = np.empty((len(names), y.shape[1]))
+    ints = tab._ints
+    coef = tab.model.coef
+    for r, name in enumerate(names):
+        if name == "theta":
+            out[r] = y[0]
+            continue
+        if name not in tab.channels:
+            raise KeyError(f"channel {name!r} is not tabulated; tabulated: "
+                           f"{', '.join(tab.channels) or 'none'}")
+        ci = tab.channels.index(name)
+        k = int(ints["ch_asm"][ci])
+        col = int(ints["ch_col"][ci])
+        nc = int(ints["tab_ncol"][k])
+        nint = int(ints["tab_nint"][k])
+        lo = float(tab.grids[k][0])
+        h = (float(tab.grids[k][-1]) - lo) / nint
+        th = y[k]
+        i = np.clip(np.floor((th - lo) / h).astype(np.int64), 0, nint - 1)
+        dx = th - (lo + i * h)
+        base = int(ints["tab_off"][k]) + i * 4 * nc + col
+        out[r] = ((coef[base] * dx + coef[base + nc]) * dx + coef[base + 2 * nc]) * dx \
+            + coef[base + 3 * nc]
+    return out
