@@ -252,4 +252,49 @@ def format_result(result: Any, max_rows: int = 40) -> list[str]:
         lines += _table(header, rows)
         for m in su.get("error_messages", [])[:3]:
             lines.append(f"error      {m}")
+    elif kind == "fit" and "parameters" in su:
+        lines += format_fit(result)
+    return lines
+
+
+def format_fit(result: Any) -> list[str]:
+    """The text summary of a fit study: the estimates with their standard errors and
+    intervals, the identifiability verdicts, the correlations and the residuals."""
+    su = result.summary
+    sc = su["scipy"]
+    lines = [f"fit        least squares (trust-region reflective): {sc['message']} "
+             f"({'converged' if su['converged'] else 'NOT converged'}; {su['evaluations']} "
+             f"designs, engine {su['engine']}, provider {', '.join(su['provider'])})"]
+    if su.get("global"):
+        g = su["global"]
+        lines.append(f"global     differential evolution: {g['nit']} generations, {g['nfev']} "
+                     f"designs, cost {_g(g['cost'], 4)}")
+    conf = round(100 * su["confidence"])
+    header = ["parameter", "start", "estimate", "stderr", f"{conf} % interval", "unit",
+              "verdict"]
+    rows = []
+    by_path = {v.path: v for v in result.study.variables}
+    for path, p in su["parameters"].items():
+        v = by_path[path]
+        rows.append([path, _g(v.display(p["start"])), _g(v.display(p["value"]), 8),
+                     _g(v.display(p["stderr"]), 3),
+                     f"[{_g(v.display(p['lower95']), 7)}, {_g(v.display(p['upper95']), 7)}]",
+                     p["unit"] or "-", p["verdict"]])
+    lines += _table(header, rows)
+    names = list(su["correlation"])
+    if len(names) > 1:
+        lines.append("correlation")
+        short = [f"[{i + 1}]" for i in range(len(names))]
+        rows = [[f"[{i + 1}] {a}", *(_g(su["correlation"][a][b], 3) for b in names)]
+                for i, a in enumerate(names)]
+        lines += _table(["", *short], rows)
+    for c in su["curves"]:
+        lines.append(f"curve      {c['name']} ({c['channel']}, {c['samples']} samples, "
+                     f"provider {c['provider']}{': ' + c['why'] if c['why'] else ''}): "
+                     f"RMS {_g(c['rms'], 4)}, max {_g(c['max_abs'], 4)} (SI)")
+    lines.append(f"residuals  RMS {_g(su['rms'], 4)}, max {_g(su['max_abs'], 4)} (SI); "
+                 f"cost {_g(su['start_cost'], 4)} at the start, {_g(su['cost'], 4)} fitted; "
+                 f"Jacobian rank {su['jacobian_rank']} of {len(names)}")
+    if su.get("fitted_model"):
+        lines.append(f"model      fitted model written to {su['fitted_model']}")
     return lines

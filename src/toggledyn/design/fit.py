@@ -71,7 +71,9 @@ class MeasuredSpec:
     kind for a pole travel; ``align`` ``"release"`` or an event name (kind or name of
     an event of the run) with its measured time ``event_time`` (s); ``weight`` the
     factor on the squared residuals; ``fixed`` this curve's own overrides (``set``);
-    ``offset``: compare from the first sample (both curves shifted to start at 0);
+    ``offset``: the curves may differ by a constant (an unknown zero of the
+    transducer), eliminated per design as the shift that fits best — the mean of
+    measured − simulated — which costs the fit one degree of freedom;
     ``provider``: ``"table"`` or ``"exact"``, ``why`` the reason for ``"exact"``.
     """
 
@@ -508,9 +510,8 @@ class _Motion:
             x = pole_travel(x, x_open=float(x[0]), x_start=float(x[0]),
                             kind=c.kind)  # type: ignore[arg-type]
         sim, meas = x[1:], c.values
-        if c.offset:
-            sim = sim - sim[0]
-            meas = meas - meas[0]
+        if c.offset:  # the constant shift between the curves that fits best
+            sim = sim + float(np.mean(meas - sim))
         return sim, meas
 
 
@@ -575,11 +576,13 @@ def fit_evaluator(study: Study) -> FitEvaluator:
 # =============================================================================== statistics
 def linearized_statistics(J: np.ndarray, r: np.ndarray, x: np.ndarray, *,
                           names: Sequence[str] | None = None, confidence: float = 0.95,
-                          corr_limit: float = 0.95, rse_limit: float = 0.5
-                          ) -> dict[str, Any]:
+                          corr_limit: float = 0.95, rse_limit: float = 0.5,
+                          nuisance: int = 0) -> dict[str, Any]:
     """Parameter statistics of a least-squares fit from the Jacobian ``J`` (m × p, of
     the residuals with respect to the parameters in SI) and the residuals ``r`` at the
-    optimum ``x``: residual variance s² = Σr²/(m − p), covariance s²(JᵀJ)⁻¹ (by the
+    optimum ``x``: residual variance s² = Σr²/(m − p − ``nuisance``; the nuisance
+    parameters eliminated inside the residuals, such as fitted offsets), covariance
+    s²(JᵀJ)⁻¹ (by the
     SVD; a Jacobian of lower rank than p has no covariance in its null space, reported
     as infinite standard errors), standard errors, intervals x ± t·se with Student's t
     at ``confidence`` and m − p degrees of freedom, the correlation matrix and per
@@ -589,7 +592,7 @@ def linearized_statistics(J: np.ndarray, r: np.ndarray, x: np.ndarray, *,
 
     m, p = J.shape
     names = list(names) if names is not None else [f"parameter {i}" for i in range(p)]
-    dof = max(m - p, 1)
+    dof = max(m - p - int(nuisance), 1)
     s2 = float(r @ r) / dof
     _, sv, Vt = np.linalg.svd(J, full_matrices=False)
     tol = max(m, p) * np.finfo(float).eps * (sv[0] if sv.size else 0.0)
@@ -742,6 +745,7 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
     x_opt = np.array([best.inputs[v.path] for v in vs])
     J = J_u / span  # ∂r/∂x, SI
     st = linearized_statistics(J, r_opt, x_opt, names=[v.path for v in vs],
+                               nuisance=sum(c.offset for c in curves),
                                confidence=cfg["confidence"],
                                corr_limit=cfg["corr_limit"], rse_limit=cfg["rse_limit"])
     at_bound = [bool(u_opt[j] <= 1e-9 or u_opt[j] >= 1 - 1e-9) for j in range(n)]
@@ -774,7 +778,8 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
             "model_channel": c.model_channel, "operation": c.operation, "align": c.align,
             "weight": c.weight, "provider": c.provider, "why": c.why, "samples": len(c.t),
             "t": c.t.tolist(), "measured": meas[i].tolist(), "fitted": sims[i].tolist(),
-            "rms": float(np.sqrt(np.mean(d * d))), "max_abs": float(np.max(np.abs(d)))})
+            "rms": float(np.sqrt(np.mean(d * d))), "max_abs": float(np.max(np.abs(d))),
+            "offset": c.offset})
     alld = np.concatenate(diffs)
     summary: dict[str, Any] = {
         "parameters": params, "correlation": corr,
@@ -793,8 +798,27 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
         "failed": sum(not r.ok for r in sess.order)}
     summary["profile"] = _profiles(records, resid, u_opt, st["se"] / span, cfg, vs, lo, span,
                                    J_u, r_opt)
+    summary["profile_evaluations"] = len(sess.order) - summary["evaluations"]
+    summary["evaluations"] = len(sess.order)
     summary["fitted_model"] = _write_model(study, best.inputs, cfg, summary)
     return list(sess.order), summary
+
+
+def fit_json(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``fit`` object of a fit study's JSON: per parameter ``value``, ``stderr``,
+    ``lower95``, ``upper95`` (SI; the interval at the study's confidence), ``unit`` (the
+    display unit), ``identifiable`` and ``verdict``; the ``correlation`` matrix (by
+    path), ``rms`` and ``max_abs`` of the residuals (SI), ``evaluations``,
+    ``converged``, and the engine and provider that computed the curves."""
+    keep = ("value", "stderr", "lower95", "upper95", "unit", "identifiable", "verdict",
+            "at_bound")
+    return {"parameters": {k: {f: p[f] for f in keep} for k, p in
+                           summary["parameters"].items()},
+            "correlation": summary["correlation"], "rms": summary["rms"],
+            "max_abs": summary["max_abs"], "evaluations": summary["evaluations"],
+            "converged": summary["converged"], "confidence": summary["confidence"],
+            "identifiable": summary["identifiable"], "engine": summary["engine"],
+            "provider": summary["provider"], "fitted_model": summary.get("fitted_model")}
 
 
 def _profiles(records: Any, resid: Any, u_opt: np.ndarray, se_u: np.ndarray,

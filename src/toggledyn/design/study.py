@@ -1080,7 +1080,7 @@ class StudyResult:
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (NaN and infinities as null)."""
         s = self.study
-        return _jsonable({
+        out = _jsonable({
             "study": s.name, "kind": s.kind, "model": s.model, "operation": s.operation,
             "definition_hash": s.definition_hash, "complete": self.complete,
             "designs_total": len(self.records), "evaluated": self.evaluated,
@@ -1091,6 +1091,11 @@ class StudyResult:
                           for n in s.evaluated_responses},
             "summary": self.summary,
             "designs": [r.as_dict() for r in self.records]})
+        if s.kind == "fit" and "parameters" in self.summary:
+            from toggledyn.design.fit import fit_json
+
+            out["fit"] = _jsonable(fit_json(self.summary))
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.as_dict(), indent=2)

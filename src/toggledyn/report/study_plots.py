@@ -7,6 +7,8 @@ imported only when plotting).
 * :func:`plot_histograms` — Monte Carlo distributions of responses;
 * :func:`plot_convergence` — objective and constraint violation over an optimization;
 * :func:`plot_bracket` — the evaluations of a minimum-energy search;
+* the fit study's plots (:mod:`toggledyn.report.fit_plots`): measured and fitted
+  curves with residuals, the correlation matrix, the cost around the optimum;
 * :func:`save_study_plots` — every plot of a result into a directory (files appear only
   when complete).
 
@@ -258,6 +260,13 @@ def save_study_plots(result: StudyResult, directory: str | Path) -> list[Path]:
         figs.append(("convergence", plot_convergence(result)))
     elif kind == "minimum-energy" and "evaluations" in s:
         figs.append(("bracket", plot_bracket(result)))
+    elif kind == "fit" and "parameters" in s:
+        from toggledyn.report.fit_plots import plot_correlation, plot_fit_curves, plot_profiles
+
+        figs.append(("fit", plot_fit_curves(result)))
+        figs.append(("correlation", plot_correlation(result)))
+        if s.get("profile"):
+            figs.append(("profile", plot_profiles(result)))
     out = []
     for tag, fig in figs:
         p = d / f"{safe_filename(result.study.name, 'study')}-{tag}.png"
