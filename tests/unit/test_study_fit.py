@@ -83,7 +83,8 @@ def test_noise_free_curve_recovers_the_parameters(tmp_path: Path) -> None:
     for path, true in TRUE.items():
         assert P[path]["value"] == pytest.approx(true, rel=1e-6), path
     assert res.summary["rms"] < 1e-9
-    assert res.summary["engine"] == "tabulated" and res.summary["provider"] == ["table"]
+    assert res.summary["engine"] == "tabulated"
+    assert res.summary["provider"] == ["table"]
 
 
 def test_noisy_curves_cover_the_truth_at_the_nominal_rate(tmp_path: Path) -> None:
@@ -158,9 +159,11 @@ def test_bounds_are_respected(tmp_path: Path) -> None:
                     workers=1, progress=False)
     P = res.summary["parameters"]
     assert P[K]["value"] == pytest.approx(0.55, abs=1e-9)
-    assert P[K]["at_bound"] and "bound" in P[K]["verdict"]
+    assert P[K]["at_bound"]
+    assert "bound" in P[K]["verdict"]
     for r in res.records:
-        assert 0.3 <= r.inputs[K] <= 0.55 and 0.3 <= r.inputs["@friction"] <= 2.0
+        assert 0.3 <= r.inputs[K] <= 0.55
+        assert 0.3 <= r.inputs["@friction"] <= 2.0
 
 
 def test_a_curve_outside_the_simulated_time_is_a_clear_error(tmp_path: Path) -> None:
@@ -170,7 +173,9 @@ def test_a_curve_outside_the_simulated_time_is_a_clear_error(tmp_path: Path) -> 
     with pytest.raises(StudyError) as exc:
         run_study(st, workers=1, progress=False)
     msg = str(exc.value)
-    assert "in_ms.csv" in msg and "does not overlap" in msg and "time unit" in msg
+    assert "in_ms.csv" in msg
+    assert "does not overlap" in msg
+    assert "time unit" in msg
 
 
 def test_two_curves_at_two_spring_charges_share_the_parameters(tmp_path: Path) -> None:
@@ -213,8 +218,12 @@ def test_linearized_statistics_match_linear_regression() -> None:
     np.testing.assert_allclose(out["upper"], x + tq * se, rtol=1e-12)
     # a duplicated column is rank-deficient: both flagged, infinite standard errors
     bad = linearized_statistics(np.c_[A[:, :2], A[:, 1]], r, np.array([1.0, 1.0, 1.0]))
-    assert bad["rank"] == 2 and np.isinf(bad["se"][1]) and np.isinf(bad["se"][2])
-    assert bad["reasons"][1] and bad["reasons"][2] and not bad["reasons"][0]
+    assert bad["rank"] == 2
+    assert np.isinf(bad["se"][1])
+    assert np.isinf(bad["se"][2])
+    assert bad["reasons"][1]
+    assert bad["reasons"][2]
+    assert not bad["reasons"][0]
 
 
 def test_json_text_and_fitted_model_file(tmp_path: Path, capsys: Any) -> None:
@@ -239,8 +248,10 @@ def test_json_text_and_fitted_model_file(tmp_path: Path, capsys: Any) -> None:
         assert p["value"] == pytest.approx(TRUE[path], rel=1e-5)
     assert fit["parameters"][K]["unit"] == "N*m/rad"
     assert fit["correlation"][K][K] == 1.0
-    assert fit["converged"] is True and fit["evaluations"] == out["designs_total"]
-    assert fit["rms"] < 1e-8 and fit["max_abs"] >= fit["rms"]
+    assert fit["converged"] is True
+    assert fit["evaluations"] == out["designs_total"]
+    assert fit["rms"] < 1e-8
+    assert fit["max_abs"] >= fit["rms"]
     model_file = Path(fit["fitted_model"])
     assert model_file == tmp_path / "clamp-fit-fitted.toml"
     fitted = td.model_from_dict(tomllib.loads(model_file.read_text(encoding="utf-8")))
@@ -253,7 +264,9 @@ def test_json_text_and_fitted_model_file(tmp_path: Path, capsys: Any) -> None:
     # the text summary: the table of estimates with their verdicts
     assert main(["study", str(tmp_path / "clamp-fit.toml"), "--quiet"]) == 0
     text = capsys.readouterr().out
-    assert "estimate" in text and "identifiable" in text and "Jacobian rank 2 of 2" in text
+    assert "estimate" in text
+    assert "identifiable" in text
+    assert "Jacobian rank 2 of 2" in text
 
 
 def test_bad_fit_input_names_the_key(tmp_path: Path) -> None:
@@ -277,7 +290,10 @@ def test_bad_fit_input_names_the_key(tmp_path: Path) -> None:
 def test_bundled_fit_study_loads() -> None:
     st = load_study(EXAMPLES / "studies" / "breaker-fit-closing.toml")
     (c,) = st.config["measured"]
-    assert st.kind == "fit" and c.provider == "table" and len(c.t) == 501
-    assert c.model_channel == "joint.guide1.coordinate" and c.kind == "closing"
+    assert st.kind == "fit"
+    assert c.provider == "table"
+    assert len(c.t) == 501
+    assert c.model_channel == "joint.guide1.coordinate"
+    assert c.kind == "closing"
     assert [v.path for v in st.variables] == ["@friction", "springs.closing.preload",
                                               "dampers.dashpot.damping"]

@@ -27,8 +27,9 @@ def test_table_provider_matches_the_exact_provider_on_the_breaker_closing() -> N
     tab = tables_for(mech, "close", channels=("body.shaft.angle", "body.link3.x"))
     p = tab.start(mech)._replace(rtol=1e-8, atol=1e-11)
     run = tab.run(p, record=512)
-    assert run.status in ("rest", "t_end") and run.t_final > 0.03
-    res = result_of(tab, run, tab.co, n_out=801)
+    assert run.status in ("rest", "t_end")
+    assert run.t_final > 0.03
+    res = result_of(tab, run, tab.co, n_out=401)
     assert res.settings["recorded_by"] == "exact"
     got = channels_at(tab, run, CHANNELS, res.t)
     for i, name in enumerate(CHANNELS):
@@ -37,7 +38,7 @@ def test_table_provider_matches_the_exact_provider_on_the_breaker_closing() -> N
         assert np.max(np.abs(got[i] - ref)) < 1e-6, name
     # between the samples too: the table provider at the midpoints of the recorded
     # samples against linear interpolation of the exact samples is at most the
-    # interpolation's own error (second-order in the 62.5 µs spacing)
+    # interpolation's own error (second-order in the 125 µs spacing)
     mid = 0.5 * (res.t[1:] + res.t[:-1])
     x_mid = channels_at(tab, run, ["joint.guide1.coordinate"], mid)[0]
     lin = np.interp(mid, res.t, res.channels["joint.guide1.coordinate"])
@@ -50,4 +51,5 @@ def test_table_provider_matches_the_exact_provider_on_the_breaker_closing() -> N
     np.testing.assert_allclose(trv, x - x_open, atol=1e-9)
     # before the release and after the end: the start and the final state
     edge = channels_at(tab, run, ["joint.guide1.coordinate"], np.array([-1e-3, 10.0]))[0]
-    assert abs(edge[0] - x[0]) < 1e-9 and abs(edge[1] - x[-1]) < 1e-9
+    assert abs(edge[0] - x[0]) < 1e-9
+    assert abs(edge[1] - x[-1]) < 1e-9

@@ -57,7 +57,7 @@ FIT_RTOL = 1e-8
 #: a residual standing in for a design whose simulation failed (× the curve's range)
 _PENALTY = 10.0
 #: records the kernel starts with when it keeps its trajectory (grown as needed)
-_RECORDS = 1024
+_RECORDS = 4096
 
 
 # =============================================================================== definitions
