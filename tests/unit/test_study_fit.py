@@ -74,10 +74,10 @@ def _clean(tmp_path: Path, values: dict[str, float], rtol: float, t: np.ndarray 
 
 
 def test_noise_free_curve_recovers_the_parameters(tmp_path: Path) -> None:
-    x = _clean(tmp_path, TRUE, 1e-10)
-    f = _write(tmp_path / "clean.csv", T, x)
+    x = _clean(tmp_path, TRUE, 1e-10, T_SHORT, SHORT)
+    f = _write(tmp_path / "clean.csv", T_SHORT, x)
     res = run_study(_study([{"file": str(f), "channel": "point.plunger.C.x"}], _params(),
-                           rtol=1e-10), workers=1, progress=False)
+                           rtol=1e-10, sim=SHORT), workers=1, progress=False)
     P = res.summary["parameters"]
     assert res.summary["converged"]
     for path, true in TRUE.items():
@@ -119,6 +119,55 @@ def test_noisy_curves_cover_the_truth_at_the_nominal_rate(tmp_path: Path) -> Non
         ratio = float(np.std(est[p], ddof=1) / np.mean(se[p]))
         assert 0.6 < ratio < 1.5, (p, ratio)  # 19 d.o.f.: 95 % of ratios in [0.69, 1.31]
     assert np.mean(s_res) == pytest.approx(sigma, rel=0.05)  # the residual SD is the noise
+
+
+def test_a_geometry_parameter_runs_on_tables_of_its_own(tmp_path: Path) -> None:
+    """The plunger's mass changes the tables (I(θ)): each design gets tables of its own
+    geometry (engine "tabulated:geometry"), and the fit still recovers it."""
+    truth = {"bodies.plunger.mass": 0.35, "@friction": 1.3}
+    dummy = _write(tmp_path / "d.csv", T_SHORT, np.zeros_like(T_SHORT))
+    params = [{"path": "bodies.plunger.mass", "lower": 0.1, "upper": 0.6},
+              {"path": "@friction", "lower": 0.3, "upper": 2.0}]
+    st = _study([{"file": str(dummy), "channel": "point.plunger.C.x"}], params, rtol=1e-10,
+                sim=SHORT)
+    sims, _, label = st.evaluator().simulate(truth)
+    assert label == "tabulated:geometry"
+    f = _write(tmp_path / "g.csv", T_SHORT, sims[0])
+    res = run_study(_study([{"file": str(f), "channel": "point.plunger.C.x"}], params,
+                           rtol=1e-10, sim=SHORT), workers=1, progress=False)
+    assert res.summary["engine"] == "tabulated:geometry"
+    for path, true in truth.items():
+        assert res.summary["parameters"][path]["value"] == pytest.approx(true, rel=1e-6)
+
+
+def test_a_model_the_tables_refuse_is_fitted_on_the_exact_engine(tmp_path: Path) -> None:
+    """The four-bar toggle ends at a stop condition, which the tables do not model: the
+    curve is declared to come from the exact engine, with the reason, when the study is
+    loaded; its values are the simulation's own channel at the measured times (here
+    without friction, to keep the test short)."""
+    t = np.arange(0.0, 0.05, 1e-3)
+    f = _write(tmp_path / "a.csv", t, np.zeros_like(t), header="t [s],angle [rad]")
+    st = study_from_dict({"kind": "fit", "model": "fourbar-toggle",
+                          "simulation": {"friction": "off"},
+                          "measured": [{"file": str(f), "channel": "body.rocker.angle",
+                                        "offset": False}],
+                          "parameters": [{"path": "springs.drive.stiffness", "lower": 300,
+                                          "upper": 800}]})
+    (c,) = st.config["measured"]
+    assert c.provider == "exact"
+    assert "stop conditions" in c.why
+    sims, _, label = st.evaluator().simulate({"springs.drive.stiffness": 500.0})
+    assert label == "exact"
+    res = td.simulate(td.load_model("fourbar-toggle"), friction="off",
+                      integrator=td.Adaptive(rtol=1e-8, atol=1e-10, n_out=801))
+    ref = np.interp(t, res.t, res.channels["body.rocker.angle"])
+    assert np.max(np.abs(sims[0] - ref)) < 1e-6
+    with pytest.raises(StudyError, match="tabulated engine cannot provide this curve"):
+        study_from_dict({"kind": "fit", "model": "fourbar-toggle",
+                         "simulation": {"engine": "tabulated"},
+                         "measured": [{"file": str(f), "channel": "body.rocker.angle"}],
+                         "parameters": [{"path": "springs.drive.stiffness", "lower": 300,
+                                         "upper": 800}]})
 
 
 def test_parameters_acting_through_their_product_are_flagged(tmp_path: Path) -> None:

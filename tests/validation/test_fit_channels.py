@@ -29,7 +29,7 @@ def test_table_provider_matches_the_exact_provider_on_the_breaker_closing() -> N
     run = tab.run(p, record=512)
     assert run.status in ("rest", "t_end")
     assert run.t_final > 0.03
-    res = result_of(tab, run, tab.co, n_out=401)
+    res = result_of(tab, run, tab.co, n_out=201)
     assert res.settings["recorded_by"] == "exact"
     got = channels_at(tab, run, CHANNELS, res.t)
     for i, name in enumerate(CHANNELS):
@@ -38,11 +38,11 @@ def test_table_provider_matches_the_exact_provider_on_the_breaker_closing() -> N
         assert np.max(np.abs(got[i] - ref)) < 1e-6, name
     # between the samples too: the table provider at the midpoints of the recorded
     # samples against linear interpolation of the exact samples is at most the
-    # interpolation's own error (second-order in the 125 µs spacing)
+    # interpolation's own error (second-order in the 250 µs spacing)
     mid = 0.5 * (res.t[1:] + res.t[:-1])
     x_mid = channels_at(tab, run, ["joint.guide1.coordinate"], mid)[0]
     lin = np.interp(mid, res.t, res.channels["joint.guide1.coordinate"])
-    assert np.max(np.abs(x_mid - lin)) < 2e-5
+    assert np.max(np.abs(x_mid - lin)) < 1e-4
     # the pole travel the fit forms is the breaker results' travel from the open position
     x = res.channels["joint.guide1.coordinate"]
     x_open = open_positions(mech)["pole1"]

@@ -110,7 +110,7 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
     span = tab.span if span is None else float(span)
     if gk == tab.key and span == tab.span:
         return tab
-    key = (id(tab), tab.op.name, tab.friction, tab.rtol, tab.marks and tuple(tab.marks),
+    key = (id(tab), tab.op.name, tab.friction, tab.rtol, tuple(tab.marks),
            span, hashlib.sha256(repr(gk).encode()).hexdigest())
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
