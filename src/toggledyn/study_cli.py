@@ -29,7 +29,7 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``study`` subcommand to ``subparsers`` (from ``add_subparsers()``)."""
     p = subparsers.add_parser(
         "study", help="run a design study (sweep, sensitivity, optimize, minimum-energy, "
-                      "montecarlo) defined in a TOML study file",
+                      "montecarlo, fit) defined in a TOML study file",
         description="Run the design study defined in STUDY (see docs/studies.md). Results "
                     "stream into an SQLite study file; rerunning the same command resumes.")
     p.add_argument("study", help="the study file (.toml)")
@@ -265,6 +265,9 @@ def format_fit(result: Any) -> list[str]:
     lines = [f"fit        least squares (trust-region reflective): {sc['message']} "
              f"({'converged' if su['converged'] else 'NOT converged'}; {su['evaluations']} "
              f"designs, engine {su['engine']}, provider {', '.join(su['provider'])})"]
+    if su.get("fallbacks"):
+        lines.append(f"fallback   {su['fallbacks']} designs ran on the exact engine (the "
+                     "tabulated run could not finish them)")
     if su.get("global"):
         g = su["global"]
         lines.append(f"global     differential evolution: {g['nit']} generations, {g['nfev']} "
@@ -279,7 +282,7 @@ def format_fit(result: Any) -> list[str]:
         rows.append([path, _g(v.display(p["start"])), _g(v.display(p["value"]), 8),
                      _g(v.display(p["stderr"]), 3),
                      f"[{_g(v.display(p['lower95']), 7)}, {_g(v.display(p['upper95']), 7)}]",
-                     p["unit"] or "-", p["verdict"]])
+                     p["display_unit"] or "-", p["verdict"]])
     lines += _table(header, rows)
     names = list(su["correlation"])
     if len(names) > 1:

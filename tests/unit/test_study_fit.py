@@ -277,14 +277,16 @@ def test_linearized_statistics_match_linear_regression() -> None:
 
 def test_json_text_and_fitted_model_file(tmp_path: Path, capsys: Any) -> None:
     """``toggledyn study FIT.toml --json``: the fit keys; the fitted model file loads and
-    carries the estimates (the friction factor expanded into every joint's mu)."""
+    carries the estimates (the friction factor expanded into every joint's mu); a rerun
+    resumes from the study file; the text summary and the HTML report."""
     from toggledyn.cli import main
 
-    x = _clean(tmp_path, TRUE, 1e-8)
-    _write(tmp_path / "clamp.csv", T * 1e3, x * 1e3, header="t [ms],travel [mm]")
+    x = _clean(tmp_path, TRUE, 1e-8, T_SHORT, SHORT)
+    _write(tmp_path / "clamp.csv", T_SHORT * 1e3, x * 1e3, header="t [ms],travel [mm]")
     (tmp_path / "clamp-fit.toml").write_text(
         'kind = "fit"\nmodel = "toggle-clamp"\n[simulation]\nengine = "tabulated"\n'
-        'rtol = 1e-8\n[[measured]]\nfile = "clamp.csv"\nchannel = "point.plunger.C.x"\n'
+        'rtol = 1e-8\nt_end = "80 ms"\n'
+        '[[measured]]\nfile = "clamp.csv"\nchannel = "point.plunger.C.x"\n'
         f'[[parameters]]\npath = "{K}"\nlower = 0.2\nupper = 1.0\n'
         '[[parameters]]\npath = "@friction"\nlower = 0.3\nupper = 2.0\n'
         '[fit]\nprofile_points = 3\n', encoding="utf-8")
@@ -311,8 +313,17 @@ def test_json_text_and_fitted_model_file(tmp_path: Path, capsys: Any) -> None:
         assert get_value(fitted, f"joints.{j.name}.mu") == pytest.approx(j.mu * factor,
                                                                           rel=1e-12)
     # the text summary: the table of estimates with their verdicts
-    assert main(["study", str(tmp_path / "clamp-fit.toml"), "--quiet"]) == 0
+    report = tmp_path / "fit.html"
+    assert main(["study", str(tmp_path / "clamp-fit.toml"), "--quiet", "--report",
+                 str(report), "--plot", str(tmp_path / "plots")]) == 0
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == [
+        "clamp-fit-correlation.png", "clamp-fit-fit.png", "clamp-fit-profile.png"]
     text = capsys.readouterr().out
+    # the rerun resumes from the study file: nothing is simulated again
+    assert f": 0 evaluated now, {out['designs_total']} from the study file" in text
+    html = report.read_text(encoding="utf-8")
+    assert "Measured and fitted" in html
+    assert "the fitted parameters" in html
     assert "estimate" in text
     assert "identifiable" in text
     assert "Jacobian rank 2 of 2" in text

@@ -38,6 +38,7 @@ import numpy as np
 
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism
+from toggledyn.model.units import SI_UNITS
 
 if TYPE_CHECKING:
     from toggledyn.design.study import Record, Study, Variable, _Session
@@ -213,11 +214,9 @@ def _measured(item: Any, k: int, base_dir: Path, mech: Mechanism,
         raise StudyError("expected the file name of a CSV curve (time, travel)", f"{where}.file")
     p = base_dir / f
     if not p.is_file():
-        from toggledyn.examples import example_path
+        from toggledyn.examples import bundled_curve
 
-        bundled = Path(example_path("fourbar-toggle")).parent / "curves" / f
-        if bundled.is_file():
-            p = bundled
+        p = bundled_curve(f) or p
     name = item.get("name", Path(f).stem)
     if not isinstance(name, str) or not name:
         raise StudyError("expected a text", f"{where}.name")
@@ -444,6 +443,7 @@ class FitEvaluator:
         for i, c in enumerate(self.curves):
             r = math.sqrt(c.weight) * (sims[i] - meas[i])
             out.update({f"{i}.{j}": float(v) for j, v in enumerate(r)})
+        out["fallback"] = 1.0 if "fallback" in label else 0.0  # kept with the design
         return out, label
 
     def _motion(self, mech: Mechanism, op: str, curves: Sequence[MeasuredSpec]) -> _Motion:
@@ -757,7 +757,8 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
         se = float(st["se"][j])
         params[v.path] = {
             "value": float(x_opt[j]), "stderr": se, "lower95": float(st["lower"][j]),
-            "upper95": float(st["upper"][j]), "unit": v.unit, "scale": v.scale,
+            "upper95": float(st["upper"][j]), "unit": SI_UNITS.get(v.dimension, ""),
+            "display_unit": v.unit, "scale": v.scale,
             "start": float(v.start),  # type: ignore[arg-type]
             "bounds": [float(lo[j]), float(hi[j])],
             "relative_stderr": se / abs(float(x_opt[j])) if x_opt[j] != 0 else math.inf,
@@ -794,6 +795,7 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
                   "optimality": float(res.optimality)},
         "global": de_summary, "identifiable": all(p["identifiable"] for p in params.values()),
         "engine": label, "provider": sorted({c.provider for c in curves}),
+        "fallbacks": sum(1 for r in sess.order if r.get("fallback") == 1.0),
         "curves": curve_rows, "history": history,
         "failed": sum(not r.ok for r in sess.order)}
     summary["profile"] = _profiles(records, resid, u_opt, st["se"] / span, cfg, vs, lo, span,
@@ -806,19 +808,21 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
 
 def fit_json(summary: Mapping[str, Any]) -> dict[str, Any]:
     """The ``fit`` object of a fit study's JSON: per parameter ``value``, ``stderr``,
-    ``lower95``, ``upper95`` (SI; the interval at the study's confidence), ``unit`` (the
-    display unit), ``identifiable`` and ``verdict``; the ``correlation`` matrix (by
-    path), ``rms`` and ``max_abs`` of the residuals (SI), ``evaluations``,
-    ``converged``, and the engine and provider that computed the curves."""
-    keep = ("value", "stderr", "lower95", "upper95", "unit", "identifiable", "verdict",
-            "at_bound")
+    ``lower95``, ``upper95`` (the interval at the study's confidence) in ``unit`` (SI),
+    ``display_unit`` (the study's ``unit``), ``identifiable`` and ``verdict``; the
+    ``correlation`` matrix (by path), ``rms`` and ``max_abs`` of the residuals (SI),
+    ``evaluations``, ``converged``, and the engine and provider that computed the
+    curves."""
+    keep = ("value", "stderr", "lower95", "upper95", "unit", "display_unit", "identifiable",
+            "verdict", "at_bound")
     return {"parameters": {k: {f: p[f] for f in keep} for k, p in
                            summary["parameters"].items()},
             "correlation": summary["correlation"], "rms": summary["rms"],
             "max_abs": summary["max_abs"], "evaluations": summary["evaluations"],
             "converged": summary["converged"], "confidence": summary["confidence"],
             "identifiable": summary["identifiable"], "engine": summary["engine"],
-            "provider": summary["provider"], "fitted_model": summary.get("fitted_model")}
+            "provider": summary["provider"], "fallbacks": summary.get("fallbacks", 0),
+            "fitted_model": summary.get("fitted_model")}
 
 
 def _profiles(records: Any, resid: Any, u_opt: np.ndarray, se_u: np.ndarray,

@@ -25,6 +25,12 @@ def example_path(name: str) -> Path:
     return p
 
 
+def bundled_curve(name: str) -> Path | None:
+    """The bundled measured curve ``name`` (``examples/curves/NAME``), or None."""
+    p = _dir() / "curves" / name
+    return p if name and "/" not in name and p.is_file() else None
+
+
 def resolve_model(source: str | Path) -> Path:
     """A model path: ``source`` itself if it is a file, else the bundled example named so."""
     p = Path(source)

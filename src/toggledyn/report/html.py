@@ -693,6 +693,23 @@ def _study_figures(result: StudyResult) -> list[tuple[str, dict[str, Any]]]:
                   mode="markers")], "layout": _layout(
                 f"{s.name}: least closing energy, bracket {su['factor_bracket']}",
                 f"closing-energy factor ({su.get('mode', '')})", "evaluation")}))
+    elif kind == "fit" and "curves" in su:
+        angles = {c.name: c.quantity == "angle" for c in s.config["measured"]}
+        for c in su["curves"]:
+            k, u = (180.0 / math.pi, "deg") if angles.get(c["name"]) else (1e3, "mm")
+            t = np.asarray(c["t"]) * 1e3
+            meas = np.asarray(c["measured"]) * k
+            fit = np.asarray(c["fitted"]) * k
+            figs.append((f"fit-{c['name']}", {"data": [
+                _line(t, meas, "measured", mode="markers", marker={"size": 3}),
+                _line(t, fit, "fitted", line={"width": 2}),
+                _line(t, fit - meas, "residual (fitted − measured)", mode="markers",
+                      marker={"size": 3, "color": "#c33"}, yaxis="y2")],
+                "layout": {**_layout(f"{s.name}: {c['name']} ({c['channel']}), RMS "
+                                     f"{c['rms'] * k:.3g} {u}", "t [ms] (measurement)",
+                                     f"{c['channel']} [{u}]"),
+                           "yaxis2": {"title": {"text": f"residual [{u}]"},
+                                      "overlaying": "y", "side": "right"}}}))
     return figs
 
 
@@ -703,6 +720,9 @@ def _best_design(result: StudyResult) -> tuple[str, dict[str, float]] | None:
     if result.study.kind == "minimum-energy" and "factor_bracket" in su:
         return "the least closing-energy factor that succeeds", {
             "@closing_energy": float(su["factor_bracket"][1])}
+    if result.study.kind == "fit" and "parameters" in su:
+        return "the fitted parameters", {k: float(p["value"])
+                                         for k, p in su["parameters"].items()}
     return None
 
 
@@ -723,7 +743,8 @@ def study_report_html(result: StudyResult, *, max_rows: int = 500) -> str:
     figs = _study_figures(result)
     if figs:
         page.h2({"sweep": "Responses", "sensitivity": "Tornado", "montecarlo": "Distributions",
-                 "optimize": "Convergence", "minimum-energy": "Bracket"}.get(s.kind, "Plots"))
+                 "optimize": "Convergence", "minimum-energy": "Bracket",
+                 "fit": "Measured and fitted"}.get(s.kind, "Plots"))
         for stem, fig in figs:
             page.plot(fig, stem, height=int(fig.get("height", 360)))
     page.h2("Designs")
