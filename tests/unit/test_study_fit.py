@@ -343,6 +343,8 @@ def test_bad_fit_input_names_the_key(tmp_path: Path) -> None:
         _study([{"file": str(f), "channel": ch, "align": "impact"}], _params())
     with pytest.raises(StudyError, match="a fit parameter needs lower and upper"):
         _study([{"file": str(f), "channel": ch}], [{"path": K}])
+    with pytest.raises(StudyError, match="is not a position"):
+        _study([{"file": str(f), "channel": "omega"}], _params())
     with pytest.raises(StudyError, match="unknown key"):
         _study([{"file": str(f), "channel": ch, "colour": "red"}], _params())
 

@@ -62,7 +62,7 @@ _RECORDS = 4096
 
 
 # =============================================================================== definitions
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MeasuredSpec:
     """One ``[[measured]]`` curve, checked (SI).
 
@@ -256,6 +256,11 @@ def _measured(item: Any, k: int, base_dir: Path, mech: Mechanism,
         parsed = parse_output(mech, model_channel, f"{w}.channel")
     except ModelError as exc:
         raise StudyError(str(exc).split(": ", 1)[-1], f"{w}.channel") from None
+    if parsed.kind == "omega" or (parsed.kind == "spring" and parsed.args[1] != "length"):
+        raise StudyError(f"{model_channel!r} is not a position: a measured curve is a travel "
+                         "(length or angle) — body.NAME.angle|x|y, point.BODY.P.x|y, "
+                         "joint.NAME.coordinate, spring.NAME.length, theta or pole:NAME",
+                         f"{w}.channel")
     quantity = item.get("quantity")
     if quantity is None:
         quantity = "length" if pole is not None else _quantity_of(mech, parsed)
@@ -560,7 +565,12 @@ class _ExactMotion(_Motion):
 
     def values(self, channel: str, t: np.ndarray) -> np.ndarray:
         res = self.res
-        y = res["theta"] if channel == "theta" else res.channels[channel]
+        try:
+            y = res[channel]
+        except KeyError:
+            raise ModelError(f"the simulation of operation {self.op} records no channel "
+                             f"{channel!r}; it records {', '.join(sorted(res.channels))}",
+                             "fit: channel") from None
         return np.interp(t, res.t, y)
 
 
