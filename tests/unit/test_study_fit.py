@@ -359,3 +359,28 @@ def test_bundled_fit_study_loads() -> None:
     assert c.kind == "closing"
     assert [v.path for v in st.variables] == ["@friction", "springs.closing.preload",
                                               "dampers.dashpot.damping"]
+
+
+def test_global_start_finds_the_basin(tmp_path: Path) -> None:
+    """From a start far off (the lower bounds), differential evolution over the bounds
+    first, then the local fit: the known values come back."""
+    x = _clean(tmp_path, TRUE, 1e-10, T_SHORT, SHORT)
+    f = _write(tmp_path / "g.csv", T_SHORT, x)
+    res = run_study(_study([{"file": str(f), "channel": "point.plunger.C.x"}],
+                           _params(**{K: 0.2, "@friction": 0.3}), rtol=1e-10, sim=SHORT,
+                           fit={"global": "differential_evolution", "popsize": 4,
+                                "maxiter": 2, "seed": 3}), workers=1, progress=False)
+    su = res.summary
+    assert su["global"] is not None
+    assert [h["stage"] for h in su["history"]][:2] == ["start", "global"]
+    for path, true in TRUE.items():
+        assert su["parameters"][path]["value"] == pytest.approx(true, rel=1e-6), path
+
+
+@pytest.mark.parametrize("name", ["vacuum-breaker", "toggle-clamp", "fourbar-toggle",
+                                  "slider-crank-toggle"])
+def test_model_writer_round_trips_the_bundled_models(name: str) -> None:
+    from toggledyn.model.writer import dumps_toml
+
+    data = tomllib.loads(td.example_path(name).read_text(encoding="utf-8"))
+    assert tomllib.loads(dumps_toml(data, "a header\nof two lines")) == data
