@@ -124,6 +124,10 @@ def fit_config(data: Mapping[str, Any], base_dir: Path, variables: Sequence[Vari
     the study's config (``docs/studies.md``, kind ``fit``)."""
     from toggledyn.design.study import StudyError, _choice, _float, _int, _keys
 
+    if data.get("responses"):
+        raise StudyError("a fit study computes the residuals against its [[measured]] curves, "
+                         "not responses; remove responses (or run a sweep at the fitted "
+                         "values)", f"{where}: responses")
     t = data.get("fit", {})
     w = f"{where}: [fit]"
     _keys(t, FIT_KEYS, w)
