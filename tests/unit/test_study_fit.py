@@ -384,3 +384,32 @@ def test_model_writer_round_trips_the_bundled_models(name: str) -> None:
 
     data = tomllib.loads(td.example_path(name).read_text(encoding="utf-8"))
     assert tomllib.loads(dumps_toml(data, "a header\nof two lines")) == data
+
+
+def test_fitted_model_of_a_grouped_element_is_written_out_in_full() -> None:
+    """The reference breaker's poles are one [groups.pole]: a fitted value of pole 1's
+    contact belongs to one instance, so the fitted file writes the groups out; it loads
+    to the same model with the fitted values (the friction factor in every joint)."""
+    from toggledyn.design.fit import fitted_model_text
+
+    st = study_from_dict({"kind": "fit", "model": "vacuum-breaker", "operation": "close",
+                          "measured": [{"file": "vacuum-breaker-close-travel.csv",
+                                        "channel": "pole:pole1"}],
+                          "parameters": [{"path": "contacts.fixed1.restitution",
+                                          "lower": 0.2, "upper": 0.9},
+                                         {"path": "@friction", "lower": 0.5, "upper": 2}]})
+    values = {"contacts.fixed1.restitution": 0.45, "@friction": 1.25}
+    summary = {"parameters": {p: {"value": v, "stderr": 0.01, "verdict": "identifiable"}
+                              for p, v in values.items()}, "rms": 2e-5, "max_abs": 6e-5}
+    text = fitted_model_text(st, values, summary)
+    assert "\n[groups" not in text
+    assert "written out" in text
+    fitted = td.model_from_dict(tomllib.loads(text))
+    base = td.load_model("vacuum-breaker")
+    assert get_value(fitted, "contacts.fixed1.restitution") == 0.45
+    assert get_value(fitted, "contacts.fixed2.restitution") == get_value(
+        base, "contacts.fixed2.restitution")
+    for j in base.joints:
+        assert get_value(fitted, f"joints.{j.name}.mu") == pytest.approx(1.25 * j.mu,
+                                                                          rel=1e-12)
+    assert [b.name for b in fitted.bodies] == [b.name for b in base.bodies]

@@ -958,7 +958,7 @@ def fitted_model_text(study: Study, inputs: Mapping[str, float],
     import tomllib
 
     from toggledyn.design.execute import apply_design
-    from toggledyn.design.variables import set_in_file_data
+    from toggledyn.design.variables import file_spells, set_in_file_data
     from toggledyn.model.writer import dumps_toml
 
     base = study.base_mechanism()
@@ -966,13 +966,18 @@ def fitted_model_text(study: Study, inputs: Mapping[str, float],
                           relaxation_mode=study.relaxation_mode,
                           closing_springs=study.closing_springs)
     data = tomllib.loads(study.model_text)
-    for path, value in changed_paths(base, fitted).items():
-        set_in_file_data(data, path, value)
-    for path, value in study.fixed.items():  # the study's [set] is part of the model fitted
-        if not path.startswith("@"):
-            set_in_file_data(data, path, value)
+    changes = {p: v for p, v in study.fixed.items() if not p.startswith("@")}
+    changes.update(changed_paths(base, fitted))  # the study's [set] is part of the model
     lines = [f"Fitted by toggledyn study {study.name} (kind fit) from model {study.model}.",
              "Changed values are plain SI numbers; the estimates (value ± standard error):"]
+    if "groups" in data and not all(file_spells(data, p) for p in changes):
+        from toggledyn.model.groups import expand_groups
+
+        data = expand_groups(data)[0]  # a value of a group's instance: written out in full
+        lines.insert(1, "The model's [groups] are written out: a fitted value belongs to "
+                        "one instance.")
+    for path, value in changes.items():
+        set_in_file_data(data, path, value)
     for path, p in summary["parameters"].items():
         lines.append(f"  {path} = {p['value']:.9g} ± {p['stderr']:.3g} (SI), "
                      f"{p['verdict']}")

@@ -244,28 +244,51 @@ def variant(mech: Mechanism, changes: Mapping[str, Any]) -> Mechanism:
     return out
 
 
+def _file_slot(data: dict[str, Any], path: str) -> tuple[Any, Any]:
+    """(container, key) of the number at ``path`` in a parsed model file; KeyError,
+    IndexError, TypeError or StopIteration when the file does not spell it."""
+    table, name, fld, sub, idx = _split(path)
+    if table in ("gravity", "ground"):
+        holder = data[table] if table == "gravity" else data["ground"][name]
+        i = idx if idx is not None else 1
+        holder[i]
+        return holder, i
+    group = data[table]
+    item = (next(x for x in group if x.get("name") == name) if isinstance(group, list)
+            else group[name])
+    if fld == "points":
+        holder = item["points"][sub]
+        holder[idx]
+        return holder, idx
+    if idx is not None:
+        holder = item[fld]
+        holder[idx]
+        return holder, idx
+    if not isinstance(item, dict) or fld is None:
+        raise KeyError(path)
+    return item, fld
+
+
+def file_spells(data: dict[str, Any], path: str) -> bool:
+    """Whether the parsed model file ``data`` holds the number at ``path`` as a value of
+    its own (not, e.g., made by a ``[groups.NAME]`` template)."""
+    try:
+        _file_slot(data, path)
+    except (KeyError, IndexError, TypeError, StopIteration):
+        return False
+    return True
+
+
 def set_in_file_data(data: dict[str, Any], path: str, value: float) -> None:
     """Set the number at ``path`` to ``value`` (SI, written as a plain number) in a
     parsed model file ``data`` (the dict ``tomllib`` returns), in place: the same
     path grammar as :func:`get_value`, with named elements found in their table
     (``[springs.drive]``) or in an array of tables by ``name`` (``[[operations]]``).
-    Raises :class:`ModelError` when the file does not spell the path."""
-    table, name, fld, sub, idx = _split(path)
-    where = "fitted model file"
+    Raises :class:`ModelError` when the file does not spell the path (see
+    :func:`file_spells`)."""
     try:
-        if table in ("gravity", "ground"):
-            holder = data[table] if table == "gravity" else data["ground"][name]
-            holder[idx if idx is not None else 1] = float(value)
-            return
-        group = data[table]
-        item = (next(x for x in group if x.get("name") == name) if isinstance(group, list)
-                else group[name])
-        if fld == "points":
-            item["points"][sub][idx] = float(value)
-        elif idx is not None:
-            item[fld][idx] = float(value)
-        else:
-            item[fld] = float(value)
+        holder, key = _file_slot(data, path)
     except (KeyError, IndexError, TypeError, StopIteration):
         raise ModelError(f"the model file does not spell {path!r} as a value of its own; "
-                         "it cannot be written back", where) from None
+                         "it cannot be written back", "fitted model file") from None
+    holder[key] = float(value)
