@@ -199,15 +199,7 @@ def _measured(item: Any, k: int, base_dir: Path, mech: Mechanism,
               simulation: Mapping[str, Any], ev: Mapping[str, Any], operation: str | None,
               where: str) -> MeasuredSpec:
     from toggledyn.design.execute import apply_design
-    from toggledyn.design.study import (
-        StudyError,
-        _bool,
-        _float,
-        _keys,
-        _nominal,
-        _quantity,
-        path_dimension,
-    )
+    from toggledyn.design.study import StudyError, _bool, _float, _keys, _quantity, set_values
     from toggledyn.dynamics.engine import refusal
     from toggledyn.measured import load_curve
     from toggledyn.model.channels import parse_output
@@ -309,18 +301,7 @@ def _measured(item: Any, k: int, base_dir: Path, mech: Mechanism,
         raise StudyError(f"the window [t_min, t_max] keeps {int(keep.sum())} of the "
                          f"{len(curve.t)} samples of {p.name} (measured from "
                          f"{curve.t[0]:.6g} s to {curve.t[-1]:.6g} s); widen it", w)
-    fixed_raw = item.get("set", {})
-    if not isinstance(fixed_raw, Mapping):
-        raise StudyError("expected a table of path = value", f"{w}.set")
-    fixed: dict[str, float] = {}
-    for path, v in fixed_raw.items():
-        ws = f"{w}.set.{path}"
-        _nominal(mech, path, ws)
-        try:
-            dim = path_dimension(mech, path)
-        except ModelError as exc:
-            raise StudyError(str(exc), ws) from None
-        fixed[path] = _quantity(v, dim, ws)
+    fixed = set_values(item.get("set", {}), mech, f"{w}.set")
     if fixed:
         try:
             apply_design(mech, fixed, closing_mode=ev["closing_mode"],
@@ -655,7 +636,7 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
     """The fit study's driver (``run_study`` dispatches here)."""
     from scipy import optimize as so
 
-    from toggledyn.design.study import StudyError, _round
+    from toggledyn.design.study import StudyError, _round, fd_pairs
 
     study = sess.study
     cfg = study.config
@@ -728,16 +709,7 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
 
     def jac(u: np.ndarray) -> np.ndarray:
         u = np.clip(np.asarray(u, float), 0.0, 1.0)
-        pairs: list[tuple[np.ndarray, np.ndarray]] = []
-        for j in range(n):
-            e = np.zeros(n)
-            e[j] = h
-            if central and u[j] - h >= 0.0 and u[j] + h <= 1.0:
-                pairs.append((u - e, u + e))
-            elif u[j] + h <= 1.0:
-                pairs.append((u, u + e))
-            else:
-                pairs.append((u - e, u))
+        pairs = fd_pairs(u, h, central)
         recs = records([p for pair in pairs for p in pair])
         J = np.empty((m, n))
         for j, (a, b) in enumerate(pairs):

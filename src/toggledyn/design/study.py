@@ -475,6 +475,41 @@ def _criteria(raw: Any, registry: Mapping[str, tuple[str, str]], where: str,
     return tuple(out)
 
 
+def set_values(raw: Any, mech: Mechanism, where: str) -> dict[str, float]:
+    """A ``set`` table (model path = value, with units) in SI, every path and unit
+    checked against ``mech``; errors name ``where`` and the path."""
+    if not isinstance(raw, Mapping):
+        raise StudyError("expected a table of path = value", where)
+    fixed: dict[str, float] = {}
+    for path, v in raw.items():
+        w = f"{where}.{shown(path)[1:-1]}"
+        _nominal(mech, path, w)
+        try:
+            dim = path_dimension(mech, path)
+        except ModelError as exc:
+            raise StudyError(str(exc), w) from None
+        fixed[path] = _quantity(v, dim, w)
+    return fixed
+
+
+def fd_pairs(u: np.ndarray, h: float, central: bool) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The finite-difference stencil in the unit box: per coordinate j the pair of
+    points whose difference in j gives the derivative — central (u ± h) where both lie
+    inside [0, 1], else one-sided inwards."""
+    n = len(u)
+    pairs: list[tuple[np.ndarray, np.ndarray]] = []
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h
+        if central and u[j] - h >= 0.0 and u[j] + h <= 1.0:
+            pairs.append((u - e, u + e))
+        elif u[j] + h <= 1.0:
+            pairs.append((u, u + e))
+        else:
+            pairs.append((u - e, u))
+    return pairs
+
+
 def _check_response(name: Any, registry: Mapping[str, tuple[str, str]], where: str) -> None:
     if not isinstance(name, str) or name not in registry:
         raise StudyError(f"unknown response {shown(name)}; known: {', '.join(registry)}",
@@ -731,18 +766,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
                                             f"{where}: montecarlo.spring_relaxation.mode")
 
     # fixed overrides
-    fixed_raw = data.get("set", {})
-    if not isinstance(fixed_raw, Mapping):
-        raise StudyError("expected a table of path = value", f"{where}: [set]")
-    fixed: dict[str, float] = {}
-    for path, v in fixed_raw.items():
-        w = f"{where}: set.{shown(path)[1:-1]}"
-        _nominal(model, path, w)
-        try:
-            dim = path_dimension(model, path)
-        except ModelError as exc:
-            raise StudyError(str(exc), w) from None
-        fixed[path] = _quantity(v, dim, w)
+    fixed = set_values(data.get("set", {}), model, f"{where}: set")
     if fixed:
         _check_variant(model, fixed, f"{where}: [set]", ev)
     from toggledyn.design.execute import apply_design
@@ -1336,16 +1360,7 @@ def _run_optimize(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
         """Finite-difference gradients of the objective and the constraint margins, all
         perturbed designs evaluated as one batch (central where the bounds allow)."""
         u = np.clip(np.asarray(u, float), 0.0, 1.0)
-        pairs: list[tuple[np.ndarray, np.ndarray]] = []
-        for j in range(n):
-            e = np.zeros(n)
-            e[j] = h
-            if central and u[j] - h >= 0.0 and u[j] + h <= 1.0:
-                pairs.append((u - e, u + e))
-            elif u[j] + h <= 1.0:
-                pairs.append((u, u + e))
-            else:
-                pairs.append((u - e, u))
+        pairs = fd_pairs(u, h, central)
         recs = records([u, *(p for pair in pairs for p in pair)])
         g_len = len(margins(recs[0]))
         df = np.zeros(n)
