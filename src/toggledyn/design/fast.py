@@ -155,8 +155,11 @@ def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
             impacts[name] = impacts.get(name, 0.0) + v
     contacts = {c.name: float(y[2 * n + 1 + i]) for i, c in enumerate(tab.c_list)}
     roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
-    return Ledger(released, float(sum(s["kinetic"].values())), dict(e["kinetic"]), friction,
-                  impacts, float(y[2 * n]), roles, contacts)
+    potential = float(np.sum(s["e_pot"]) + np.sum(s["r_pot"]) + np.sum(s["c_pot"])
+                      + np.sum(s["vg"]))
+    kinetic = float(sum(s["kinetic"].values()))
+    return Ledger(released, kinetic, dict(e["kinetic"]), friction, impacts, float(y[2 * n]),
+                  roles, contacts, held=abs(potential) + kinetic)
 
 
 class KernelView:
