@@ -262,3 +262,36 @@ def test_sigterm_ends_the_study_workers(tmp_path: Path) -> None:
         rows = list(st.rows())
     assert len(rows) < 400
     assert all(r.status == "ok" and r.responses["t_final_s"] > 0 for r in rows)
+
+
+def test_engine_labels_are_stored_and_a_version_1_file_is_upgraded(tmp_path: Path) -> None:
+    import sqlite3
+
+    from toggledyn.design.store import STORE_SCHEMA_VERSION, Row, StudyStore
+
+    path = tmp_path / "s.sqlite"
+    with StudyStore(path, "h1", {"kind": "sweep"}) as st:
+        st.put(Row("a", 0, {"x": 1.0}, {"y": 2.0}, "ok", engine="tabulated:geometry"))
+    with StudyStore(path, "h1", {"kind": "sweep"}) as st:
+        assert st.get("a").engine == "tabulated:geometry"
+    # a file written by schema version 1 (no engine column) opens, upgraded in place
+    old = tmp_path / "v1.sqlite"
+    db = sqlite3.connect(old)
+    with db:
+        db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT)")
+        db.execute("CREATE TABLE designs (seq INTEGER PRIMARY KEY AUTOINCREMENT, key TEXT "
+                   "UNIQUE NOT NULL, idx INTEGER, inputs TEXT NOT NULL, responses TEXT, "
+                   "status TEXT NOT NULL, error TEXT, elapsed_s REAL, finished_utc TEXT)")
+        db.executemany("INSERT INTO meta VALUES (?, ?)",
+                       [("schema_version", "1"), ("definition_hash", "h1"), ("kind", "sweep")])
+        db.execute("INSERT INTO designs (key, idx, inputs, responses, status) VALUES "
+                   "('a', 0, '{\"x\": 1.0}', '{\"y\": 2.0}', 'ok')")
+    db.close()
+    with StudyStore(old, "h1", {"kind": "sweep"}) as st:
+        row = st.get("a")
+        assert row is not None
+        assert row.responses == {"y": 2.0}
+        assert row.engine == ""
+        assert st.meta()["schema_version"] == str(STORE_SCHEMA_VERSION)
+        st.put(Row("b", 1, {"x": 2.0}, {"y": 3.0}, "ok", engine="exact"))
+        assert st.get("b").engine == "exact"

@@ -12,6 +12,7 @@ and the convergence of the difference with the tolerance.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -241,3 +242,24 @@ def test_peak_reaction_and_latch_load_agree(mech: td.Mechanism) -> None:
     fast = tabulated_responses(mech, "close", ["peak_reaction_N", "latch_load_N"], {})
     assert fast is not None
     assert fast["latch_load_N"] == run.latch_loads["latch"]
+
+
+def test_a_study_records_the_engine_of_every_design(tmp_path: Path) -> None:
+    """Each design's engine goes into its record and the study file, and the result
+    counts them."""
+    from toggledyn.design.store import StudyStore
+    from toggledyn.design.study import run_study, study_from_dict
+
+    study = study_from_dict({
+        "kind": "sweep", "model": "vacuum-breaker", "operation": "close",
+        "responses": ["closing_time_s"], "simulation": {"t_end": 0.019},
+        "variables": [{"path": "springs.closing.preload", "values": [1050.0, 1100.0]}]})
+    store = tmp_path / "s.sqlite"
+    res = run_study(study, workers=1, store=store)
+    assert res.engines == {"tabulated": 2}
+    assert [r.engine for r in res.records] == ["tabulated", "tabulated"]
+    with StudyStore(store, study.definition_hash, {}) as st:
+        assert {row.engine for row in st.rows()} == {"tabulated"}
+    again = run_study(study, workers=1, store=store)  # reused from the file, labels too
+    assert again.reused == 2
+    assert again.engines == {"tabulated": 2}

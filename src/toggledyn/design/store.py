@@ -12,7 +12,8 @@ process on the same study file is refused instead of computing every design agai
 A corrupt row or metadata value, a full disk or a damaged database raise
 :class:`StoreError` naming the file (and the row); what was stored before stays.
 
-Schema (``schema_version`` 1; documented in ``docs/studies.md``)::
+Schema (``schema_version`` 2; documented in ``docs/studies.md``; a version-1 file is
+upgraded in place on opening: its designs get an empty engine label)::
 
     meta(key TEXT PRIMARY KEY, value TEXT)
         schema_version, definition_hash, definition (JSON), kind, created_utc,
@@ -25,7 +26,8 @@ Schema (``schema_version`` 1; documented in ``docs/studies.md``)::
             status TEXT NOT NULL,                   -- 'ok' or 'failed'
             error TEXT,                             -- message of a failed design
             elapsed_s REAL,                         -- simulation time of the design
-            finished_utc TEXT)
+            finished_utc TEXT,
+            engine TEXT)                            -- the engine that computed it
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from typing import Any
 
 from toggledyn.errors import ToggledynError
 
-STORE_SCHEMA_VERSION = 1
+STORE_SCHEMA_VERSION = 2
 
 
 class StoreError(ToggledynError, ValueError):
@@ -63,6 +65,7 @@ class Row:
     elapsed_s: float = 0.0
     seq: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    engine: str = ""  # the engine that computed the design ("" when not recorded)
 
 
 def _dumps(d: Mapping[str, float]) -> str:
@@ -169,6 +172,17 @@ class StudyStore:
                     f"{self.path}: corrupt metadata: schema_version is "
                     f"{str(meta.get('schema_version'))[:40]!r}, not a number; use --restart "
                     "to discard the file's results, or another --store path") from None
+            if ver == 1 and "designs" in tables:  # version 1: no engine column yet
+                try:
+                    with db:
+                        db.execute("ALTER TABLE designs ADD COLUMN engine TEXT")
+                        db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'",
+                                   (str(STORE_SCHEMA_VERSION),))
+                except (sqlite3.DatabaseError, OSError) as exc:
+                    raise StoreError(f"{self.path}: cannot upgrade the study file from schema "
+                                     f"version 1 ({exc}); use --restart or another --store "
+                                     "path") from None
+                ver = STORE_SCHEMA_VERSION
             if ver != STORE_SCHEMA_VERSION:
                 raise StoreError(f"{self.path}: study-file schema version {ver}, this toggledyn "
                                  f"reads version {STORE_SCHEMA_VERSION}; use --restart or "
@@ -190,7 +204,7 @@ class StudyStore:
                     "CREATE TABLE IF NOT EXISTS designs ("
                     "seq INTEGER PRIMARY KEY AUTOINCREMENT, key TEXT UNIQUE NOT NULL, "
                     "idx INTEGER, inputs TEXT NOT NULL, responses TEXT, status TEXT NOT NULL, "
-                    "error TEXT, elapsed_s REAL, finished_utc TEXT)")
+                    "error TEXT, elapsed_s REAL, finished_utc TEXT, engine TEXT)")
                 db.executemany("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", [
                     ("schema_version", str(STORE_SCHEMA_VERSION)),
                     ("definition_hash", definition_hash),
@@ -233,14 +247,14 @@ class StudyStore:
                              f"{key}; the designs stored are kept: rerun to finish") from None
 
     def _row(self, r: tuple[Any, ...]) -> Row:
-        seq, key, idx, inputs, responses, status, error, elapsed = r
+        seq, key, idx, inputs, responses, status, error, elapsed, engine = r
         try:
             if status not in ("ok", "failed"):
                 raise ValueError(f"status is {str(status)[:20]!r}, not 'ok' or 'failed'")
             if idx is not None and not isinstance(idx, int):
                 raise ValueError(f"idx is {str(idx)[:20]!r}, not an integer")
             return Row(key, idx, _loads(inputs), _loads(responses), status, error,
-                       float(elapsed or 0.0), int(seq))
+                       float(elapsed or 0.0), int(seq), engine=str(engine or ""))
         except (ValueError, TypeError) as exc:  # json.JSONDecodeError is a ValueError
             raise StoreError(
                 f"{self.path}: row {seq} (design key {str(key)[:16]}) is corrupt: {exc}; "
@@ -255,7 +269,7 @@ class StudyStore:
             raise StoreError(f"{self.path}: cannot read the study file ({exc}); use "
                              "--restart or another --store path") from None
 
-    _COLS = "seq, key, idx, inputs, responses, status, error, elapsed_s"
+    _COLS = "seq, key, idx, inputs, responses, status, error, elapsed_s, engine"
 
     def get(self, key: str) -> Row | None:
         """The finished design ``key``, or None."""
@@ -286,12 +300,13 @@ class StudyStore:
         designs stored before are kept, and a rerun computes only the rest."""
         now = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         data = [(r.key, r.idx, _dumps(r.inputs), _dumps(r.responses), r.status, r.error,
-                 r.elapsed_s, now) for r in rows]
+                 r.elapsed_s, now, r.engine or None) for r in rows]
         try:
             with self._db:
                 self._db.executemany(
                     "INSERT OR REPLACE INTO designs (key, idx, inputs, responses, status, "
-                    "error, elapsed_s, finished_utc) VALUES (?, ?, ?, ?, ?, ?, ?, ?)", data)
+                    "error, elapsed_s, finished_utc, engine) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    data)
         except (sqlite3.DatabaseError, OSError) as exc:
             kept = self._count_or_none()
             what = ("the disk is full" if _full(exc) else "the study file cannot be written")

@@ -964,6 +964,7 @@ class Record:
     error: str | None = None
     elapsed_s: float = 0.0
     reused: bool = False
+    engine: str = ""  # the engine that computed it (execute.Outcome.engine)
 
     @property
     def ok(self) -> bool:
@@ -976,7 +977,7 @@ class Record:
     def as_dict(self) -> dict[str, Any]:
         return {"index": self.index, "key": self.key, "inputs": dict(self.inputs),
                 "responses": dict(self.responses), "status": self.status,
-                "error": self.error, "elapsed_s": self.elapsed_s}
+                "error": self.error, "elapsed_s": self.elapsed_s, "engine": self.engine}
 
 
 def _round(x: float) -> float:
@@ -1038,7 +1039,8 @@ class _Session:
             row = stored.get(k)
             if row is not None:
                 self._remember(Record(self._index(idx), k, row.inputs or d, row.responses,
-                                      row.status, row.error, row.elapsed_s, reused=True))
+                                      row.status, row.error, row.elapsed_s, reused=True,
+                                      engine=row.engine))
                 self.reused += 1
                 if self._bar is not None:
                     self._bar.update(1)
@@ -1054,9 +1056,9 @@ class _Session:
             for o in outcomes:
                 idx, d = pending[o.key]
                 rec = Record(self._index(idx), o.key, d, o.responses, o.status, o.error,
-                             o.elapsed_s)
+                             o.elapsed_s, engine=o.engine)
                 rows.append(Row(o.key, rec.index, d, o.responses, o.status, o.error,
-                                o.elapsed_s))
+                                o.elapsed_s, engine=o.engine))
                 self._remember(rec)
                 self.evaluated += 1
             if self.store is not None:
@@ -1101,6 +1103,16 @@ class StudyResult:
         """Designs whose evaluation raised an error."""
         return [r for r in self.records if not r.ok]
 
+    @property
+    def engines(self) -> dict[str, int]:
+        """How many designs each engine computed (its label → count; designs whose
+        evaluator names no engine are not counted)."""
+        out: dict[str, int] = {}
+        for r in self.records:
+            if r.engine:
+                out[r.engine] = out.get(r.engine, 0) + 1
+        return dict(sorted(out.items()))
+
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (NaN and infinities as null)."""
         s = self.study
@@ -1113,7 +1125,7 @@ class StudyResult:
             "variables": [v.as_dict() for v in s.variables],
             "responses": {n: {"unit": s.registry[n][0], "description": s.registry[n][1]}
                           for n in s.evaluated_responses},
-            "summary": self.summary,
+            "summary": self.summary, "engines": self.engines,
             "designs": [r.as_dict() for r in self.records]})
         if s.kind == "fit" and "parameters" in self.summary:
             from toggledyn.design.fit import fit_json
