@@ -236,6 +236,10 @@ def format_result(result: Any, max_rows: int = 40) -> list[str]:
             lines.append("warning    an evaluation contradicted fail-below / succeed-above: "
                          "the bracket is the lowest transition seen")
         lines.append(f"searched   {len(su['evaluations'])} designs")
+    elif kind == "reliability-design" and "optimum" in su:
+        from toggledyn.design.reliability_study import summary_lines
+
+        lines += summary_lines(result)
     elif kind == "montecarlo" and "p_fail" in su:
         ci = su["ci"]
         lines.append(f"success    {' and '.join(su['success'])}")

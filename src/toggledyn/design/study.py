@@ -48,11 +48,13 @@ from toggledyn.model.units import (
 )
 
 SCHEMA_VERSION = 1
-KINDS = ("sweep", "sensitivity", "optimize", "minimum-energy", "montecarlo")
+KINDS = ("sweep", "sensitivity", "optimize", "minimum-energy", "montecarlo",
+         "reliability-design")
 
 #: the table of settings each kind reads (at most one per study)
 _KIND_TABLE = {"sweep": "sampling", "sensitivity": "sensitivity", "optimize": "optimize",
-               "minimum-energy": "minimum_energy", "montecarlo": "montecarlo"}
+               "minimum-energy": "minimum_energy", "montecarlo": "montecarlo",
+               "reliability-design": "reliability_design"}
 _TOP_KEYS = {"schema_version", "kind", "name", "description", "model", "operation",
              "responses", "variables", "set", "simulation", "closing", *_KIND_TABLE.values()}
 _VAR_KEYS = {
@@ -61,6 +63,7 @@ _VAR_KEYS = {
     "optimize": {"path", "lower", "upper", "start", "unit"},
     "montecarlo": {"path", "distribution", "mean", "sd", "lower", "upper", "nominal",
                    "tolerance", "shape", "sigmas", "unit"},
+    "reliability-design": {"path", "lower", "upper", "unit"},
 }
 _DIST_KEYS = _VAR_KEYS["montecarlo"] - {"path"}
 #: plausible [simulation] settings: (lowest, highest, unit); beyond them a study would
@@ -251,6 +254,8 @@ class Study:
                 extra.append("closing_spring_energy_J")
         elif self.kind == "montecarlo":
             extra = [*(c.response for c in cfg["success"]), *cfg["histograms"]]
+        elif self.kind == "reliability-design":
+            extra = [*(c.response for c in cfg["success"]), cfg["objective"]]
         for n in extra:
             if n not in names:
                 names.append(n)
@@ -560,7 +565,7 @@ def _variables(raw: Any, kind: str, mech: Mechanism, where: str,
         def q(key: str, _t: Mapping[str, Any] = t, _w: str = w, _d: str = dim) -> float:
             return _quantity(_t[key], _d, f"{_w}.{key}")
 
-        if kind in ("sweep", "optimize"):
+        if kind in ("sweep", "optimize", "reliability-design"):
             if "lower" in t:
                 kw["lower"] = q("lower")
             if "upper" in t:
@@ -583,6 +588,8 @@ def _variables(raw: Any, kind: str, mech: Mechanism, where: str,
                 raise StudyError("a sweep variable needs lower and upper (and n), or values", w)
             if "n" in t:
                 kw["n"] = _int(t["n"], f"{w}.n", 2)
+        elif kind == "reliability-design" and "lower" not in kw:
+            raise StudyError("the design variable needs lower and upper bounds", w)
         elif kind == "optimize":
             if "lower" not in kw:
                 raise StudyError("an optimization variable needs lower and upper bounds", w)
@@ -716,11 +723,12 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
         if "mode" in kind_table:
             ev["closing_mode"] = _choice(kind_table["mode"], _CLOSING_MODES,
                                          f"{where}: minimum_energy.mode")
-    if kind == "montecarlo" and isinstance(kind_table, Mapping):
+    if kind in ("montecarlo", "reliability-design") and isinstance(kind_table, Mapping):
         rel = kind_table.get("spring_relaxation")
         if isinstance(rel, Mapping) and "mode" in rel:
-            ev["relaxation_mode"] = _choice(rel["mode"], _CLOSING_MODES,
-                                            f"{where}: montecarlo.spring_relaxation.mode")
+            ev["relaxation_mode"] = _choice(
+                rel["mode"], _CLOSING_MODES,
+                f"{where}: {_KIND_TABLE[kind]}.spring_relaxation.mode")
 
     # fixed overrides
     fixed_raw = data.get("set", {})
@@ -748,7 +756,7 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
                           f"{where}: [{_KIND_TABLE[kind]}]")
     if kind == "montecarlo":
         variables = variables + config.pop("drift_variables")
-    if kind in ("sweep", "sensitivity", "optimize") and not variables:
+    if kind in ("sweep", "sensitivity", "optimize", "reliability-design") and not variables:
         raise StudyError(f"a {kind} study needs at least one [[variables]] entry", where)
     if kind == "montecarlo" and not variables:
         raise StudyError("a montecarlo study needs [[variables]] with distributions, or "
@@ -780,6 +788,10 @@ def study_from_dict(data: Mapping[str, Any], *, base_dir: str | Path | None = No
 
 
 def _config_json(config: Mapping[str, Any]) -> dict[str, Any]:
+    if "inputs" in config and "target" in config:  # reliability-design
+        from toggledyn.design.reliability_study import config_json
+
+        return config_json(config)
     out: dict[str, Any] = {}
     for k, v in config.items():
         if isinstance(v, tuple) and v and isinstance(v[0], Criterion):
@@ -873,6 +885,10 @@ def _kind_config(kind: str, t: Any, variables: list[Variable],
         return {"lower": lo, "upper": hi, "tol": tol, "success": success,
                 "points_per_round": _int(t.get("points_per_round", 1),
                                          f"{where}.points_per_round")}
+    if kind == "reliability-design":
+        from toggledyn.design.reliability_study import reliability_config
+
+        return reliability_config(t, variables, registry, mech, ev, where)
     # montecarlo
     _keys(t, {"n", "seed", "confidence", "success", "histograms", "errors", "ci",
               "friction_growth", "spring_relaxation"}, where, ("n",))
@@ -1537,7 +1553,14 @@ def _mc_summary(sess: _Session, recs: Sequence[Record]) -> dict[str, Any]:
 
 _KINDS: dict[str, Callable[[_Session], tuple[list[Record], dict[str, Any]]]] = {
     "sweep": _run_sweep, "sensitivity": _run_sensitivity, "optimize": _run_optimize,
-    "minimum-energy": _run_minimum_energy, "montecarlo": _run_montecarlo}
+    "minimum-energy": _run_minimum_energy, "montecarlo": _run_montecarlo,
+    "reliability-design": lambda sess: _run_reliability(sess)}
+
+
+def _run_reliability(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
+    from toggledyn.design.reliability_study import run_reliability
+
+    return run_reliability(sess)
 
 _PARTIAL: dict[str, Callable[[_Session, Sequence[Record]], dict[str, Any]]] = {
     "sweep": lambda s, r: _sweep_summary(s, r), "montecarlo": _mc_summary}

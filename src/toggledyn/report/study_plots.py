@@ -7,6 +7,11 @@ imported only when plotting).
 * :func:`plot_histograms` — Monte Carlo distributions of responses;
 * :func:`plot_convergence` — objective and constraint violation over an optimization;
 * :func:`plot_bracket` — the evaluations of a minimum-energy search;
+* :func:`plot_margin_curve` — a reliability design's probability of failure against
+  the objective (closing energy) and the design value, with its bounds, the target and
+  the optimum;
+* :func:`plot_design_point` — the importance-sampling draws and the design point in
+  the two most important inputs (their own units), and every input's importance;
 * :func:`save_study_plots` — every plot of a result into a directory (files appear only
   when complete).
 
@@ -238,6 +243,112 @@ def plot_bracket(result: StudyResult) -> Any:
     return fig
 
 
+def plot_margin_curve(result: StudyResult) -> Any:
+    """P(fail) of a reliability design against the objective (e.g. the closing-spring
+    energy, J) and against the design value: the importance-sampling estimate with its
+    one-sided upper bound, FORM's Φ(−β), plain Monte Carlo where the study ran it, the
+    target and the optimum."""
+    s = result.summary
+    curve = list(s["curve"])
+    fig, axes = subplots(1, 2, figsize=(11, 4))
+    obj = np.array([r["objective"] for r in curve], float)
+    des = np.array([r["shown"] for r in curve], float)
+    p = np.array([r["p_fail"] for r in curve], float)
+    up = np.array([r["upper"] for r in curve], float)
+    pf = np.array([r["p_form"] for r in curve], float)
+    opt = s["optimum"]
+    unit = f" [{s['unit']}]" if s.get("unit") else ""
+    for ax, x, label in ((axes[0], obj, _resp_label(result, s["objective"])),
+                         (axes[1], des, escape_mathtext(s["design_variable"]) + unit)):
+        ok = np.isfinite(x)
+        pos = ok & (p > 0)
+        ax.semilogy(x[pos], p[pos], "o-", color="C0", label="importance sampling")
+        fin = ok & np.isfinite(up) & (up > 0)
+        ax.semilogy(x[fin], up[fin], "--", color="C0", lw=0.9,
+                    label=f"upper bound ({100 * s['confidence']:.0f} %, one-sided)")
+        ax.semilogy(x[ok], pf[ok], ":", color="C2", label="FORM Φ(−β)")
+        mc = [(xi, r["mc"]) for xi, r in zip(x, curve, strict=True) if "mc" in r and ok.any()]
+        if mc:
+            xm = np.array([a for a, m in mc if m["failures"] > 0])
+            pm = np.array([m["p_fail"] for _a, m in mc if m["failures"] > 0])
+            lo = np.array([m["ci"][0] for _a, m in mc if m["failures"] > 0])
+            hi = np.array([m["ci"][1] for _a, m in mc if m["failures"] > 0])
+            if xm.size:
+                ax.errorbar(xm, pm, yerr=[pm - lo, hi - pm], fmt="s", color="C1", ms=4,
+                            capsize=2, label="plain Monte Carlo")
+        ax.axhline(s["target"], color="C3", lw=1, label=f"target {s['target']:g}")
+        if opt.get("reached"):
+            xo = opt.get("objective") if ax is axes[0] else opt.get("shown")
+            if xo is not None and math.isfinite(xo):
+                ax.plot([xo], [max(opt["p_fail"], 1e-300)], "*", color="C3", ms=12,
+                        label="optimum")
+        ax.set_xlabel(label)
+        ax.set_ylabel("P(fail)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(escape_mathtext(result.study.name) + " — margin curve"
+                 + (f" at {s['operations']:g} operations" if s.get("operations") else ""))
+    return fig
+
+
+def plot_design_point(result: StudyResult) -> Any:
+    """The design point of a reliability design: left, the importance-sampling draws in
+    the two most important inputs (own units), failing or not at the optimum, with the
+    design point and the medians; right, every input's importance factor α² (sign: the
+    direction towards failure)."""
+    s = result.summary
+    dp = s["design_point"]
+    fig, axes = subplots(1, 2, figsize=(11, 4))
+    order = sorted(range(len(dp)), key=lambda j: -dp[j]["importance"])
+    ax = axes[0]
+    isd = s["importance_sampling"]
+    if len(dp) >= 2 and isd.get("u"):
+        from scipy.stats import norm
+
+        j1, j2 = order[0], order[1]
+        u = np.array(isd["u"], float)
+        crit = np.array([math.inf if c is None else c for c in isd["critical"]], float)
+        d = s["optimum"].get("design", math.nan)
+        fails = crit > d if math.isfinite(d) else np.zeros(len(crit), bool)
+
+        def x_of(j: int, uu: np.ndarray) -> np.ndarray:
+            r = dp[j]
+            # the input's own values, from the marginal's median and design point
+            # (linear in u for a normal input, by Φ for a bounded one)
+            lo, hi = r.get("support", [None, None])
+            if lo is None:
+                return r["median"] + r["sd"] * uu
+            return lo + (hi - lo) * norm.cdf(uu)
+
+        for mask, color, lab in ((~fails, "C0", "succeeds at the optimum"),
+                                 (fails, "C3", "fails at the optimum")):
+            ax.plot(x_of(j1, u[mask, j1]), x_of(j2, u[mask, j2]), ".", color=color,
+                    ms=3, alpha=0.6, label=lab)
+        ax.plot([dp[j1]["shown"]], [dp[j2]["shown"]], "*", color="k", ms=12,
+                label="design point")
+        ax.plot([dp[j1]["median"]], [dp[j2]["median"]], "+", color="k", ms=10,
+                label="median")
+        for j, setter in ((j1, ax.set_xlabel), (j2, ax.set_ylabel)):
+            unit = f" [{dp[j]['unit']}]" if dp[j]["unit"] else ""
+            setter(escape_mathtext(dp[j]["input"]) + unit)
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+    else:
+        ax.set_visible(False)
+    ax = axes[1]
+    names = [escape_mathtext(dp[j]["input"]) for j in order]
+    vals = [dp[j]["importance"] * (1 if dp[j]["alpha"] >= 0 else -1) for j in order]
+    ax.barh(range(len(vals)), vals, color=["C3" if v > 0 else "C0" for v in vals])
+    ax.set_yticks(range(len(vals)), names, fontsize=8)
+    ax.invert_yaxis()
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("importance α² (sign: + raises the critical design value)")
+    ax.grid(True, axis="x", alpha=0.3)
+    fig.suptitle(escape_mathtext(result.study.name) + " — design point (most probable "
+                 "failure)")
+    return fig
+
+
 def save_study_plots(result: StudyResult, directory: str | Path) -> list[Path]:
     """Write the plots of ``result`` (by kind) as PNG files into ``directory``; returns
     their paths.  An incomplete result gets the plots its finished designs allow."""
@@ -258,6 +369,9 @@ def save_study_plots(result: StudyResult, directory: str | Path) -> list[Path]:
         figs.append(("convergence", plot_convergence(result)))
     elif kind == "minimum-energy" and "evaluations" in s:
         figs.append(("bracket", plot_bracket(result)))
+    elif kind == "reliability-design" and "curve" in s:
+        figs.append(("margin-curve", plot_margin_curve(result)))
+        figs.append(("design-point", plot_design_point(result)))
     out = []
     for tag, fig in figs:
         p = d / f"{safe_filename(result.study.name, 'study')}-{tag}.png"
