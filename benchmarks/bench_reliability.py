@@ -61,7 +61,9 @@ def main() -> None:
         dt, res = _run(args.workers, args.mc)
         s = res.summary  # type: ignore[attr-defined]
         print(f"with {args.mc} plain Monte Carlo samples: {dt:.1f} s, "
-              f"{s['monte_carlo']['evaluations']} more simulations")
+              f"{s['monte_carlo']['evaluations']} more simulations; "
+              f"{s['contradictions']} brackets found a failure above a success "
+              "(not monotone: counted as failing below it)")
         print(f"{'design':>10} {'IS P(fail)':>11} {'IS se':>9} {'MC P(fail)':>11} "
               f"{'MC 95 % interval':>22}")
         for r in s["curve"]:

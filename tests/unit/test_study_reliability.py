@@ -295,3 +295,19 @@ def test_bad_input_names_the_key(change: Mapping[str, Any], key: str) -> None:
     with pytest.raises(StudyError) as exc:
         study_from_dict(base, registry=REGISTRY)
     assert key in str(exc.value)
+
+
+def test_summary_text_and_plots(tmp_path: Any) -> None:
+    from toggledyn.report.study_plots import save_study_plots
+    from toggledyn.study_cli import format_result
+
+    study = _study({"target": 1e-2, "samples": 40, "seed": 1})
+    res = run_study(study, evaluator=linear_critical, workers=1)
+    text = "\n".join(format_result(res))
+    opt = res.summary["optimum"]
+    assert f"springs.drive.stiffness = {opt['shown']:.6g} N/m" in text
+    assert f"P(fail)    {opt['p_fail']:.3g}" in text
+    paths = save_study_plots(res, tmp_path)
+    assert sorted(p.name for p in paths) == ["fourbar-toggle-design-point.png",
+                                             "fourbar-toggle-margin-curve.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)

@@ -1,5 +1,7 @@
 """Design studies defined in TOML study files: sweeps, sensitivities, optimization,
-least closing energy and Monte Carlo reliability.
+least closing energy, Monte Carlo reliability and reliability-based design (the least
+design value for a target probability of failure,
+:mod:`toggledyn.design.reliability_study`).
 
 A study file names a model (a path relative to the study file, or a bundled
 example), the responses to compute (:data:`toggledyn.design.responses.RESPONSES`), the
