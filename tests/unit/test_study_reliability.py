@@ -311,3 +311,38 @@ def test_summary_text_and_plots(tmp_path: Any) -> None:
     assert sorted(p.name for p in paths) == ["fourbar-toggle-design-point.png",
                                              "fourbar-toggle-margin-curve.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_local_processes_and_an_interrupted_run_give_the_same_result(tmp_path: Any) -> None:
+    study = _study({"target": 1e-2, "samples": 40, "seed": 5})
+    ref = run_study(study, evaluator=linear_critical, workers=1)
+    par = run_study(study, evaluator=linear_critical, workers=2)
+    assert par.summary["optimum"] == ref.summary["optimum"]
+    assert par.summary["curve"] == ref.summary["curve"]
+    store = tmp_path / "s.sqlite"
+    part = run_study(study, evaluator=linear_critical, workers=1, store=store, limit=50)
+    assert not part.complete
+    assert part.evaluated == 50
+    rest = run_study(study, evaluator=linear_critical, workers=1, store=store)
+    assert rest.complete
+    assert rest.reused == 50
+    assert rest.summary["optimum"].pop("model_file") == str(tmp_path / "s-optimum.toml")
+    assert rest.summary["optimum"] == ref.summary["optimum"]
+
+
+def test_the_bundled_study_loads_as_documented() -> None:
+    from toggledyn.design.study import load_study
+    from toggledyn.examples import example_path
+
+    path = example_path("vacuum-breaker").parent / "studies" / "breaker-reliability-design.toml"
+    study = load_study(path)
+    cfg = study.config
+    assert study.kind == "reliability-design"
+    assert (cfg["target"], cfg["confidence"], cfg["operations"]) == (1e-4, 0.95, 10_000)
+    assert [i.name for i in cfg["inputs"]] == [
+        "springs.closing.preload", "springs.contact1.preload", "springs.contact2.preload",
+        "springs.contact3.preload", "springs.opening.preload", "friction_growth",
+        "spring_relaxation"]
+    fg = next(i for i in cfg["inputs"] if i.name == "friction_growth").marginal
+    assert (fg.kind, fg.a, fg.b) == ("normal", 0.03, 0.01)
+    assert (study.variables[0].lower, study.variables[0].upper) == (1000.0, 1600.0)
