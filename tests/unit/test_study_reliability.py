@@ -311,6 +311,11 @@ def test_summary_text_and_plots(tmp_path: Any) -> None:
     assert sorted(p.name for p in paths) == ["fourbar-toggle-design-point.png",
                                              "fourbar-toggle-margin-curve.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
+    from toggledyn.report.html import study_report_html
+
+    html = study_report_html(res)
+    assert "margin curve at 10000 operations" in html
+    assert "the reliability optimum" in html
 
 
 def test_local_processes_and_an_interrupted_run_give_the_same_result(tmp_path: Any) -> None:

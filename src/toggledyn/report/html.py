@@ -693,11 +693,33 @@ def _study_figures(result: StudyResult) -> list[tuple[str, dict[str, Any]]]:
                   mode="markers")], "layout": _layout(
                 f"{s.name}: least closing energy, bracket {su['factor_bracket']}",
                 f"closing-energy factor ({su.get('mode', '')})", "evaluation")}))
+    elif kind == "reliability-design" and "curve" in su:
+        cv = su["curve"]
+        x = [r["objective"] for r in cv]
+        pos = [r for r in cv if r["p_fail"] > 0]
+        data = [_line([r["objective"] for r in pos], [r["p_fail"] for r in pos],
+                      "importance sampling", mode="lines+markers"),
+                _line([r["objective"] for r in pos], [r["upper"] for r in pos],
+                      f"upper bound ({100 * su['confidence']:.0f} %)",
+                      line={"dash": "dash"}),
+                _line(x, [r["p_form"] for r in cv], "FORM Φ(−β)", line={"dash": "dot"}),
+                _line([min(x), max(x)], [su["target"]] * 2, f"target {su['target']:g}",
+                      line={"color": "#c33", "width": 1})]
+        opt = su["optimum"]
+        if opt.get("reached") and opt.get("objective") is not None:
+            data.append(_line([opt["objective"]], [opt["p_fail"]], "optimum",
+                              mode="markers", marker={"symbol": "star", "size": 14}))
+        lay = _layout(f"{s.name}: margin curve at {su['operations']:g} operations",
+                      unit(su["objective"]), "P(fail)")
+        lay["yaxis"]["type"] = "log"
+        figs.append(("margin-curve", {"data": data, "layout": lay}))
     return figs
 
 
 def _best_design(result: StudyResult) -> tuple[str, dict[str, float]] | None:
     su = result.summary
+    if result.study.kind == "reliability-design" and su.get("optimum", {}).get("reached"):
+        return "the reliability optimum", {su["design_variable"]: su["optimum"]["design"]}
     if result.study.kind == "optimize" and "optimum" in su:
         return "the optimum", dict(su["optimum"]["inputs"])
     if result.study.kind == "minimum-energy" and "factor_bracket" in su:
