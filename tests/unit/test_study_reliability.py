@@ -351,3 +351,35 @@ def test_the_bundled_study_loads_as_documented() -> None:
     fg = next(i for i in cfg["inputs"] if i.name == "friction_growth").marginal
     assert (fg.kind, fg.a, fg.b) == ("normal", 0.03, 0.01)
     assert (study.variables[0].lower, study.variables[0].upper) == (1000.0, 1600.0)
+
+
+def factor_critical(design: Mapping[str, float]) -> dict[str, float]:
+    """Succeeds above the closing-energy factor 1 + 0.05 z (z: the opening spring's
+    preload in standard deviations)."""
+    z = (design["springs.opening.preload"] - 1600.0) / 48.0
+    return {"latched": float(design["@closing_energy"] >= 1.0 + 0.05 * z),
+            "closing_spring_energy_J": 40.0 * design["@closing_energy"]}
+
+
+def test_the_model_file_of_a_closing_energy_optimum(tmp_path: Any) -> None:
+    import toggledyn as td
+    from toggledyn.design.variables import get_value
+
+    study = study_from_dict({
+        "kind": "reliability-design", "model": "vacuum-breaker",
+        "variables": [{"path": "@closing_energy", "lower": 0.8, "upper": 1.6}],
+        "set": {"springs.contact1.preload": "1.25 kN"},
+        "reliability_design": {"target": 1e-3, "samples": 60, "tol": 1e-3,
+                               "uncertain": [{"path": "springs.opening.preload",
+                                              "distribution": "normal", "sd": "3%"}]}})
+    res = run_study(study, evaluator=factor_critical, workers=1, store=tmp_path / "b.sqlite")
+    opt = res.summary["optimum"]
+    # one normal input: the exact least factor at the bound is 1 + 0.05 Φ⁻¹(1 − P)
+    assert opt["design"] >= 1.0 + 0.05 * stats.norm.isf(1e-3) - 1e-3
+    m = td.load_model(opt["model_file"])
+    ref = td.load_model("vacuum-breaker")
+    assert get_value(m, "springs.closing.preload") == pytest.approx(1050.0 * opt["design"])
+    assert get_value(m, "springs.closing.stiffness") == get_value(ref,
+                                                                  "springs.closing.stiffness")
+    assert get_value(m, "springs.contact1.preload") == pytest.approx(1250.0)  # the [set]
+    assert get_value(m, "springs.opening.preload") == get_value(ref, "springs.opening.preload")

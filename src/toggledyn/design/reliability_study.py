@@ -490,6 +490,10 @@ def summary_lines(result: Any) -> list[str]:
     widths = [max(len(h), *(len(r[k]) for r in rows)) for k, h in enumerate(header)]
     lines.append("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    eol = [f"{r['input']} factor {r['factor_at_end_of_life']:.4g}" for r in s["design_point"]
+           if "factor_at_end_of_life" in r]
+    if eol:
+        lines.append(f"  at {s['operations']:g} operations: " + ", ".join(eol))
     lines.append("margin curve:")
     lines.append(f"{'design':>12}  {s['objective']:>24}  {'P(fail)':>10}  {'upper':>10}  "
                  f"{'FORM':>10}")
