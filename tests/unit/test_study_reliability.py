@@ -368,7 +368,7 @@ def test_the_model_file_of_a_closing_energy_optimum(tmp_path: Any) -> None:
     study = study_from_dict({
         "kind": "reliability-design", "model": "vacuum-breaker",
         "variables": [{"path": "@closing_energy", "lower": 0.8, "upper": 1.6}],
-        "set": {"springs.contact1.preload": "1.25 kN"},
+        "set": {"springs.opening.stiffness": "110 kN/m"},
         "reliability_design": {"target": 1e-3, "samples": 60, "tol": 1e-3,
                                "uncertain": [{"path": "springs.opening.preload",
                                               "distribution": "normal", "sd": "3%"}]}})
@@ -381,5 +381,30 @@ def test_the_model_file_of_a_closing_energy_optimum(tmp_path: Any) -> None:
     assert get_value(m, "springs.closing.preload") == pytest.approx(1050.0 * opt["design"])
     assert get_value(m, "springs.closing.stiffness") == get_value(ref,
                                                                   "springs.closing.stiffness")
-    assert get_value(m, "springs.contact1.preload") == pytest.approx(1250.0)  # the [set]
+    assert get_value(m, "springs.opening.stiffness") == pytest.approx(110e3)  # the [set]
     assert get_value(m, "springs.opening.preload") == get_value(ref, "springs.opening.preload")
+
+
+def test_no_model_file_when_a_value_is_not_a_plain_line(tmp_path: Any) -> None:
+    study = study_from_dict({
+        "kind": "reliability-design", "model": "vacuum-breaker",
+        "variables": [{"path": "springs.contact1.preload", "lower": "1 kN", "upper": "2 kN"}],
+        "reliability_design": {"target": 1e-2, "samples": 20, "success": "latched",
+                               "uncertain": [{"path": "springs.opening.preload",
+                                              "distribution": "normal", "sd": "3%"}]}})
+
+    res = run_study(study, evaluator=contact_critical, workers=1,
+                    store=tmp_path / "g.sqlite")
+    opt = res.summary["optimum"]
+    assert opt["reached"]
+    assert opt["model_toml"] is None
+    assert "[groups]" in opt["model_file_note"]
+    assert not (tmp_path / "g-optimum.toml").exists()
+
+
+def contact_critical(design: Mapping[str, float]) -> dict[str, float]:
+    """Succeeds above a contact-spring preload of 1.4 kN + 30 N per σ of the opening
+    spring (the contact springs are elements of the model's [groups.pole])."""
+    z = (design["springs.opening.preload"] - 1600.0) / 48.0
+    return {"latched": float(design["springs.contact1.preload"] >= 1400.0 + 30.0 * z),
+            "closing_spring_energy_J": 40.0}

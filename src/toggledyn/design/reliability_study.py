@@ -447,6 +447,11 @@ def run_reliability(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
     if found is not None:
         text = optimum_model_text(sess.study, {pb.dv.path: found[0]})
         summary["optimum"]["model_toml"] = text
+        if text is None:
+            summary["optimum"]["model_file_note"] = (
+                "no model file: a changed value is not a plain 'field = value' line of its "
+                "[table.name] in the model file (a point, an inline table, an element of a "
+                "[groups] table)")
         store = sess.store
         if store is not None and text is not None:
             p = Path(str(store.path)).with_suffix("")
@@ -504,6 +509,8 @@ def summary_lines(result: Any) -> list[str]:
                  f"sampling {s['importance_sampling']['simulations']})")
     if opt.get("model_file"):
         lines.append(f"model      {opt['model_file']}")
+    elif opt.get("model_file_note"):
+        lines.append(f"model      {opt['model_file_note']}")
     if s.get("contradictions"):
         lines.append(f"warning    {s['contradictions']} samples failed above a design value "
                      "that succeeded (not monotone); their highest failure was kept")
@@ -516,7 +523,8 @@ def optimum_model_text(study: Any, design: Mapping[str, float]) -> str | None:
     in (the closing springs' preloads, stiffnesses for ``@closing_energy``): each
     ``field = value`` line of its ``[table.name]`` is replaced by the SI value.  The
     text is read back and every changed number checked; None when a value is not a
-    plain ``field = value`` line of the file (a point, an inline table)."""
+    plain ``field = value`` line of the file (a point, an inline table, an element
+    repeated by a ``[groups]`` table)."""
     from toggledyn.design.execute import apply_design, cached_model
     from toggledyn.design.variables import get_value
     from toggledyn.model.elements import Spring
