@@ -2,13 +2,15 @@
 the fast engine), run whole from its study file into a fresh SQLite file, and an
 optional brute-force check of its margin curve.
 
-    python benchmarks/bench_reliability.py [--runs 3] [--workers 2] [--mc N]
+    python benchmarks/bench_reliability.py [--runs 3] [--workers 2] [--mc N] [--subset N]
 
 Prints every run's wall time, simulations, optimum and P(fail), and the median wall
 time.  ``--mc N`` runs the study once more with N plain Monte Carlo samples of the
 critical preload (``mc_samples``): the curve then also carries the plain Monte Carlo
 estimate with its exact binomial interval, printed where it sees failures, beside the
-importance-sampling estimate and its standard error.
+importance-sampling estimate and its standard error.  ``--subset N`` runs it once more
+with subset simulation of P(fail) at the optimum (N samples per level, ``subset_samples``),
+an estimator that needs no design point.
 """
 
 from __future__ import annotations
@@ -26,10 +28,10 @@ STUDY = (Path(__file__).resolve().parents[1] / "src" / "toggledyn" / "examples" 
          / "breaker-reliability-design.toml")
 
 
-def _run(workers: int, mc: int = 0) -> tuple[float, object]:
+def _run(workers: int, mc: int = 0, subset: int = 0) -> tuple[float, object]:
     st = load_study(STUDY)
-    if mc:
-        st = replace(st, config={**st.config, "mc_samples": mc})
+    if mc or subset:
+        st = replace(st, config={**st.config, "mc_samples": mc, "subset_samples": subset})
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = run_study(st, workers=workers, store=Path(tmp) / "study.sqlite", progress=False)
@@ -41,6 +43,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--mc", type=int, default=0, help="plain Monte Carlo samples (a check)")
+    ap.add_argument("--subset", type=int, default=0,
+                    help="subset-simulation samples per level (a check)")
     args = ap.parse_args()
     ts = []
     for i in range(args.runs):
@@ -71,6 +75,16 @@ def main() -> None:
             if m["failures"]:
                 print(f"{r['shown']:>10.2f} {r['p_fail']:>11.3g} {r['se']:>9.2g} "
                       f"{m['p_fail']:>11.3g}   [{m['ci'][0]:.3g}, {m['ci'][1]:.3g}]")
+
+    if args.subset:
+        dt, res = _run(args.workers, subset=args.subset)
+        s = res.summary  # type: ignore[attr-defined]
+        ss, o = s["subset_simulation"], s["optimum"]
+        print(f"subset simulation at the optimum {ss['design']:.2f} {s['unit']}: P(fail) = "
+              f"{ss['p_fail']:.3g} (CoV {ss['cov_independent_chains']:.2f} with the chains "
+              f"taken as independent; levels {', '.join(f'{x:.1f}' for x in ss['levels'])}; "
+              f"{ss['simulations']} more simulations, {dt:.1f} s) against importance "
+              f"sampling {o['p_fail']:.3g} (CoV {o['cov']:.3f})")
 
 
 if __name__ == "__main__":

@@ -408,3 +408,38 @@ def contact_critical(design: Mapping[str, float]) -> dict[str, float]:
     z = (design["springs.opening.preload"] - 1600.0) / 48.0
     return {"latched": float(design["springs.contact1.preload"] >= 1400.0 + 30.0 * z),
             "closing_spring_energy_J": 40.0}
+
+
+def test_subset_simulation_on_linear_and_curved_limit_states() -> None:
+    beta, n = 3.719, 4
+    a = np.array([1.0, 2.0, -1.0, 0.5])
+    a /= np.linalg.norm(a)
+    exact = float(stats.norm.sf(beta))
+    runs = [rel.subset_simulation(lambda us: us @ a, n, beta, n_level=500, seed=s)
+            for s in range(12)]
+    ps = np.array([r.p for r in runs])
+    # unbiased to within the spread of 12 runs; the spread is what the CoV says, give or
+    # take the chains' correlation (the reported CoV takes them as independent)
+    assert abs(ps.mean() - exact) < 3 * ps.std(ddof=1) / math.sqrt(len(ps))
+    assert 0.1 < ps.std(ddof=1) / exact < 0.8
+    assert all(len(r.levels) in (3, 4) for r in runs)  # levels at about 1e-1 … 1e-4
+    assert runs[0].evaluations < 2500  # plain Monte Carlo: ~1e6 for a CoV of 0.1
+    # a curved limit state: P[u1 + 0.1 u2² > 4] by 1-D quadrature over u2
+    t = np.linspace(-12, 12, 20001)
+    exact2 = float(np.trapezoid(stats.norm.pdf(t) * stats.norm.sf(4 - 0.1 * t**2), t))
+    runs2 = [rel.subset_simulation(lambda us: us[:, 0] + 0.1 * us[:, 1] ** 2, 2, 4.0,
+                                   n_level=500, seed=s) for s in range(12)]
+    p2 = np.array([r.p for r in runs2])
+    assert abs(p2.mean() - exact2) < 3 * p2.std(ddof=1) / math.sqrt(len(p2))
+
+
+def test_subset_simulation_of_the_optimum_in_a_study() -> None:
+    study = _study({"target": 1e-3, "samples": 100, "seed": 0, "subset_samples": 300,
+                    "friction_growth": {"distribution": "normal", "mean": 0.03, "sd": 0.01}})
+    ss = run_study(study, evaluator=linear_critical, workers=1).summary["subset_simulation"]
+    exact = stats.norm.sf((ss["design"] - 500) / math.sqrt(20**2 + 15**2 + 10**2))
+    # one run of subset simulation at 1e-3 scatters by about 50 % (17 seeds: mean ratio
+    # 1.1, standard deviation 0.55): a factor 5 either way catches a wrong level or sign
+    assert 0.2 < ss["p_fail"] / exact < 5
+    assert len(ss["levels"]) == 2
+    assert all(0.2 < a < 0.9 for a in ss["acceptance"])

@@ -20,6 +20,8 @@ probability is P = P[g(U) < 0], U ~ N(0, I).
   w = φ(u)/φ(u − u*);
 * :func:`is_estimate` — the estimate Σ wᵢ 1ᵢ / N, its standard error, coefficient of
   variation and one-sided upper confidence bound (normal approximation of the mean);
+* :func:`subset_simulation` — P[Y(U) > y] by subset simulation (modified Metropolis),
+  an estimator that needs no design point (a cross-check of importance sampling);
 * :func:`survival_curve`, :func:`least_design` — for a design value d and a critical
   value d*(u) per sample (fails iff d < d*(u)): P(fail | d) for every d at once, and
   the least d whose upper confidence bound is at most a target.
@@ -332,3 +334,81 @@ def least_design(critical: np.ndarray, weights: np.ndarray, target: float,
         if est.upper <= target:
             return float(d), est
     return None
+
+
+# ------------------------------------------------------------------------------ subsets
+@dataclass
+class SubsetResult:
+    """A subset-simulation estimate of P[Y(U) > threshold]: ``p``, ``cov`` (the
+    coefficient of variation with the chains taken as independent, a lower bound),
+    ``levels`` (the intermediate thresholds), ``level_p`` (the conditional probability
+    of each level), ``evaluations`` (points), ``acceptance`` (the Metropolis acceptance
+    rate of each level)."""
+
+    p: float
+    cov: float
+    levels: list[float]
+    level_p: list[float]
+    evaluations: int
+    acceptance: list[float]
+
+
+def subset_simulation(fun: BatchFunction, n: int, threshold: float, *,
+                      n_level: int = 500, p0: float = 0.1, spread: float = 1.0,
+                      max_levels: int = 12, seed: int = 0) -> SubsetResult:
+    """P[Y(U) > ``threshold``], U ~ N(0, I_n), by subset simulation (Au and Beck 2001):
+    ``n_level`` samples per level, each level's threshold the (1 − p0) quantile of the
+    previous level's values, the next level grown from its seeds by the modified
+    (component-wise) Metropolis algorithm with uniform proposals of half-width
+    ``spread``.  The chains advance in lock step: each step's candidates are one batch
+    of ``fun``."""
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal((n_level, n))
+    y = np.asarray(fun(u), float)
+    evals = n_level
+    n_seed = max(1, round(p0 * n_level))
+    steps = max(1, n_level // n_seed)
+    levels: list[float] = []
+    level_p: list[float] = []
+    acc: list[float] = []
+    p = 1.0
+    for _ in range(max_levels):
+        order = np.argsort(-y, kind="stable")
+        # the level between the n_seed-th and the next largest value: n_seed seeds lie
+        # above it
+        y_k = 0.5 * float(y[order[n_seed - 1]] + y[order[min(n_seed, len(y) - 1)]])
+        if y_k >= threshold or len(levels) == max_levels - 1:
+            frac = float(np.mean(y > threshold))
+            level_p.append(frac)
+            p *= frac
+            break
+        levels.append(y_k)
+        seeds = order[:n_seed]
+        frac = n_seed / n_level
+        level_p.append(frac)
+        p *= frac
+        cu, cy = u[seeds].copy(), y[seeds].copy()
+        us, ys = [cu.copy()], [cy.copy()]
+        moved = 0
+        for _s in range(steps - 1):
+            cand = cu.copy()
+            xi = cu + rng.uniform(-spread, spread, cu.shape)
+            ratio = np.exp(-0.5 * (xi**2 - cu**2))
+            take = rng.random(cu.shape) < np.minimum(1.0, ratio)
+            cand[take] = xi[take]
+            changed = np.any(cand != cu, axis=1)
+            yc = cy.copy()
+            if np.any(changed):
+                yc[changed] = np.asarray(fun(cand[changed]), float)
+                evals += int(changed.sum())
+            ok = changed & (yc > y_k)
+            cu[ok], cy[ok] = cand[ok], yc[ok]
+            moved += int(ok.sum())
+            us.append(cu.copy())
+            ys.append(cy.copy())
+        acc.append(moved / max(1, n_seed * (steps - 1)))
+        u = np.concatenate(us)[:n_level]
+        y = np.concatenate(ys)[:n_level]
+    cov2 = sum((1 - q) / (q * n_level) for q in level_p if q > 0)
+    return SubsetResult(p, math.sqrt(cov2) if p > 0 else math.inf, levels, level_p, evals,
+                        acc)

@@ -57,7 +57,7 @@ DRIFT = {"friction_growth": ("@friction", 1.0, "friction growth per 1000 operati
                                "operations")}
 _KEYS = {"target", "confidence", "success", "operations", "uncertain", "friction_growth",
          "spring_relaxation", "samples", "seed", "tol", "form_step", "form_maxiter",
-         "objective", "curve_points", "mc_samples"}
+         "objective", "curve_points", "mc_samples", "subset_samples"}
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,9 @@ def reliability_config(t: Any, variables: list[Variable],
             "form_step": step,
             "form_maxiter": _int(t.get("form_maxiter", 8), f"{where}.form_maxiter", 1, 100),
             "curve_points": _int(t.get("curve_points", 11), f"{where}.curve_points", 2, 200),
-            "mc_samples": _int(t.get("mc_samples", 0), f"{where}.mc_samples", 0, 1_000_000)}
+            "mc_samples": _int(t.get("mc_samples", 0), f"{where}.mc_samples", 0, 1_000_000),
+            "subset_samples": _int(t.get("subset_samples", 0), f"{where}.subset_samples", 0,
+                                   100_000)}
 
 
 def config_json(cfg: Mapping[str, Any]) -> dict[str, Any]:
@@ -352,6 +354,23 @@ def run_reliability(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
         _lo_mc, hi_mc = pb.critical(u_mc, np.clip(lin0, pb.lower, pb.upper), half)
         mc = {"samples": cfg["mc_samples"], "critical": hi_mc.tolist(),
               "evaluations": len(sess.order) - form_evals - is_evals}
+    # subset simulation of P[d*(U) > d_opt] (a check that needs no design point)
+    sus: dict[str, Any] | None = None
+    if cfg["subset_samples"] and found is not None:
+        g0 = inv.value - float(inv.u @ inv.gradient)
+
+        def y_of(us: np.ndarray) -> np.ndarray:
+            _lo, hi_s = pb.critical(us, np.clip(g0 + us @ inv.gradient, pb.lower,
+                                                 pb.upper), half)
+            return hi_s
+
+        before = len(sess.order)
+        ss = rel.subset_simulation(y_of, n, found[0], n_level=cfg["subset_samples"],
+                                   seed=cfg["seed"] + 2)
+        sus = {"design": found[0], "p_fail": ss.p, "cov_independent_chains": ss.cov,
+               "levels": ss.levels, "level_p": ss.level_p, "acceptance": ss.acceptance,
+               "samples_per_level": cfg["subset_samples"],
+               "simulations": len(sess.order) - before}
     # margin curve: P(fail | d) on a grid of designs and the objective (new mechanism,
     # nominal inputs) there
     d_opt = found[0] if found is not None else math.nan
@@ -441,6 +460,7 @@ def run_reliability(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
                                 "u": u.tolist(), "weights": w.tolist(),
                                 "critical": crit_hi.tolist()},
         "monte_carlo": None if mc is None else {k: mc[k] for k in ("samples", "evaluations")},
+        "subset_simulation": sus,
         "curve": curve, "simulations": len(sess.order),
         "failed": sum(not r.ok for r in sess.order),
         "contradictions": pb.contradictions}
