@@ -385,7 +385,9 @@ def test_the_model_file_of_a_closing_energy_optimum(tmp_path: Any) -> None:
     assert get_value(m, "springs.opening.preload") == get_value(ref, "springs.opening.preload")
 
 
-def test_no_model_file_when_a_value_is_not_a_plain_line(tmp_path: Any) -> None:
+def test_model_file_of_a_group_instance_value(tmp_path: Any) -> None:
+    """A design value that belongs to one instance of the model's [groups] table: the
+    optimum's model file writes the groups out, with that instance's value changed."""
     study = study_from_dict({
         "kind": "reliability-design", "model": "vacuum-breaker",
         "variables": [{"path": "springs.contact1.preload", "lower": "1 kN", "upper": "2 kN"}],
@@ -397,9 +399,14 @@ def test_no_model_file_when_a_value_is_not_a_plain_line(tmp_path: Any) -> None:
                     store=tmp_path / "g.sqlite")
     opt = res.summary["optimum"]
     assert opt["reached"]
-    assert opt["model_toml"] is None
-    assert "[groups]" in opt["model_file_note"]
-    assert not (tmp_path / "g-optimum.toml").exists()
+    import toggledyn as td
+    from toggledyn.design.variables import get_value
+
+    m = td.load_model(tmp_path / "g-optimum.toml")
+    ref = td.load_model("vacuum-breaker")
+    assert get_value(m, "springs.contact1.preload") == pytest.approx(opt["design"])
+    assert get_value(m, "springs.contact2.preload") == get_value(ref, "springs.contact2.preload")
+    assert "[groups]" in (tmp_path / "g-optimum.toml").read_text(encoding="utf-8")
 
 
 def contact_critical(design: Mapping[str, float]) -> dict[str, float]:

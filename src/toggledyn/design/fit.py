@@ -878,80 +878,16 @@ def _write_model(study: Study, inputs: Mapping[str, float], cfg: Mapping[str, An
     return str(p)
 
 
-def changed_paths(base: Mechanism, fitted: Mechanism) -> dict[str, float]:
-    """Every number of the model (by :mod:`toggledyn.design.variables` path) whose value
-    differs between ``base`` and ``fitted``: what the fitted parameters changed,
-    pseudo-variables expanded into the fields they scale."""
-    from toggledyn.design.variables import get_value
-
-    out: dict[str, float] = {}
-    candidates: list[str] = []
-    fields = {"joints": ("mu", "mu_static", "pin_radius", "viscous", "length"),
-              "springs": ("stiffness", "preload", "free_length", "gap"),
-              "torsion_springs": ("stiffness", "preload", "free_angle"),
-              "dampers": ("damping",), "rotary_dampers": ("damping",),
-              "hard_stops": ("restitution", "min", "max", "rest_speed"),
-              "contacts": ("stiffness", "restitution", "exponent", "clearance", "rest_speed"),
-              "bodies": ("mass", "inertia")}
-    from toggledyn.design.variables import _FORCE_TABLES
-
-    for table, names in fields.items():
-        if table == "joints":
-            items = [j.name for j in base.joints]
-        elif table in _FORCE_TABLES:
-            items = [f.name for f in base.forces if isinstance(f, _FORCE_TABLES[table])]
-        elif table == "hard_stops":
-            items = [h.name for h in base.hard_stops]
-        elif table == "contacts":
-            items = [c.name for c in base.contacts]
-        else:
-            items = [b.name for b in base.bodies]
-        candidates += [f"{table}.{nm}.{f}" for nm in items for f in names]
-    for b in base.bodies:
-        candidates += [f"bodies.{b.name}.cg[{i}]" for i in (0, 1)]
-        candidates += [f"bodies.{b.name}.points.{p}[{i}]" for p in b.points for i in (0, 1)]
-    candidates += [f"ground.{g}[{i}]" for g in base.ground for i in (0, 1)]
-    candidates += [f"operations.{o.name}.{f}" for o in base.operations
-                   for f in ("theta0", "omega0", "t_end")]
-    for path in candidates:
-        try:
-            a, b = get_value(base, path), get_value(fitted, path)
-        except ModelError:
-            continue
-        if a != b:
-            out[path] = b
-    return out
-
-
 def fitted_model_text(study: Study, inputs: Mapping[str, float],
                       summary: Mapping[str, Any]) -> str:
-    """The model file of ``study`` with the fitted ``inputs`` written in (SI numbers
-    where they changed; comments are not kept), headed by a note of the fit."""
-    import tomllib
+    """The model file of ``study`` with the fitted ``inputs`` written in
+    (:func:`toggledyn.design.variables.model_file_with`), headed by a note of the fit."""
+    from toggledyn.design.variables import model_file_with
 
-    from toggledyn.design.execute import apply_design
-    from toggledyn.design.variables import file_spells, set_in_file_data
-    from toggledyn.model.writer import dumps_toml
-
-    base = study.base_mechanism()
-    fitted = apply_design(base, inputs, closing_mode=study.closing_mode,
-                          relaxation_mode=study.relaxation_mode,
-                          closing_springs=study.closing_springs)
-    data = tomllib.loads(study.model_text)
-    changes = {p: v for p, v in study.fixed.items() if not p.startswith("@")}
-    changes.update(changed_paths(base, fitted))  # the study's [set] is part of the model
     lines = [f"Fitted by toggledyn study {study.name} (kind fit) from model {study.model}.",
              "Changed values are plain SI numbers; the estimates (value ± standard error):"]
-    if "groups" in data and not all(file_spells(data, p) for p in changes):
-        from toggledyn.model.groups import expand_groups
-
-        data = expand_groups(data)[0]  # a value of a group's instance: written out in full
-        lines.insert(1, "The model's [groups] are written out: a fitted value belongs to "
-                        "one instance.")
-    for path, value in changes.items():
-        set_in_file_data(data, path, value)
     for path, p in summary["parameters"].items():
         lines.append(f"  {path} = {p['value']:.9g} ± {p['stderr']:.3g} (SI), "
                      f"{p['verdict']}")
     lines.append(f"residual RMS {summary['rms']:.4g}, max {summary['max_abs']:.4g} (SI)")
-    return dumps_toml(data, "\n".join(lines))
+    return model_file_with(study, inputs, lines)

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -467,13 +466,8 @@ def run_reliability(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
     if found is not None:
         text = optimum_model_text(sess.study, {pb.dv.path: found[0]})
         summary["optimum"]["model_toml"] = text
-        if text is None:
-            summary["optimum"]["model_file_note"] = (
-                "no model file: a changed value is not a plain 'field = value' line of its "
-                "[table.name] in the model file (a point, an inline table, an element of a "
-                "[groups] table)")
         store = sess.store
-        if store is not None and text is not None:
+        if store is not None:
             p = Path(str(store.path)).with_suffix("")
             out = p.parent / f"{p.name}-optimum.toml"
             out.write_text(text, encoding="utf-8")
@@ -538,62 +532,12 @@ def summary_lines(result: Any) -> list[str]:
 
 
 # ------------------------------------------------------------------------------ model file
-def optimum_model_text(study: Any, design: Mapping[str, float]) -> str | None:
-    """The model file's text with the study's ``[set]`` overrides and ``design`` written
-    in (the closing springs' preloads, stiffnesses for ``@closing_energy``): each
-    ``field = value`` line of its ``[table.name]`` is replaced by the SI value.  The
-    text is read back and every changed number checked; None when a value is not a
-    plain ``field = value`` line of the file (a point, an inline table, an element
-    repeated by a ``[groups]`` table)."""
-    from toggledyn.design.execute import apply_design, cached_model
-    from toggledyn.design.variables import get_value
-    from toggledyn.model.elements import Spring
+def optimum_model_text(study: Any, design: Mapping[str, float]) -> str:
+    """The model file of the optimum: the study's model with its ``[set]`` and
+    ``design`` written in (:func:`toggledyn.design.variables.model_file_with`)."""
+    from toggledyn.design.variables import model_file_with
 
-    base = cached_model(study.model_text, study.model_path.stem)
-    full = {**study.fixed, **design}
-    target = apply_design(base, full, closing_mode=study.closing_mode,
-                          relaxation_mode=study.relaxation_mode,
-                          closing_springs=study.closing_springs)
-    paths = [p for p in full if not p.startswith("@")]
-    if any(p.startswith("@") for p in full):
-        for f in target.forces:
-            if isinstance(f, Spring) or type(f).__name__ == "TorsionSpring":
-                table = "springs" if isinstance(f, Spring) else "torsion_springs"
-                for fld in ("preload", "stiffness"):
-                    p = f"{table}.{f.name}.{fld}"
-                    try:
-                        if get_value(target, p) != get_value(base, p):
-                            paths.append(p)
-                    except Exception:
-                        continue
-    text = study.model_text
-    for p in dict.fromkeys(paths):
-        parts = p.split(".")
-        if len(parts) != 3 or "[" in p:
-            return None
-        table, name, fld = parts
-        value = get_value(target, p)
-        head = re.search(rf"^\[{re.escape(table)}\.{re.escape(name)}\][^\n]*\n", text, re.M)
-        if head is None:
-            return None
-        start = head.end()
-        nxt = re.search(r"^\[", text[start:], re.M)
-        end = start + nxt.start() if nxt else len(text)
-        body = text[start:end]
-        new, k = re.subn(rf"^{re.escape(fld)}\s*=.*$", f"{fld} = {value!r}", body, count=1,
-                         flags=re.M)
-        if k != 1:
-            return None
-        text = text[:start] + new + text[end:]
-    header = ("# written by toggledyn reliability-design study "
-              f"{study.name!r}: " + ", ".join(f"{k} = {v:.6g}" for k, v in full.items())
-              + "\n")
-    try:
-        check = cached_model(text, study.model_path.stem)
-    except Exception:
-        return None
-    for p in dict.fromkeys(paths):
-        a, b = get_value(check, p), get_value(target, p)
-        if not math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0):
-            return None
-    return header + text
+    header = [f"Written by toggledyn study {study.name} (kind reliability-design): "
+              + ", ".join(f"{k} = {v:.6g}" for k, v in {**study.fixed, **design}.items())
+              + " (SI)."]
+    return model_file_with(study, design, header)

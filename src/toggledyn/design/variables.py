@@ -22,7 +22,7 @@ original is never modified (descriptions are frozen).
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
@@ -292,3 +292,76 @@ def set_in_file_data(data: dict[str, Any], path: str, value: float) -> None:
         raise ModelError(f"the model file does not spell {path!r} as a value of its own; "
                          "it cannot be written back", "fitted model file") from None
     holder[key] = float(value)
+
+
+def changed_paths(base: Mechanism, fitted: Mechanism) -> dict[str, float]:
+    """Every number of the model (by :mod:`toggledyn.design.variables` path) whose value
+    differs between ``base`` and ``fitted``: what the fitted parameters changed,
+    pseudo-variables expanded into the fields they scale."""
+    out: dict[str, float] = {}
+    candidates: list[str] = []
+    fields = {"joints": ("mu", "mu_static", "pin_radius", "viscous", "length"),
+              "springs": ("stiffness", "preload", "free_length", "gap"),
+              "torsion_springs": ("stiffness", "preload", "free_angle"),
+              "dampers": ("damping",), "rotary_dampers": ("damping",),
+              "hard_stops": ("restitution", "min", "max", "rest_speed"),
+              "contacts": ("stiffness", "restitution", "exponent", "clearance", "rest_speed"),
+              "bodies": ("mass", "inertia")}
+    for table, names in fields.items():
+        if table == "joints":
+            items = [j.name for j in base.joints]
+        elif table in _FORCE_TABLES:
+            items = [f.name for f in base.forces if isinstance(f, _FORCE_TABLES[table])]
+        elif table == "hard_stops":
+            items = [h.name for h in base.hard_stops]
+        elif table == "contacts":
+            items = [c.name for c in base.contacts]
+        else:
+            items = [b.name for b in base.bodies]
+        candidates += [f"{table}.{nm}.{f}" for nm in items for f in names]
+    for b in base.bodies:
+        candidates += [f"bodies.{b.name}.cg[{i}]" for i in (0, 1)]
+        candidates += [f"bodies.{b.name}.points.{p}[{i}]" for p in b.points for i in (0, 1)]
+    candidates += [f"ground.{g}[{i}]" for g in base.ground for i in (0, 1)]
+    candidates += [f"operations.{o.name}.{f}" for o in base.operations
+                   for f in ("theta0", "omega0", "t_end")]
+    for path in candidates:
+        try:
+            a, b = get_value(base, path), get_value(fitted, path)
+        except ModelError:
+            continue
+        if a != b:
+            out[path] = b
+    return out
+
+
+def model_file_with(study: Any, inputs: Mapping[str, float], header: Sequence[str]) -> str:
+    """The model file of ``study`` (its text, ``[set]`` and closing modes) with the
+    design ``inputs`` (SI, by model path or pseudo-variable) written in, as TOML text
+    headed by the comment lines ``header`` — the one writer of a study's model files
+    (the fitted model, the reliability optimum).  Every number the design changes is
+    written as a plain SI number (pseudo-variables expanded into the fields they
+    scale); comments of the original are not kept; when a changed value belongs to one
+    instance of a ``[groups]`` table, the groups are written out in full."""
+    import tomllib
+
+    from toggledyn.design.execute import apply_design
+    from toggledyn.model.writer import dumps_toml
+
+    base = study.base_mechanism()
+    target = apply_design(base, inputs, closing_mode=study.closing_mode,
+                          relaxation_mode=study.relaxation_mode,
+                          closing_springs=study.closing_springs)
+    data = tomllib.loads(study.model_text)
+    changes = {p: v for p, v in study.fixed.items() if not p.startswith("@")}
+    changes.update(changed_paths(base, target))  # the study's [set] is part of the model
+    lines = list(header)
+    if "groups" in data and not all(file_spells(data, p) for p in changes):
+        from toggledyn.model.groups import expand_groups
+
+        data = expand_groups(data)[0]
+        lines.append("The model's [groups] are written out: a changed value belongs to one "
+                     "instance.")
+    for path, value in changes.items():
+        set_in_file_data(data, path, value)
+    return dumps_toml(data, "\n".join(lines))
