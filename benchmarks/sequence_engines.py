@@ -33,17 +33,18 @@ def main() -> None:
         for s in out[engine].steps:
             print(f"  {s.letter} {s.operation}: engine {s.result.settings.get('engine')}, "
                   f"books {s.breaker.closure_residual_rel:.2e}")
-    worst = 0.0
+    diffs = []
     for a, b in zip(out["auto"].as_dict()["steps"], out["coupled"].as_dict()["steps"],
                     strict=True):
         for key, va in a.items():
             vb = b.get(key)
             if isinstance(va, float) and isinstance(vb, float) and key != "closure_residual_rel":
-                d = abs(va - vb) / max(1e-12, abs(vb), 1e-6)
-                if d > worst:
-                    worst, where = d, f"{a['letter']} {key}"
-    print(f"largest relative difference of a breaker number: {worst:.2e} ({where})")
-
+                diffs.append((abs(va - vb) / max(abs(vb), 1e-12), abs(va - vb),
+                              f"{a['letter']} {key}"))
+    diffs.sort(reverse=True)
+    print("largest relative differences of the breaker numbers (relative, absolute):")
+    for rel, ab, where in diffs[:6]:
+        print(f"  {where}: {rel:.2e} ({ab:.3g})")
 
 if __name__ == "__main__":
     main()
