@@ -70,6 +70,13 @@ C_IMPACT, C_ARM, C_LOCKUP, C_STALL, C_TOUCH, C_PART, C_MARK, C_RELEASE = 0, 1, 2
 
 MAX_EV = 512
 
+#: the functions that allocate nothing are compiled without numba's reference counting
+#: (``_nrt=False``): each call of a compiled function otherwise increments and later
+#: decrements (atomically) the count of every array in the Model / Params / Work tuples it
+#: is handed, about a quarter of the integrator's time.  Their arrays are owned by the
+#: caller for the whole call, so nothing can be freed under them.
+_REFCOUNT = False
+
 
 def needs_compile() -> bool:
     """Whether the integrator's machine code is neither loaded in this process nor in
@@ -82,7 +89,7 @@ def needs_compile() -> bool:
     return index is not None and not os.path.exists(index)
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False, fastmath=True)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, fastmath=True)
 def interp(MI, MF, coef, ra, k, theta, ncol, out):
     """Columns 0..ncol-1 of assembly k's table at theta into out[k, :]; False when
     theta lies outside the tabulated range."""
@@ -107,7 +114,7 @@ def interp(MI, MF, coef, ra, k, theta, ncol, out):
     return ok
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _point(MI, MF, rp, vals, ip, omega):
     """Position, velocity (m, m/s) and dP/dθ of point ip."""
     k = MI[rp + ip, 0]
@@ -118,7 +125,7 @@ def _point(MI, MF, rp, vals, ip, omega):
     return vals[k, c], vals[k, c + 1], dx * omega[k], dy * omega[k], dx, dy
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def spring_law(mode, k, L0, gap, delta_len):
     """(tension N, potential J) of a linear spring at length L (delta_len = L − L0)."""
     if mode == 0:
@@ -135,7 +142,7 @@ def spring_law(mode, k, L0, gap, delta_len):
     return -k * x, 0.5 * k * x * x
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def forces(m, p, w, y, friction, want_lam, dydt, fill):
     """Everything at state y: generalized moments Mg (with the coupling forces), θ''
     per assembly (alpha; with friction when ``friction``), multipliers lam, friction
@@ -145,6 +152,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     e_par, r_par, c_par, j_par = p.e_par, p.r_par, p.c_par, p.j_par
     held, direction, v_in, vals, Mg, lamQ = w.held, w.direction, w.v_in, w.vals, w.Mg, w.lamQ
     lam, F, Flast, alpha, Ivec, Pc, out_power = w.lam, w.F, w.Flast, w.alpha, w.Ivec, w.Pc, w.pw
+    w.calls[0] += 1
     fp = w.fp
     lk = w.lk  # per assembly: are its multipliers wanted (want_lam 1: friction; 2: all)
     for i in range(fp.shape[0]):
@@ -408,20 +416,23 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
 
 Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
                            "pw", "held", "direction", "v_in", "mk_base", "fp", "sg", "pt",
-                           "scratch", "lk", "stop"])
+                           "scratch", "lk", "stop", "fs", "calls"])
 # ``stop``: a one-element int array; a nonzero value set from outside (the wall-time
 # watchdog of :meth:`TabulatedOperation.run`, another thread: the integrator releases the
 # GIL) ends the run with status ST_WALL at the next check (every 64 attempted steps)
+# ``fs``: scratch of the static friction loads (one per joint, :func:`stick_check`);
+# ``calls``: a one-element int array counting the right-hand-side evaluations
+# (:func:`forces` calls; benchmarks/bench_kernel.py reads it)
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def moment_nofric(m, p, w, y, k):
     """Generalized moment of assembly k at y without friction (N·m or N)."""
     forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
     return w.Mg[k]
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _joint_load(m, lam, j_par, j, off):
     """The load friction acts on at joint j from its multipliers (assembly offset
     off): |R| of a revolute joint, N; the larger of the normal force and the edge load
@@ -437,7 +448,7 @@ def _joint_load(m, lam, j_par, j, off):
     return load
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def stick_check(m, p, w, y, k):
     """(sticks, |M|, static capacity) of assembly k at rest at y."""
     MI = m.MI
@@ -452,7 +463,9 @@ def stick_check(m, p, w, y, k):
     off = MI[m.ra + k, 9]
     nlk = MI[m.ra + k, 8]
     # at rest (θ'' = 0, θ' = 0) with friction opposing the tendency d, static coefficients
-    Fs = np.zeros(m.nj)
+    Fs = w.fs
+    for j in range(m.nj):
+        Fs[j] = 0.0
     for _it in range(300):
         for r in range(nlk):
             w.lam[off + r] = w.lamQ[off + r]
@@ -486,13 +499,13 @@ def stick_check(m, p, w, y, k):
     return abs(M) <= cap, abs(M), cap
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def refresh(m, p, w, y):
     """Bring the tables (w.vals) and the frictionless moments (w.Mg) up to state y."""
     forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
     """The value of every active event condition at y into out; w.vals and w.Mg must
     be current for y (the last right-hand side evaluated, or :func:`refresh`)."""
@@ -540,7 +553,7 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
             out[i] = Mabs - cap
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def contact_gap_vals(m, p, vals, y, c):
     """(gap m, rate m/s) of contact c at y, the tables in vals current for y."""
     MI, MF = m.MI, m.MF
@@ -560,7 +573,7 @@ def contact_gap_vals(m, p, vals, y, c):
     return gap, ex * (vxb - vxa) + ey * (vyb - vya)
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def contact_gap(m, p, w, y, c):
     """(gap m, rate m/s) of contact c at y."""
     MI, MF, coef = m.MI, m.MF, m.coef
@@ -580,7 +593,7 @@ E1, E3, E4, E5, E6, E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 2
                           -1 / 40)
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _hermite(y0, f0, y1, f1, h, s, out):
     """Cubic Hermite interpolant on a step of length h at fraction s."""
     s2 = s * s
@@ -593,7 +606,7 @@ def _hermite(y0, f0, y1, f1, h, s, out):
         out[i] = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i]
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     """One Dormand–Prince 5(4) step of size h from y (k1 = f(y)) into y1 (k7 = f(y1));
     returns (scaled error norm, forces' status at y1)."""
@@ -666,7 +679,7 @@ def _track_loads(m, p, w, y, friction, track):
 REC_EIMP, REC_NEW = 0, 1
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
     """Append the state (t, y, y') and the mode to the trajectory record (when one is
     kept: ``rec_t`` has room); ``new`` marks the first record of a piece (after a jump
@@ -690,7 +703,7 @@ def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
     rec_n[0] = i + 1
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7):
     """The seven stages of the step that ended at the last record (for the
     Dormand–Prince continuous extension of that step)."""
