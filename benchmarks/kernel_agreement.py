@@ -43,7 +43,8 @@ def results() -> dict[str, Any]:
                 if hasattr(run, name):
                     d[name] = float(getattr(run, name))
             if kw.get("reactions"):
-                d["loads"] = np.array(list(run.peak_loads.values()) + list(run.latch_loads.values()))
+                d["loads"] = np.array(list(run.peak_loads.values())
+                                      + list(run.latch_loads.values()))
             if kw.get("record"):
                 d["traj"] = [np.array(a) for a in run.trajectory]
             out[f"{op}/{variant}"] = d

@@ -107,10 +107,11 @@ def interp(MI, MF, coef, ra, k, theta, ncol, out):
     dx = theta - (MF[ra + k, 0] + i * h)
     nc = MI[ra + k, 2]
     base = MI[ra + k, 0] + i * 4 * nc
-    c = coef
-    for j in range(ncol):
-        out[k, j] = ((c[base + j] * dx + c[base + nc + j]) * dx
-                     + c[base + 2 * nc + j]) * dx + c[base + 3 * nc + j]
+    c0, c1 = coef[base:base + ncol], coef[base + nc:base + nc + ncol]
+    c2, c3 = coef[base + 2 * nc:base + 2 * nc + ncol], coef[base + 3 * nc:base + 3 * nc + ncol]
+    row = out[k]
+    for j in range(ncol):  # one-dimensional views: the loop vectorizes
+        row[j] = ((c0[j] * dx + c1[j]) * dx + c2[j]) * dx + c3[j]
     return ok
 
 
@@ -175,9 +176,14 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         dxk = y[k] - (MF[ra + k, 0] + i * hk)
         nck = MI[ra + k, 2]
         base = MI[ra + k, 0] + i * 4 * nck
+        # contiguous one-dimensional views: the loop vectorizes (indexing vals[k, j] and
+        # coef[base + ...] directly does not, about nine times slower)
+        c0, c1 = coef[base:base + ncol], coef[base + nck:base + nck + ncol]
+        c2 = coef[base + 2 * nck:base + 2 * nck + ncol]
+        c3 = coef[base + 3 * nck:base + 3 * nck + ncol]
+        row = vals[k]
         for j in range(ncol):
-            vals[k, j] = ((coef[base + j] * dxk + coef[base + nck + j]) * dxk
-                          + coef[base + 2 * nck + j]) * dxk + coef[base + 3 * nck + j]
+            row[j] = ((c0[j] * dxk + c1[j]) * dxk + c2[j]) * dxk + c3[j]
         Mg[k] = vals[k, MI[m.ra + k, 7]]
         Ivec[k] = vals[k, MI[m.ra + k, 4]]
     V = 0.0
