@@ -318,8 +318,11 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
                 continue
             off = MI[m.ra + k, 9]
             nlk = MI[m.ra + k, 8]
+            lqk = lamQ[off:off + nlk]
+            Rx = vals[k, cl:cl + nlk]
+            Ry = vals[k, cl + nlk:cl + 2 * nlk]
             for r in range(nlk):
-                lamQ[off + r] += fx * vals[k, cl + r] + fy * vals[k, cl + nlk + r]
+                lqk[r] += fx * Rx[r] + fy * Ry[r]
     # accelerations (with friction: the consistent Coulomb loads by fixed point)
     for k in range(n):
         I = Ivec[k]
@@ -342,43 +345,56 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         cLa, cLw = MI[m.ra + k, 11], MI[m.ra + k, 12]
         j0, j1 = MI[m.ra + k, 15], MI[m.ra + k, 16]
         sgn = w.sg
+        rtj = w.rt  # per joint: its relative rate per unit θ', the load factor, the
+        cfj = w.jc  # viscous part (fixed in the loop below)
+        vsj = w.jv
+        rowk = vals[k]
         for j in range(j0, j1):  # friction opposes each joint's relative motion
-            rt = vals[k, MI[m.rj + j, 1]]
+            rt = rowk[MI[m.rj + j, 1]]
+            rtj[j] = rt
             s_ = rt * direction[k]
             sgn[j] = -1.0 if s_ > 0 else (1.0 if s_ < 0 else 0.0)
+            cfj[j] = j_par[j, 0] * j_par[j, 2]
+            vsj[j] = j_par[j, 3] * abs(rt * om) if j_par[j, 3] != 0.0 else 0.0
         om2 = om * om
         ftol = 1e-3 * p.rtol  # the loads' consistency, well below the integrator's
+        # one-dimensional views (the loops over the multipliers vectorize)
+        lamk = lam[off:off + nlk]
+        lqk = lamQ[off:off + nlk]
+        Lak = rowk[cLa:cLa + nlk]
+        Lwk = rowk[cLw:cLw + nlk]
         it = 0
         while True:
             it += 1
             Mf = 0.0
             for j in range(j0, j1):
-                Mf += vals[k, MI[m.rj + j, 1]] * sgn[j] * Flast[j]
+                Mf += rtj[j] * sgn[j] * Flast[j]
             a = a0 + Mf / I
             for r in range(nlk):
-                lam[off + r] = lamQ[off + r] + vals[k, cLa + r] * a + vals[k, cLw + r] * om2
+                lamk[r] = lqk[r] + Lak[r] * a + Lwk[r] * om2
             for j in range(j0, j1):
                 fs = sgn[j] * Flast[j]
                 if fs != 0.0:
                     cg = MI[m.rj + j, 4]
+                    Gk = rowk[cg:cg + nlk]
                     for r in range(nlk):
-                        lam[off + r] += vals[k, cg + r] * fs
+                        lamk[r] += Gk[r] * fs
             dmax = 0.0
             fmax = 0.0
             for j in range(j0, j1):
-                row = off + MI[m.rj + j, 2]
+                row = MI[m.rj + j, 2]
                 if MI[m.rj + j, 3] == 0:
-                    load = math.sqrt(lam[row] * lam[row] + lam[row + 1] * lam[row + 1])
+                    load = math.sqrt(lamk[row] * lamk[row] + lamk[row + 1] * lamk[row + 1])
                 else:
-                    load = abs(lam[row])
+                    load = abs(lamk[row])
                     ln = j_par[j, 4]
                     if ln > 0:
-                        lm = 2.0 * abs(lam[row + 1]) / ln
+                        lm = 2.0 * abs(lamk[row + 1]) / ln
                         if lm > load:
                             load = lm
-                Fn = j_par[j, 0] * j_par[j, 2] * load
+                Fn = cfj[j] * load
                 if j_par[j, 3] != 0.0:
-                    Fn += j_par[j, 3] * abs(vals[k, MI[m.rj + j, 1]] * om)
+                    Fn += vsj[j]
                 dd = abs(Fn - Flast[j])
                 if dd > dmax:
                     dmax = dd
@@ -393,7 +409,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         # final consistent acceleration with the converged loads
         Mf = 0.0
         for j in range(j0, j1):
-            Mf += vals[k, MI[m.rj + j, 1]] * sgn[j] * Flast[j]
+            Mf += rtj[j] * sgn[j] * Flast[j]
             F[j] = Flast[j]
         alpha[k] = a0 + Mf / I
     for k in range(n):
@@ -422,13 +438,14 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
 
 Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
                            "pw", "held", "direction", "v_in", "mk_base", "fp", "sg", "pt",
-                           "scratch", "lk", "stop", "fs", "calls"])
+                           "scratch", "lk", "stop", "fs", "calls", "rt", "jc", "jv"])
 # ``stop``: a one-element int array; a nonzero value set from outside (the wall-time
 # watchdog of :meth:`TabulatedOperation.run`, another thread: the integrator releases the
 # GIL) ends the run with status ST_WALL at the next check (every 64 attempted steps)
 # ``fs``: scratch of the static friction loads (one per joint, :func:`stick_check`);
 # ``calls``: a one-element int array counting the right-hand-side evaluations
-# (:func:`forces` calls; benchmarks/bench_kernel.py reads it)
+# (:func:`forces` calls; benchmarks/bench_kernel.py reads it); ``rt``, ``jc``, ``jv``:
+# per joint, scratch of the friction loop of :func:`forces`
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
