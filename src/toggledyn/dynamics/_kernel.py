@@ -412,6 +412,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
             Mf += rtj[j] * sgn[j] * Flast[j]
             F[j] = Flast[j]
         alpha[k] = a0 + Mf / I
+        w.calls[1] += it
     for k in range(n):
         if held[k]:
             alpha[k] = 0.0
@@ -443,9 +444,9 @@ Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "
 # watchdog of :meth:`TabulatedOperation.run`, another thread: the integrator releases the
 # GIL) ends the run with status ST_WALL at the next check (every 64 attempted steps)
 # ``fs``: scratch of the static friction loads (one per joint, :func:`stick_check`);
-# ``calls``: a one-element int array counting the right-hand-side evaluations
-# (:func:`forces` calls; benchmarks/bench_kernel.py reads it); ``rt``, ``jc``, ``jv``:
-# per joint, scratch of the friction loop of :func:`forces`
+# ``calls``: two counters, the right-hand-side evaluations (:func:`forces` calls) and the
+# friction fixed-point iterations in them (benchmarks/bench_kernel.py reads them);
+# ``rt``, ``jc``, ``jv``: per joint, scratch of the friction loop of :func:`forces`
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)

@@ -978,7 +978,7 @@ class TabulatedOperation:
                       np.zeros(max(m.nc, 1)), np.zeros(max(m.nmk, 1)),
                       np.zeros(2 * max(m.np_, 1)), np.zeros(max(m.nj, 1)),
                       np.zeros((max(m.np_, 1), 6)), np.zeros(m.ny), np.zeros(n, np.bool_),
-                      np.zeros(1, np.int64), np.zeros(max(m.nj, 1)), np.zeros(1, np.int64),
+                      np.zeros(1, np.int64), np.zeros(max(m.nj, 1)), np.zeros(2, np.int64),
                       np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)))
 
     def start(self, mech: Mechanism, *, t_end: float | None = None,
