@@ -46,15 +46,36 @@ def check_operation(operation: str | None) -> None:
 
 
 def tolerances(args: argparse.Namespace, rtol_default: float, atol_ratio: float
-               ) -> dict[str, float]:
-    """The adaptive tolerances of ``--rtol`` / ``--atol``: each as given, an absent
-    ``--atol`` as ``--rtol`` × ``atol_ratio``, none given: empty (the engine's
-    defaults)."""
+               ) -> dict[str, Any]:
+    """The adaptive integrator's settings of ``--rtol`` / ``--atol`` / ``--max-step`` /
+    ``--t-out``: each as given, an absent ``--atol`` as ``--rtol`` × ``atol_ratio``,
+    none given: empty (the engine's or the operation table's defaults).
+
+    ``--max-step`` and ``--t-out`` set the coupled engine's integrator; a command that
+    may run on the tabulated engine (an ``--engine`` option other than ``coupled``)
+    refuses them rather than ignore them, and a sequence refuses ``--t-out`` (its
+    steps each start their own clock)."""
+    out: dict[str, Any] = {}
+    max_step, t_out = getattr(args, "max_step", None), getattr(args, "t_out", None)
+    for name, val in (("--max-step", max_step), ("--t-out", t_out)):
+        if val is None:
+            continue
+        if getattr(args, "engine", "coupled") != "coupled":
+            raise OptionError(f"{name} sets the coupled engine's adaptive integrator; the "
+                              "compiled tabulated engine chooses its own steps and samples: "
+                              "add --engine coupled")
+        if name == "--t-out" and getattr(args, "sequence", None) is not None:
+            raise OptionError("--t-out sets the output times of one operation; a sequence "
+                              "runs several (use toggledyn close or open with --t-out)")
+    if max_step is not None:
+        out["max_step"] = max_step
+    if t_out is not None:
+        out["t_out"] = t_out
     if args.rtol is None and args.atol is None:
-        return {}
+        return out
     rtol = rtol_default if args.rtol is None else args.rtol
     atol = rtol * atol_ratio if args.atol is None else args.atol
-    return {"rtol": rtol, "atol": atol}
+    return {"rtol": rtol, "atol": atol, **out}
 
 
 def _check_run_options(args: argparse.Namespace) -> None:
@@ -62,9 +83,10 @@ def _check_run_options(args: argparse.Namespace) -> None:
     if args.method == "adaptive" and args.dt is not None:
         raise OptionError("--dt is the step of --method rk4; the adaptive integrator "
                           "chooses its own steps (set its accuracy with --rtol / --atol)")
-    if args.method == "rk4" and (args.rtol is not None or args.atol is not None):
-        raise OptionError("--rtol / --atol set the adaptive integrator; --method rk4 "
-                          "takes a fixed step, --dt")
+    if args.method == "rk4" and (args.rtol is not None or args.atol is not None
+                                 or args.max_step is not None or args.t_out is not None):
+        raise OptionError("--rtol / --atol / --max-step / --t-out set the adaptive "
+                          "integrator; --method rk4 takes a fixed step, --dt")
     if args.friction == "lagged" and args.method != "rk4":
         raise OptionError("--friction lagged (the paper's one-step lag) needs the "
                           "fixed-step integrator: add --method rk4, or use --friction "
@@ -143,14 +165,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         opt.check_rk4_step(dt, t_end)
     if coupled:  # several assemblies or contacts: the coupled engine (no single path)
         dyn = None
-        res = simulate_coupled(mech, op, settings=CoupledSettings(**tolerances(
-            args, CoupledSettings.rtol, 1e-2)), friction=args.friction, t_end=args.t_end)
+        given = tolerances(args, op.rtol or CoupledSettings.rtol, 1e-2)
+        t_end_run = args.t_end
+        if t_end_run is None and "t_out" in given:
+            t_end_run = given["t_out"][-1]
+        res = simulate_coupled(mech, op, settings=CoupledSettings.of_operation(op, **given),
+                               friction=args.friction, t_end=t_end_run)
     else:
         dyn = td.Dynamics(mech, args.operation)
-        integ = (td.RK4(dt=dt) if args.method == "rk4"
-                 else td.Adaptive(**tolerances(args, td.Adaptive.rtol, 1e-2)))
-        res = td.simulate(mech, op, integrator=integ, t_end=args.t_end, dynamics=dyn,
-                          friction=args.friction)
+        # the operation table's settings, then the options (td.simulate merges them)
+        res = td.simulate(mech, op, integrator=td.RK4(dt=dt) if args.method == "rk4" else None,
+                          t_end=args.t_end, dynamics=dyn, friction=args.friction,
+                          **tolerances(args, op.rtol or td.Adaptive.rtol, 1e-2))
     lo, hi = float(min(res.theta)), float(max(res.theta))
     from toggledyn.kinematics.channels import dead_centres
 
@@ -295,6 +321,11 @@ def describe_settings(settings: dict[str, Any]) -> str:
     for k in ("rtol", "atol"):
         if settings.get(k) is not None:
             extra.append(f"{k} {float(settings[k]):.1e}")
+    ms = settings.get("max_step")
+    if ms is not None and math.isfinite(float(ms)):
+        extra.append(f"max step {opt.fmt_quantity(float(ms), 'time')}")
+    if settings.get("t_out") is not None:
+        extra.append(f"{len(settings['t_out'])} output times")
     return parts[0] + (f" ({', '.join(extra)})" if extra else "")
 
 
@@ -343,12 +374,24 @@ def add_tolerances(p: argparse.ArgumentParser, rtol_help: str,
     """``--rtol`` and ``--atol`` of an adaptive integrator (``rtol_help`` says what the
     relative tolerance is and its default; --atol defaults to --rtol × ``atol_ratio``)."""
     lo, hi = opt.RTOL_RANGE
-    p.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
-                   default=None, help=f"{rtol_help}, in ({lo:g}, {hi:g}]")
+    p.add_argument("--rtol", type=opt.number(lo, hi, what="a tolerance"),
+                   default=None, help=f"{rtol_help}, in [{lo:.3g}, {hi:g}] (scipy's "
+                   "integrators honour no smaller one)")
     lo, hi = opt.ATOL_RANGE
     p.add_argument("--atol", type=opt.number(lo, hi, what="a tolerance"), default=None,
                    help=f"absolute tolerance, in [{lo:g}, {hi:g}] (default: --rtol × "
                    f"{atol_ratio:g})")
+    p.add_argument("--max-step", type=MAX_STEP, default=None,
+                   help="largest step of the adaptive integrator, s or with a unit "
+                   "('0.1 ms'; default: none)")
+    p.add_argument("--t-out", type=opt.times, default=None, metavar="TIMES",
+                   help="explicit output times: start:step:stop ('0:0.001:0.03', "
+                   "'0:1ms:30ms') or a comma list ('0,5ms,12ms'); the run ends at the last "
+                   "one unless --t-end is given")
+
+
+#: ``--max-step``: a positive time up to :data:`~toggledyn.cli_options.MAX_T_END_S`
+MAX_STEP = opt.quantity("time", 0.0, opt.MAX_T_END_S, lo_open=True)
 
 
 def add_t_end(p: argparse.ArgumentParser) -> None:

@@ -34,7 +34,7 @@ from toggledyn.extras import require_extra
 
 __all__ = ["Coordinate", "check_input_file", "check_output_dir", "check_output_file",
            "check_rk4_step", "coordinate", "fmt_quantity", "integer", "number",
-           "quantity", "require_extra", "resolve_curve", "to_si_option"]
+           "quantity", "require_extra", "resolve_curve", "times", "to_si_option"]
 from toggledyn.text import echo
 
 #: Most fixed RK4 steps one run may take (about 1 ms each: ~20 s).
@@ -46,8 +46,9 @@ MAX_T_END_S = 10.0
 MIN_T_END_S = 1e-9
 #: Most positions of ``toggledyn torque``.
 MAX_POSITIONS = 10_001
-#: Tolerance ranges of the adaptive integrators: (lower, upper], and [lower, upper].
-RTOL_RANGE = (1e-13, 0.1)
+#: Tolerance ranges of the adaptive integrators, [lower, upper]: the lowest relative
+#: tolerance is the smallest scipy honours (100 machine epsilons, about 2.2e-14)
+RTOL_RANGE = (100 * 2.220446049250313e-16, 0.1)
 ATOL_RANGE = (1e-15, 1.0)
 
 #: File formats ``--plot FILE`` can write (matplotlib's raster and vector formats).
@@ -208,6 +209,17 @@ def quantity(dimension: str, lo: float | None = None, hi: float | None = None, *
 
     parse.__name__ = dimension
     return parse
+
+
+def times(text: str) -> tuple[float, ...]:
+    """An argparse type: explicit output times (s) — ``start:step:stop`` such as
+    ``0:0.001:0.03`` or ``0:1ms:30ms``, or a comma list ``0,5ms,12ms``."""
+    from toggledyn.model.integration import parse_times
+
+    try:
+        return parse_times(text, "--t-out")
+    except ToggledynError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--t-out: ")) from None
 
 
 @dataclass(frozen=True)

@@ -56,10 +56,10 @@ def _strict(text: str) -> Any:
 
 @pytest.mark.usefixtures("no_simulation")
 @pytest.mark.parametrize(("argv", "expect"), [
-    (["run", "fourbar-toggle", "--rtol", "10"], "--rtol: expected a tolerance greater than "
-                                                "1e-13 and at most 0.1, got '10'"),
+    (["run", "fourbar-toggle", "--rtol", "10"], "--rtol: expected a tolerance at least "
+                                                "2.22045e-14 and at most 0.1, got '10'"),
     (["run", "fourbar-toggle", "--rtol", "-1"], "--rtol"),
-    (["run", "fourbar-toggle", "--rtol", "1e-14"], "greater than 1e-13"),
+    (["run", "fourbar-toggle", "--rtol", "1e-14"], "at least 2.22045e-14"),
     (["run", "fourbar-toggle", "--rtol", "nan"], "expected a finite number, got 'nan'"),
     (["run", "fourbar-toggle", "--atol", "0"], "--atol"),
     (["run", "fourbar-toggle", "--method", "rk4", "--dt", "inf"],
@@ -71,7 +71,7 @@ def _strict(text: str) -> Any:
     (["run", "fourbar-toggle", "--method", "rk4", "--dt", "50ms"], "only 2 RK4 steps"),
     (["run", "fourbar-toggle", "--dt", "1ms"], "--dt is the step of --method rk4"),
     (["run", "fourbar-toggle", "--method", "rk4", "--rtol", "1e-6"],
-     "--rtol / --atol set the adaptive integrator"),
+     "--rtol / --atol / --max-step / --t-out set the adaptive integrator"),
     (["run", "fourbar-toggle", "--friction", "lagged"], "needs the fixed-step integrator"),
     (["run", "vacuum-breaker", "--method", "rk4"], "adaptive integrator only"),
     (["run", "fourbar-toggle", "--t-end", "0"], "--t-end: expected a time at least 1 ns"),

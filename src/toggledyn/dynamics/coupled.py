@@ -37,6 +37,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -603,6 +604,27 @@ class CoupledSettings:
     max_step: float = math.inf
     n_out: int = 801
     max_events: int = 2000
+    #: explicit output times (s) instead of ``n_out`` even samples; the start, the end
+    #: and the two sides of every impact are kept as well
+    t_out: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        from toggledyn.model.integration import check_t_out, check_tolerances, parse_times
+
+        check_tolerances(self.rtol, self.atol, self.max_step, "coupled settings")
+        if self.t_out is not None:
+            t = (parse_times(self.t_out, "coupled settings t_out") if isinstance(self.t_out, str)
+                 else check_t_out(self.t_out, "coupled settings t_out"))
+            object.__setattr__(self, "t_out", t)
+
+    @classmethod
+    def of_operation(cls, op: Operation, **given: Any) -> CoupledSettings:
+        """The settings of ``op``'s table (``rtol``, ``atol``, ``max_step``, ``t_out``)
+        with the ``given`` ones (not None) taking precedence."""
+        table = {k: getattr(op, k) for k in ("rtol", "atol", "max_step", "t_out")
+                 if getattr(op, k, None) is not None}
+        table.update({k: v for k, v in given.items() if v is not None})
+        return cls(**table)
 
 
 def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, *,
@@ -620,7 +642,10 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
     ``limits``: the run's guards (evaluation count, wall time)."""
     started = time.perf_counter()
     limits = limits or Limits()
-    opt = settings or CoupledSettings()
+    op_given = operation if isinstance(operation, Operation) else mech.operation(operation)
+    opt = settings or CoupledSettings.of_operation(op_given)
+    if t_end is None and opt.t_out is not None and opt.t_out != op_given.t_out:
+        t_end = opt.t_out[-1]  # output times given without an end: run to the last one
     if friction not in ("off", "coupled"):
         raise ModelError(f"an operation with contacts or several assemblies takes friction "
                          f"'coupled' or 'off', got {friction!r}")
@@ -630,6 +655,10 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
     tf = op.t_end if t_end is None else float(t_end)
     if not tf > 0:
         raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
+    if opt.t_out is not None:
+        from toggledyn.model.integration import check_t_out
+
+        check_t_out(opt.t_out, f"operation {op.name}: t_out", tf)
     stops = op.stops if stops is None else tuple(stops)
     y0 = np.zeros(co.ny)
     y0[:co.n] = co.theta0
@@ -1033,7 +1062,8 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             friction: str) -> SimulationResult:
     n = co.n
     t_final = pieces[-1].t1
-    grid = np.linspace(0.0, t_final, max(2, opt.n_out))
+    grid = (np.asarray(opt.t_out, float) if opt.t_out is not None
+            else np.linspace(0.0, t_final, max(2, opt.n_out)))
     ev_t = np.array([e.t for e in events])
     rows_t: list[float] = []
     rows_y: list[np.ndarray] = []
@@ -1044,10 +1074,17 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             ys = pc.y0[:, None]
         else:
             sel = grid[(grid > pc.t0) & (grid < pc.t1)]
-            evs = ev_t[(ev_t > pc.t0) & (ev_t < pc.t1)]
-            ts = np.unique(np.concatenate([[pc.t0, pc.t1], sel, evs]))
+            if opt.t_out is None:
+                evs = ev_t[(ev_t > pc.t0) & (ev_t < pc.t1)]
+                ts = np.unique(np.concatenate([[pc.t0, pc.t1], sel, evs]))
+            else:  # the piece's ends only where asked for (or the run's start and end)
+                keep = [t for t in (pc.t0, pc.t1) if t in opt.t_out or t in (0.0, t_final)]
+                ts = np.unique(np.concatenate([keep, sel]))
+                if not len(ts):
+                    continue
             ys = pc.sol(ts)
-            ys[:, 0] = pc.y0
+            if ts[0] == pc.t0:
+                ys[:, 0] = pc.y0
         for j, tt in enumerate(ts):
             if rows_t and tt == rows_t[-1] and np.array_equal(ys[:, j], rows_y[-1]):
                 continue
@@ -1172,6 +1209,9 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
     settings: dict[str, object] = {"engine": "coupled", "provider": "exact",
                                    "integrator": "coupled-" + opt.method.lower(),
                                    "friction": friction, "rtol": opt.rtol, "atol": opt.atol,
+                                   "max_step": opt.max_step, "method": opt.method,
+                                   "n_out": None if opt.t_out is not None else opt.n_out,
+                                   "t_out": list(opt.t_out) if opt.t_out is not None else None,
                                    "assemblies": [p.coordinate for p in co.parts],
                                    "t_end_requested_s": tf}
     joints = tuple(jf.name for kin in co.kin for jf in kin.joints)

@@ -49,6 +49,7 @@ from toggledyn.model.elements import (
     Prismatic,
     StopCondition,
 )
+from toggledyn.model.integration import check_t_out, check_tolerances, parse_times
 from toggledyn.result import Event, SimulationResult
 
 FrictionScheme = Literal["off", "coupled", "lagged"]
@@ -69,11 +70,14 @@ class Adaptive:
     """Adaptive embedded Runge–Kutta (scipy ``solve_ivp``).
 
     ``method``: ``"DOP853"`` (default), ``"RK45"`` or ``"Radau"``; ``rtol``/``atol``
-    tolerances; ``max_step`` s; ``n_out`` evenly spaced output samples (event times are
-    added).  ``table_step`` (rad, or m for a sliding coordinate): integrate a tabulated
-    equation of motion with this node spacing (:mod:`toggledyn.dynamics.table`) when the
-    operation is conservative — much faster, to about 1e-10 relative at 0.5°
-    (``math.radians(0.5)``); ignored when friction or dampers act.
+    tolerances (an ``rtol`` below 100 ε, which scipy would silently raise, is refused);
+    ``max_step`` s; ``n_out`` evenly spaced output samples (event times are added), or
+    ``t_out``: explicit output times (s; a tuple, or text such as ``"0:1ms:30ms"``) —
+    the result then holds exactly these times up to the end of the run, the end itself,
+    and the state just after each impact.  ``table_step`` (rad, or m for a sliding
+    coordinate): integrate a tabulated equation of motion with this node spacing
+    (:mod:`toggledyn.dynamics.table`) when the operation is conservative — much faster,
+    to about 1e-10 relative at 0.5° (``math.radians(0.5)``); ignored when friction or dampers act.
     """
 
     method: str = "DOP853"
@@ -82,7 +86,16 @@ class Adaptive:
     max_step: float = math.inf
     n_out: int = 401
     table_step: float | None = None
+    t_out: tuple[float, ...] | None = None
     name: str = field(default="adaptive", init=False)
+
+    def __post_init__(self) -> None:
+        where = "Adaptive integrator"
+        check_tolerances(self.rtol, self.atol, self.max_step, where)
+        if self.t_out is not None:
+            object.__setattr__(self, "t_out", check_t_out(
+                parse_times(self.t_out, where + " t_out")
+                if not isinstance(self.t_out, tuple) else self.t_out, where + " t_out"))
 
 
 Integrator = RK4 | Adaptive
@@ -287,7 +300,10 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
              theta0: float | None = None, omega0: float | None = None,
              t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
              dynamics: Dynamics | None = None, max_phases: int = 200,
-             limits: Limits | None = None, engine: str = "auto") -> SimulationResult:
+             limits: Limits | None = None, engine: str = "auto",
+             rtol: float | None = None, atol: float | None = None,
+             max_step: float | None = None,
+             t_out: Sequence[float] | str | None = None) -> SimulationResult:
     """Simulate one operation of ``mech`` from rest (or the given state).
 
     Parameters
@@ -309,12 +325,26 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         coupled engine), ``"tabulated"`` or ``"coupled"``
         (:mod:`toggledyn.dynamics.engine`); the engine that ran is in
         ``result.settings["engine"]``.
+    rtol, atol, max_step (s), t_out (explicit output times, s, or text such as
+        ``"0:1ms:30ms"``): the adaptive integrator's settings.  Precedence: these
+        keywords, then ``integrator`` when given, then the operation table's ``rtol`` /
+        ``atol`` / ``max_step`` / ``t_out``, then the defaults.  With ``t_out`` and no
+        ``t_end`` the run ends at the last output time.  ``result.settings`` holds the
+        values the integrator used.
     """
     import time
 
     started = time.perf_counter()
     limits = limits or Limits()
-    integrator = integrator or Adaptive()
+    op_sel = (dynamics.op if dynamics is not None else
+              operation if isinstance(operation, Operation) else mech.operation(operation))
+    explicit = integrator is not None
+    integrator = _integrator_for(op_sel, integrator, rtol=rtol, atol=atol, max_step=max_step,
+                                 t_out=t_out)
+    t_out_given = t_out is not None or (explicit and getattr(integrator, "t_out", None)
+                                        is not None)
+    if t_end is None and t_out_given:
+        t_end = integrator.t_out[-1]  # type: ignore[union-attr]
     if friction not in ("off", "coupled", "lagged"):
         raise ModelError(f"friction must be 'off', 'coupled' or 'lagged', got {friction!r}")
     if friction == "lagged" and not isinstance(integrator, RK4):
@@ -336,11 +366,17 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                 raise ModelError("the lagged friction scheme needs one assembly without "
                                  "contacts; use friction='coupled'", f"operation {op_.name}")
             default = Adaptive()
+            # the coupled engine's own defaults stand unless a value was set (by keyword,
+            # an integrator given, or the operation table)
+            chosen = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
+            for k in ("rtol", "atol"):
+                if k not in chosen and getattr(op_, k) is not None and not explicit:
+                    chosen[k] = getattr(op_, k)
+                elif k not in chosen and getattr(integrator, k) != getattr(default, k):
+                    chosen[k] = getattr(integrator, k)
             cs = CoupledSettings(
-                method=integrator.method,
-                rtol=integrator.rtol if integrator.rtol != default.rtol else 1e-9,
-                atol=integrator.atol if integrator.atol != default.atol else 1e-12,
-                max_step=integrator.max_step, n_out=max(integrator.n_out, 801))
+                method=integrator.method, **chosen, max_step=integrator.max_step,
+                n_out=max(integrator.n_out, 801), t_out=integrator.t_out)
             th = {op_.coordinate: float(theta0)} if theta0 is not None else None
             om = {op_.coordinate: float(omega0)} if omega0 is not None else None
             return simulate_operation(mech, op_, settings=cs, friction=friction,
@@ -353,6 +389,8 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     tf = op.t_end if t_end is None else float(t_end)
     if not tf > 0:
         raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
+    if isinstance(integrator, Adaptive) and integrator.t_out is not None:
+        check_t_out(integrator.t_out, f"operation {op.name}: t_out", tf)
     stops = op.stops if stops is None else tuple(stops)
     # look ahead for a lock-up in the direction the motion starts (others are found when
     # a trial stage reaches them, and the run is repeated with them as events)
@@ -375,6 +413,33 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                 raise
             continue  # the path now knows the lock-up: run again with it as an event
     return _record(model, integrator, phases, events, status, msg, tf, limits)
+
+
+def _integrator_for(op: Operation, integrator: Integrator | None, *, rtol: float | None,
+                    atol: float | None, max_step: float | None,
+                    t_out: Sequence[float] | str | None) -> Integrator:
+    """The integrator a run uses: ``integrator`` (or one from the operation table's
+    settings, or the default :class:`Adaptive`) with the keyword settings applied."""
+    import dataclasses
+
+    given: dict[str, object] = {k: v for k, v in (("rtol", rtol), ("atol", atol),
+                                                  ("max_step", max_step)) if v is not None}
+    if t_out is not None:
+        given["t_out"] = (parse_times(t_out, f"operation {op.name}: t_out")
+                          if isinstance(t_out, str) else tuple(float(x) for x in t_out))
+    if isinstance(integrator, RK4):
+        if given:
+            raise ModelError(f"{', '.join(given)} set the adaptive integrator; the fixed-step "
+                             "RK4 integrator takes dt: use integrator=Adaptive() or leave "
+                             "them out", f"operation {op.name}")
+        return integrator
+    if integrator is None:
+        table = {k: getattr(op, k) for k in ("rtol", "atol", "max_step", "t_out")
+                 if getattr(op, k, None) is not None}
+        integrator = Adaptive(**table)  # type: ignore[arg-type]
+    if not isinstance(integrator, Adaptive):
+        raise ModelError(f"unknown integrator {integrator!r}; use RK4 or Adaptive")
+    return dataclasses.replace(integrator, **given) if given else integrator  # type: ignore[arg-type]
 
 
 def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
@@ -752,7 +817,16 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
     t_final = phases[-1].t1
     last: tuple[float, np.ndarray] | None = None  # the last sample kept (a phase may be empty)
     for k, ph in enumerate(phases):
-        if ph.dense is not None:
+        t_out = getattr(integ, "t_out", None)
+        if ph.dense is not None and t_out is not None:
+            # explicit output times in this phase, plus the start and end of the run
+            tt = np.asarray(t_out, float)
+            sel = tt[(tt >= ph.t0) & (tt <= ph.t1)]
+            ends = ([ph.t0] if k == 0 else []) + ([ph.t1] if k == len(phases) - 1 else [])
+            ts = np.unique(np.concatenate([sel, ends]))
+            ys = ph.dense(ts)
+            F = None
+        elif ph.dense is not None:
             n = max(2, round(integ.n_out * (ph.t1 - ph.t0) / max(t_final, 1e-300)))  # type: ignore[union-attr]
             tev = [e.t for e in events if ph.t0 <= e.t <= ph.t1]
             ts = np.unique(np.concatenate([np.linspace(ph.t0, ph.t1, n), tev]))
@@ -884,6 +958,9 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         "engine": "single-assembly", "provider": "table" if model.table is not None else "exact",
         "integrator": integ.name, "friction": model.friction}
     settings.update({k: v for k, v in integ.__dict__.items() if k != "name"})
+    if settings.get("t_out") is not None:
+        settings["t_out"] = list(settings["t_out"])  # type: ignore[call-overload]
+        settings["n_out"] = None  # the explicit output times replace the even samples
     settings["t_end_requested_s"] = tf
     lim = limits or Limits()
     settings["max_evaluations"], settings["max_wall_s"] = lim.max_evaluations, lim.max_wall_s

@@ -321,6 +321,9 @@ class Operation:
     entry.  ``start`` (in a sequence): ``"previous"`` starts from the state the
     previous operation left, ``"declared"`` from ``theta0`` after a *return* (the
     charging motor and the latch reset bring the linkage back; their work is booked).
+    ``rtol``, ``atol``, ``max_step`` (s) and ``t_out`` (explicit output times, s): the
+    adaptive integrator's settings for this operation (None: the engine's defaults);
+    the API's and the command line's own settings take precedence.
     """
 
     name: str
@@ -335,6 +338,10 @@ class Operation:
     output: str | None = None
     assemblies: tuple[AssemblyStart, ...] = ()
     start: Literal["previous", "declared"] = "previous"
+    rtol: float | None = None
+    atol: float | None = None
+    max_step: float | None = None
+    t_out: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)

@@ -370,7 +370,8 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
         if isinstance(o, Mapping) and isinstance(o.get("name"), str):
             w = f"operations.{shown(o['name'])[1:-1]}"
         _keys(o, {"name", "coordinate", "theta0", "omega0", "t_end", "offset", "locked", "stops",
-                  "description", "output", "assemblies", "start"},
+                  "description", "output", "assemblies", "start", "rtol", "atol", "max_step",
+                  "t_out"},
               {"name", "coordinate", "theta0"}, w)
         w = f"operations.{_str(o['name'], w + '.name', 'close')}"
         coord = _str(o["coordinate"], w + ".coordinate")
@@ -407,11 +408,14 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
                 ac, None if t0 == "equilibrium" else to_si(t0, adim, wa + ".theta0"),
                 omega0=to_si(a.get("omega0", 0.0), avdim, wa + ".omega0"),
                 offset=to_si(a.get("offset", 0.0), adim, wa + ".offset")))
+        integ = _integration(o, w)
+        t_end = (integ["t_out"][-1] if "t_out" in integ and "t_end" not in o
+                 else to_si(o.get("t_end", 0.1), "time", w + ".t_end"))
         operations.append(Operation(
             name=o["name"], coordinate=coord,
             theta0=to_si(o["theta0"], cdim, w + ".theta0"),
             omega0=to_si(o.get("omega0", 0.0), vdim, w + ".omega0"),
-            t_end=to_si(o.get("t_end", 0.1), "time", w + ".t_end"),
+            t_end=t_end,
             offset=to_si(o.get("offset", 0.0), cdim, w + ".offset"),
             locked=tuple(_str(b, f"{w}.locked[{i}]", "latch")
                          for i, b in enumerate(_array(o.get("locked", []), w + ".locked",
@@ -421,7 +425,8 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
                              longest=10_000),
             output=_str(o["output"], w + ".output") if "output" in o else None,
             assemblies=tuple(assemblies),
-            start=_str(o.get("start", "previous"), w + ".start", "previous")))  # type: ignore[arg-type]
+            start=_str(o.get("start", "previous"), w + ".start", "previous"),  # type: ignore[arg-type]
+            **integ))
     breaker = _breaker(data["breaker"]) if "breaker" in data else None
 
     return Mechanism(name=name, bodies=tuple(bodies), joints=tuple(joints), ground=ground,
@@ -537,3 +542,23 @@ def _channel_dimension(out: str, cdim: str, vdim: str, forces: list[ForceElement
     raise ModelError(f"unknown output {shown(out)}; channels are theta, omega, "
                      "body.NAME.angle|x|y, point.BODY.POINT.x|y, spring.NAME.length|force, "
                      "joint.NAME.coordinate")
+
+
+def _integration(o: Mapping[str, Any], w: str) -> dict[str, Any]:
+    """The adaptive integrator's settings of an ``[[operations]]`` table (``rtol``,
+    ``atol``, ``max_step`` in s, ``t_out`` output times), checked
+    (:mod:`toggledyn.model.integration`)."""
+    from toggledyn.model.integration import check_t_out, check_tolerances, parse_times
+
+    out: dict[str, Any] = {}
+    for k in ("rtol", "atol"):
+        if k in o:
+            out[k] = to_si(o[k], "dimensionless", f"{w}.{k}")
+    if "max_step" in o:
+        out["max_step"] = to_si(o["max_step"], "time", w + ".max_step")
+    check_tolerances(out.get("rtol"), out.get("atol"), out.get("max_step"), w)
+    if "t_out" in o:
+        out["t_out"] = parse_times(o["t_out"], w + ".t_out")
+        t_end = to_si(o.get("t_end", 0.1), "time", w + ".t_end") if "t_end" in o else None
+        check_t_out(out["t_out"], w + ".t_out", t_end)
+    return out
