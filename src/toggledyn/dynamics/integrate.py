@@ -384,6 +384,8 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                                       limits=limits, engine=engine)
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
+    # the loop closure tightened with the integrator, so that its digits are the run's
+    dyn.path.set_tolerance(integrator.rtol if isinstance(integrator, Adaptive) else None)
     th0 = op.theta0 if theta0 is None else float(theta0)
     om0 = op.omega0 if omega0 is None else float(omega0)
     tf = op.t_end if t_end is None else float(t_end)
@@ -962,6 +964,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         settings["t_out"] = list(settings["t_out"])  # type: ignore[call-overload]
         settings["n_out"] = None  # the explicit output times replace the even samples
     settings["t_end_requested_s"] = tf
+    settings["closure_tol_m"] = dyn.path.closure_tol
     lim = limits or Limits()
     settings["max_evaluations"], settings["max_wall_s"] = lim.max_evaluations, lim.max_wall_s
     if model.guard is not None:

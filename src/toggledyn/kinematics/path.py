@@ -23,6 +23,11 @@ from toggledyn.errors import AssemblyError, LockupError, ModelError
 from toggledyn.kinematics.system import KinState, System
 
 
+#: loop-closure tolerance relative to the mechanism's size: default, and the range
+#: :meth:`Path.set_tolerance` keeps it in (the lower end is about 45 machine epsilons)
+CLOSURE_REL_DEFAULT, CLOSURE_REL_MIN, CLOSURE_REL_MAX = 1e-13, 1e-14, 1e-12
+
+
 @dataclass(frozen=True)
 class Lockup:
     """The input cannot move past ``theta`` in direction ``direction`` (+1 / −1)."""
@@ -59,7 +64,18 @@ class Path:
                  step: float | None = None) -> None:
         self.sys = system
         self.scale = system.length_scale()
+        #: tolerance of the vectorized tables (:meth:`states`, the tabulated engine), m
         self.tol = 1e-12 * max(self.scale, 1.0)
+        # loop closure of every state the integrators use: relative to the mechanism's
+        # size (angle rows weighted by it, so that every row is a length), tightened by
+        # :meth:`set_tolerance` with the integrator's rtol
+        self._w = np.ones(system.n_constraints + 1)
+        nr = len(system.rev_a)
+        self._w[2 * nr + 1: 2 * nr + 2 * len(system.pri): 2] = self.scale
+        if system.drive_kind == "revolute":
+            self._w[-1] = self.scale
+        self.closure_rel = CLOSURE_REL_DEFAULT
+        self.closure_tol = self.closure_rel * self.scale
         if step is None:
             step = math.radians(2.0) if system.drive_kind == "revolute" else 0.01 * self.scale
         self.step = float(step)
@@ -104,6 +120,18 @@ class Path:
                 f"operation {s.op.name}",
             )
 
+    def set_tolerance(self, rtol: float | None) -> None:
+        """Scale the loop-closure tolerance to an integrator's relative tolerance: the
+        closure residual (m, angle rows × the mechanism's size) is held below
+        ``clip(rtol/100, 1e-14, 1e-12)`` × size, so that the digits of a run come from
+        the integrator, not from the position solve (None: the default, 1e-13)."""
+        rel = CLOSURE_REL_DEFAULT if rtol is None else min(
+            CLOSURE_REL_MAX, max(CLOSURE_REL_MIN, 1e-2 * float(rtol)))
+        if rel != self.closure_rel:
+            self.closure_rel = rel
+            self.closure_tol = rel * self.scale
+            self._memo.clear()
+
     # -------------------------------------------------------------- solving
     def newton(self, q: np.ndarray, theta: float, maxit: int = 12,
                damped: bool = False) -> tuple[np.ndarray, bool, float]:
@@ -122,15 +150,18 @@ class Path:
         """Newton iterations; on success also returns (P, rel, J) at the solution."""
         s = self.sys
         q = q.copy()
-        res = math.inf
+        res = prev = math.inf
+        tol = self.closure_tol
         for _ in range(maxit):
             F, P, rel = self._residual(q, theta)
-            res = float(np.max(np.abs(F)))
+            res = float(np.max(np.abs(F * self._w)))
             if not math.isfinite(res):
                 return q, False, res, None
             J = s.jacobian(q, P, rel)
-            if res < self.tol:
+            if res < tol or (res < 100.0 * tol and res > 0.5 * prev):
+                # converged, or stalled at the rounding floor just above the tolerance
                 return q, True, res, (P, rel, J)
+            prev = res
             try:
                 dq = np.linalg.solve(J, -F)
             except np.linalg.LinAlgError:
@@ -149,8 +180,8 @@ class Path:
             else:
                 q = q + dq
         F, P, rel = self._residual(q, theta)
-        res = float(np.max(np.abs(F)))
-        if res < self.tol * 10:
+        res = float(np.max(np.abs(F * self._w)))
+        if res < tol * 10:
             return q, True, res, (P, rel, s.jacobian(q, P, rel))
         return q, False, res, None
 
@@ -373,7 +404,8 @@ class Path:
         d = thetas - np.array([a.theta for a in anchors])
         pred = (np.array([a.q for a in anchors]) + np.array([a.h for a in anchors]) * d[:, None]
                 + 0.5 * np.array([a.hp for a in anchors]) * (d * d)[:, None])
-        good, q, h, hp, P, rel, det, Jinv = self._batch.solve(thetas, pred, self.tol)
+        good, q, h, hp, P, rel, det, Jinv = self._batch.solve(thetas, pred, self.tol,
+                                                              tight=self.closure_tol)
         sign_a = np.sign([a.detJ for a in anchors])
         out: list[KinState] = []
         for i, t in enumerate(thetas):
