@@ -26,7 +26,8 @@ from pathlib import Path
 def _references():  # type: ignore[no-untyped-def]
     path = Path(__file__).resolve().parent / "linkage_references.py"
     spec = importlib.util.spec_from_file_location("linkage_references", path)
-    assert spec is not None and spec.loader is not None
+    assert spec is not None
+    assert spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     sys.modules["linkage_references"] = mod
     spec.loader.exec_module(mod)

@@ -22,6 +22,7 @@ rad.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -81,7 +82,7 @@ class SliderCrank(Linkage):
     c2 from A), slider B on the x axis; the spring from W to B."""
 
     r: float = 0.01
-    l: float = 0.03  # noqa: E741
+    l: float = 0.03
     c1: float = 0.005
     c2: float = 0.015
 
@@ -262,7 +263,7 @@ class Reference:
             lo, hi = sorted((self.th0, th))
             knots = [lo, *np.arange(math.ceil(lo / math.pi) * math.pi, hi, math.pi), hi]
             return float(sum(quad(f, x0, x1, epsabs=0.0, epsrel=2e-14, limit=400)[0]
-                             for x0, x1 in zip(knots, knots[1:], strict=False) if x1 > x0))
+                             for x0, x1 in itertools.pairwise(knots) if x1 > x0))
         span = self.sign * (th - self.th0)
         if span <= 0:
             return 0.0

@@ -25,7 +25,9 @@ def test_output_time_forms() -> None:
     grid; bad grids are refused naming the field."""
     a = parse_times("0:0.001:0.03", "t_out")
     b = parse_times("0:1ms:30ms", "t_out")
-    assert len(a) == 31 and a[-1] == 0.03 and a[1] == pytest.approx(1e-3, rel=1e-15)
+    assert len(a) == 31
+    assert a[-1] == 0.03
+    assert a[1] == pytest.approx(1e-3, rel=1e-15)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-18)
     assert parse_times("0, 5 ms, 12ms", "t_out") == pytest.approx((0.0, 5e-3, 12e-3))
     assert parse_times(["0 ms", 0.002], "t_out") == pytest.approx((0.0, 2e-3))
@@ -46,7 +48,8 @@ def test_api_output_times_max_step_and_settings() -> None:
     np.testing.assert_allclose(capped.t, np.arange(6) * 1e-3, rtol=0, atol=1e-18)
     s = capped.settings
     assert (s["rtol"], s["atol"], s["max_step"]) == (1e-10, 1e-13, 1e-4)
-    assert s["t_out"] == pytest.approx([k * 1e-3 for k in range(6)]) and s["n_out"] is None
+    assert s["t_out"] == pytest.approx([k * 1e-3 for k in range(6)])
+    assert s["n_out"] is None
     assert s["rhs_evaluations"] >= 12 * 50 > free.settings["rhs_evaluations"]
     # the same motion at the same times, however the steps were taken
     np.testing.assert_allclose(capped.theta, free.theta, rtol=0, atol=1e-8)
@@ -54,7 +57,7 @@ def test_api_output_times_max_step_and_settings() -> None:
 
 def test_rtol_scipy_would_change_is_refused() -> None:
     mech = td.load_model("fourbar-toggle")
-    with pytest.raises(ModelError, match="rtol = 1e-15 is below 2.22e-14"):
+    with pytest.raises(ModelError, match=r"rtol = 1e-15 is below 2\.22e-14"):
         td.simulate(mech, rtol=1e-15)
     with pytest.raises(ModelError, match="rtol"):
         td.Adaptive(rtol=1e-16)
@@ -79,13 +82,15 @@ def test_operation_table_settings(fourbar_dict: dict[str, Any]) -> None:
     mech = _with_table(fourbar_dict, rtol=1e-8, atol=1e-10, max_step="0.2 ms",
                        t_out="0:0.5ms:2ms")
     op = mech.operations[0]
-    assert op.t_end == pytest.approx(2e-3) and op.max_step == pytest.approx(2e-4)
+    assert op.t_end == pytest.approx(2e-3)
+    assert op.max_step == pytest.approx(2e-4)
     r = td.simulate(mech)
     assert (r.settings["rtol"], r.settings["atol"]) == (1e-8, 1e-10)
     assert r.settings["max_step"] == pytest.approx(2e-4)
     np.testing.assert_allclose(r.t, np.arange(5) * 5e-4, rtol=0, atol=1e-18)
     r2 = td.simulate(mech, rtol=1e-11, t_out=(0.0, 1e-3))
-    assert r2.settings["rtol"] == 1e-11 and r2.settings["atol"] == 1e-10
+    assert r2.settings["rtol"] == 1e-11
+    assert r2.settings["atol"] == 1e-10
     assert list(r2.t) == [0.0, 1e-3]
     for key, val, why in (("rtol", 1e-20, "rtol"), ("t_out", "3ms,1ms", "t_out"),
                           ("max_step", "-1 ms", "max_step")):
@@ -113,7 +118,9 @@ def test_cli_options(capsys: pytest.CaptureFixture[str], tmp_path: Any) -> None:
                         "--t-out", "0:1ms:2ms"], "a sequence runs several")):
         assert main(argv) == 2
         err = capsys.readouterr().err
-        assert why in err and "Traceback" not in err and len(err.splitlines()) == 1
+        assert why in err
+        assert "Traceback" not in err
+        assert len(err.splitlines()) == 1
 
 
 def test_coupled_settings_refuse_and_record() -> None:

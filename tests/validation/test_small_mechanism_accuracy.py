@@ -26,7 +26,8 @@ def _bench() -> ModuleType:
     name = "accuracy_small"
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, _BENCH)
-        assert spec is not None and spec.loader is not None
+        assert spec is not None
+        assert spec.loader is not None
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod
         spec.loader.exec_module(mod)

@@ -22,7 +22,6 @@ from scipy.optimize import brentq
 from toggledyn.errors import AssemblyError, LockupError, ModelError
 from toggledyn.kinematics.system import KinState, System
 
-
 #: loop-closure tolerance relative to the mechanism's size: default, and the range
 #: :meth:`Path.set_tolerance` keeps it in (the lower end is about 45 machine epsilons)
 CLOSURE_REL_DEFAULT, CLOSURE_REL_MIN, CLOSURE_REL_MAX = 1e-13, 1e-14, 1e-12
