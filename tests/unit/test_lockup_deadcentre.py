@@ -197,18 +197,6 @@ def test_every_reachable_state_near_a_lockup_assembles(rocker_driven: td.Dynamic
     assert failures == []
 
 
-@pytest.mark.parametrize("integrator", [td.Adaptive(), td.RK4(dt=2e-4)], ids=["adaptive", "rk4"])
-def test_simulation_into_a_lockup_stops_with_a_lockup_event(
-        load_example_dict: Callable[[str], dict[str, Any]], integrator: Any) -> None:
-    """A motor torque on the rocker of the spring-less, gravity-free, frictionless
-    four-bar drives it into the folded lock-up ψ_fold.  Expected (simulate's docstring:
-    lock-ups near the start become events): status 'lockup' and final θ within 1e-6 rad
-    of ψ_fold."""
-    d = load_example_dict("fourbar-toggle")
-    d["operations"] = [{"name": "rock", "coordinate": "D", "theta0": "140 deg",
-                        "t_end": "50 ms"}]
-    del d["springs"], d["gravity"]
-    d["loads"] = {"motor": {"type": "torque", "body": "rocker", "torque": "0.5 N*m"}}
-    res = td.simulate(td.model_from_dict(d), integrator=integrator, friction="off")
-    assert res.status == "lockup"
-    assert res.theta[-1] == pytest.approx(PSI_FOLD, abs=1e-6)
+# A motion driven into a limit position of its coordinate (the rocker's fold) is no
+# lock-up: the engine continues on a better-conditioned joint
+# (tests/validation/test_singular_positions.py::test_a_fold_of_the_driving_coordinate_is_no_lockup).

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -39,8 +39,10 @@ from toggledyn.dynamics.guards import GuardedRhs, Limits, check_reach, describe_
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
-from toggledyn.errors import LockupError, ModelError, SimulationError
+from toggledyn.errors import AssemblyError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate, evaluator
+from toggledyn.kinematics.path import Path
+from toggledyn.kinematics.system import KinState
 from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
     HardStop,
@@ -122,6 +124,7 @@ class _Phase:
     ys: np.ndarray | None = None
     F: np.ndarray | None = None  # lagged friction magnitudes per RK4 sample
     e_impact: float = 0.0  # impact losses before this phase, J
+    path: Any = None  # the chart (Path) the phase was integrated in (None: the own one)
 
 
 @dataclass
@@ -152,13 +155,27 @@ class _Model:
         self.table: EomTable | None = None
         if table_step is not None and tabulable(dyn, self.friction != "off"):
             self.table = EomTable(dyn, table_step)
+        # adaptive runs follow the motion through limit positions of the coordinate by
+        # switching charts: a trial stage beyond a limit is a failed trial (the step
+        # shrinks), never a clamped state; RK4 keeps clamping (it halves its step)
+        self.fixed_step = False
 
     def evaluate(self, theta: float, omega: float, direction: float | None = None):  # type: ignore[no-untyped-def]
         """(Generalized, KinetoState | None) at a state (clamped beyond a known lock-up)."""
-        for d, lim in self.dyn.path.limits.items():
+        path = self.dyn.path
+        for d, lim in path.limits.items():
             if d * (theta - lim.theta) >= 0:
+                if not self.fixed_step:
+                    raise AssemblyError(
+                        f"trial coordinate {theta:.9g} lies beyond the limit position "
+                        f"{lim.theta:.9g} of joint {path.coordinate!r}", theta=theta)
                 self.clamped = True
-        g = self.dyn.at(theta, omega, clamp=True)
+        try:
+            g = self.dyn.at(theta, omega, clamp=True)
+        except LockupError as exc:
+            if self.fixed_step:
+                raise
+            raise AssemblyError(str(exc), theta=theta) from None
         if self.friction == "off":
             return g, None
         d = self.direction if direction is None else direction
@@ -167,7 +184,7 @@ class _Model:
         return g, st
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        if self.table is not None:
+        if self.table is not None and self.dyn.path.root is self.dyn.path:
             theta = float(y[0])
             for d, lim in self.dyn.path.limits.items():
                 if d * (theta - lim.theta) >= 0:
@@ -211,16 +228,58 @@ class _Model:
         self.F_lag = self.kin.friction_magnitudes(st.lam, st.rate, float(y[1]))
 
 
-def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Condition]:
+#: conditioning of the chart coordinate (its rate relative to the best-conditioned
+#: joint's, :meth:`~toggledyn.kinematics.path.Path.conditioning`) below which the motion
+#: continues in the best chart, and above which it returns to the operation's own
+SWITCH_AWAY, SWITCH_BACK = 0.35, 0.7
+
+
+def own(dyn: Dynamics, u: float, w: float) -> tuple[float, float]:
+    """The operation's own coordinate and rate (rad or m, /s) at chart coordinate ``u``
+    and rate ``w`` of the path in use."""
+    path = dyn.path
+    if path.is_own:
+        return u, w
+    th, a, _ = path.user_coordinate(path.state(u))
+    return th, a * w
+
+
+def _switch_conditions(dyn: Dynamics) -> list[_Condition]:
+    """Terminal events where the chart in use degrades (towards a limit position of its
+    coordinate) and, in another chart, where the operation's own coordinate is well
+    conditioned again."""
+    path = dyn.path
+    away, back = _thresholds(path)
+    out = [_Condition(f"switch away from {path.coordinate}", "switch",
+                      lambda th, om, p=path: p.conditioning(p.state(th))[0] - away,
+                      -1, True)]
+    if not path.is_own:
+        out.append(_Condition(f"switch back to {path.root.coordinate}", "switch",
+                              lambda th, om, p=path: p.conditioning(p.state(th))[1]
+                              - back, 1, True))
+    return out
+
+
+def _thresholds(path: Path) -> tuple[float, float]:
+    """(away, back): :data:`SWITCH_AWAY` and :data:`SWITCH_BACK` scaled by the best
+    conditioning the operation's own coordinate reaches (a chart other than the own
+    is left for it only where the own coordinate is well conditioned; a chart in use
+    is left where its own conditioning falls to ``away``)."""
+    ref = path.own_reference()
+    return SWITCH_AWAY * (ref if path.is_own else 1.0), SWITCH_BACK * ref
+
+
+def _conditions(dyn: Dynamics, stops: Sequence[StopCondition],
+                fixed_step: bool = False) -> list[_Condition]:
     out: list[_Condition] = []
     for s in stops:
         ch = parse_output(dyn.mech, s.output, "stop condition")
 
         def fn(theta: float, omega: float, ch: Channel = ch, v: float = s.value) -> float:
             if ch.kind == "theta":
-                return theta - v
+                return own(dyn, theta, omega)[0] - v
             if ch.kind == "omega":
-                return omega - v
+                return own(dyn, theta, omega)[1] - v
             ks = dyn.path.state(theta)
             fe = dyn.forces.evaluate(ks, omega) if ch.kind == "spring" else None
             return evaluate(ch, dyn.system, ks, omega, fe) - v
@@ -228,7 +287,7 @@ def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Conditio
         out.append(_Condition(s.label, "stop" if s.terminal else "mark", fn, s.direction,
                               s.terminal))
     margin = 1e-7 * (1.0 if dyn.system.drive_kind == "revolute" else dyn.path.scale)
-    for direction, lim in dyn.path.limits.items():
+    for direction, lim in (dyn.path.limits.items() if fixed_step else ()):
         # just short of the limit: there h → ∞ and the motion creeps into the fold
         out.append(_Condition(f"lockup at theta={lim.theta:.6g}", "lockup",
                               lambda th, om, L=lim.theta - direction * margin: th - L,
@@ -248,7 +307,8 @@ def _stop_gap(dyn: Dynamics, hs: HardStop) -> Callable[[float], tuple[float, flo
     def gap(theta: float) -> tuple[float, float]:
         ks = dyn.path.state(theta)
         if ch.kind == "theta":
-            return sign * (theta - limit), sign
+            th, a, _ = dyn.path.user_coordinate(ks)
+            return sign * (th - limit), sign * a
         fe = dyn.forces.evaluate(ks, 0.0) if ch.kind == "spring" else None
         return (sign * (evaluate(ch, dyn.system, ks, 0.0, fe) - limit),
                 sign * coefficient(ch, dyn.system, ks))
@@ -400,8 +460,11 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     if d0 != 0:
         span = 0.5 * math.pi if dyn.system.drive_kind == "revolute" else dyn.path.scale
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
+    root = dyn.path.root
     for attempt in range(4):
+        dyn.path = root  # every attempt starts in the operation's own coordinate
         model = _Model(dyn, friction, getattr(integrator, "table_step", None))
+        model.fixed_step = isinstance(integrator, RK4)
         model.check_reach = isinstance(integrator, Adaptive)
         model.guard = GuardedRhs(
             model.rhs, where=f"operation {op.name!r}", limits=limits, started=started,
@@ -412,9 +475,16 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
             break
         except LockupError:
             if attempt == 3:
+                dyn.path = root
                 raise
             continue  # the path now knows the lock-up: run again with it as an event
-    return _record(model, integrator, phases, events, status, msg, tf, limits)
+        except BaseException:
+            dyn.path = root
+            raise
+    try:
+        return _record(model, integrator, phases, events, status, msg, tf, limits)
+    finally:
+        dyn.path = root
 
 
 def _integrator_for(op: Operation, integrator: Integrator | None, *, rtol: float | None,
@@ -447,7 +517,6 @@ def _integrator_for(op: Operation, integrator: Integrator | None, *, rtol: float
 def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
          stops: Sequence[StopCondition], max_phases: int):  # type: ignore[no-untyped-def]
     dyn = model.dyn
-    conds = _conditions(dyn, stops)
     kinks = (_kinks(dyn, model if model.friction != "off" else None)
              if isinstance(integ, Adaptive) else [])
     stops_by_name = {hs.name: hs for hs in dyn.mech.hard_stops}
@@ -474,12 +543,12 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             pushing = [n for n in resting if gaps[n](float(y[0]))[1] * g.M < 0]
             if pushing:
                 n = pushing[0]
-                events.append(Event("rest", f"rests on {n}", t, float(y[0]), 0.0,
+                events.append(Event("rest", f"rests on {n}", t, own(dyn, float(y[0]), 0.0)[0], 0.0,
                                     "held against the stop by the net moment"))
                 status, msg = "rest", f"comes to rest on stop {n} at t = {t:.6g} s"
                 if not phases:
                     phases.append(_Phase(t, t, 1.0, ts=np.array([t]), ys=y[:, None].copy(),
-                                         F=np.zeros((model.nj, 1))))
+                                         path=dyn.path, F=np.zeros((model.nj, 1))))
                 break
         if model.friction != "off" and y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
@@ -490,7 +559,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                           f"torque deficit {deficit:.6g}")
                 first = not phases
                 kind = "stuck" if first else "stalled"
-                events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+                events.append(Event(kind, kind, t, own(dyn, float(y[0]), 0.0)[0], 0.0, detail,
                                     {"drive_moment": Mabs, "static_capacity": cap,
                                      "deficit": deficit}))
                 status = kind
@@ -498,7 +567,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                        f"theta = {y[0]:.6g}: {detail}")
                 if first:
                     phases.append(_Phase(t, t, 1.0, ts=np.array([t]), ys=y[:, None].copy(),
-                                         F=np.zeros((model.nj, 1))))
+                                         path=dyn.path, F=np.zeros((model.nj, 1))))
                 break
             model.direction = math.copysign(1.0, g.M)
             sides["stall"] = model.direction
@@ -512,7 +581,14 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         elif model.friction == "off":
             g = dyn.at(float(y[0]), 0.0)
             model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
-        phase_conds = list(conds)
+        # the chart in use: leave it at once if its coordinate is near a limit position
+        ks_now = dyn.path.state(float(y[0]))
+        r_self, _, best = dyn.path.conditioning(ks_now)
+        if r_self < _thresholds(dyn.path)[0] and best != dyn.path.coordinate:
+            y[0], y[1] = _switch(dyn, best, ks_now, t, y, events, "start")
+            ks_now = dyn.path.state(float(y[0]))
+        conds = _conditions(dyn, stops, model.fixed_step)
+        phase_conds = list(conds) + _switch_conditions(dyn)
         if model.friction != "off":
             d = model.direction
             phase_conds.append(_Condition("stall", "stall", lambda th, om: om, -int(d), True))
@@ -521,8 +597,21 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         else:
             ph, evs, end = _phase_rk4(model, integ, t, y, tf, phase_conds, sides)
         ph.e_impact = sum(e.data["loss_J"] for e in impacts)
+        ph.path = dyn.path
         phases.append(ph)
-        events += evs
+        events += [_own_event(dyn, e) for e in evs]
+        if end.kind == "switch":
+            t, y = end.t, end.y.copy()
+            ks_now = dyn.path.state(float(y[0]))
+            _, _, best = dyn.path.conditioning(ks_now)
+            target = dyn.path.root.coordinate if end.label.startswith("switch back") else best
+            if target == dyn.path.coordinate:  # pragma: no cover - the best is this chart
+                target = max((k for k in dyn.path.chart_rates(ks_now) if k != target),
+                             key=lambda k: dyn.path.chart_rates(ks_now)[k])
+            y[0], y[1] = _switch(dyn, target, ks_now, t, y, events, "limit")
+            if t >= tf:
+                break
+            continue
         from_rest = y[1] == 0.0 and end.t - t <= 1e-12 * max(1.0, abs(end.t))
         t, y = end.t, end.y.copy()
         sides = {}
@@ -536,7 +625,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             detail = (f"drive moment {abs(Mnet):.6g} exceeds the static friction capacity, but "
                       "no motion in its direction is consistent with Coulomb friction: the "
                       "mechanism self-locks (friction lock)")
-            events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+            events.append(Event(kind, kind, t, own(dyn, float(y[0]), 0.0)[0], 0.0, detail,
                                 {"drive_moment": abs(Mnet)}))
             status = kind
             at = describe_coordinate([dyn.op.coordinate],
@@ -546,7 +635,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             break
         if end.kind == "stall":
             y[1] = 0.0
-            events.append(Event("stall", "stall", t, float(y[0]), 0.0,
+            events.append(Event("stall", "stall", t, own(dyn, float(y[0]), 0.0)[0], 0.0,
                                 "theta' reached zero and static friction holds"))
             if t >= tf:
                 break
@@ -567,13 +656,13 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                 break
             # the state just after the jump, as a sample of its own
             phases.append(_Phase(t, t, model.direction, ts=np.array([t]), ys=y[:, None].copy(),
-                                 F=model.F_lag[:, None].copy(),
+                                 path=dyn.path, F=model.F_lag[:, None].copy(),
                                  e_impact=sum(e.data["loss_J"] for e in impacts)))
             continue
         if end.kind == "t_end":
-            events.append(Event("t_end", "t_end", t, float(y[0]), float(y[1])))
+            events.append(Event("t_end", "t_end", t, *own(dyn, float(y[0]), float(y[1]))))
         else:
-            events.append(Event(end.kind, end.label, t, float(y[0]), float(y[1])))
+            events.append(Event(end.kind, end.label, t, *own(dyn, float(y[0]), float(y[1]))))
             status, msg = end.kind, f"stopped by {end.label} at t = {t:.6g} s"
         break
     else:
@@ -581,6 +670,38 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                                      f"t = {t:.6g} s (a decaying oscillation)")
     events.sort(key=lambda e: e.t)
     return phases, events, status, msg
+
+
+def _switch(dyn: Dynamics, joint: str, ks: KinState, t: float, y: np.ndarray,
+            events: list[Event], why: str) -> tuple[float, float]:
+    """Continue in the chart of ``joint`` (generalized coordinate partitioning): the
+    path in use becomes that chart's through the present configuration; returns the
+    state (u, u') in the new chart and records a ``switch`` event (in the operation's
+    own coordinate)."""
+    old = dyn.path
+    th, a, _ = old.user_coordinate(ks)
+    new, u, factor = old.switch(joint, ks)
+    dyn.path = new
+    r_old = old.conditioning(ks)[0]
+    detail = (f"the motion continues with joint {joint!r} as the independent coordinate "
+              f"(joint {old.coordinate!r} {'starts' if why == 'start' else 'is'} near a "
+              f"limit position, conditioning {r_old:.3g})"
+              if joint != old.root.coordinate else
+              f"joint {joint!r} (the operation's coordinate) is regular again")
+    events.append(Event("switch", f"coordinate {old.coordinate} -> {joint}", t, th,
+                        a * float(y[1]), detail, {"from": old.coordinate, "to": joint,
+                                                  "chart_coordinate": u}))
+    return u, factor * float(y[1])
+
+
+def _own_event(dyn: Dynamics, e: Event) -> Event:
+    """An event of the chart in use, its θ and θ' in the operation's own coordinate."""
+    if dyn.path.is_own:
+        return e
+    import dataclasses
+
+    th, om = own(dyn, e.theta, e.omega)
+    return dataclasses.replace(e, theta=th, omega=om)
 
 
 def _impact(dyn: Dynamics, hs: HardStop, gap: Callable[[float], tuple[float, float]],
@@ -600,7 +721,7 @@ def _impact(dyn: Dynamics, hs: HardStop, gap: Callable[[float], tuple[float, flo
     extra, text = rayleigh_split(dyn.mech, hs, v_in, e_in, loss)
     data.update(extra)
     detail = f"loss {loss:.6g} J" + text
-    return Event("impact", hs.name, t, theta, w_in, detail, data)
+    return Event("impact", hs.name, t, *own(dyn, theta, w_in), detail, data)
 
 
 def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf: float,
@@ -756,7 +877,8 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
             if h < 1e-9 * dt:
                 break
         if model.clamped:
-            end = _PhaseEnd(t, y, "lockup", next(c.label for c in conds if c.kind == "lockup"))
+            end = _PhaseEnd(t, y, "lockup", next((c.label for c in conds if c.kind == "lockup"),
+                                                 "lockup"))
             break
         if not np.all(np.isfinite(y1)):
             why = (f": {model.guard.last_failure}" if model.guard is not None
@@ -815,7 +937,7 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
     A phase's first sample repeats the previous phase's last one and is dropped, except
     after an impact, where the two samples at the same time show the velocity jump.
     """
-    t_all, y_all, d_all, F_all, e_all = [], [], [], [], []
+    t_all, y_all, d_all, F_all, e_all, p_all = [], [], [], [], [], []
     t_final = phases[-1].t1
     last: tuple[float, np.ndarray] | None = None  # the last sample kept (a phase may be empty)
     for k, ph in enumerate(phases):
@@ -848,7 +970,8 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
         d_all.append(np.full(len(ts), ph.direction))
         F_all.append(F)
         e_all.append(np.full(len(ts), ph.e_impact))
-    return t_all, y_all, d_all, F_all, e_all
+        p_all.append(ph.path)
+    return t_all, y_all, d_all, F_all, e_all, p_all
 
 
 def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list[Event],
@@ -856,7 +979,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     dyn = model.dyn
     sys = dyn.system
     kin = model.kin
-    t_parts, y_parts, d_parts, F_parts, e_parts = _samples(phases, integ, events)
+    t_parts, y_parts, d_parts, F_parts, e_parts, p_parts = _samples(phases, integ, events)
     ts = np.concatenate(t_parts)
     ys = np.concatenate(y_parts, axis=1)
     dirs = np.concatenate(d_parts)
@@ -896,7 +1019,18 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     if out_ch is not None and dyn.op.output not in ch:
         ch[dyn.op.output] = np.empty(n)
     alpha = np.empty(n)
-    kss = dyn.path.states(ys[0])
+    # each phase's samples in the chart it was integrated in; θ, θ', θ'' of the result
+    # in the operation's own coordinate (continuous across the switches)
+    kss: list[KinState] = []
+    paths = []
+    for yp, pth in zip(y_parts, p_parts, strict=True):
+        pth = pth or dyn.path.root
+        kss += pth.states(yp[0]) if yp.shape[1] else []
+        paths += [pth] * yp.shape[1]
+    own_th, own_a, own_b = np.array(ys[0]), np.ones(n), np.zeros(n)
+    for i in range(n):
+        if not paths[i].is_own:
+            own_th[i], own_a[i], own_b[i] = paths[i].user_coordinate(kss[i])
     for i in range(n):
         om = float(ys[1, i])
         g = dyn.at_state(kss[i], om)
@@ -970,8 +1104,13 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     if model.guard is not None:
         settings["rhs_evaluations"] = model.guard.evaluations
         settings["rejected_trial_stages"] = model.guard.rejected_trials
+    switched = any(p is not dyn.path.root for p in paths)
+    settings["coordinate_switches"] = sum(1 for e in events if e.kind == "switch")
+    if switched:
+        ch["chart_coordinate"] = np.array(ys[0])  # the coordinate integrated, per sample
+        alpha = own_a * alpha + own_b * ys[1] * ys[1]
     return SimulationResult(
-        t=ts, theta=ys[0].copy(), omega=ys[1].copy(), alpha=alpha, channels=ch,
+        t=ts, theta=own_th, omega=own_a * ys[1], alpha=alpha, channels=ch,
         events=tuple(events), success=True, message=msg, status=status, settings=settings,
         model=dyn.mech.name, operation=dyn.op.name, coordinate_unit=unit,
         output=dyn.op.output, joints=tuple(jf.name for jf in kin.joints))

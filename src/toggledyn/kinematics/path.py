@@ -101,6 +101,15 @@ class Path:
             and not np.any(a0.hp) and a0.h[2] == 0.0) else None
         if self._translation is not None:
             self._dP = s.point_velocity_coeff(a0.rel, a0.h)
+        # coordinate charts (generalized coordinate partitioning): this path is
+        # parametrized by joint ``coordinate``; ``root`` is the path of the operation's
+        # own coordinate, which every chart reports in
+        self.coordinate: str = system.op.coordinate
+        self.root: Path = self
+        self._charts: dict[str, System] = {}
+        self._candidates: list[tuple[str, int, int]] | None = None
+        self._lever: float | None = None
+        self._own_ref: float | None = None
 
     # --------------------------------------------------------------- checks
     def _check_mobility(self, guess: np.ndarray | None) -> None:
@@ -389,6 +398,120 @@ class Path:
                     f"branch locks up at θ = {cur.theta:.9g}", theta=cur.theta)
         return cur
 
+    # ----------------------------------------------------- coordinate charts
+    @property
+    def is_own(self) -> bool:
+        """Whether this path is parametrized by the operation's own coordinate (the
+        root path, or a later branch of it after a limit position)."""
+        return self.sys is self.root.sys
+
+    def user_coordinate(self, ks: KinState) -> tuple[float, float, float]:
+        """The operation's own coordinate θ at a state of this path (rad or m,
+        continuous: body angles are unwrapped) and its first and second derivatives
+        along this path's parameter u: (θ, dθ/du, d²θ/du²)."""
+        if self.is_own:
+            return ks.theta, 1.0, 0.0
+        rs = self.root.sys
+        row = rs.jacobian(ks.q, ks.P, ks.rel)[-1]
+        b = float(row @ ks.hp)
+        if rs.drive_kind == "prismatic":
+            b += float(rs.gamma(ks.q, ks.P, ks.rel, ks.h)[-1])
+        return rs.coordinate(ks.q, ks.P), float(row @ ks.h), b
+
+    def _candidate_joints(self) -> list[tuple[str, int, int]]:
+        """Revolute joints between two bodies of which one at least moves: (name,
+        extended body a, extended body b); their relative angles are the charts."""
+        root = self.root
+        if root._candidates is None:
+            s = root.sys
+            out = []
+            for name, ia, ib in zip(s.rev_names, s.rev_a, s.rev_b, strict=True):
+                ba, bb = s._pt_body[int(ia)], s._pt_body[int(ib)]
+                if ba != bb:
+                    out.append((name, ba, bb))
+            root._candidates = out
+        return root._candidates
+
+    def chart_rates(self, ks: KinState) -> dict[str, float]:
+        """|dθ_j/du| of every chart coordinate j at a state of this path, as a turn rate
+        (a sliding coordinate divided by the mechanism's size): the conditioning of
+        each joint as the independent coordinate (the largest is the best)."""
+        _, hphi = self.sys.ext_coeff(ks.h)
+        out = {n: abs(float(hphi[bb] - hphi[ba])) for n, ba, bb in self._candidate_joints()}
+        uc = self.root.coordinate
+        if uc not in out:  # a sliding own coordinate, in units of its own best lever
+            out[uc] = abs(self.user_coordinate(ks)[1]) / self._own_lever()
+        return out
+
+    def _own_lever(self) -> float:
+        """A sliding own coordinate's rate per unit turn rate where it is best
+        conditioned (m/rad): the largest dθ/dθ_j over the root's anchors known when
+        first asked, j the fastest revolute joint — so that its conditioning reads 1
+        there, as a turning coordinate's does."""
+        root = self.root
+        if root._lever is None:
+            lever = 0.0
+            for a in root._down[::-1] + root._up:
+                _, hphi = root.sys.ext_coeff(a.h)
+                fast = max((abs(float(hphi[bb] - hphi[ba]))
+                            for _, ba, bb in self._candidate_joints()), default=0.0)
+                if fast > 0:
+                    lever = max(lever, 1.0 / fast)
+            root._lever = lever if lever > 0 else root.scale
+        return root._lever
+
+    def conditioning(self, ks: KinState) -> tuple[float, float, str]:
+        """(r_self, r_own, best): the rates of this path's coordinate and of the
+        operation's own coordinate relative to the best-conditioned chart, and that
+        chart's joint (1 = as well conditioned as any joint; 0 at a limit position)."""
+        rates = self.chart_rates(ks)
+        best = max(rates, key=lambda k: rates[k])
+        m = rates[best]
+        if not m > 0:
+            return 0.0, 0.0, best
+        return rates[self.coordinate] / m, rates[self.root.coordinate] / m, best
+
+    def own_reference(self) -> float:
+        """The best conditioning of the operation's own coordinate along the root
+        branch (scanned half a turn, or twice the mechanism's size, each way up to its
+        limit positions; ≤ 1): a rocker that always turns slower
+        than the crank is "regular" at a lower conditioning than a crank is."""
+        root = self.root
+        if root._own_ref is None:
+            # the root branch over its whole reach (up to its limit positions)
+            span = math.pi if root.sys.drive_kind == "revolute" else 2.0 * root.scale
+            root.scan(root.theta0 - span, root.theta0 + span)
+            best = max((root.conditioning(a)[1] for a in root._down[::-1] + root._up),
+                       default=1.0)
+            root._own_ref = min(1.0, best) if best > 0 else 1.0
+        return root._own_ref
+
+    def switch(self, joint: str, ks: KinState) -> tuple[Path, float, float]:
+        """Continue the motion in the chart of ``joint`` from state ``ks`` of this path:
+        returns (the path of that chart through ``ks.q``, the chart coordinate there,
+        dθ_joint/du — the factor that turns this path's rate into the new one's)."""
+        root = self.root
+        if joint == root.coordinate:
+            system = root.sys
+        else:
+            system = root._charts.get(joint)  # type: ignore[assignment]
+            if system is None:
+                import dataclasses
+
+                system = System(root.sys.mech, dataclasses.replace(
+                    root.sys.op, coordinate=joint, offset=0.0))
+                for ref, _k in sorted(root.sys.point_index.items(), key=lambda kv: kv[1]):
+                    system.add_point(ref, ref)
+                if system.point_index != root.sys.point_index:  # pragma: no cover
+                    raise AssemblyError(f"chart {joint!r}: point tables differ")
+                system.sealed = True
+                root._charts[joint] = system
+        new = Path(system, system.coordinate(ks.q, ks.P), guess=ks.q, step=None)
+        new.root = root
+        new.coordinate = joint
+        new.closure_rel, new.closure_tol = self.closure_rel, self.closure_rel * new.scale
+        return new, new.theta0, _rate_of(system, ks)
+
     def states(self, thetas: np.ndarray) -> list[KinState]:
         """:meth:`state` for many θ at once (one vectorized Newton solve); states whose
         solve does not converge on the branch are redone one by one."""
@@ -463,3 +586,9 @@ class Path:
                 kind = "maximum" if va > 0 else "minimum"
                 found.append(DeadCentre(name, t, value(self.state(t)), kind))
         return sorted(found, key=lambda d: d.theta)
+
+
+def _rate_of(system: System, ks: KinState) -> float:
+    """dθ/du of ``system``'s driving coordinate θ along a state whose coefficients are
+    h = dq/du (the driving row of its Jacobian times h)."""
+    return float(system.jacobian(ks.q, ks.P, ks.rel)[-1] @ ks.h)
