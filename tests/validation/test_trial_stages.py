@@ -198,21 +198,27 @@ def test_kink_touched_at_a_restart_does_not_chatter(seed: int, index: int) -> No
     assert ledger(res, mech).residual_rel < 1e-6
 
 
-def test_friction_lock_at_the_start_is_reported_there() -> None:
-    """A double-rocker (μ = 0.024) released at −66.6° that static friction cannot hold
-    but in which no motion is consistent with Coulomb friction: it used to abort with
-    "self-locks at θ = −1.24829" (a trial stage), then, once trial stages were guarded,
-    to restart 200 empty phases and fail with an IndexError; it is a friction lock at
-    the start, reported as ``stuck`` at the start coordinate."""
+def test_release_next_to_a_limit_position_moves_through_it() -> None:
+    """A double-rocker (μ = 0.024) released at −66.6°, 4.9° from the limit position of
+    its driving joint (−71.52°): it used to abort with "self-locks at θ = −1.24829" (a
+    trial stage past the limit), then, once trial stages were guarded, to restart 200
+    empty phases, then to be reported ``stuck`` — trial stages past the limit were
+    answered with the state at the limit, and the first step stalled on them.  Trial
+    stages past a limit now fail (the step shrinks), and the accepted motion runs to the
+    limit position and on, in another joint's coordinate: the limit is reached, not
+    passed, the books close and no lock-up is reported."""
     case = _generator().make_case(11, 117)
     theta0 = case.model["operations"][0]["theta0"]
-    res = td.simulate(td.model_from_dict(case.model))
-    assert res.status == "stuck", res.message
-    assert "self-locks" in res.message
-    assert res.events[-1].kind == "stuck"
-    assert res.events[-1].theta == pytest.approx(theta0, abs=1e-9)
-    np.testing.assert_allclose(res.theta, theta0, atol=1e-9)
-    assert res.settings["rejected_trial_stages"] > 0
+    mech = td.model_from_dict(case.model)
+    res = td.simulate(mech)
+    assert res.status == "t_end", res.message
+    limit = -1.2482862  # the limit position of joint A (rad), located by the path scan
+    assert limit - 1e-7 <= res.theta.min() < limit + 1e-4  # reached (on the samples)
+    assert res.theta.max() <= theta0 + 1e-9
+    assert any(e.kind == "switch" for e in res.events)
+    assert not any(e.kind in ("lockup", "stuck") for e in res.events)
+    assert res.closure_residual_rel < 1e-6
+    assert ledger(res, mech).residual_rel < 1e-6
 
 
 # ----------------------------------------------------------------- guards

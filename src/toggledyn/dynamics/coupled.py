@@ -652,8 +652,6 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
     co = compiled or CoupledOperation(mech, operation, free_lengths=free_lengths,
                                       theta0s=theta0s, friction=friction)
     op = co.op
-    for d in co.dyn:  # the loop closures tightened with the integrator
-        d.path.set_tolerance(opt.rtol)
     tf = op.t_end if t_end is None else float(t_end)
     if not tf > 0:
         raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")

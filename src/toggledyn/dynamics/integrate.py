@@ -445,7 +445,8 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
     # the loop closure tightened with the integrator, so that its digits are the run's
-    dyn.path.set_tolerance(integrator.rtol if isinstance(integrator, Adaptive) else None)
+    if isinstance(integrator, Adaptive):
+        dyn.path.set_tolerance(integrator.rtol)
     th0 = op.theta0 if theta0 is None else float(theta0)
     om0 = op.omega0 if omega0 is None else float(omega0)
     tf = op.t_end if t_end is None else float(t_end)
@@ -536,6 +537,12 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             sides[name] = 1.0  # starting on the stop: only a motion into it is an impact
     status, msg = "t_end", f"reached t_end = {tf:g} s"
     for _ in range(max_phases):
+        # the chart in use: leave it at once if its coordinate is near a limit position
+        # (before the direction of motion and friction are read in it)
+        ks_now = dyn.path.state(float(y[0]))
+        r_self, _, best = dyn.path.conditioning(ks_now)
+        if r_self < _thresholds(dyn.path)[0] and best != dyn.path.coordinate:
+            y[0], y[1] = _switch(dyn, best, ks_now, t, y, events, "start")
         if y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
             resting = [n for n, s in sides.items() if s > 0 and n in gaps and abs(
@@ -581,12 +588,6 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         elif model.friction == "off":
             g = dyn.at(float(y[0]), 0.0)
             model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
-        # the chart in use: leave it at once if its coordinate is near a limit position
-        ks_now = dyn.path.state(float(y[0]))
-        r_self, _, best = dyn.path.conditioning(ks_now)
-        if r_self < _thresholds(dyn.path)[0] and best != dyn.path.coordinate:
-            y[0], y[1] = _switch(dyn, best, ks_now, t, y, events, "start")
-            ks_now = dyn.path.state(float(y[0]))
         conds = _conditions(dyn, stops, model.fixed_step)
         phase_conds = list(conds) + _switch_conditions(dyn)
         if model.friction != "off":

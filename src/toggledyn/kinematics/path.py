@@ -68,13 +68,16 @@ class Path:
         # loop closure of every state the integrators use: relative to the mechanism's
         # size (angle rows weighted by it, so that every row is a length), tightened by
         # :meth:`set_tolerance` with the integrator's rtol
-        self._w = np.ones(system.n_constraints + 1)
+        self._w_scaled = np.ones(system.n_constraints + 1)
         nr = len(system.rev_a)
-        self._w[2 * nr + 1: 2 * nr + 2 * len(system.pri): 2] = self.scale
+        self._w_scaled[2 * nr + 1: 2 * nr + 2 * len(system.pri): 2] = self.scale
         if system.drive_kind == "revolute":
-            self._w[-1] = self.scale
-        self.closure_rel = CLOSURE_REL_DEFAULT
-        self.closure_tol = self.closure_rel * self.scale
+            self._w_scaled[-1] = self.scale
+        # until set_tolerance: the former absolute closure (rows as they are, 1e-12 m for
+        # a mechanism up to 1 m) — the coupled and tabulated engines' tuning rests on it
+        self._w = np.ones(system.n_constraints + 1)
+        self.closure_rel: float | None = None
+        self.closure_tol = self.tol
         if step is None:
             step = math.radians(2.0) if system.drive_kind == "revolute" else 0.01 * self.scale
         self.step = float(step)
@@ -132,12 +135,14 @@ class Path:
         """Scale the loop-closure tolerance to an integrator's relative tolerance: the
         closure residual (m, angle rows × the mechanism's size) is held below
         ``clip(rtol/100, 1e-14, 1e-12)`` × size, so that the digits of a run come from
-        the integrator, not from the position solve (None: the default, 1e-13)."""
+        the integrator, not from the position solve (None: 1e-13).  Until it is called
+        a path keeps the former absolute closure, 1e-12 m (× the size beyond 1 m)."""
         rel = CLOSURE_REL_DEFAULT if rtol is None else min(
             CLOSURE_REL_MAX, max(CLOSURE_REL_MIN, 1e-2 * float(rtol)))
         if rel != self.closure_rel:
             self.closure_rel = rel
             self.closure_tol = rel * self.scale
+            self._w = self._w_scaled
             self._memo.clear()
 
     # -------------------------------------------------------------- solving
@@ -509,7 +514,9 @@ class Path:
         new = Path(system, system.coordinate(ks.q, ks.P), guess=ks.q, step=None)
         new.root = root
         new.coordinate = joint
-        new.closure_rel, new.closure_tol = self.closure_rel, self.closure_rel * new.scale
+        if self.closure_rel is not None:
+            new.closure_rel, new.closure_tol = self.closure_rel, self.closure_rel * new.scale
+            new._w = new._w_scaled
         return new, new.theta0, _rate_of(system, ks)
 
     def states(self, thetas: np.ndarray) -> list[KinState]:
