@@ -171,8 +171,9 @@ class Path:
             if not math.isfinite(res):
                 return q, False, res, None
             J = s.jacobian(q, P, rel)
-            if res < tol or (res < 100.0 * tol and res > 0.5 * prev):
+            if res < tol or (res < 10.0 * tol and res > 0.9 * prev):
                 # converged, or stalled at the rounding floor just above the tolerance
+                # (no progress at all: near a fold Newton still halves the residual)
                 return q, True, res, (P, rel, J)
             prev = res
             try:
