@@ -184,8 +184,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary = res.summary()
     summary["dead_centres"] = [{"output": d.output, "theta": d.theta, "value": d.value,
                                 "kind": d.kind} for d in dcs]
+    # limit positions of the coordinate: a lock-up only where the run ended in one (the
+    # single-assembly engine continues through them in another joint's coordinate)
+    limits = list(dyn.path.limits.values()) if dyn is not None else []
+    locked = res.status == "lockup"
     summary["lockups"] = [{"theta": lk.theta, "direction": lk.direction, "reason": lk.reason}
-                          for lk in (dyn.path.limits.values() if dyn is not None else ())]
+                          for lk in limits if locked]
+    summary["limit_positions"] = [{"theta": lk.theta, "direction": lk.direction}
+                                  for lk in limits]
+    summary["coordinate_switches"] = sum(1 for e in res.events if e.kind == "switch")
     from toggledyn.energy import ledger
 
     book = ledger(res, mech)
@@ -270,8 +277,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"clamp      force on the output body {where}: {forces}")
     for d in dcs:
         print(f"toggle     {d.output} reaches its {d.kind} at theta = {_fmt_theta(d.theta, u)}")
-    for lk in (dyn.path.limits.values() if dyn is not None else ()):
-        print(f"lock-up    at theta = {_fmt_theta(lk.theta, u)} ({lk.reason})")
+    for lk in limits:
+        if locked:
+            print(f"lock-up    at theta = {_fmt_theta(lk.theta, u)} ({lk.reason})")
+        else:
+            print(f"limit      the coordinate's range ends at theta = {_fmt_theta(lk.theta, u)}"
+                  " (a limit position, not a lock-up: a motion that reaches it continues "
+                  "in another joint's coordinate, event 'switch')")
     if cmp is not None:
         k, unit = (math.degrees(1), "deg") if cmp.channel.endswith("angle") or (
             cmp.channel == "theta" and u == "rad") else (1e3, "mm")
