@@ -122,3 +122,27 @@ def test_a_fold_of_the_driving_coordinate_is_no_lockup(integrator: td.Adaptive |
     assert not any(e.kind == "lockup" for e in res.events)
     # RK4 at dt = 0.2 ms: its own truncation error
     assert res.closure_residual_rel < (1e-9 if isinstance(integrator, td.Adaptive) else 1e-7)
+
+
+def test_run_reports_a_limit_position_not_a_lockup(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """``toggledyn run`` on the motor-driven rocker: no lock-up in the summary, the
+    coordinate's limit positions listed as such, the switches counted."""
+    import json
+
+    from toggledyn.cli import main
+
+    text = td.example_path("fourbar-toggle").read_text(encoding="utf-8")
+    head = text[:text.index("[springs.drive]")].replace(
+        'gravity = ["0 m/s^2", "-9.80665 m/s^2"]\n', "")
+    model = tmp_path / "rock.toml"
+    model.write_text(head + '[loads.motor]\ntype = "torque"\nbody = "rocker"\n'
+                     'torque = "0.5 N*m"\n\n[[operations]]\nname = "rock"\ncoordinate = "D"\n'
+                     'theta0 = "140 deg"\nt_end = "50 ms"\n', encoding="utf-8")
+    assert main(["run", str(model), "--friction", "off", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "t_end"
+    assert out["lockups"] == []
+    psi_fold = math.acos(((0.090 - 0.030) ** 2 - 0.100**2 - 0.060**2) / (2 * 0.100 * 0.060))
+    assert any(abs(lp["theta"] - psi_fold) < 1e-6 for lp in out["limit_positions"])
+    assert out["coordinate_switches"] >= 1
