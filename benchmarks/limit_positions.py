@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             "regular_failures": sum(r["regular"]["outcome"] != "ok" for r in sel),
             "time_ratio_median": statistics.median(ratios) if ratios else None,
             "time_ratio_max": max(ratios) if ratios else None,
+            "time_ratio_over_3": sum(x > 3.0 for x in ratios),
             "limit_wall_median_s": statistics.median(x["wall_s"] for x in lim),
             "limit_wall_max_s": max(x["wall_s"] for x in lim),
             "error_median_rad": statistics.median(r["limit"]["error_rad"] for r in good),
@@ -178,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{fam:<13} runs {s['runs']}, hang {s['hang']}, false lock-up "
               f"{s['false_lockup']}, other failures {s['other_failures']} (crank-driven "
               f"failures {s['regular_failures']}); time limit/regular median "
-              f"{s['time_ratio_median']:.2f}, max {s['time_ratio_max']:.2f}; wall median "
+              f"{s['time_ratio_median']:.2f}, max {s['time_ratio_max']:.2f} (over 3: "
+              f"{s['time_ratio_over_3']}); wall median "
               f"{s['limit_wall_median_s']:.3f} s, max {s['limit_wall_max_s']:.3f} s; "
               f"crank error median {s['error_median_rad']:.1e}, max {s['error_max_rad']:.1e}"
               f" rad (crank-driven max {s['regular_error_max_rad']:.1e}); switches median "

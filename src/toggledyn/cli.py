@@ -186,6 +186,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                 "kind": d.kind} for d in dcs]
     # limit positions of the coordinate: a lock-up only where the run ended in one (the
     # single-assembly engine continues through them in another joint's coordinate)
+    if dyn is not None:  # the limit positions at the ends of the range the motion covered
+        dyn.path.scan(lo - 1.5 * dyn.path.step, hi + 1.5 * dyn.path.step)
     limits = list(dyn.path.limits.values()) if dyn is not None else []
     locked = res.status == "lockup"
     summary["lockups"] = [{"theta": lk.theta, "direction": lk.direction, "reason": lk.reason}

@@ -455,10 +455,10 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     if isinstance(integrator, Adaptive) and integrator.t_out is not None:
         check_t_out(integrator.t_out, f"operation {op.name}: t_out", tf)
     stops = op.stops if stops is None else tuple(stops)
-    # look ahead for a lock-up in the direction the motion starts (others are found when
-    # a trial stage reaches them, and the run is repeated with them as events)
+    # RK4: look ahead for a limit position in the direction the motion starts (others are
+    # found when a trial stage reaches them, and the run is repeated with them as events)
     d0 = om0 if om0 != 0 else dyn.at(th0, 0.0).M
-    if d0 != 0:
+    if d0 != 0 and isinstance(integrator, RK4):  # adaptive runs switch charts at limits
         span = 0.5 * math.pi if dyn.system.drive_kind == "revolute" else dyn.path.scale
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
     root = dyn.path.root

@@ -113,6 +113,8 @@ class Path:
         self._candidates: list[tuple[str, int, int]] | None = None
         self._lever: float | None = None
         self._own_ref: float | None = None
+        self._chart_paths: dict[str, list[Path]] = {}
+        self._sampled: list[KinState] | None = None
 
     # --------------------------------------------------------------- checks
     def _check_mobility(self, guess: np.ndarray | None) -> None:
@@ -451,13 +453,13 @@ class Path:
 
     def _own_lever(self) -> float:
         """A sliding own coordinate's rate per unit turn rate where it is best
-        conditioned (m/rad): the largest dθ/dθ_j over the root's anchors known when
-        first asked, j the fastest revolute joint — so that its conditioning reads 1
+        conditioned (m/rad): the largest dθ/dθ_j over the root branch's samples
+        (:meth:`_samples`), j the fastest revolute joint — so that its conditioning reads 1
         there, as a turning coordinate's does."""
         root = self.root
         if root._lever is None:
             lever = 0.0
-            for a in root._down[::-1] + root._up:
+            for a in root._samples():
                 _, hphi = root.sys.ext_coeff(a.h)
                 fast = max((abs(float(hphi[bb] - hphi[ba]))
                             for _, ba, bb in self._candidate_joints()), default=0.0)
@@ -479,18 +481,37 @@ class Path:
 
     def own_reference(self) -> float:
         """The best conditioning of the operation's own coordinate along the root
-        branch (scanned half a turn, or twice the mechanism's size, each way up to its
+        branch (sampled half a turn, or twice the mechanism's size, each way up to its
         limit positions; ≤ 1): a rocker that always turns slower
         than the crank is "regular" at a lower conditioning than a crank is."""
         root = self.root
         if root._own_ref is None:
-            # the root branch over its whole reach (up to its limit positions)
-            span = math.pi if root.sys.drive_kind == "revolute" else 2.0 * root.scale
-            root.scan(root.theta0 - span, root.theta0 + span)
-            best = max((root.conditioning(a)[1] for a in root._down[::-1] + root._up),
-                       default=1.0)
+            best = max((root.conditioning(a)[1] for a in root._samples()), default=1.0)
             root._own_ref = min(1.0, best) if best > 0 else 1.0
         return root._own_ref
+
+    def _samples(self) -> list[KinState]:
+        """States of the root branch at twice the anchor step, half a turn (or twice the
+        mechanism's size) each way from the start, up to a limit position (steps down to
+        1/1024, no creeping into it): where the own coordinate's conditioning is
+        judged."""
+        root = self.root
+        if root._sampled is None:
+            span = math.pi if root.sys.drive_kind == "revolute" else 2.0 * root.scale
+            a0 = root._up[0]
+            out = [a0]
+            big = 2.0 * root.step
+            for direction in (1, -1):
+                cur, walked, d = a0, 0.0, big
+                while walked < span and d >= big / 1024:
+                    nxt = root._try_step(cur, direction * d)
+                    if nxt is None:  # near a limit position: shorter steps, a few times
+                        d *= 0.5
+                        continue
+                    out.append(nxt)
+                    cur, walked, d = nxt, walked + d, min(big, 2.0 * d)
+            root._sampled = out
+        return root._sampled
 
     def switch(self, joint: str, ks: KinState) -> tuple[Path, float, float]:
         """Continue the motion in the chart of ``joint`` from state ``ks`` of this path:
@@ -512,7 +533,22 @@ class Path:
                     raise AssemblyError(f"chart {joint!r}: point tables differ")
                 system.sealed = True
                 root._charts[joint] = system
-        new = Path(system, system.coordinate(ks.q, ks.P), guess=ks.q, step=None)
+        u = system.coordinate(ks.q, ks.P)
+        # a chart of this joint met before on the same branch (a cyclic motion meets its
+        # charts again): reuse it, with its anchors
+        known = [*root._chart_paths.get(joint, ()), *([root] if joint == root.coordinate else [])]
+        for old in known:
+            lo, hi = old.range()
+            if not lo - old.step <= u <= hi + old.step:
+                continue
+            try:
+                st = old.state(u)
+            except AssemblyError:
+                continue
+            if float(np.max(np.abs(st.q - ks.q))) <= 1e-7 * max(1.0, self.scale):
+                return old, u, _rate_of(system, ks)
+        new = Path(system, u, guess=ks.q, step=None)
+        root._chart_paths.setdefault(joint, []).append(new)
         new.root = root
         new.coordinate = joint
         if self.closure_rel is not None:
