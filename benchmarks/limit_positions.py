@@ -12,7 +12,9 @@ Printed per family and overall: runs, runs that hang (the guard's wall-time limi
 ``--max-wall`` s), false lock-ups (status or event ``lockup``), other failures, the
 median and largest ratio of the wall time of the limit-position run to the run without
 one, the median and largest crank-angle error against the reference at the end, the
-median number of coordinate switches, and the largest energy-book residual::
+median number of coordinate switches, and the largest energy-book residual of both
+runs.  Wall times are single runs; a pair whose limit-position run took more than
+twice the other is timed again, and the median of three runs of each is used::
 
     python benchmarks/limit_positions.py [--n 220] [--seed 1] [--rtol 1e-9] [--json]
 
@@ -143,7 +145,18 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for i in range(args.n):
         fam = "four-bar" if i % 2 == 0 else "slider-crank"
-        rows.append(run_case(make_case(rng, fam), args.rtol, args.max_wall))
+        case = make_case(rng, fam)
+        row = run_case(case, args.rtol, args.max_wall)
+        lim, reg = row["limit"], row["regular"]
+        if (lim["outcome"] == reg["outcome"] == "ok"
+                and lim["wall_s"] > 2.0 * reg["wall_s"]):
+            # a slow-looking pair is timed again: the median of three runs of each
+            reps = [run_case(case, args.rtol, args.max_wall) for _ in range(2)]
+            for tag in ("limit", "regular"):
+                row[tag]["wall_s"] = statistics.median(
+                    [row[tag]["wall_s"]] + [r[tag]["wall_s"] for r in reps])
+            row["retimed"] = True
+        rows.append(row)
     summary: dict[str, Any] = {}
     for fam in ("four-bar", "slider-crank", "all"):
         sel = [r for r in rows if fam in ("all", r["family"])]
@@ -167,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
             "regular_error_max_rad": max(r["regular"]["error_rad"] for r in good),
             "switches_median": statistics.median(r["limit"]["switches"] for r in good),
             "books_max": max(r["limit"]["books"] for r in good),
+            "regular_books_max": max(r["regular"]["books"] for r in good),
+            "retimed": sum(bool(r.get("retimed")) for r in sel),
         }
     failures = [r for r in rows if r["limit"]["outcome"] != "ok"]
     if args.json:
@@ -184,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{s['limit_wall_median_s']:.3f} s, max {s['limit_wall_max_s']:.3f} s; "
               f"crank error median {s['error_median_rad']:.1e}, max {s['error_max_rad']:.1e}"
               f" rad (crank-driven max {s['regular_error_max_rad']:.1e}); switches median "
-              f"{s['switches_median']}; books max {s['books_max']:.1e}")
+              f"{s['switches_median']}; books max {s['books_max']:.1e} (crank-driven "
+              f"{s['regular_books_max']:.1e}); pairs timed again (median of 3) "
+              f"{s['retimed']}")
     for r in failures[:20]:
         print("failure:", r["family"], r["limit"])
     return 0
