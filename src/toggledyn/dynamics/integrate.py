@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -39,8 +39,10 @@ from toggledyn.dynamics.guards import GuardedRhs, Limits, check_reach, describe_
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
 from toggledyn.dynamics.table import EomTable, tabulable
-from toggledyn.errors import LockupError, ModelError, SimulationError
+from toggledyn.errors import AssemblyError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate, evaluator
+from toggledyn.kinematics.path import Path
+from toggledyn.kinematics.system import KinState
 from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
     HardStop,
@@ -49,6 +51,7 @@ from toggledyn.model.elements import (
     Prismatic,
     StopCondition,
 )
+from toggledyn.model.integration import check_t_out, check_tolerances, parse_times
 from toggledyn.result import Event, SimulationResult
 
 FrictionScheme = Literal["off", "coupled", "lagged"]
@@ -69,11 +72,14 @@ class Adaptive:
     """Adaptive embedded Runge–Kutta (scipy ``solve_ivp``).
 
     ``method``: ``"DOP853"`` (default), ``"RK45"`` or ``"Radau"``; ``rtol``/``atol``
-    tolerances; ``max_step`` s; ``n_out`` evenly spaced output samples (event times are
-    added).  ``table_step`` (rad, or m for a sliding coordinate): integrate a tabulated
-    equation of motion with this node spacing (:mod:`toggledyn.dynamics.table`) when the
-    operation is conservative — much faster, to about 1e-10 relative at 0.5°
-    (``math.radians(0.5)``); ignored when friction or dampers act.
+    tolerances (an ``rtol`` below 100 ε, which scipy would silently raise, is refused);
+    ``max_step`` s; ``n_out`` evenly spaced output samples (event times are added), or
+    ``t_out``: explicit output times (s; a tuple, or text such as ``"0:1ms:30ms"``) —
+    the result then holds exactly these times up to the end of the run, the end itself,
+    and the state just after each impact.  ``table_step`` (rad, or m for a sliding
+    coordinate): integrate a tabulated equation of motion with this node spacing
+    (:mod:`toggledyn.dynamics.table`) when the operation is conservative — much faster,
+    to about 1e-10 relative at 0.5° (``math.radians(0.5)``); ignored when friction or dampers act.
     """
 
     method: str = "DOP853"
@@ -82,7 +88,16 @@ class Adaptive:
     max_step: float = math.inf
     n_out: int = 401
     table_step: float | None = None
+    t_out: tuple[float, ...] | None = None
     name: str = field(default="adaptive", init=False)
+
+    def __post_init__(self) -> None:
+        where = "Adaptive integrator"
+        check_tolerances(self.rtol, self.atol, self.max_step, where)
+        if self.t_out is not None:
+            object.__setattr__(self, "t_out", check_t_out(
+                parse_times(self.t_out, where + " t_out")
+                if not isinstance(self.t_out, tuple) else self.t_out, where + " t_out"))
 
 
 Integrator = RK4 | Adaptive
@@ -109,6 +124,7 @@ class _Phase:
     ys: np.ndarray | None = None
     F: np.ndarray | None = None  # lagged friction magnitudes per RK4 sample
     e_impact: float = 0.0  # impact losses before this phase, J
+    path: Any = None  # the chart (Path) the phase was integrated in (None: the own one)
 
 
 @dataclass
@@ -139,13 +155,27 @@ class _Model:
         self.table: EomTable | None = None
         if table_step is not None and tabulable(dyn, self.friction != "off"):
             self.table = EomTable(dyn, table_step)
+        # adaptive runs follow the motion through limit positions of the coordinate by
+        # switching charts: a trial stage beyond a limit is a failed trial (the step
+        # shrinks), never a clamped state; RK4 keeps clamping (it halves its step)
+        self.fixed_step = False
 
     def evaluate(self, theta: float, omega: float, direction: float | None = None):  # type: ignore[no-untyped-def]
         """(Generalized, KinetoState | None) at a state (clamped beyond a known lock-up)."""
-        for d, lim in self.dyn.path.limits.items():
+        path = self.dyn.path
+        for d, lim in path.limits.items():
             if d * (theta - lim.theta) >= 0:
+                if not self.fixed_step:
+                    raise AssemblyError(
+                        f"trial coordinate {theta:.9g} lies beyond the limit position "
+                        f"{lim.theta:.9g} of joint {path.coordinate!r}", theta=theta)
                 self.clamped = True
-        g = self.dyn.at(theta, omega, clamp=True)
+        try:
+            g = self.dyn.at(theta, omega, clamp=True)
+        except LockupError as exc:
+            if self.fixed_step:
+                raise
+            raise AssemblyError(str(exc), theta=theta) from None
         if self.friction == "off":
             return g, None
         d = self.direction if direction is None else direction
@@ -154,7 +184,7 @@ class _Model:
         return g, st
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        if self.table is not None:
+        if self.table is not None and self.dyn.path.root is self.dyn.path:
             theta = float(y[0])
             for d, lim in self.dyn.path.limits.items():
                 if d * (theta - lim.theta) >= 0:
@@ -198,16 +228,58 @@ class _Model:
         self.F_lag = self.kin.friction_magnitudes(st.lam, st.rate, float(y[1]))
 
 
-def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Condition]:
+#: conditioning of the chart coordinate (its rate relative to the best-conditioned
+#: joint's, :meth:`~toggledyn.kinematics.path.Path.conditioning`) below which the motion
+#: continues in the best chart, and above which it returns to the operation's own
+SWITCH_AWAY, SWITCH_BACK = 0.35, 0.7
+
+
+def own(dyn: Dynamics, u: float, w: float) -> tuple[float, float]:
+    """The operation's own coordinate and rate (rad or m, /s) at chart coordinate ``u``
+    and rate ``w`` of the path in use."""
+    path = dyn.path
+    if path.is_own:
+        return u, w
+    th, a, _ = path.user_coordinate(path.state(u))
+    return th, a * w
+
+
+def _switch_conditions(dyn: Dynamics) -> list[_Condition]:
+    """Terminal events where the chart in use degrades (towards a limit position of its
+    coordinate) and, in another chart, where the operation's own coordinate is well
+    conditioned again."""
+    path = dyn.path
+    away, back = _thresholds(path)
+    out = [_Condition(f"switch away from {path.coordinate}", "switch",
+                      lambda th, om, p=path: p.conditioning(p.state(th))[0] - away,
+                      -1, True)]
+    if not path.is_own:
+        out.append(_Condition(f"switch back to {path.root.coordinate}", "switch",
+                              lambda th, om, p=path: p.conditioning(p.state(th))[1]
+                              - back, 1, True))
+    return out
+
+
+def _thresholds(path: Path) -> tuple[float, float]:
+    """(away, back): :data:`SWITCH_AWAY` and :data:`SWITCH_BACK` scaled by the best
+    conditioning the operation's own coordinate reaches (a chart other than the own
+    is left for it only where the own coordinate is well conditioned; a chart in use
+    is left where its own conditioning falls to ``away``)."""
+    ref = path.own_reference()
+    return SWITCH_AWAY * (ref if path.is_own else 1.0), SWITCH_BACK * ref
+
+
+def _conditions(dyn: Dynamics, stops: Sequence[StopCondition],
+                fixed_step: bool = False) -> list[_Condition]:
     out: list[_Condition] = []
     for s in stops:
         ch = parse_output(dyn.mech, s.output, "stop condition")
 
         def fn(theta: float, omega: float, ch: Channel = ch, v: float = s.value) -> float:
             if ch.kind == "theta":
-                return theta - v
+                return own(dyn, theta, omega)[0] - v
             if ch.kind == "omega":
-                return omega - v
+                return own(dyn, theta, omega)[1] - v
             ks = dyn.path.state(theta)
             fe = dyn.forces.evaluate(ks, omega) if ch.kind == "spring" else None
             return evaluate(ch, dyn.system, ks, omega, fe) - v
@@ -215,7 +287,7 @@ def _conditions(dyn: Dynamics, stops: Sequence[StopCondition]) -> list[_Conditio
         out.append(_Condition(s.label, "stop" if s.terminal else "mark", fn, s.direction,
                               s.terminal))
     margin = 1e-7 * (1.0 if dyn.system.drive_kind == "revolute" else dyn.path.scale)
-    for direction, lim in dyn.path.limits.items():
+    for direction, lim in (dyn.path.limits.items() if fixed_step else ()):
         # just short of the limit: there h → ∞ and the motion creeps into the fold
         out.append(_Condition(f"lockup at theta={lim.theta:.6g}", "lockup",
                               lambda th, om, L=lim.theta - direction * margin: th - L,
@@ -235,7 +307,8 @@ def _stop_gap(dyn: Dynamics, hs: HardStop) -> Callable[[float], tuple[float, flo
     def gap(theta: float) -> tuple[float, float]:
         ks = dyn.path.state(theta)
         if ch.kind == "theta":
-            return sign * (theta - limit), sign
+            th, a, _ = dyn.path.user_coordinate(ks)
+            return sign * (th - limit), sign * a
         fe = dyn.forces.evaluate(ks, 0.0) if ch.kind == "spring" else None
         return (sign * (evaluate(ch, dyn.system, ks, 0.0, fe) - limit),
                 sign * coefficient(ch, dyn.system, ks))
@@ -287,7 +360,10 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
              theta0: float | None = None, omega0: float | None = None,
              t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
              dynamics: Dynamics | None = None, max_phases: int = 200,
-             limits: Limits | None = None, engine: str = "auto") -> SimulationResult:
+             limits: Limits | None = None, engine: str = "auto",
+             rtol: float | None = None, atol: float | None = None,
+             max_step: float | None = None,
+             t_out: Sequence[float] | str | None = None) -> SimulationResult:
     """Simulate one operation of ``mech`` from rest (or the given state).
 
     Parameters
@@ -309,12 +385,26 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         coupled engine), ``"tabulated"`` or ``"coupled"``
         (:mod:`toggledyn.dynamics.engine`); the engine that ran is in
         ``result.settings["engine"]``.
+    rtol, atol, max_step (s), t_out (explicit output times, s, or text such as
+        ``"0:1ms:30ms"``): the adaptive integrator's settings.  Precedence: these
+        keywords, then ``integrator`` when given, then the operation table's ``rtol`` /
+        ``atol`` / ``max_step`` / ``t_out``, then the defaults.  With ``t_out`` and no
+        ``t_end`` the run ends at the last output time.  ``result.settings`` holds the
+        values the integrator used.
     """
     import time
 
     started = time.perf_counter()
     limits = limits or Limits()
-    integrator = integrator or Adaptive()
+    op_sel = (dynamics.op if dynamics is not None else
+              operation if isinstance(operation, Operation) else mech.operation(operation))
+    explicit = integrator is not None
+    integrator = _integrator_for(op_sel, integrator, rtol=rtol, atol=atol, max_step=max_step,
+                                 t_out=t_out)
+    t_out_given = t_out is not None or (explicit and getattr(integrator, "t_out", None)
+                                        is not None)
+    if t_end is None and t_out_given:
+        t_end = integrator.t_out[-1]  # type: ignore[union-attr]
     if friction not in ("off", "coupled", "lagged"):
         raise ModelError(f"friction must be 'off', 'coupled' or 'lagged', got {friction!r}")
     if friction == "lagged" and not isinstance(integrator, RK4):
@@ -336,11 +426,17 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                 raise ModelError("the lagged friction scheme needs one assembly without "
                                  "contacts; use friction='coupled'", f"operation {op_.name}")
             default = Adaptive()
+            # the coupled engine's own defaults stand unless a value was set (by keyword,
+            # an integrator given, or the operation table)
+            chosen = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
+            for k in ("rtol", "atol"):
+                if k not in chosen and getattr(op_, k) is not None and not explicit:
+                    chosen[k] = getattr(op_, k)
+                elif k not in chosen and getattr(integrator, k) != getattr(default, k):
+                    chosen[k] = getattr(integrator, k)
             cs = CoupledSettings(
-                method=integrator.method,
-                rtol=integrator.rtol if integrator.rtol != default.rtol else 1e-9,
-                atol=integrator.atol if integrator.atol != default.atol else 1e-12,
-                max_step=integrator.max_step, n_out=max(integrator.n_out, 801))
+                method=integrator.method, **chosen, max_step=integrator.max_step,
+                n_out=max(integrator.n_out, 801), t_out=integrator.t_out)
             th = {op_.coordinate: float(theta0)} if theta0 is not None else None
             om = {op_.coordinate: float(omega0)} if omega0 is not None else None
             return simulate_operation(mech, op_, settings=cs, friction=friction,
@@ -348,20 +444,28 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                                       limits=limits, engine=engine)
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
+    # the loop closure tightened with the integrator, so that its digits are the run's
+    if isinstance(integrator, Adaptive):
+        dyn.path.set_tolerance(integrator.rtol)
     th0 = op.theta0 if theta0 is None else float(theta0)
     om0 = op.omega0 if omega0 is None else float(omega0)
     tf = op.t_end if t_end is None else float(t_end)
     if not tf > 0:
         raise ModelError(f"t_end must be > 0 s, got {tf!r}", f"operation {op.name}")
+    if isinstance(integrator, Adaptive) and integrator.t_out is not None:
+        check_t_out(integrator.t_out, f"operation {op.name}: t_out", tf)
     stops = op.stops if stops is None else tuple(stops)
-    # look ahead for a lock-up in the direction the motion starts (others are found when
-    # a trial stage reaches them, and the run is repeated with them as events)
+    # RK4: look ahead for a limit position in the direction the motion starts (others are
+    # found when a trial stage reaches them, and the run is repeated with them as events)
     d0 = om0 if om0 != 0 else dyn.at(th0, 0.0).M
-    if d0 != 0:
+    if d0 != 0 and isinstance(integrator, RK4):  # adaptive runs switch charts at limits
         span = 0.5 * math.pi if dyn.system.drive_kind == "revolute" else dyn.path.scale
         dyn.path.scan(*sorted((th0, th0 + math.copysign(span, d0))))
+    root = dyn.path.root
     for attempt in range(4):
+        dyn.path = root  # every attempt starts in the operation's own coordinate
         model = _Model(dyn, friction, getattr(integrator, "table_step", None))
+        model.fixed_step = isinstance(integrator, RK4)
         model.check_reach = isinstance(integrator, Adaptive)
         model.guard = GuardedRhs(
             model.rhs, where=f"operation {op.name!r}", limits=limits, started=started,
@@ -372,15 +476,48 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
             break
         except LockupError:
             if attempt == 3:
+                dyn.path = root
                 raise
             continue  # the path now knows the lock-up: run again with it as an event
-    return _record(model, integrator, phases, events, status, msg, tf, limits)
+        except BaseException:
+            dyn.path = root
+            raise
+    try:
+        return _record(model, integrator, phases, events, status, msg, tf, limits)
+    finally:
+        dyn.path = root
+
+
+def _integrator_for(op: Operation, integrator: Integrator | None, *, rtol: float | None,
+                    atol: float | None, max_step: float | None,
+                    t_out: Sequence[float] | str | None) -> Integrator:
+    """The integrator a run uses: ``integrator`` (or one from the operation table's
+    settings, or the default :class:`Adaptive`) with the keyword settings applied."""
+    import dataclasses
+
+    given: dict[str, object] = {k: v for k, v in (("rtol", rtol), ("atol", atol),
+                                                  ("max_step", max_step)) if v is not None}
+    if t_out is not None:
+        given["t_out"] = (parse_times(t_out, f"operation {op.name}: t_out")
+                          if isinstance(t_out, str) else tuple(float(x) for x in t_out))
+    if isinstance(integrator, RK4):
+        if given:
+            raise ModelError(f"{', '.join(given)} set the adaptive integrator; the fixed-step "
+                             "RK4 integrator takes dt: use integrator=Adaptive() or leave "
+                             "them out", f"operation {op.name}")
+        return integrator
+    if integrator is None:
+        table = {k: getattr(op, k) for k in ("rtol", "atol", "max_step", "t_out")
+                 if getattr(op, k, None) is not None}
+        integrator = Adaptive(**table)  # type: ignore[arg-type]
+    if not isinstance(integrator, Adaptive):
+        raise ModelError(f"unknown integrator {integrator!r}; use RK4 or Adaptive")
+    return dataclasses.replace(integrator, **given) if given else integrator  # type: ignore[arg-type]
 
 
 def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
          stops: Sequence[StopCondition], max_phases: int):  # type: ignore[no-untyped-def]
     dyn = model.dyn
-    conds = _conditions(dyn, stops)
     kinks = (_kinks(dyn, model if model.friction != "off" else None)
              if isinstance(integ, Adaptive) else [])
     stops_by_name = {hs.name: hs for hs in dyn.mech.hard_stops}
@@ -400,6 +537,12 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             sides[name] = 1.0  # starting on the stop: only a motion into it is an impact
     status, msg = "t_end", f"reached t_end = {tf:g} s"
     for _ in range(max_phases):
+        # the chart in use: leave it at once if its coordinate is near a limit position
+        # (before the direction of motion and friction are read in it)
+        ks_now = dyn.path.state(float(y[0]))
+        r_self, _, best = dyn.path.conditioning(ks_now)
+        if r_self < _thresholds(dyn.path)[0] and best != dyn.path.coordinate:
+            y[0], y[1] = _switch(dyn, best, ks_now, t, y, events, "start")
         if y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
             resting = [n for n, s in sides.items() if s > 0 and n in gaps and abs(
@@ -407,12 +550,12 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             pushing = [n for n in resting if gaps[n](float(y[0]))[1] * g.M < 0]
             if pushing:
                 n = pushing[0]
-                events.append(Event("rest", f"rests on {n}", t, float(y[0]), 0.0,
+                events.append(Event("rest", f"rests on {n}", t, own(dyn, float(y[0]), 0.0)[0], 0.0,
                                     "held against the stop by the net moment"))
                 status, msg = "rest", f"comes to rest on stop {n} at t = {t:.6g} s"
                 if not phases:
                     phases.append(_Phase(t, t, 1.0, ts=np.array([t]), ys=y[:, None].copy(),
-                                         F=np.zeros((model.nj, 1))))
+                                         path=dyn.path, F=np.zeros((model.nj, 1))))
                 break
         if model.friction != "off" and y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)
@@ -423,7 +566,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                           f"torque deficit {deficit:.6g}")
                 first = not phases
                 kind = "stuck" if first else "stalled"
-                events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+                events.append(Event(kind, kind, t, own(dyn, float(y[0]), 0.0)[0], 0.0, detail,
                                     {"drive_moment": Mabs, "static_capacity": cap,
                                      "deficit": deficit}))
                 status = kind
@@ -431,7 +574,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                        f"theta = {y[0]:.6g}: {detail}")
                 if first:
                     phases.append(_Phase(t, t, 1.0, ts=np.array([t]), ys=y[:, None].copy(),
-                                         F=np.zeros((model.nj, 1))))
+                                         path=dyn.path, F=np.zeros((model.nj, 1))))
                 break
             model.direction = math.copysign(1.0, g.M)
             sides["stall"] = model.direction
@@ -445,7 +588,8 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         elif model.friction == "off":
             g = dyn.at(float(y[0]), 0.0)
             model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
-        phase_conds = list(conds)
+        conds = _conditions(dyn, stops, model.fixed_step)
+        phase_conds = list(conds) + _switch_conditions(dyn)
         if model.friction != "off":
             d = model.direction
             phase_conds.append(_Condition("stall", "stall", lambda th, om: om, -int(d), True))
@@ -454,8 +598,21 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         else:
             ph, evs, end = _phase_rk4(model, integ, t, y, tf, phase_conds, sides)
         ph.e_impact = sum(e.data["loss_J"] for e in impacts)
+        ph.path = dyn.path
         phases.append(ph)
-        events += evs
+        events += [_own_event(dyn, e) for e in evs]
+        if end.kind == "switch":
+            t, y = end.t, end.y.copy()
+            ks_now = dyn.path.state(float(y[0]))
+            _, _, best = dyn.path.conditioning(ks_now)
+            target = dyn.path.root.coordinate if end.label.startswith("switch back") else best
+            if target == dyn.path.coordinate:  # pragma: no cover - the best is this chart
+                target = max((k for k in dyn.path.chart_rates(ks_now) if k != target),
+                             key=lambda k: dyn.path.chart_rates(ks_now)[k])
+            y[0], y[1] = _switch(dyn, target, ks_now, t, y, events, "limit")
+            if t >= tf:
+                break
+            continue
         from_rest = y[1] == 0.0 and end.t - t <= 1e-12 * max(1.0, abs(end.t))
         t, y = end.t, end.y.copy()
         sides = {}
@@ -469,7 +626,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             detail = (f"drive moment {abs(Mnet):.6g} exceeds the static friction capacity, but "
                       "no motion in its direction is consistent with Coulomb friction: the "
                       "mechanism self-locks (friction lock)")
-            events.append(Event(kind, kind, t, float(y[0]), 0.0, detail,
+            events.append(Event(kind, kind, t, own(dyn, float(y[0]), 0.0)[0], 0.0, detail,
                                 {"drive_moment": abs(Mnet)}))
             status = kind
             at = describe_coordinate([dyn.op.coordinate],
@@ -479,7 +636,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             break
         if end.kind == "stall":
             y[1] = 0.0
-            events.append(Event("stall", "stall", t, float(y[0]), 0.0,
+            events.append(Event("stall", "stall", t, own(dyn, float(y[0]), 0.0)[0], 0.0,
                                 "theta' reached zero and static friction holds"))
             if t >= tf:
                 break
@@ -500,13 +657,13 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                 break
             # the state just after the jump, as a sample of its own
             phases.append(_Phase(t, t, model.direction, ts=np.array([t]), ys=y[:, None].copy(),
-                                 F=model.F_lag[:, None].copy(),
+                                 path=dyn.path, F=model.F_lag[:, None].copy(),
                                  e_impact=sum(e.data["loss_J"] for e in impacts)))
             continue
         if end.kind == "t_end":
-            events.append(Event("t_end", "t_end", t, float(y[0]), float(y[1])))
+            events.append(Event("t_end", "t_end", t, *own(dyn, float(y[0]), float(y[1]))))
         else:
-            events.append(Event(end.kind, end.label, t, float(y[0]), float(y[1])))
+            events.append(Event(end.kind, end.label, t, *own(dyn, float(y[0]), float(y[1]))))
             status, msg = end.kind, f"stopped by {end.label} at t = {t:.6g} s"
         break
     else:
@@ -514,6 +671,38 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
                                      f"t = {t:.6g} s (a decaying oscillation)")
     events.sort(key=lambda e: e.t)
     return phases, events, status, msg
+
+
+def _switch(dyn: Dynamics, joint: str, ks: KinState, t: float, y: np.ndarray,
+            events: list[Event], why: str) -> tuple[float, float]:
+    """Continue in the chart of ``joint`` (generalized coordinate partitioning): the
+    path in use becomes that chart's through the present configuration; returns the
+    state (u, u') in the new chart and records a ``switch`` event (in the operation's
+    own coordinate)."""
+    old = dyn.path
+    th, a, _ = old.user_coordinate(ks)
+    new, u, factor = old.switch(joint, ks)
+    dyn.path = new
+    r_old = old.conditioning(ks)[0]
+    detail = (f"the motion continues with joint {joint!r} as the independent coordinate "
+              f"(joint {old.coordinate!r} {'starts' if why == 'start' else 'is'} near a "
+              f"limit position, conditioning {r_old:.3g})"
+              if joint != old.root.coordinate else
+              f"joint {joint!r} (the operation's coordinate) is regular again")
+    events.append(Event("switch", f"coordinate {old.coordinate} -> {joint}", t, th,
+                        a * float(y[1]), detail, {"from": old.coordinate, "to": joint,
+                                                  "chart_coordinate": u}))
+    return u, factor * float(y[1])
+
+
+def _own_event(dyn: Dynamics, e: Event) -> Event:
+    """An event of the chart in use, its θ and θ' in the operation's own coordinate."""
+    if dyn.path.is_own:
+        return e
+    import dataclasses
+
+    th, om = own(dyn, e.theta, e.omega)
+    return dataclasses.replace(e, theta=th, omega=om)
 
 
 def _impact(dyn: Dynamics, hs: HardStop, gap: Callable[[float], tuple[float, float]],
@@ -533,7 +722,7 @@ def _impact(dyn: Dynamics, hs: HardStop, gap: Callable[[float], tuple[float, flo
     extra, text = rayleigh_split(dyn.mech, hs, v_in, e_in, loss)
     data.update(extra)
     detail = f"loss {loss:.6g} J" + text
-    return Event("impact", hs.name, t, theta, w_in, detail, data)
+    return Event("impact", hs.name, t, *own(dyn, theta, w_in), detail, data)
 
 
 def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf: float,
@@ -689,7 +878,8 @@ def _phase_rk4(model: _Model, opt: RK4, t0: float, y0: np.ndarray, tf: float,
             if h < 1e-9 * dt:
                 break
         if model.clamped:
-            end = _PhaseEnd(t, y, "lockup", next(c.label for c in conds if c.kind == "lockup"))
+            end = _PhaseEnd(t, y, "lockup", next((c.label for c in conds if c.kind == "lockup"),
+                                                 "lockup"))
             break
         if not np.all(np.isfinite(y1)):
             why = (f": {model.guard.last_failure}" if model.guard is not None
@@ -748,11 +938,20 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
     A phase's first sample repeats the previous phase's last one and is dropped, except
     after an impact, where the two samples at the same time show the velocity jump.
     """
-    t_all, y_all, d_all, F_all, e_all = [], [], [], [], []
+    t_all, y_all, d_all, F_all, e_all, p_all = [], [], [], [], [], []
     t_final = phases[-1].t1
     last: tuple[float, np.ndarray] | None = None  # the last sample kept (a phase may be empty)
     for k, ph in enumerate(phases):
-        if ph.dense is not None:
+        t_out = getattr(integ, "t_out", None)
+        if ph.dense is not None and t_out is not None:
+            # explicit output times in this phase, plus the start and end of the run
+            tt = np.asarray(t_out, float)
+            sel = tt[(tt >= ph.t0) & (tt <= ph.t1)]
+            ends = ([ph.t0] if k == 0 else []) + ([ph.t1] if k == len(phases) - 1 else [])
+            ts = np.unique(np.concatenate([sel, ends]))
+            ys = ph.dense(ts)
+            F = None
+        elif ph.dense is not None:
             n = max(2, round(integ.n_out * (ph.t1 - ph.t0) / max(t_final, 1e-300)))  # type: ignore[union-attr]
             tev = [e.t for e in events if ph.t0 <= e.t <= ph.t1]
             ts = np.unique(np.concatenate([np.linspace(ph.t0, ph.t1, n), tev]))
@@ -772,7 +971,8 @@ def _samples(phases: list[_Phase], integ: Integrator, events: list[Event]):  # t
         d_all.append(np.full(len(ts), ph.direction))
         F_all.append(F)
         e_all.append(np.full(len(ts), ph.e_impact))
-    return t_all, y_all, d_all, F_all, e_all
+        p_all.append(ph.path)
+    return t_all, y_all, d_all, F_all, e_all, p_all
 
 
 def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list[Event],
@@ -780,7 +980,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     dyn = model.dyn
     sys = dyn.system
     kin = model.kin
-    t_parts, y_parts, d_parts, F_parts, e_parts = _samples(phases, integ, events)
+    t_parts, y_parts, d_parts, F_parts, e_parts, p_parts = _samples(phases, integ, events)
     ts = np.concatenate(t_parts)
     ys = np.concatenate(y_parts, axis=1)
     dirs = np.concatenate(d_parts)
@@ -820,7 +1020,18 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     if out_ch is not None and dyn.op.output not in ch:
         ch[dyn.op.output] = np.empty(n)
     alpha = np.empty(n)
-    kss = dyn.path.states(ys[0])
+    # each phase's samples in the chart it was integrated in; θ, θ', θ'' of the result
+    # in the operation's own coordinate (continuous across the switches)
+    kss: list[KinState] = []
+    paths = []
+    for yp, pth in zip(y_parts, p_parts, strict=True):
+        pth = pth or dyn.path.root
+        kss += pth.states(yp[0]) if yp.shape[1] else []
+        paths += [pth] * yp.shape[1]
+    own_th, own_a, own_b = np.array(ys[0]), np.ones(n), np.zeros(n)
+    for i in range(n):
+        if not paths[i].is_own:
+            own_th[i], own_a[i], own_b[i] = paths[i].user_coordinate(kss[i])
     for i in range(n):
         om = float(ys[1, i])
         g = dyn.at_state(kss[i], om)
@@ -884,14 +1095,23 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         "engine": "single-assembly", "provider": "table" if model.table is not None else "exact",
         "integrator": integ.name, "friction": model.friction}
     settings.update({k: v for k, v in integ.__dict__.items() if k != "name"})
+    if settings.get("t_out") is not None:
+        settings["t_out"] = list(settings["t_out"])  # type: ignore[call-overload]
+        settings["n_out"] = None  # the explicit output times replace the even samples
     settings["t_end_requested_s"] = tf
+    settings["closure_tol_m"] = dyn.path.closure_tol
     lim = limits or Limits()
     settings["max_evaluations"], settings["max_wall_s"] = lim.max_evaluations, lim.max_wall_s
     if model.guard is not None:
         settings["rhs_evaluations"] = model.guard.evaluations
         settings["rejected_trial_stages"] = model.guard.rejected_trials
+    switched = any(p is not dyn.path.root for p in paths)
+    settings["coordinate_switches"] = sum(1 for e in events if e.kind == "switch")
+    if switched:
+        ch["chart_coordinate"] = np.array(ys[0])  # the coordinate integrated, per sample
+        alpha = own_a * alpha + own_b * ys[1] * ys[1]
     return SimulationResult(
-        t=ts, theta=ys[0].copy(), omega=ys[1].copy(), alpha=alpha, channels=ch,
+        t=ts, theta=own_th, omega=own_a * ys[1], alpha=alpha, channels=ch,
         events=tuple(events), success=True, message=msg, status=status, settings=settings,
         model=dyn.mech.name, operation=dyn.op.name, coordinate_unit=unit,
         output=dyn.op.output, joints=tuple(jf.name for jf in kin.joints))

@@ -22,6 +22,10 @@ from scipy.optimize import brentq
 from toggledyn.errors import AssemblyError, LockupError, ModelError
 from toggledyn.kinematics.system import KinState, System
 
+#: loop-closure tolerance relative to the mechanism's size: default, and the range
+#: :meth:`Path.set_tolerance` keeps it in (the lower end is about 45 machine epsilons)
+CLOSURE_REL_DEFAULT, CLOSURE_REL_MIN, CLOSURE_REL_MAX = 1e-13, 1e-14, 1e-12
+
 
 @dataclass(frozen=True)
 class Lockup:
@@ -59,7 +63,21 @@ class Path:
                  step: float | None = None) -> None:
         self.sys = system
         self.scale = system.length_scale()
+        #: tolerance of the vectorized tables (:meth:`states`, the tabulated engine), m
         self.tol = 1e-12 * max(self.scale, 1.0)
+        # loop closure of every state the integrators use: relative to the mechanism's
+        # size (angle rows weighted by it, so that every row is a length), tightened by
+        # :meth:`set_tolerance` with the integrator's rtol
+        self._w_scaled = np.ones(system.n_constraints + 1)
+        nr = len(system.rev_a)
+        self._w_scaled[2 * nr + 1: 2 * nr + 2 * len(system.pri): 2] = self.scale
+        if system.drive_kind == "revolute":
+            self._w_scaled[-1] = self.scale
+        # until set_tolerance: the former absolute closure (rows as they are, 1e-12 m for
+        # a mechanism up to 1 m) — the coupled and tabulated engines' tuning rests on it
+        self._w = np.ones(system.n_constraints + 1)
+        self.closure_rel: float | None = None
+        self.closure_tol = self.tol
         if step is None:
             step = math.radians(2.0) if system.drive_kind == "revolute" else 0.01 * self.scale
         self.step = float(step)
@@ -86,6 +104,17 @@ class Path:
             and not np.any(a0.hp) and a0.h[2] == 0.0) else None
         if self._translation is not None:
             self._dP = s.point_velocity_coeff(a0.rel, a0.h)
+        # coordinate charts (generalized coordinate partitioning): this path is
+        # parametrized by joint ``coordinate``; ``root`` is the path of the operation's
+        # own coordinate, which every chart reports in
+        self.coordinate: str = system.op.coordinate
+        self.root: Path = self
+        self._charts: dict[str, System] = {}
+        self._candidates: list[tuple[str, int, int]] | None = None
+        self._lever: float | None = None
+        self._own_ref: float | None = None
+        self._chart_paths: dict[str, list[Path]] = {}
+        self._sampled: list[KinState] | None = None
 
     # --------------------------------------------------------------- checks
     def _check_mobility(self, guess: np.ndarray | None) -> None:
@@ -103,6 +132,20 @@ class Path:
                    "remove a joint or unlock a body (redundant constraints are not supported)"),
                 f"operation {s.op.name}",
             )
+
+    def set_tolerance(self, rtol: float | None) -> None:
+        """Scale the loop-closure tolerance to an integrator's relative tolerance: the
+        closure residual (m, angle rows × the mechanism's size) is held below
+        ``clip(rtol/100, 1e-14, 1e-12)`` × size, so that the digits of a run come from
+        the integrator, not from the position solve (None: 1e-13).  Until it is called
+        a path keeps the former absolute closure, 1e-12 m (× the size beyond 1 m)."""
+        rel = CLOSURE_REL_DEFAULT if rtol is None else min(
+            CLOSURE_REL_MAX, max(CLOSURE_REL_MIN, 1e-2 * float(rtol)))
+        if rel != self.closure_rel:
+            self.closure_rel = rel
+            self.closure_tol = rel * self.scale
+            self._w = self._w_scaled
+            self._memo.clear()
 
     # -------------------------------------------------------------- solving
     def newton(self, q: np.ndarray, theta: float, maxit: int = 12,
@@ -122,15 +165,19 @@ class Path:
         """Newton iterations; on success also returns (P, rel, J) at the solution."""
         s = self.sys
         q = q.copy()
-        res = math.inf
+        res = prev = math.inf
+        tol = self.closure_tol
         for _ in range(maxit):
             F, P, rel = self._residual(q, theta)
-            res = float(np.max(np.abs(F)))
+            res = float(np.max(np.abs(F * self._w)))
             if not math.isfinite(res):
                 return q, False, res, None
             J = s.jacobian(q, P, rel)
-            if res < self.tol:
+            if res < tol or (res < 10.0 * tol and res > 0.9 * prev):
+                # converged, or stalled at the rounding floor just above the tolerance
+                # (no progress at all: near a fold Newton still halves the residual)
                 return q, True, res, (P, rel, J)
+            prev = res
             try:
                 dq = np.linalg.solve(J, -F)
             except np.linalg.LinAlgError:
@@ -149,8 +196,8 @@ class Path:
             else:
                 q = q + dq
         F, P, rel = self._residual(q, theta)
-        res = float(np.max(np.abs(F)))
-        if res < self.tol * 10:
+        res = float(np.max(np.abs(F * self._w)))
+        if res < tol * 10:
             return q, True, res, (P, rel, s.jacobian(q, P, rel))
         return q, False, res, None
 
@@ -359,6 +406,156 @@ class Path:
                     f"branch locks up at θ = {cur.theta:.9g}", theta=cur.theta)
         return cur
 
+    # ----------------------------------------------------- coordinate charts
+    @property
+    def is_own(self) -> bool:
+        """Whether this path is parametrized by the operation's own coordinate (the
+        root path, or a later branch of it after a limit position)."""
+        return self.sys is self.root.sys
+
+    def user_coordinate(self, ks: KinState) -> tuple[float, float, float]:
+        """The operation's own coordinate θ at a state of this path (rad or m,
+        continuous: body angles are unwrapped) and its first and second derivatives
+        along this path's parameter u: (θ, dθ/du, d²θ/du²)."""
+        if self.is_own:
+            return ks.theta, 1.0, 0.0
+        rs = self.root.sys
+        row = rs.jacobian(ks.q, ks.P, ks.rel)[-1]
+        b = float(row @ ks.hp)
+        if rs.drive_kind == "prismatic":
+            b += float(rs.gamma(ks.q, ks.P, ks.rel, ks.h)[-1])
+        return rs.coordinate(ks.q, ks.P), float(row @ ks.h), b
+
+    def _candidate_joints(self) -> list[tuple[str, int, int]]:
+        """Revolute joints between two bodies of which one at least moves: (name,
+        extended body a, extended body b); their relative angles are the charts."""
+        root = self.root
+        if root._candidates is None:
+            s = root.sys
+            out = []
+            for name, ia, ib in zip(s.rev_names, s.rev_a, s.rev_b, strict=True):
+                ba, bb = s._pt_body[int(ia)], s._pt_body[int(ib)]
+                if ba != bb:
+                    out.append((name, ba, bb))
+            root._candidates = out
+        return root._candidates
+
+    def chart_rates(self, ks: KinState) -> dict[str, float]:
+        """|dθ_j/du| of every chart coordinate j at a state of this path, as a turn rate
+        (a sliding coordinate divided by the mechanism's size): the conditioning of
+        each joint as the independent coordinate (the largest is the best)."""
+        _, hphi = self.sys.ext_coeff(ks.h)
+        out = {n: abs(float(hphi[bb] - hphi[ba])) for n, ba, bb in self._candidate_joints()}
+        uc = self.root.coordinate
+        if uc not in out:  # a sliding own coordinate, in units of its own best lever
+            out[uc] = abs(self.user_coordinate(ks)[1]) / self._own_lever()
+        return out
+
+    def _own_lever(self) -> float:
+        """A sliding own coordinate's rate per unit turn rate where it is best
+        conditioned (m/rad): the largest dθ/dθ_j over the root branch's samples
+        (:meth:`_samples`), j the fastest revolute joint — so that its conditioning reads 1
+        there, as a turning coordinate's does."""
+        root = self.root
+        if root._lever is None:
+            lever = 0.0
+            for a in root._samples():
+                _, hphi = root.sys.ext_coeff(a.h)
+                fast = max((abs(float(hphi[bb] - hphi[ba]))
+                            for _, ba, bb in self._candidate_joints()), default=0.0)
+                if fast > 0:
+                    lever = max(lever, 1.0 / fast)
+            root._lever = lever if lever > 0 else root.scale
+        return root._lever
+
+    def conditioning(self, ks: KinState) -> tuple[float, float, str]:
+        """(r_self, r_own, best): the rates of this path's coordinate and of the
+        operation's own coordinate relative to the best-conditioned chart, and that
+        chart's joint (1 = as well conditioned as any joint; 0 at a limit position)."""
+        rates = self.chart_rates(ks)
+        best = max(rates, key=lambda k: rates[k])
+        m = rates[best]
+        if not m > 0:
+            return 0.0, 0.0, best
+        return rates[self.coordinate] / m, rates[self.root.coordinate] / m, best
+
+    def own_reference(self) -> float:
+        """The best conditioning of the operation's own coordinate along the root
+        branch (sampled half a turn, or twice the mechanism's size, each way up to its
+        limit positions; ≤ 1): a rocker that always turns slower
+        than the crank is "regular" at a lower conditioning than a crank is."""
+        root = self.root
+        if root._own_ref is None:
+            best = max((root.conditioning(a)[1] for a in root._samples()), default=1.0)
+            root._own_ref = min(1.0, best) if best > 0 else 1.0
+        return root._own_ref
+
+    def _samples(self) -> list[KinState]:
+        """States of the root branch at twice the anchor step, half a turn (or twice the
+        mechanism's size) each way from the start, up to a limit position (steps down to
+        1/1024, no creeping into it): where the own coordinate's conditioning is
+        judged."""
+        root = self.root
+        if root._sampled is None:
+            span = math.pi if root.sys.drive_kind == "revolute" else 2.0 * root.scale
+            a0 = root._up[0]
+            out = [a0]
+            big = 2.0 * root.step
+            for direction in (1, -1):
+                cur, walked, d = a0, 0.0, big
+                while walked < span and d >= big / 1024:
+                    nxt = root._try_step(cur, direction * d)
+                    if nxt is None:  # near a limit position: shorter steps, a few times
+                        d *= 0.5
+                        continue
+                    out.append(nxt)
+                    cur, walked, d = nxt, walked + d, min(big, 2.0 * d)
+            root._sampled = out
+        return root._sampled
+
+    def switch(self, joint: str, ks: KinState) -> tuple[Path, float, float]:
+        """Continue the motion in the chart of ``joint`` from state ``ks`` of this path:
+        returns (the path of that chart through ``ks.q``, the chart coordinate there,
+        dθ_joint/du — the factor that turns this path's rate into the new one's)."""
+        root = self.root
+        if joint == root.coordinate:
+            system = root.sys
+        else:
+            system = root._charts.get(joint)  # type: ignore[assignment]
+            if system is None:
+                import dataclasses
+
+                system = System(root.sys.mech, dataclasses.replace(
+                    root.sys.op, coordinate=joint, offset=0.0))
+                for ref, _k in sorted(root.sys.point_index.items(), key=lambda kv: kv[1]):
+                    system.add_point(ref, ref)
+                if system.point_index != root.sys.point_index:  # pragma: no cover
+                    raise AssemblyError(f"chart {joint!r}: point tables differ")
+                system.sealed = True
+                root._charts[joint] = system
+        u = system.coordinate(ks.q, ks.P)
+        # a chart of this joint met before on the same branch (a cyclic motion meets its
+        # charts again): reuse it, with its anchors
+        known = [*root._chart_paths.get(joint, ()), *([root] if joint == root.coordinate else [])]
+        for old in known:
+            lo, hi = old.range()
+            if not lo - old.step <= u <= hi + old.step:
+                continue
+            try:
+                st = old.state(u)
+            except AssemblyError:
+                continue
+            if float(np.max(np.abs(st.q - ks.q))) <= 1e-7 * max(1.0, self.scale):
+                return old, u, _rate_of(system, ks)
+        new = Path(system, u, guess=ks.q, step=None)
+        root._chart_paths.setdefault(joint, []).append(new)
+        new.root = root
+        new.coordinate = joint
+        if self.closure_rel is not None:
+            new.closure_rel, new.closure_tol = self.closure_rel, self.closure_rel * new.scale
+            new._w = new._w_scaled
+        return new, new.theta0, _rate_of(system, ks)
+
     def states(self, thetas: np.ndarray) -> list[KinState]:
         """:meth:`state` for many θ at once (one vectorized Newton solve); states whose
         solve does not converge on the branch are redone one by one."""
@@ -373,7 +570,8 @@ class Path:
         d = thetas - np.array([a.theta for a in anchors])
         pred = (np.array([a.q for a in anchors]) + np.array([a.h for a in anchors]) * d[:, None]
                 + 0.5 * np.array([a.hp for a in anchors]) * (d * d)[:, None])
-        good, q, h, hp, P, rel, det, Jinv = self._batch.solve(thetas, pred, self.tol)
+        good, q, h, hp, P, rel, det, Jinv = self._batch.solve(thetas, pred, self.tol,
+                                                              tight=self.closure_tol)
         sign_a = np.sign([a.detJ for a in anchors])
         out: list[KinState] = []
         for i, t in enumerate(thetas):
@@ -432,3 +630,9 @@ class Path:
                 kind = "maximum" if va > 0 else "minimum"
                 found.append(DeadCentre(name, t, value(self.state(t)), kind))
         return sorted(found, key=lambda d: d.theta)
+
+
+def _rate_of(system: System, ks: KinState) -> float:
+    """dθ/du of ``system``'s driving coordinate θ along a state whose coefficients are
+    h = dq/du (the driving row of its Jacobian times h)."""
+    return float(system.jacobian(ks.q, ks.P, ks.rel)[-1] @ ks.h)
