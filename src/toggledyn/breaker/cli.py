@@ -182,11 +182,15 @@ def _plots(b: BreakerResults, r: Any, mech: Any, out: str) -> list[Path]:
     return files
 
 
-def _settings(args: argparse.Namespace) -> Any:
+def _settings(args: argparse.Namespace, op: Any = None) -> Any:
+    """The integrator settings of the options; with ``op``, its ``[[operations]]``
+    table's settings where no option is given."""
     from toggledyn.cli import tolerances
     from toggledyn.dynamics.coupled import CoupledSettings
 
-    return CoupledSettings(**tolerances(args, RTOL_DEFAULT, ATOL_RATIO))
+    given = tolerances(args, RTOL_DEFAULT, ATOL_RATIO)
+    return CoupledSettings.of_operation(op, **given) if op is not None else \
+        CoupledSettings(**given)
 
 
 def _check_options(args: argparse.Namespace) -> None:
@@ -228,7 +232,9 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         from toggledyn.errors import ModelError
 
         raise ModelError(f"the [breaker] table names no {which} operation", mech.name)
-    r = simulate_operation(mech, mech.operation(opname), settings=_settings(args),
+    op = mech.operation(opname)
+    settings = _settings(args, op)
+    r = simulate_operation(mech, op, settings=settings,
                            friction=args.friction, t_end=args.t_end,
                            engine=getattr(args, "engine", "auto"))
     from toggledyn.breaker.results import open_positions
@@ -242,10 +248,12 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         from toggledyn.design.margin import dynamic_margin
 
         # the nominal run is the bracket's upper end when it used the default settings
-        same = args.rtol is None and args.atol is None and args.t_end is None
+        from toggledyn.dynamics.coupled import CoupledSettings
+
+        same = settings == CoupledSettings() and args.t_end is None
         dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b,
                             nominal_result=r if same else None, x_open=xo,
-                            engine=args.engine, rtol=_settings(args).rtol)
+                            engine=args.engine, rtol=settings.rtol)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
     rep = None
