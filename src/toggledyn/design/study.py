@@ -1593,7 +1593,9 @@ def _mc_summary(sess: _Session, recs: Sequence[Record]) -> dict[str, Any]:
             continue
         pct = np.percentile(vals, [1, 5, 50, 95, 99])
         stats[name] = {"n": int(vals.size), "mean": float(vals.mean()),
-                       "sd": float(vals.std(ddof=1)) if vals.size > 1 else 0.0,
+                       # about the first value (shifted data): equal values give 0
+                       # exactly, and no cancellation against a large mean
+                       "sd": float((vals - vals[0]).std(ddof=1)) if vals.size > 1 else 0.0,
                        "min": float(vals.min()), "max": float(vals.max()),
                        "p01": float(pct[0]), "p05": float(pct[1]), "p50": float(pct[2]),
                        "p95": float(pct[3]), "p99": float(pct[4])}
