@@ -80,7 +80,7 @@ _REFCOUNT = False
 
 def needs_compile() -> bool:
     """Whether the integrator's machine code is neither loaded in this process nor in
-    numba's on-disk cache: the next kernel call compiles it (about 30 s, once per
+    numba's on-disk cache: the next kernel call compiles it (about 30–45 s, once per
     install).  False when the cache cannot be inspected."""
     if simulate.signatures:
         return False
