@@ -16,31 +16,15 @@ the simulated crank angle, energy books closed to 1e-9.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
+from benchmark_module import benchmark_module
 
 import toggledyn as td
 from toggledyn.model.loader import model_from_dict
-
-_REF = Path(__file__).resolve().parents[2] / "benchmarks" / "linkage_references.py"
-
-
-def _refs() -> ModuleType:
-    name = "linkage_references"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, _REF)
-        assert spec is not None
-        assert spec.loader is not None
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
 
 
 def _check(res: td.SimulationResult, ref: object, crank: np.ndarray) -> float:
@@ -50,7 +34,7 @@ def _check(res: td.SimulationResult, ref: object, crank: np.ndarray) -> float:
 
 
 def test_four_bar_driven_from_its_rocker_through_its_limit_positions() -> None:
-    r = _refs()
+    r = benchmark_module("linkage_references")
     fb = r.FourBar(masses=(0.004, 0.006, 0.005), inertias=(4e-8, 6e-7, 2.6e-7), k=50.0,
                    L0=0.01, W=(0.0, -0.02))
     th0, w0 = math.radians(30.0), 300.0
@@ -80,7 +64,7 @@ def test_four_bar_driven_from_its_rocker_through_its_limit_positions() -> None:
 
 
 def test_slider_crank_driven_from_its_slider_through_both_dead_centres() -> None:
-    r = _refs()
+    r = benchmark_module("linkage_references")
     sc = r.SliderCrank(masses=(0.003, 0.002, 0.005), inertias=(2.5e-8, 1.5e-7, 1e-8),
                        k=100.0, L0=0.03, W=(-0.05, 0.0))
     th0, w0 = math.radians(50.0), 600.0

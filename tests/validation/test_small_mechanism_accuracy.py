@@ -9,33 +9,15 @@ absolute 1e-12 m closure it stalled near 1e-11 rad.  The full table is the bench
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
-
 import numpy as np
+from benchmark_module import benchmark_module
 
 import toggledyn as td
 from toggledyn.model.loader import model_from_dict
 
-_BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "accuracy_small.py"
-
-
-def _bench() -> ModuleType:
-    name = "accuracy_small"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, _BENCH)
-        assert spec is not None
-        assert spec.loader is not None
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
 
 def test_digits_come_from_the_integrator() -> None:
-    sc, ref, th0 = _bench().small_slider_crank()
+    sc, ref, th0 = benchmark_module("accuracy_small").small_slider_crank()
     mech = model_from_dict(sc.model(th0, 0.0, 0.01))
     times = [0.0, 0.0025, 0.005, 0.0075, 0.01]
     err = {}

@@ -18,16 +18,14 @@ off the motion.  These tests run, at default settings:
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import re
-import sys
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+from benchmark_module import benchmark_module
 from scipy.integrate import solve_ivp
 
 import toggledyn as td
@@ -49,21 +47,10 @@ from toggledyn.errors import (
     SimulationError,
 )
 
-_BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "random_friction_linkages.py"
-
 
 def _generator() -> ModuleType:
     """The benchmark's case generator, imported from its file."""
-    name = "random_friction_linkages"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, _BENCH)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return benchmark_module("random_friction_linkages")
 
 
 # ------------------------------------------------------------ energy books
