@@ -14,29 +14,17 @@ the residual of the energy books, the right-hand-side evaluations and the wall t
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import statistics
-import sys
 import time
-from pathlib import Path
 
-
-def _references():  # type: ignore[no-untyped-def]
-    path = Path(__file__).resolve().parent / "linkage_references.py"
-    spec = importlib.util.spec_from_file_location("linkage_references", path)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["linkage_references"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+import linkage_references  # the sibling script (benchmarks/ is on sys.path)
 
 
 def small_slider_crank():  # type: ignore[no-untyped-def]
     """The study's linkage (a few centimetres, grams): (linkage, reference, θ₀ deg)."""
-    ref = _references()
+    ref = linkage_references
     sc = ref.SliderCrank(masses=(0.003, 0.002, 0.005), inertias=(2.5e-8, 1.5e-7, 1e-8),
                          k=100.0, L0=0.03, W=(-0.05, 0.0))
     return sc, ref.Reference(sc, math.radians(40.0)), 40.0

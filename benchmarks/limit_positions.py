@@ -24,34 +24,21 @@ Lengths of a few centimetres to a decimetre, masses of grams to a hundred grams.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import statistics
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
+import linkage_references  # the sibling script (benchmarks/ is on sys.path)
 import numpy as np
-
-
-def _refs():  # type: ignore[no-untyped-def]
-    path = Path(__file__).resolve().parent / "linkage_references.py"
-    spec = importlib.util.spec_from_file_location("linkage_references", path)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["linkage_references"] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def make_case(rng: np.random.Generator, family: str) -> dict[str, Any]:
     """A random linkage of ``family`` (``"four-bar"`` or ``"slider-crank"``), its start
     and the reference: a dict with the linkage, θ₀ (deg), crank rate, t_end and the
     driving rate of the limit-position coordinate."""
-    R = _refs()
+    R = linkage_references
     scale = float(rng.uniform(0.02, 0.1))
     for _ in range(1000):
         m = tuple(float(v) for v in rng.uniform(0.002, 0.1, 3))

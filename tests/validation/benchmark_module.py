@@ -12,9 +12,12 @@ BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 
 
 def benchmark_module(name: str) -> ModuleType:
-    """``benchmarks/NAME.py`` as module ``NAME`` (imported once per process)."""
+    """``benchmarks/NAME.py`` as module ``NAME`` (imported once per process; the
+    folder goes on ``sys.path``, as when the script runs, for the scripts it imports)."""
     if name in sys.modules:
         return sys.modules[name]
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.append(str(BENCHMARKS))
     spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
     assert spec is not None
     assert spec.loader is not None
