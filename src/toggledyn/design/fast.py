@@ -192,11 +192,13 @@ class KernelView:
         self._contacts = {c.name: i for i, c in enumerate(tab.c_list)}
         self._marks = {name: t for kind, name, t, _y, _v in run.events if kind == "mark"}
         self._x0: dict[str, float] = {}
+        self._wk: Any = None
 
     def spring_length_at(self, spring: str, ev: RunEvent) -> float:
-        wk = self.tab.work()
-        wk.v_in[:] = self.run.end["v_in"]
-        at = self.tab.report(self.run.params, wk, self.run.events[ev.index][3])
+        if self._wk is None:  # scratch for the tables' report, made once per view
+            self._wk = self.tab.work()
+            self._wk.v_in[:] = self.run.end["v_in"]
+        at = self.tab.report(self.run.params, self._wk, self.run.events[ev.index][3])
         return float(at["e_len"][self._springs[spring]])
 
     def final_spring(self, spring: str) -> tuple[float, float]:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -457,19 +458,22 @@ class FitEvaluator:
                             else f"exact:fallback({why})")
 
 
-class _Motion:
-    """One simulated operation; :meth:`curve` reads a measured curve's channel off it."""
+class _Motion(ABC):
+    """One simulated operation; :meth:`curve` reads a measured curve's channel off it
+    (the table provider's :class:`_TableMotion` or the exact :class:`_ExactMotion`)."""
 
     label: str
     op: str
     t_final: float
     status: str
 
+    @abstractmethod
     def event_time(self, name: str) -> float:
-        raise NotImplementedError
+        """The time (s) of the first event of kind or name ``name``."""
 
+    @abstractmethod
     def values(self, channel: str, t: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The channel's values (SI) at the times ``t`` (s)."""
 
     def curve(self, c: MeasuredSpec) -> tuple[np.ndarray, np.ndarray]:
         """(simulated, measured) at the curve's samples: aligned, the pole travel
