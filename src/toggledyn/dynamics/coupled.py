@@ -44,12 +44,13 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 from toggledyn.dynamics.forces import ForceEval, ForceSet, free_lengths_from
-from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.generalized import Dynamics, MultiDynamics
 from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
 from toggledyn.errors import LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate
+from toggledyn.kinematics.multipath import MultiPath, MultiState
 from toggledyn.kinematics.system import KinState, cross
 from toggledyn.model.channels import parse_output
 from toggledyn.model.elements import (
@@ -110,13 +111,21 @@ def _channel_bodies(mech: Mechanism, output: str) -> set[str]:
 
 @dataclass(frozen=True)
 class Part:
-    """One assembly of an operation: its bodies, coordinate joint and start."""
+    """One assembly of an operation: its bodies, coordinate joint and start; ``more``
+    the further coordinates of an assembly with several degrees of freedom (joint,
+    θ₀ or None for the start configuration's, θ₀', offset)."""
 
     coordinate: str
     bodies: frozenset[str]
     theta0: float | None
     omega0: float
     offset: float
+    more: tuple[tuple[str, float | None, float, float], ...] = ()
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        """Every coordinate joint of the assembly, its first coordinate first."""
+        return (self.coordinate, *(m[0] for m in self.more))
 
 
 def partition(mech: Mechanism, op: Operation) -> list[Part]:
@@ -168,7 +177,14 @@ def partition(mech: Mechanism, op: Operation) -> list[Part]:
                     f"joints: {', '.join(joints)})", f"operation {op.name}")
             starts[c] = (joints[0], None, 0.0, 0.0)
         coord, th0, om0, off = starts[c]
-        parts.append(Part(coord, frozenset(comps[c]), th0, om0, off))
+        more = tuple((a.coordinate, a.theta0, a.omega0, a.offset) for a in op.free_coordinates
+                     if comp_of(a.coordinate, f"operation {op.name}.free_coordinates") == c)
+        parts.append(Part(coord, frozenset(comps[c]), th0, om0, off, more))
+    further = [m[0] for p in parts for m in p.more]
+    for a in op.free_coordinates:
+        if a.coordinate in {p.coordinate for p in parts} or further.count(a.coordinate) != 1:
+            raise ModelError(f"joint {a.coordinate!r} is named twice as a coordinate",
+                             f"operation {op.name}.free_coordinates")
     return parts
 
 
@@ -195,6 +211,12 @@ class AsmEval:
     C: float
     alpha: float
     st: KinetoState | None
+    #: an assembly with several coordinates: its state (``I`` is then the mass matrix,
+    #: ``C`` the velocity terms, ``alpha`` and ``fe.M`` vectors), the stop forces of
+    #: the stops it rests on and the kinetostatic solution (also without friction)
+    ms: MultiState | None = None
+    stop_forces: np.ndarray | None = None
+    kst: KinetoState | None = None
 
 
 @dataclass
@@ -215,16 +237,21 @@ class CoupledOperation:
     start of the model's first operation, with equilibrium starts solved);
     ``theta0s``: start coordinates by coordinate joint name (override the operation's);
     ``guesses``: start guesses of the assemblies that start in static equilibrium, by
-    coordinate joint name (default: their drawn coordinates).
+    coordinate joint name (default: their drawn coordinates);
+    ``configurations``: start body coordinates q of assemblies with several coordinates,
+    by their first coordinate's joint (default: the drawing position), the configuration
+    their branch is followed from.
     """
 
     def __init__(self, mech: Mechanism, operation: Operation | str | None = None, *,
                  free_lengths: Mapping[str, float] | None = None,
                  theta0s: Mapping[str, float] | None = None,
                  friction: str = "coupled",
-                 guesses: Mapping[str, float] | None = None) -> None:
+                 guesses: Mapping[str, float] | None = None,
+                 configurations: Mapping[str, np.ndarray] | None = None) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.mech, self.op = mech, op
+        self._guesses = dict(configurations or {})
         self.parts = partition(mech, op)
         theta0s = dict(theta0s or {})
         owner: dict[str, int] = {}
@@ -290,11 +317,32 @@ class CoupledOperation:
                 th = s0.coordinate(s0.drawn_q())
             sub_op = replace(sub_op, theta0=float(th))
             sub = replace(sub, operations=(sub_op,))
-            self.dyn.append(Dynamics(sub, sub_op, free_lengths={}, extra_points=tuple(extra[k])))
-        self.n = len(self.parts)
-        self.theta0 = np.array([d.op.theta0 for d in self.dyn])
-        self.omega0 = np.array([p.omega0 for p in self.parts])
-        self.equilibrium = [p.theta0 is None and p.coordinate not in theta0s
+            if p.more:
+                self.dyn.append(self._multi(sub, sub_op, p, theta0s, tuple(extra[k])))
+            else:
+                self.dyn.append(Dynamics(sub, sub_op, free_lengths={},
+                                         extra_points=tuple(extra[k])))
+        #: assemblies, and coordinate slots: assembly k's first coordinate is slot k,
+        #: its further ones (several degrees of freedom) follow every first coordinate
+        self.na = len(self.parts)
+        self.multi = [bool(p.more) for p in self.parts]
+        self.slots: list[np.ndarray] = []
+        nxt = self.na
+        for k, p in enumerate(self.parts):
+            self.slots.append(np.array([k, *range(nxt, nxt + len(p.more))], dtype=int))
+            nxt += len(p.more)
+        self.n = nxt
+        self.coordinate_names = [""] * self.n
+        theta0 = np.zeros(self.n)
+        omega0 = np.zeros(self.n)
+        for k, (p, d) in enumerate(zip(self.parts, self.dyn, strict=True)):
+            for i, (slot, name) in enumerate(zip(self.slots[k], p.coordinates, strict=True)):
+                self.coordinate_names[slot] = name
+                theta0[slot] = (d.path.start.thetas[i] if isinstance(d, MultiDynamics)
+                                else d.op.theta0)
+                omega0[slot] = p.omega0 if i == 0 else p.more[i - 1][2]
+        self.theta0, self.omega0 = theta0, omega0
+        self.equilibrium = [p.theta0 is None and p.coordinate not in theta0s and not p.more
                             for p in self.parts]
         # fixed points (ground or locked bodies), positions in the global frame
         fixed_sys = self.dyn[0].system
@@ -331,11 +379,15 @@ class CoupledOperation:
         self.nc = len(self.contacts)
         self.ny = 2 * self.n + 1 + self.nc + int(self.joint_offset[-1])
         self.direction = np.ones(self.n)
-        self.held = [False] * self.n
+        self.held = [False] * self.na
+        #: hard stops an assembly with several coordinates rests on (each removes one
+        #: degree of freedom, by a multiplier: the stop force), by assembly
+        self.resting: list[list[HardStop]] = [[] for _ in self.parts]
         self._memo: dict[tuple, CoupledEval] = {}
         # ---------------------------------------------- free lengths and start
         self.scale = [1.0 if d.system.drive_kind == "revolute" else d.path.scale
                       for d in self.dyn]
+        self._check_multi_elements()
         first = mech.operations[0] if mech.operations else op
         first_is_op = first.name == op.name
         if free_lengths is None:
@@ -348,6 +400,36 @@ class CoupledOperation:
             self.theta0 = self._equilibrium(self.theta0)
 
     # ------------------------------------------------------------ set-up helpers
+    def _multi(self, sub: Mechanism, sub_op: Operation, p: Part,
+               theta0s: Mapping[str, float], extra: tuple[str, ...]) -> MultiDynamics:
+        """The compiled assembly with several coordinates ``p.coordinates``: started at
+        the given coordinates, the others from the drawn configuration (``guess``)."""
+        more = tuple((m[0], m[3]) for m in p.more)
+        md = MultiDynamics(sub, sub_op, more, None, free_lengths={}, extra_points=extra,
+                           guess=self._guesses.get(p.coordinate))
+        start = md.path.start.thetas.copy()
+        given = [theta0s.get(p.coordinate, p.theta0)]
+        given += [theta0s.get(m[0], m[1]) for m in p.more]
+        if any(g is not None for g in given):
+            for i, g in enumerate(given):
+                if g is not None:
+                    start[i] = float(g)
+            md.path = MultiPath(md.system, start, md.path.start.q)
+        return md
+
+    def _check_multi_elements(self) -> None:
+        """Hard stops of an assembly with several coordinates must act on a channel
+        linear in its body coordinates when it may rest on them (checked at rest);
+        the start must lie inside them (checked in the run)."""
+
+    def state_of(self, k: int, thetas: np.ndarray) -> KinState:
+        """Assembly k's kinematic state (positions) at the slot coordinates ``thetas``
+        (for a several-coordinate assembly: along its first coordinate)."""
+        d = self.dyn[k]
+        if isinstance(d, MultiDynamics):
+            return d.path.state(np.asarray(thetas)[self.slots[k]]).column(0)
+        return d.path.state(float(thetas[k]))
+
     def set_free_lengths(self, fl: Mapping[str, float]) -> None:
         """Use these spring free lengths (m) and free angles (rad)."""
         self._memo = {}
@@ -360,7 +442,7 @@ class CoupledOperation:
                 c.free_length = self.free_lengths.get(c.element.name, 0.0)
 
     def _point_at(self, thetas: np.ndarray) -> Callable[[str], np.ndarray]:
-        states = [d.path.state(float(t)) for d, t in zip(self.dyn, thetas, strict=True)]
+        states = [self.state_of(k, thetas) for k in range(self.na)]
 
         def point(ref: str) -> np.ndarray:
             b = ref.split(".")[0]
@@ -374,7 +456,7 @@ class CoupledOperation:
                 return 0.0
             k = self.owner.get(body, 0)
             d = self.dyn[k]
-            ks = d.path.state(float(thetas[k]))
+            ks = self.state_of(k, thetas)
             _, phi = d.system.ext_pose(ks.q)
             return float(phi[d.system.ext_index[body]])
         return angle
@@ -444,9 +526,21 @@ class CoupledOperation:
 
     def _evaluate(self, thetas: np.ndarray, omegas: np.ndarray, friction: bool, clamp: bool,
                   states: Sequence[KinState] | None) -> CoupledEval:
-        kss = list(states) if states is not None else [
-            d.path.state(float(thetas[k]), clamp=clamp) for k, d in enumerate(self.dyn)]
-        fes = [d.forces.evaluate(kss[k], float(omegas[k])) for k, d in enumerate(self.dyn)]
+        mss: dict[int, MultiState] = {}
+        rate = [float(omegas[k]) for k in range(self.na)]  # the rate the states scale by
+        if states is not None:
+            kss = list(states)
+        else:
+            kss = []
+            for k, d in enumerate(self.dyn):
+                if isinstance(d, MultiDynamics):  # h = q' (the body velocities), rate 1
+                    sl = self.slots[k]
+                    mss[k] = d.path.state(np.asarray(thetas, float)[sl])
+                    kss.append(mss[k].moving(np.asarray(omegas, float)[sl]))
+                    rate[k] = 1.0
+                else:
+                    kss.append(d.path.state(float(thetas[k]), clamp=clamp))
+        fes = [d.forces.evaluate(kss[k], rate[k]) for k, d in enumerate(self.dyn)]
         Qx = [np.zeros(d.system.nq) for d in self.dyn]
         V = sum(fe.potential for fe in fes)
         Pd = sum(fe.power_loss for fe in fes)
@@ -467,7 +561,7 @@ class CoupledOperation:
                     pos.append(ks.P[ip])
                     if k not in vco:
                         vco[k] = self.dyn[k].system.point_velocity_coeff(ks.rel, ks.h) * \
-                            omegas[k]
+                            (omegas[k] if k not in mss else 1.0)
                     vel.append(vco[k][ip])
             d = pos[1] - pos[0]
             dv = vel[1] - vel[0]
@@ -522,6 +616,9 @@ class CoupledOperation:
         out: list[AsmEval] = []
         for k, d in enumerate(self.dyn):
             ks, fe = kss[k], fes[k]
+            if k in mss:
+                out.append(self._evaluate_multi(k, mss[k], fe, Qx[k], omegas, friction))
+                continue
             if Qx[k].any():
                 fe = replace(fe, Q=fe.Q + Qx[k], M=fe.M + float(ks.h @ Qx[k]))
             I, C = d.inertia_terms(ks)
@@ -538,12 +635,52 @@ class CoupledOperation:
             out.append(AsmEval(ks, fe, I, C, alpha, st))
         return CoupledEval(out, cstates, V, Pd, Pc)
 
+    def held_gradients(self, k: int, ms: MultiState) -> np.ndarray | None:
+        """q-gradients (nq × p) of the stop channels assembly k rests on (their gaps'
+        gradients, oriented towards the allowed side): each is linear in q."""
+        if not self.resting[k]:
+            return None
+        return np.column_stack([_linear_gradient(self.dyn[k], hs)
+                                for hs in self.resting[k]])
+
+    def _evaluate_multi(self, k: int, ms: MultiState, fe: ForceEval, Qx: np.ndarray,
+                        omegas: np.ndarray, friction: bool) -> AsmEval:
+        """An assembly with several coordinates: I θ'' = Hᵀ(Q + Q_f + C λₛ) − c, with the
+        friction and the stop forces of the stops it rests on consistent (see
+        :meth:`Kinetostatics.solve_n`)."""
+        d = self.dyn[k]
+        assert isinstance(d, MultiDynamics)
+        sl = self.slots[k]
+        om = np.asarray(omegas, float)[sl]
+        Q = fe.Q + Qx if Qx.any() else fe.Q
+        Mm = d.mass_matrix(ms)
+        qv = d.accel_terms(ms, om)
+        if not np.all(np.linalg.eigvalsh(Mm) > 0):
+            raise SimulationError(f"assembly {self.parts[k].coordinate}: its mass matrix is "
+                                  "not positive definite (a body without mass or inertia)")
+        st, lam_s = self.kin[k].solve_n(ms, Q, Mm, qv, om, self.direction[sl],
+                                        friction=friction and self.fric[k],
+                                        held=self.held_gradients(k, ms))
+        fe = replace(fe, Q=Q, M=ms.H.T @ Q)  # type: ignore[arg-type]
+        a = AsmEval(ms.column(0), fe, Mm, ms.H.T @ (d.system.mass_diag * qv),  # type: ignore[arg-type]
+                    st.alpha, st if friction and self.fric[k] else None)  # type: ignore[arg-type]
+        a.ms, a.stop_forces, a.kst = ms, lam_s, st
+        return a
+
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         n = self.n
         ev = self.evaluate(y[:n], y[n:2 * n])
         out = np.zeros(self.ny)
         for k, a in enumerate(ev.asm):
             if self.held[k]:
+                continue
+            if self.multi[k]:
+                sl = self.slots[k]
+                out[sl] = y[n + sl]
+                out[n + sl] = a.alpha
+                if a.st is not None:
+                    j0 = 2 * n + 1 + self.nc + int(self.joint_offset[k])
+                    out[j0:j0 + self.nj[k]] = a.st.F * np.abs(a.st.rate)
                 continue
             out[k] = y[n + k]
             out[n + k] = a.alpha
@@ -592,6 +729,7 @@ class _Piece:
     held: list[bool]
     v_in: np.ndarray
     e_impact: float
+    resting: list[list[HardStop]] | None = None
 
 
 @dataclass
@@ -664,15 +802,19 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
     y0[:co.n] = co.theta0
     y0[co.n:2 * co.n] = co.omega0
     for k, om in (omega0s or {}).items():
-        y0[co.n + [p.coordinate for p in co.parts].index(k)] = om
+        y0[co.n + co.coordinate_names.index(k)] = om
     for k, d in enumerate(co.dyn):
+        if isinstance(d, MultiDynamics):
+            continue
         span = 0.5 * math.pi if d.system.drive_kind == "revolute" else d.path.scale
         th = float(y0[k])
         for lo, hi in ((th - span, th), (th, th + span)):
             with contextlib.suppress(LockupError):
                 d.path.scan(lo, hi)
-    describe = describe_coordinate([p.coordinate for p in co.parts],
-                                   [d.system.drive_kind == "revolute" for d in co.dyn])
+    revolute = [True] * co.n  # further coordinates are revolute joints
+    for k, d in enumerate(co.dyn):
+        revolute[k] = d.system.drive_kind == "revolute"
+    describe = describe_coordinate(co.coordinate_names, revolute)
     for attempt in range(4):
         guard = GuardedRhs(co.rhs, where=f"operation {op.name!r}", limits=limits,
                            started=started, describe=describe)
@@ -704,19 +846,49 @@ def _gap_fn(co: CoupledOperation, k: int, hs: HardStop) -> Callable[[float], tup
     return gap
 
 
+def _gap_fn_n(co: CoupledOperation, k: int,
+              hs: HardStop) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """Gap of hard stop ``hs`` on assembly k with several coordinates, and its gradient
+    with respect to them (the stop acts on that combination of the coordinates)."""
+    d = co.dyn[k]
+    assert isinstance(d, MultiDynamics)
+    ch = parse_output(d.mech, hs.output, f"hard stop {hs.name}")
+    sign, limit = (1.0, hs.min) if hs.min is not None else (-1.0, hs.max)
+    assert limit is not None
+
+    def gap(thetas: np.ndarray) -> tuple[float, np.ndarray]:
+        ms = d.path.state(thetas)
+        ks = ms.column(0)
+        fe = d.forces.evaluate(ks, 0.0) if ch.kind == "spring" else None
+        grad = np.array([coefficient(ch, d.system, ms.column(i)) for i in range(d.n)])
+        return sign * (evaluate(ch, d.system, ks, 0.0, fe) - limit), sign * grad
+    return gap
+
+
 def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
          stops: Sequence[StopCondition], guard: GuardedRhs):  # type: ignore[no-untyped-def]
     n = co.n
-    gaps = {(k, hs.name): _gap_fn(co, k, hs) for k in range(n) for hs in co.stops[k]}
-    stop_of = {(k, hs.name): hs for k in range(n) for hs in co.stops[k]}
+    na = co.na
+    gaps: dict[tuple[int, str], Any] = {
+        (k, hs.name): (_gap_fn_n(co, k, hs) if co.multi[k] else _gap_fn(co, k, hs))
+        for k in range(na) for hs in co.stops[k]}
+    stop_of = {(k, hs.name): hs for k in range(na) for hs in co.stops[k]}
+
+    def gval(key: tuple[int, str], yy: np.ndarray) -> float:
+        """The gap of stop ``key`` at state ``yy``."""
+        k = key[0]
+        if co.multi[k]:
+            return float(gaps[key](yy[co.slots[k]])[0])
+        return gaps[key](float(yy[k]))[0]
     armed = {key: not hs.latch for key, hs in stop_of.items()}
     held_on: dict[int, tuple[str, str]] = {}  # assembly → ("stop", name) | ("friction", "")
-    co.held = [False] * n
+    co.held = [False] * na
+    co.resting = [[] for _ in range(na)]
     co.direction = np.ones(n)
     t, y = 0.0, y0.copy()
     # start: on a stop / latch state
-    for (k, name), g in gaps.items():
-        g0 = g(float(y[k]))[0]
+    for k, name in gaps:
+        g0 = gval((k, name), y)
         tol = 1e-12 * max(1.0, co.scale[k])
         if armed[(k, name)] and g0 < -tol:
             raise ModelError(f"the start lies beyond the stop (gap {g0:.3g}); start inside "
@@ -728,12 +900,19 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
     # conditions --------------------------------------------------------------
     conds: list[_Cond] = []
     for (k, name), g in gaps.items():
-        conds.append(_Cond(name, "impact", k, lambda yy, g=g, k=k: g(float(yy[k]))[0], -1,
-                           name=name))
+        if co.multi[k]:
+            def gf(yy: np.ndarray, key: tuple[int, str] = (k, name)) -> float:
+                return gval(key, yy)
+        else:
+            def gf(yy: np.ndarray, g=g, k: int = k) -> float:  # type: ignore[no-untyped-def]
+                return g(float(yy[k]))[0]
+        conds.append(_Cond(name, "impact", k, gf, -1, name=name))
         if stop_of[(k, name)].latch:
-            conds.append(_Cond(name, "arm", k, lambda yy, g=g, k=k: g(float(yy[k]))[0], 1,
-                               name=name))
+            conds.append(_Cond(name, "arm", k, gf, 1, name=name))
     for k, d in enumerate(co.dyn):
+        if isinstance(d, MultiDynamics):
+            conds += _multi_conditions(co, k, d)
+            continue
         margin = 1e-7 * co.scale[k]
         for direction, lim in d.path.limits.items():
             conds.append(_Cond(f"lockup of {co.parts[k].coordinate} at {lim.theta:.6g}",
@@ -787,6 +966,11 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                 return float(yy[0]) - v
             if ch.kind == "omega":
                 return float(yy[n]) - v
+            if isinstance(d, MultiDynamics):
+                sl = co.slots[k]
+                ks = d.path.state(yy[sl]).moving(yy[n + sl])
+                fe = d.forces.evaluate(ks, 1.0) if ch.kind == "spring" else None
+                return evaluate(ch, d.system, ks, 1.0, fe) - v
             ks = d.path.state(float(yy[k]), clamp=True)
             fe = d.forces.evaluate(ks, float(yy[n + k])) if ch.kind == "spring" else None
             return evaluate(ch, d.system, ks, float(yy[n + k]), fe) - v
@@ -794,6 +978,14 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                            s.terminal))
 
     def release_fn(k: int) -> Callable[[np.ndarray], float]:
+        if co.multi[k]:  # the stop force of the last stop it came to rest on
+            j = len(co.resting[k]) - 1
+
+            def lift(yy: np.ndarray) -> float:
+                a = co.evaluate(yy[:n], yy[n:2 * n]).asm[k]
+                assert a.stop_forces is not None
+                return -float(a.stop_forces[j])
+            return lift
         kind, name = held_on[k]
         if kind == "stop":
             g = gaps[(k, name)]
@@ -818,7 +1010,12 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
     released_now: set[int] = set()
     for _ in range(opt.max_events):
         # held assemblies at zero speed; stalled assemblies with friction ---------
-        for k in range(n):
+        for k in range(na):
+            if co.multi[k]:  # friction opposes each joint's relative motion
+                sl = co.slots[k]
+                nz = y[n + sl] != 0.0
+                co.direction[sl[nz]] = np.sign(y[n + sl[nz]])
+                continue
             if k in released_now:  # it broke away: the moment exceeds static friction
                 continue
             if co.fric[k] and y[n + k] == 0.0 and not co.held[k]:
@@ -842,7 +1039,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                 co.direction[k] = math.copysign(1.0, y[n + k])
         released_now = set()
         if all(co.held):
-            kinds = {held_on[k][0] for k in range(n)}
+            kinds = {held_on[k][0] for k in range(na)}
             if "friction" in kinds and held_on[0][0] == "friction":
                 status = "stuck" if not pieces else "stalled"
                 msg = (f"{'does not start' if not pieces else 'stalled and sticks'}: static "
@@ -852,7 +1049,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                 msg = f"every assembly at rest at t = {t:.6g} s"
             events.append(Event("rest", "rest", t, float(y[0]), 0.0, msg))
             pieces.append(_Piece(t, t, None, y.copy(), co.direction.copy(), list(co.held),
-                                 co.v_in.copy(), e_impact))
+                                 co.v_in.copy(), e_impact,
+                                 [list(r) for r in co.resting]))
             break
         active: list[_Cond] = []
         for c in conds:
@@ -860,13 +1058,15 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                 continue
             if c.kind == "impact" and not armed[(c.asm, c.name)]:
                 continue
+            if c.kind == "impact" and any(h.name == c.name for h in co.resting[c.asm]):
+                continue
             if c.kind == "arm" and armed[(c.asm, c.name)]:
                 continue
             if c.kind == "stall" and co.held[c.asm]:
                 continue
             active.append(c)
         rel = [_Cond(f"release {co.parts[k].coordinate}", "release", k, release_fn(k), 1)
-               for k in range(n) if co.held[k]]
+               for k in range(na) if co.held[k] or co.resting[k]]
         allc = active + rel
         evfns = []
         t_start = t
@@ -910,7 +1110,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                         stopper is None or allc[stopper[0]].kind == "kink"):
                     stopper = (i, float(tt), np.asarray(yy, float))
         pieces.append(_Piece(t, t1, sol.sol, y.copy(), co.direction.copy(), list(co.held),
-                             co.v_in.copy(), e_impact))
+                             co.v_in.copy(), e_impact,
+                                 [list(r) for r in co.resting]))
         if sol.status != 1 or stopper is None:
             t, y = t1, sol.y[:, -1].copy()
             events.append(Event("t_end", "t_end", t, float(y[0]), float(y[n])))
@@ -949,7 +1150,40 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
         impacted: set[int] = set()
         for c in fired:
             k = c.asm
-            if c.kind == "impact" and k not in impacted:
+            if c.kind == "impact" and k not in impacted and co.multi[k]:
+                impacted.add(k)
+                hs = stop_of[(k, c.name)]
+                evi = _impact_n(co, k, hs, gaps[(k, c.name)], t, y)
+                sl = co.slots[k]
+                if _settles_n(co, k, hs, evi, y, tf):
+                    evi = _impact_n(co, k, hs, gaps[(k, c.name)], t, y, restitution=0.0)
+                events.append(evi)
+                e_impact += evi.data["loss_J"]
+                y[n + sl] = evi.data["omega_after"]
+                sides[id(c)] = 1.0
+                if evi.data["restitution"] == 0.0:
+                    co.resting[k].append(hs)
+                    a = co.evaluate(y[:n], y[n:2 * n]).asm[k]
+                    assert a.stop_forces is not None
+                    if a.stop_forces[-1] > 0:  # pressed onto the stop: it holds a DOF
+                        events.append(Event("rest", f"rests on {c.name}", t, float(y[k]),
+                                            float(y[n + k]), f"{co.parts[k].coordinate} "
+                                            "moves on along the stop (one degree of "
+                                            "freedom less)",
+                                            {"assembly": co.parts[k].coordinate}))
+                    else:
+                        co.resting[k].pop()
+            elif c.kind == "release" and co.multi[k] and co.resting[k]:
+                hs = co.resting[k].pop()
+                released_now.add(k)
+                for cj in conds:
+                    if cj.kind == "impact" and cj.name == hs.name:
+                        sides[id(cj)] = 1.0
+                events.append(Event("release", f"leaves {hs.name}", t, float(y[k]),
+                                    float(y[n + k]), f"{co.parts[k].coordinate} leaves the "
+                                    "stop (the degree of freedom is restored)",
+                                    {"assembly": co.parts[k].coordinate}))
+            elif c.kind == "impact" and k not in impacted:
                 impacted.add(k)
                 hs = stop_of[(k, c.name)]
                 evi = _impact(co, k, hs, gaps[(k, c.name)], t, y)
@@ -1008,12 +1242,99 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                                     f"contact {c.name} separates", {}))
         if impacted:
             pieces.append(_Piece(t, t, None, y.copy(), co.direction.copy(), list(co.held),
-                                 co.v_in.copy(), e_impact))
+                                 co.v_in.copy(), e_impact,
+                                 [list(r) for r in co.resting]))
     else:
         status, msg = "max_events", (f"ended after {opt.max_events} events at t = {t:.6g} s "
                                      "(a decaying oscillation)")
     events.sort(key=lambda e: e.t)
     return pieces, events, status, msg
+
+
+def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_Cond]:
+    """Event conditions of assembly k with several coordinates: its internal springs'
+    kinks and the reversal of each joint's relative motion (friction changes sign)."""
+    n = co.n
+    sl = co.slots[k]
+    out: list[_Cond] = []
+    for name, ia, ib, Lk in d.forces.kink_lengths(d.free_lengths):
+        def kf(yy: np.ndarray, ia: int = ia, ib: int = ib, Lk: float = Lk) -> float:
+            P = d.path.state(yy[sl]).P
+            return math.hypot(*(P[ib] - P[ia])) - Lk
+        out.append(_Cond(f"kink spring.{name}", "kink", k, kf, 0))
+    if co.fric[k]:
+        kin = co.kin[k]
+        for jx, jf in enumerate(kin.joints):
+            if jf.mu == 0 and jf.mu_static == 0:
+                continue
+
+            def rate(yy: np.ndarray, jx: int = jx) -> float:
+                return float(kin.rates_n(d.path.state(yy[sl]))[jx] @ yy[n + sl])
+            out.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0))
+    return out
+
+
+def _settles_n(co: CoupledOperation, k: int, hs: HardStop, ev: Event, y: np.ndarray,
+               tf: float) -> bool:
+    """:func:`_settles` for an assembly with several coordinates: the rebound's gap
+    speed below the stop's rest speed, or a flight 2 v⁺/a (a the gap's acceleration
+    just after the impact) shorter than 1e-6 of the run."""
+    v = float(ev.data["gap_speed_after"])
+    if abs(v) < hs.rest_speed:
+        return True
+    n = co.n
+    sl = co.slots[k]
+    yy = y.copy()
+    yy[n + sl] = ev.data["omega_after"]
+    a = co.evaluate(yy[:n], yy[n:2 * n]).asm[k]
+    g = np.asarray(ev.data["gap_gradient"])
+    gdot = float(g @ np.asarray(a.alpha))  # the gap's curvature term is second order here
+    return gdot < 0 and 2.0 * abs(v) / -gdot < 1e-6 * tf
+
+
+def _impact_n(co: CoupledOperation, k: int, hs: HardStop,
+              gap: Callable[[np.ndarray], tuple[float, np.ndarray]], t: float, y: np.ndarray,
+              restitution: float | None = None) -> Event:
+    """Impact of assembly k with several coordinates on a stop acting on the
+    combination g·θ of its coordinates (g the gap's gradient): the generalized eq. 10,
+    an impulse along I⁻¹g that reverses the gap speed g·θ' by the restitution e,
+
+        θ'₊ = θ'₋ − (1 + e) (g·θ'₋) / (gᵀ I⁻¹ g) · I⁻¹ g,
+
+    and the loss ½ (1 − e²) (g·θ'₋)² / (gᵀ I⁻¹ g) (J).  The stops it already rests on
+    keep their gap speed zero (the impulse is projected on their constraints)."""
+    n = co.n
+    sl = co.slots[k]
+    d = co.dyn[k]
+    assert isinstance(d, MultiDynamics)
+    th, w_in = y[sl].copy(), y[n + sl].copy()
+    _, g = gap(th)
+    ms = d.path.state(th)
+    Mm = d.mass_matrix(ms)
+    e = hs.restitution if restitution is None else restitution
+    v_in = float(g @ w_in)
+    Minv = np.linalg.inv(Mm)
+    Ch = co.held_gradients(k, ms)
+    if Ch is not None:  # impulse free of the held directions: project I⁻¹g on them
+        Gh = ms.H.T @ Ch
+        P = Minv - Minv @ Gh @ np.linalg.solve(Gh.T @ Minv @ Gh, Gh.T @ Minv)
+    else:
+        P = Minv
+    u = P @ g
+    w_out = w_in - (1.0 + e) * v_in / float(g @ u) * u
+    e_in = 0.5 * float(w_in @ Mm @ w_in)
+    loss = e_in - 0.5 * float(w_out @ Mm @ w_out)
+    data: dict[str, object] = {
+        "assembly": co.parts[k].coordinate, "omega_before": w_in.tolist(),
+        "omega_after": w_out.tolist(), "gap_speed_before": v_in,
+        "gap_speed_after": float(g @ w_out),
+        "kinetic_before_J": e_in, "loss_J": loss, "restitution": e,
+        "generalized_inertia": float(1.0 / (g @ u)) if g @ u else math.inf,
+        "gap_gradient": g.tolist()}
+    extra, text = rayleigh_split(co.mech, hs, v_in, e_in, loss)
+    data.update(extra)
+    detail = f"loss {loss:.6g} J" + text
+    return Event("impact", hs.name, t, float(y[0]), float(y[n]), detail, data)
 
 
 def _settles(co: CoupledOperation, k: int, gap: Callable[[float], tuple[float, float]],
@@ -1108,11 +1429,15 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         co.direction = pc.direction.copy()
         co.v_in = pc.v_in.copy()
         co.held = list(pc.held)
+        co.resting = [list(r) for r in pc.resting] if pc.resting is not None else co.resting
         yy = Y[:, i]
         ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off")
         T_total = 0.0
         for k, a in enumerate(ev.asm):
             d = co.dyn[k]
+            if isinstance(d, MultiDynamics):
+                T_total += _record_multi(co, k, d, a, yy, i, chan, alpha0)
+                continue
             sysk = d.system
             om = 0.0 if pc.held[k] else float(yy[n + k])
             coord = co.parts[k].coordinate
@@ -1198,6 +1523,12 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         chn = parse_output(mech, out)
         vals = np.empty(m)
         for i in range(m):
+            if isinstance(d, MultiDynamics):
+                sl = co.slots[k]
+                ks = d.path.state(Y[sl, i]).moving(Y[n + sl, i])
+                fe = d.forces.evaluate(ks, 1.0) if chn.kind == "spring" else None
+                vals[i] = evaluate(chn, d.system, ks, 1.0, fe)
+                continue
             ks = d.path.state(float(Y[k, i]), clamp=True)
             fe = d.forces.evaluate(ks, 0.0) if chn.kind == "spring" else None
             vals[i] = evaluate(chn, d.system, ks, 0.0, fe)
@@ -1206,6 +1537,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
          + ch["energy.impact"] + ch["energy.contact"])
     ch["energy.closure"] = E - E[0]
     unit = "m" if isinstance(co.dyn[0].system.driver, Prismatic) else "rad"
+    dofs = {p.coordinate: len(p.coordinates) for p in co.parts}
     settings: dict[str, object] = {"engine": "coupled", "provider": "exact",
                                    "integrator": "coupled-" + opt.method.lower(),
                                    "friction": friction, "rtol": opt.rtol, "atol": opt.atol,
@@ -1213,6 +1545,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
                                    "n_out": None if opt.t_out is not None else opt.n_out,
                                    "t_out": list(opt.t_out) if opt.t_out is not None else None,
                                    "assemblies": [p.coordinate for p in co.parts],
+                                   "degrees_of_freedom": dofs,
                                    "t_end_requested_s": tf}
     joints = tuple(jf.name for kin in co.kin for jf in kin.joints)
     return SimulationResult(
@@ -1222,6 +1555,93 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         coordinate_unit=unit, output=mech.operation(co.op.name).output, joints=joints)
 
 
+def _linear_gradient(d: MultiDynamics, hs: HardStop) -> np.ndarray:
+    """The q-gradient of hard stop ``hs``'s gap (towards its allowed side) on assembly
+    ``d``, for a channel linear in the body coordinates (a body's x, y or angle, a
+    revolute joint's angle) — the row that holds the assembly on the stop."""
+    s = d.system
+    ch = parse_output(d.mech, hs.output, f"hard stop {hs.name}")
+    linear = ch.kind == "body" or (ch.kind == "joint"
+                                    and isinstance(d.mech.joint(ch.args[0]), Revolute))
+    if not linear:
+        raise SimulationError(f"hard stop {hs.name}: an assembly with several coordinates "
+                              f"can rest only on a stop on a body's x, y or angle or a "
+                              f"revolute joint's angle, not on {hs.output!r}; give the stop "
+                              "a restitution so that it does not come to rest, or change "
+                              "its channel")
+    sign = 1.0 if hs.min is not None else -1.0
+    st0 = d.path.start
+    out = np.empty(s.nq)
+    for j in range(s.nq):
+        e = np.zeros(s.nq)
+        e[j] = 1.0
+        out[j] = coefficient(ch, s, KinState(0.0, st0.q, e, np.zeros(s.nq), st0.P, st0.rel,
+                                             1.0))
+    return sign * out
+
+
+def _record_multi(co: CoupledOperation, k: int, d: MultiDynamics, a: AsmEval, yy: np.ndarray,
+                  i: int, chan: Callable[[str], np.ndarray], alpha0: np.ndarray) -> float:
+    """Row i of the channels of assembly k with several coordinates (every coordinate's
+    θ, θ', θ'' and generalized force; bodies, springs, reactions, friction); returns
+    its kinetic energy ½ θ'ᵀ I θ' (J)."""
+    n = co.n
+    sl = co.slots[k]
+    ms = a.ms
+    assert ms is not None
+    assert a.kst is not None
+    om = yy[n + sl]
+    Mgen = np.asarray(a.fe.M)
+    for j, (slot, coord) in enumerate(zip(sl, co.parts[k].coordinates, strict=True)):
+        chan(f"assembly.{coord}.theta")[i] = yy[slot]
+        chan(f"assembly.{coord}.omega")[i] = om[j]
+        chan(f"assembly.{coord}.alpha")[i] = a.alpha[j]  # type: ignore[index]
+        chan(f"assembly.{coord}.I")[i] = a.I[j, j]  # type: ignore[index]
+        chan(f"assembly.{coord}.M")[i] = Mgen[j]
+    for j, hs in enumerate(co.resting[k]):
+        assert a.stop_forces is not None
+        chan(f"stop.{hs.name}.force")[i] = a.stop_forces[j]
+    sysk = d.system
+    ke = d.kinetic_energy(ms, om)
+    qb = ms.q.reshape(-1, 3)
+    vb = (ms.H @ om).reshape(-1, 3)
+    for j, b in enumerate(sysk.free):
+        for c_, v in zip(("x", "y", "angle"), qb[j], strict=True):
+            chan(f"body.{b.name}.{c_}")[i] = v
+        for c_, v in zip(("vx", "vy", "omega"), vb[j], strict=True):
+            chan(f"body.{b.name}.{c_}")[i] = v
+        chan(f"body.{b.name}.kinetic")[i] = ke[j]
+    for s in d.forces.spring_names:
+        est = a.fe.elements[s]
+        chan(f"spring.{s}.length")[i] = est.length
+        chan(f"spring.{s}.force")[i] = est.force
+    for name, est in a.fe.elements.items():
+        chan(f"energy.element.{name}")[i] = est.potential
+    chan("energy.gravity")[i] += a.fe.gravity_potential
+    kin = co.kin[k]
+    st = a.kst
+    loads = kin.normal_loads(st.lam)
+    for jx, jf in enumerate(kin.joints):
+        r = kin.reaction(jf, st.lam)
+        if jf.kind == "revolute":
+            chan(f"reaction.{jf.name}.x")[i], chan(f"reaction.{jf.name}.y")[i] = r
+        else:
+            chan(f"reaction.{jf.name}.normal")[i] = r[0]
+            chan(f"reaction.{jf.name}.moment")[i] = r[1]
+        chan(f"reaction.{jf.name}.magnitude")[i] = loads[jx]
+        chan(f"friction.{jf.name}.load")[i] = st.F[jx]
+        j0 = 2 * n + 1 + co.nc + int(co.joint_offset[k])
+        chan(f"friction.{jf.name}.energy")[i] = yy[j0 + jx]
+    if k == 0:
+        alpha0[i] = a.alpha[0]  # type: ignore[index]
+        chan("I")[i] = a.I[0, 0]  # type: ignore[index]
+        chan("C")[i] = float(ms.H[:, 0] @ (sysk.mass_diag * ms.Hp[:, 0, 0]))
+        chan("M")[i] = Mgen[0]
+        chan("M_friction")[i] = float(np.asarray(st.Mf)[0])
+        chan("drive_reaction")[i] = st.lam[sysk.n_constraints]
+    return float(np.sum(ke))
+
+
 def needs_coupled(mech: Mechanism, op: Operation) -> bool:
     """Whether ``op`` needs the coupled engine: contacts, or more than one assembly."""
-    return bool(mech.contacts) or len(partition(mech, op)) > 1
+    return bool(mech.contacts) or bool(op.free_coordinates) or len(partition(mech, op)) > 1

@@ -18,6 +18,7 @@ import numpy as np
 
 from toggledyn.dynamics.forces import ForceEval, ForceSet, resolve_free_lengths
 from toggledyn.errors import SimulationError
+from toggledyn.kinematics.multipath import MultiState
 from toggledyn.kinematics.path import Path
 from toggledyn.kinematics.system import KinState, System
 from toggledyn.model.elements import Mechanism, Operation
@@ -153,3 +154,59 @@ class Dynamics:
             out["M"][k] = fe.M
             out["V"][k] = fe.potential
         return out
+
+
+class MultiDynamics:
+    """An assembly with n independent coordinates (the operation's coordinate, then
+    ``coordinates``, further revolute joints with their offsets): the equation of motion
+
+        I(θ) θ'' + c(θ, θ') = M(θ, θ')
+
+    with the mass matrix I = Hᵀ m H (kg·m², the columns Hᵢ of the velocity map), the
+    velocity terms c = Hᵀ m Σᵢⱼ Hᵢⱼ' θᵢ' θⱼ' and the generalized forces M = Hᵀ Q, the
+    virtual work of every force element per unit δθᵢ (N·m or N).  With n = 1 these are
+    eqs. 1–3 of the paper (I = Σ m h², C = Σ m h h')."""
+
+    def __init__(self, mech: Mechanism, op: Operation, coordinates: tuple[tuple[str, float], ...],
+                 thetas0: np.ndarray | None = None, *, free_lengths: dict[str, float],
+                 extra_points: tuple[str, ...] = (), guess: np.ndarray | None = None) -> None:
+        from toggledyn.kinematics.multipath import MultiPath
+
+        self.mech, self.op = mech, op
+        self.system = System(mech, op, coordinates)
+        ForceSet(self.system, {})
+        for ref in extra_points:
+            self.system.add_point(ref, ref)
+        self.system.sealed = True
+        if thetas0 is None:
+            q = self.system.drawn_q() if guess is None else guess
+            thetas0 = self.system.coordinates(q)
+        self.path = MultiPath(self.system, np.asarray(thetas0, float), guess)
+        self.n = self.path.n
+        self.free_lengths = dict(free_lengths)
+        self.forces = ForceSet(self.system, self.free_lengths)
+
+    def mass_matrix(self, ms: MultiState) -> np.ndarray:
+        """I = Hᵀ diag(m) H (n × n)."""
+        m = self.system.mass_diag
+        return ms.H.T @ (m[:, None] * ms.H)
+
+    def accel_terms(self, ms: MultiState, omegas: np.ndarray) -> np.ndarray:
+        """q-space acceleration at θ'' = 0: Σᵢⱼ Hᵢⱼ' θᵢ' θⱼ' (m/s², rad/s²)."""
+        return np.einsum("qij,i,j->q", ms.Hp, omegas, omegas)
+
+    def velocity_terms(self, ms: MultiState, omegas: np.ndarray) -> np.ndarray:
+        """c = Hᵀ m Σᵢⱼ Hᵢⱼ' θᵢ' θⱼ' (N·m)."""
+        return ms.H.T @ (self.system.mass_diag * self.accel_terms(ms, omegas))
+
+    def forces_at(self, ms: MultiState, omegas: np.ndarray) -> tuple[ForceEval, np.ndarray]:
+        """Every force element at the state: its evaluation (body-space Q, potential,
+        damper power) and the generalized forces Hᵀ Q (one per coordinate)."""
+        fe = self.forces.evaluate(ms.moving(omegas), 1.0)
+        return fe, ms.H.T @ fe.Q
+
+    def kinetic_energy(self, ms: MultiState, omegas: np.ndarray) -> np.ndarray:
+        """Kinetic energy of every free body (J): ½ m v² + ½ I ω²."""
+        m = self.system.mass_diag.reshape(-1, 3)
+        v = (ms.H @ omegas).reshape(-1, 3)
+        return 0.5 * np.sum(m * v * v, axis=1)

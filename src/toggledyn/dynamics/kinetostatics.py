@@ -37,6 +37,7 @@ import numpy as np
 
 from toggledyn.dynamics.forces import ForceEval
 from toggledyn.errors import FrictionLockError
+from toggledyn.kinematics.multipath import MultiState
 from toggledyn.kinematics.system import KinState, System, cross, perp, rot
 from toggledyn.model.elements import Prismatic, Revolute
 
@@ -282,7 +283,6 @@ class Kinetostatics:
             lam = self.multipliers(ks, fe.Q, a, omega)
             return KinetoState(a, lam, np.zeros(self.nj), rate, 0.0, np.zeros(self.sys.nq), 0)
         sgn = np.sign(rate * direction)
-        nj = self.nj
         G = self._unit_wrenches(ks) * (-sgn)
         hG = ks.h @ G
         if alpha is None:
@@ -297,41 +297,110 @@ class Kinetostatics:
             it = 0
         else:
             visc = self._visc * np.abs(rate * omega)
-            k_ = (self._mu_s if static else self._mu) * self._rad
-            if self._F_last is not None and not static:
-                F = self._F_last
-            else:
-                F = k_ * self._loads_and_grad(lam0, L)[0] + visc
-            scale = 1.0 + float(np.max(np.abs(fe.Q), initial=0.0))
-            ok = False
-            for it in range(1, maxit + 1):  # noqa: B007 - reported
-                loads, grad = self._loads_and_grad(lam0 + L @ F, L)
-                res = F - (k_ * loads + visc)
-                if np.max(np.abs(res), initial=0.0) <= tol * (1.0 + np.max(F, initial=0.0)):
-                    ok = True
-                    break
-                Jn = np.eye(nj) - k_[:, None] * grad
-                try:
-                    step = np.linalg.solve(Jn, res)
-                except np.linalg.LinAlgError:
-                    step = res  # fixed-point step
-                F = F - step
-                if not np.all(np.isfinite(F)) or np.max(np.abs(F), initial=0.0) > 1e8 * scale:
-                    break
-            if not ok or np.any(-tol * scale > F):
-                raise FrictionLockError(
-                    f"operation {self.sys.op.name!r}: joint friction has no consistent solution "
-                    f"at θ = {ks.theta:.6g} (the friction loads grow without bound): the "
-                    "mechanism self-locks (friction lock near a toggle); lower the friction "
-                    "coefficients or pin radii, or move the dead centre")
-            F = np.maximum(F, 0.0)
-            if not static:
-                self._F_last = F
+            F = self._consistent(lam0, L, fe.Q, visc, static, f"θ = {ks.theta:.6g}", tol, maxit)
+            it = self._iterations
         Qf = G @ F
         Mf = float(hG @ F)
         a = a0 + Mf / I if alpha is None else alpha
         lam = lam0 + L @ F
         return KinetoState(a, lam, F, rate, Mf, Qf, it)
+
+    def rates_n(self, ms: MultiState) -> np.ndarray:
+        """Relative rotation / sliding coefficients of every joint per coordinate of an
+        n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ."""
+        return np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
+
+    def solve_n(self, ms: MultiState, Q: np.ndarray, Mm: np.ndarray, qv: np.ndarray,
+                omegas: np.ndarray, direction: np.ndarray, *, friction: bool = True,
+                held: np.ndarray | None = None) -> tuple[KinetoState, np.ndarray]:
+        """Consistent θ'' (n-vector), multipliers and friction of an n-coordinate
+        assembly at one state: the generalized equations
+
+            I θ'' = Hᵀ (Q + G F + C λₛ − m qv),   Cᵀ (H θ'' + qv) = 0
+
+        with I = Hᵀ m H (``Mm``), qv = Σ Hᵢⱼ' θᵢ' θⱼ' (``qv``), Q the body-space forces,
+        G F the joint friction (each joint's torque or force opposing its relative rate
+        (R θ')ⱼ, or (R d)ⱼ for ``direction`` d when at rest) and ``held`` (nq × p) the
+        q-gradients C of the channels held on stops (linear in q), whose multipliers
+        λₛ ≥ 0 are the stop forces (N·m or N).  Friction magnitudes are solved as in
+        :meth:`solve`.  Returns the state (``alpha`` the n-vector θ'', ``Mf`` the
+        generalized friction forces, ``rate`` the joints' relative rates in rad/s or
+        m/s) and λₛ."""
+        assert ms.Jinv is not None
+        JT = ms.Jinv.T
+        mb = self.sys.mass_diag
+        H = ms.H
+        n = H.shape[1]
+        R = self.rates_n(ms)
+        rr = R @ omegas
+        sgn = np.sign(np.where(rr != 0.0, rr, R @ direction))
+        Ch = np.zeros((self.sys.nq, 0)) if held is None else held
+        p = Ch.shape[1]
+        gh = H.T @ Ch
+        K = np.zeros((n + p, n + p))
+        K[:n, :n] = Mm
+        K[:n, n:] = -gh
+        K[n:, :n] = gh.T
+        b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
+        X0 = np.linalg.solve(K, b0)
+        G = self._unit_wrenches(ms.column(0)) * (-sgn)
+        HG = H.T @ G
+        XF = np.linalg.solve(K, np.vstack((HG, np.zeros((p, self.nj)))))
+        lam0 = JT @ (Q + Ch @ X0[n:] - mb * (H @ X0[:n] + qv))
+        if friction and self.has_friction:
+            L = JT @ (G + Ch @ XF[n:] - mb[:, None] * (H @ XF[:n]))
+            visc = self._visc * np.abs(rr)
+            F = self._consistent(lam0, L, Q, visc, False,
+                                 f"θ = {np.array2string(ms.thetas, precision=6)}")
+            it = self._iterations
+            lam = lam0 + L @ F
+        else:
+            F = np.zeros(self.nj)
+            it = 0
+            lam = lam0
+        alpha = X0[:n] + XF[:n] @ F
+        lam_s = X0[n:] + XF[n:] @ F
+        st = KinetoState(alpha, lam, F, rr, HG @ F, G @ F, it)  # type: ignore[arg-type]
+        return st, lam_s
+
+    def _consistent(self, lam0: np.ndarray, L: np.ndarray, Q: np.ndarray, visc: np.ndarray,
+                    static: bool, where: str, tol: float = 1e-13,
+                    maxit: int = 50) -> np.ndarray:
+        """Friction magnitudes F (N·m or N) consistent with the multipliers
+        λ = λ₀ + L F they produce: F = μ ρ |R(λ)| + viscous, by Newton's method."""
+        nj = self.nj
+        k_ = (self._mu_s if static else self._mu) * self._rad
+        if self._F_last is not None and not static and len(self._F_last) == nj:
+            F = self._F_last
+        else:
+            F = k_ * self._loads_and_grad(lam0, L)[0] + visc
+        scale = 1.0 + float(np.max(np.abs(Q), initial=0.0))
+        ok = False
+        for it in range(1, maxit + 1):  # noqa: B007 - reported
+            loads, grad = self._loads_and_grad(lam0 + L @ F, L)
+            res = F - (k_ * loads + visc)
+            if np.max(np.abs(res), initial=0.0) <= tol * (1.0 + np.max(F, initial=0.0)):
+                ok = True
+                break
+            Jn = np.eye(nj) - k_[:, None] * grad
+            try:
+                step = np.linalg.solve(Jn, res)
+            except np.linalg.LinAlgError:
+                step = res  # fixed-point step
+            F = F - step
+            if not np.all(np.isfinite(F)) or np.max(np.abs(F), initial=0.0) > 1e8 * scale:
+                break
+        if not ok or np.any(-tol * scale > F):
+            raise FrictionLockError(
+                f"operation {self.sys.op.name!r}: joint friction has no consistent solution "
+                f"at {where} (the friction loads grow without bound): the "
+                "mechanism self-locks (friction lock near a toggle); lower the friction "
+                "coefficients or pin radii, or move the dead centre")
+        F = np.maximum(F, 0.0)
+        if not static:
+            self._F_last = F
+        self._iterations = it
+        return F
 
     def stick_check(self, ks: KinState, fe: ForceEval) -> tuple[bool, float, float]:
         """At rest: does static friction hold the mechanism?

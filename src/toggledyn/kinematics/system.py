@@ -81,9 +81,14 @@ class System:
         The description and the operation (its coordinate and locked bodies).
     """
 
-    def __init__(self, mech: Mechanism, op: Operation) -> None:
+    def __init__(self, mech: Mechanism, op: Operation,
+                 coordinates: tuple[tuple[str, float], ...] = ()) -> None:
         self.mech = mech
         self.op = op
+        #: further independent coordinates (joint name, offset) of an assembly with more
+        #: than one degree of freedom: revolute joints whose relative angle rows follow
+        #: the driver's row of the Jacobian (linear in q: no Γ term)
+        self.extra_coordinates = tuple(coordinates)
         locked = set(op.locked)
         self.free = [b for b in mech.bodies if b.name not in locked]
         self.fixed = [b for b in mech.bodies if b.name in locked]
@@ -244,6 +249,15 @@ class System:
             k = self.pri_names.index(j.name)
             self.drive_kind = "prismatic"
             self.drive_prismatic = self.pri[k]
+        self.extra_rows: list[tuple[int, int, float]] = []
+        for name, offset in self.extra_coordinates:
+            jx = self.mech.joint(name)
+            if not isinstance(jx, Revolute) or jx.name not in self.rev_names:
+                raise ModelError(f"joint {name!r}: a further coordinate of an assembly with "
+                                 "several degrees of freedom must be a revolute joint of "
+                                 "that assembly", f"operation {op.name}")
+            self.extra_rows.append((self._pt_body[self.point_index[jx.a]],
+                                    self._pt_body[self.point_index[jx.b]], float(offset)))
 
     def _phi(self, q: np.ndarray, P: np.ndarray) -> np.ndarray:
         out = np.empty(self.n_constraints)
@@ -268,9 +282,16 @@ class System:
         pg, ps, gb, _sb, u, _ = self.drive_prismatic
         return float((rot(phi[gb]) @ u) @ (P[ps] - P[pg]) + self.op.offset)
 
+    def coordinates(self, q: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
+        """All independent coordinates of configuration ``q``: the driver's θ, then the
+        further coordinates' relative angles (rad)."""
+        _, phi = self.ext_pose(q)
+        return np.array([self.coordinate(q, P)] + [float(phi[bb] - phi[ba] + off)
+                                                    for ba, bb, off in self.extra_rows])
+
     def _compile_jacobian_template(self) -> None:
         """Constant entries of the Jacobian and the index arrays of the others."""
-        J0 = np.zeros((self.n_constraints + 1, self.nq))
+        J0 = np.zeros((self.n_constraints + 1 + len(self.extra_rows), self.nq))
         rows, cols, pts, comps, signs = [], [], [], [], []
         for k in range(len(self.rev_a)):
             for pidx, sign in ((int(self.rev_a[k]), 1.0), (int(self.rev_b[k]), -1.0)):
@@ -298,6 +319,11 @@ class System:
                 J0[self.n_constraints, c + 2] += 1.0
             if (c := self._cols(ba)) is not None:
                 J0[self.n_constraints, c + 2] -= 1.0
+        for i, (ba, bb, _off) in enumerate(self.extra_rows):
+            if (c := self._cols(bb)) is not None:
+                J0[self.n_constraints + 1 + i, c + 2] += 1.0
+            if (c := self._cols(ba)) is not None:
+                J0[self.n_constraints + 1 + i, c + 2] -= 1.0
         self._J0 = J0
         self._jr = np.array(rows, dtype=int)
         self._jc = np.array(cols, dtype=int)
@@ -395,7 +421,8 @@ class System:
     def constraint_rank(self, q: np.ndarray) -> int:
         """Mobility from the constraint Jacobian: nq − rank(Φ_q) at ``q``."""
         P, rel = self.points(q)
-        J = self.jacobian(q, P, rel)[:-1] if self.n_constraints else np.zeros((0, self.nq))
+        J = (self.jacobian(q, P, rel)[:self.n_constraints] if self.n_constraints
+             else np.zeros((0, self.nq)))
         if J.shape[0] == 0:
             return self.nq
         s = np.linalg.svd(J, compute_uv=False)

@@ -306,7 +306,8 @@ class StopCondition:
 
 @dataclass(frozen=True)
 class Operation:
-    """One single-degree-of-freedom motion of the mechanism.
+    """One motion of the mechanism (one degree of freedom per assembly unless
+    ``free_coordinates`` name more).
 
     ``coordinate`` names the joint whose relative angle (revolute: angle of body b
     minus angle of body a, plus ``offset``) or displacement (prismatic, plus
@@ -342,6 +343,10 @@ class Operation:
     atol: float | None = None
     max_step: float | None = None
     t_out: tuple[float, ...] | None = None
+    #: further independent coordinates of assemblies with more than one degree of
+    #: freedom (revolute joints; ``theta0`` None: from the start configuration): the
+    #: assembly that holds the joint moves with one coordinate more per entry
+    free_coordinates: tuple[AssemblyStart, ...] = ()
 
 
 @dataclass(frozen=True)
