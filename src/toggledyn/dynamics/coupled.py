@@ -482,7 +482,7 @@ class CoupledOperation:
     def _equilibrium(self, thetas: np.ndarray) -> np.ndarray:
         """Static equilibrium of the assemblies that start in equilibrium, the others
         held at their start."""
-        idx = [k for k in range(self.n) if self.equilibrium[k]]
+        idx = [k for k in range(self.na) if self.equilibrium[k]]
         if not idx:
             return thetas
         sc = np.array([self.scale[k] for k in idx])
@@ -717,6 +717,9 @@ class _Cond:
     direction: int
     terminal: bool = True
     name: str = ""
+    #: the side the condition leaves to when it starts exactly at zero (None: the
+    #: condition's default rule)
+    start_side: Callable[[np.ndarray], float] | None = None
 
 
 @dataclass
@@ -1071,6 +1074,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
         evfns = []
         t_start = t
         for c in allc:
+            if id(c) not in sides and c.start_side is not None and c.fn(y) == 0.0:
+                sides[id(c)] = c.start_side(y)
             if id(c) not in sides and c.kind in ("stall", "touch", "part", "impact", "arm"):
                 g0 = c.fn(y)
                 if g0 == 0.0:  # exactly on it at the start: only a later crossing counts
@@ -1270,7 +1275,13 @@ def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_C
 
             def rate(yy: np.ndarray, jx: int = jx) -> float:
                 return float(kin.rates_n(d.path.state(yy[sl]))[jx] @ yy[n + sl])
-            out.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0))
+
+            def leaves(yy: np.ndarray, jx: int = jx) -> float:
+                a = co.evaluate(yy[:n], yy[n:2 * n], friction=False).asm[k]
+                r = float(kin.rates_n(d.path.state(yy[sl]))[jx] @ np.asarray(a.alpha))
+                return math.copysign(1.0, r) if r else 1.0
+            out.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0,
+                             start_side=leaves))
     return out
 
 

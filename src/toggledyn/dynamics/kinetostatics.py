@@ -320,7 +320,8 @@ class Kinetostatics:
 
         with I = Hᵀ m H (``Mm``), qv = Σ Hᵢⱼ' θᵢ' θⱼ' (``qv``), Q the body-space forces,
         G F the joint friction (each joint's torque or force opposing its relative rate
-        (R θ')ⱼ, or (R d)ⱼ for ``direction`` d when at rest) and ``held`` (nq × p) the
+        (R θ')ⱼ; at relative rest opposing the relative acceleration the motion would
+        have without friction, or (R d)ⱼ for ``direction`` d) and ``held`` (nq × p) the
         q-gradients C of the channels held on stops (linear in q), whose multipliers
         λₛ ≥ 0 are the stop forces (N·m or N).  Friction magnitudes are solved as in
         :meth:`solve`.  Returns the state (``alpha`` the n-vector θ'', ``Mf`` the
@@ -333,7 +334,6 @@ class Kinetostatics:
         n = H.shape[1]
         R = self.rates_n(ms)
         rr = R @ omegas
-        sgn = np.sign(np.where(rr != 0.0, rr, R @ direction))
         Ch = np.zeros((self.sys.nq, 0)) if held is None else held
         p = Ch.shape[1]
         gh = H.T @ Ch
@@ -343,6 +343,10 @@ class Kinetostatics:
         K[n:, :n] = gh.T
         b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
         X0 = np.linalg.solve(K, b0)
+        # a joint at relative rest slips the way the motion without friction would
+        # accelerate it (then the way of ``direction``)
+        start = R @ X0[:n]
+        sgn = np.sign(np.where(rr != 0.0, rr, np.where(start != 0.0, start, R @ direction)))
         G = self._unit_wrenches(ms.column(0)) * (-sgn)
         HG = H.T @ G
         XF = np.linalg.solve(K, np.vstack((HG, np.zeros((p, self.nj)))))
