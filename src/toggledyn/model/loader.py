@@ -371,7 +371,7 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
             w = f"operations.{shown(o['name'])[1:-1]}"
         _keys(o, {"name", "coordinate", "theta0", "omega0", "t_end", "offset", "locked", "stops",
                   "description", "output", "assemblies", "start", "rtol", "atol", "max_step",
-                  "t_out"},
+                  "t_out", "free_coordinates"},
               {"name", "coordinate", "theta0"}, w)
         w = f"operations.{_str(o['name'], w + '.name', 'close')}"
         coord = _str(o["coordinate"], w + ".coordinate")
@@ -408,6 +408,19 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
                 ac, None if t0 == "equilibrium" else to_si(t0, adim, wa + ".theta0"),
                 omega0=to_si(a.get("omega0", 0.0), avdim, wa + ".omega0"),
                 offset=to_si(a.get("offset", 0.0), adim, wa + ".offset")))
+        free = []
+        for i, a in enumerate(_array(o.get("free_coordinates", []), w + ".free_coordinates",
+                                     "[[operations.free_coordinates]] tables")):
+            wa = f"{w}.free_coordinates[{i}]"
+            _keys(a, {"coordinate", "theta0", "omega0", "offset"}, {"coordinate"}, wa)
+            ac = _str(a["coordinate"], wa + ".coordinate")
+            if not isinstance(joint_kinds.get(ac), Revolute):
+                raise ModelError(f"a further coordinate must name a revolute joint, got {ac!r}",
+                                 wa + ".coordinate")
+            free.append(AssemblyStart(
+                ac, to_si(a["theta0"], "angle", wa + ".theta0") if "theta0" in a else None,
+                omega0=to_si(a.get("omega0", 0.0), "angular_velocity", wa + ".omega0"),
+                offset=to_si(a.get("offset", 0.0), "angle", wa + ".offset")))
         integ = _integration(o, w)
         t_end = (integ["t_out"][-1] if "t_out" in integ and "t_end" not in o
                  else to_si(o.get("t_end", 0.1), "time", w + ".t_end"))
@@ -425,6 +438,7 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
                              longest=10_000),
             output=_str(o["output"], w + ".output") if "output" in o else None,
             assemblies=tuple(assemblies),
+            free_coordinates=tuple(free),
             start=_str(o.get("start", "previous"), w + ".start", "previous"),  # type: ignore[arg-type]
             **integ))
     breaker = _breaker(data["breaker"]) if "breaker" in data else None
