@@ -383,6 +383,9 @@ class CoupledOperation:
         #: hard stops an assembly with several coordinates rests on (each removes one
         #: degree of freedom, by a multiplier: the stop force), by assembly
         self.resting: list[list[HardStop]] = [[] for _ in self.parts]
+        #: revolute joints of such an assembly held by static friction (joint indices of
+        #: its kinetostatics), each one constraint more while it sticks
+        self.stuck: list[list[int]] = [[] for _ in self.parts]
         self._memo: dict[tuple, CoupledEval] = {}
         # ---------------------------------------------- free lengths and start
         self.scale = [1.0 if d.system.drive_kind == "revolute" else d.path.scale
@@ -513,7 +516,9 @@ class CoupledOperation:
         key = None
         if states is None:
             key = (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
-                   friction, clamp, self.direction.tobytes(), self.v_in.tobytes())
+                   friction, clamp, self.direction.tobytes(), self.v_in.tobytes(),
+                   tuple(tuple(h.name for h in r) for r in self.resting),
+                   tuple(tuple(j) for j in self.stuck))
             hit = self._memo.get(key)
             if hit is not None:
                 return hit
@@ -660,7 +665,8 @@ class CoupledOperation:
                                   "not positive definite (a body without mass or inertia)")
         st, lam_s = self.kin[k].solve_n(ms, Q, Mm, qv, om, self.direction[sl],
                                         friction=friction and self.fric[k],
-                                        held=self.held_gradients(k, ms))
+                                        held=self.held_gradients(k, ms),
+                                        stuck=self.stuck[k])
         fe = replace(fe, Q=Q, M=ms.H.T @ Q)  # type: ignore[arg-type]
         a = AsmEval(ms.column(0), fe, Mm, ms.H.T @ (d.system.mass_diag * qv),  # type: ignore[arg-type]
                     st.alpha, st if friction and self.fric[k] else None)  # type: ignore[arg-type]
@@ -733,6 +739,7 @@ class _Piece:
     v_in: np.ndarray
     e_impact: float
     resting: list[list[HardStop]] | None = None
+    stuck: list[list[int]] | None = None
 
 
 @dataclass
@@ -775,12 +782,15 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
                      free_lengths: Mapping[str, float] | None = None,
                      theta0s: Mapping[str, float] | None = None,
                      omega0s: Mapping[str, float] | None = None,
-                     limits: Limits | None = None) -> SimulationResult:
+                     limits: Limits | None = None,
+                     contact_speeds: Mapping[str, float] | None = None) -> SimulationResult:
     """Simulate one operation of a mechanism with several coupled assemblies or with
     compliant contacts (see the module docstring).  Returns a
     :class:`~toggledyn.result.SimulationResult` whose ``theta``/``omega`` are the first
     assembly's and whose channels cover every body, joint, spring and contact.
-    ``limits``: the run's guards (evaluation count, wall time)."""
+    ``limits``: the run's guards (evaluation count, wall time); ``contact_speeds``: the
+    approach speeds (m/s) of contacts engaged at the start, by name (default their rest
+    speeds; a run continued from another carries them over)."""
     started = time.perf_counter()
     limits = limits or Limits()
     op_given = operation if isinstance(operation, Operation) else mech.operation(operation)
@@ -822,7 +832,7 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
         guard = GuardedRhs(co.rhs, where=f"operation {op.name!r}", limits=limits,
                            started=started, describe=describe)
         try:
-            pieces, events, status, msg = _run(co, opt, y0, tf, stops, guard)
+            pieces, events, status, msg = _run(co, opt, y0, tf, stops, guard, contact_speeds)
             break
         except LockupError:
             if attempt == 3:
@@ -868,8 +878,9 @@ def _gap_fn_n(co: CoupledOperation, k: int,
     return gap
 
 
-def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
-         stops: Sequence[StopCondition], guard: GuardedRhs):  # type: ignore[no-untyped-def]
+def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,  # type: ignore[no-untyped-def]
+         stops: Sequence[StopCondition], guard: GuardedRhs,
+         contact_speeds: Mapping[str, float] | None = None):
     n = co.n
     na = co.na
     gaps: dict[tuple[int, str], Any] = {
@@ -887,6 +898,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
     held_on: dict[int, tuple[str, str]] = {}  # assembly → ("stop", name) | ("friction", "")
     co.held = [False] * na
     co.resting = [[] for _ in range(na)]
+    co.stuck = [[] for _ in range(na)]
     co.direction = np.ones(n)
     t, y = 0.0, y0.copy()
     # start: on a stop / latch state
@@ -900,6 +912,9 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
             armed[(k, name)] = True  # a latch already engaged at the start
     # contacts engaged at the start damp with their rest speed as approach speed
     co.v_in = np.array([c.element.rest_speed for c in co.contacts])
+    for i, c in enumerate(co.contacts):
+        if contact_speeds and c.element.name in contact_speeds:
+            co.v_in[i] = contact_speeds[c.element.name]
     # conditions --------------------------------------------------------------
     conds: list[_Cond] = []
     for (k, name), g in gaps.items():
@@ -981,6 +996,14 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                            s.terminal))
 
     def release_fn(k: int) -> Callable[[np.ndarray], float]:
+        if co.multi[k] and co.held[k]:  # static friction holds it: until the drive wins
+            def breaks(yy: np.ndarray) -> float:
+                a = co.evaluate(yy[:n], yy[n:2 * n], friction=False).asm[k]
+                assert a.ms is not None
+                _, drive, cap = co.kin[k].stick_check_n(a.ms, a.fe.Q, a.I,  # type: ignore[arg-type]
+                                                        co.held_gradients(k, a.ms))
+                return drive - cap
+            return breaks
         if co.multi[k]:  # the stop force of the last stop it came to rest on
             j = len(co.resting[k]) - 1
 
@@ -1053,7 +1076,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
             events.append(Event("rest", "rest", t, float(y[0]), 0.0, msg))
             pieces.append(_Piece(t, t, None, y.copy(), co.direction.copy(), list(co.held),
                                  co.v_in.copy(), e_impact,
-                                 [list(r) for r in co.resting]))
+                                 [list(r) for r in co.resting], [list(j) for j in co.stuck]))
             break
         active: list[_Cond] = []
         for c in conds:
@@ -1063,6 +1086,9 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                 continue
             if c.kind == "impact" and any(h.name == c.name for h in co.resting[c.asm]):
                 continue
+            if c.kind == "kink" and c.asm >= 0 and co.multi[c.asm] and c.name and (
+                    c.name in _still_joints(co, c.asm, y)):
+                continue
             if c.kind == "arm" and armed[(c.asm, c.name)]:
                 continue
             if c.kind == "stall" and co.held[c.asm]:
@@ -1070,6 +1096,9 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
             active.append(c)
         rel = [_Cond(f"release {co.parts[k].coordinate}", "release", k, release_fn(k), 1)
                for k in range(na) if co.held[k] or co.resting[k]]
+        rel += [_Cond(f"joint {co.kin[k].joints[jx].name} slips", "unstick", k,
+                      _slip_fn(co, k, jx), 1, name=co.kin[k].joints[jx].name)
+                for k in range(na) if not co.held[k] for jx in co.stuck[k]]
         allc = active + rel
         evfns = []
         t_start = t
@@ -1116,7 +1145,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                     stopper = (i, float(tt), np.asarray(yy, float))
         pieces.append(_Piece(t, t1, sol.sol, y.copy(), co.direction.copy(), list(co.held),
                              co.v_in.copy(), e_impact,
-                                 [list(r) for r in co.resting]))
+                                 [list(r) for r in co.resting], [list(j) for j in co.stuck]))
         if sol.status != 1 or stopper is None:
             t, y = t1, sol.y[:, -1].copy()
             events.append(Event("t_end", "t_end", t, float(y[0]), float(y[n])))
@@ -1130,7 +1159,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
         yprev = sol.y[:, k_prev]
         fired: list[_Cond] = []
         for cj in allc:
-            if cj.kind in ("mark", "stop", "lockup", "release") and cj is not allc[i]:
+            if cj.kind in ("mark", "stop", "lockup", "release", "unstick") and cj is not allc[i]:
                 continue
             g_prev = cj.fn(yprev)
             g_now = cj.fn(y)
@@ -1157,6 +1186,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
             k = c.asm
             if c.kind == "impact" and k not in impacted and co.multi[k]:
                 impacted.add(k)
+                co.stuck[k] = []  # an impact breaks every joint's sticking
                 hs = stop_of[(k, c.name)]
                 evi = _impact_n(co, k, hs, gaps[(k, c.name)], t, y)
                 sl = co.slots[k]
@@ -1178,6 +1208,29 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
                                             {"assembly": co.parts[k].coordinate}))
                     else:
                         co.resting[k].pop()
+            elif c.kind == "release" and co.multi[k] and co.held[k]:
+                co.held[k] = False
+                held_on.pop(k, None)
+                released_now.add(k)
+                events.append(Event("release", "breaks away", t, float(y[k]), 0.0,
+                                    f"{co.parts[k].coordinate} released (the drive exceeds "
+                                    "static friction)", {"assembly": co.parts[k].coordinate}))
+            elif c.kind == "kink" and co.multi[k] and not co.held[k] and c.start_side:
+                lost = _multi_stall(co, k, t, y, events, held_on)
+                if lost is not None:
+                    e_impact += lost
+                    impacted.add(k)
+                else:
+                    _try_stick(co, k, c.name, t, y, events)
+            elif c.kind == "unstick" and c.name:
+                jx = next(j for j, jf in enumerate(co.kin[k].joints) if jf.name == c.name)
+                if jx in co.stuck[k]:
+                    co.stuck[k].remove(jx)
+                    released_now.add(k)
+                    events.append(Event("slip", f"joint {c.name} slips", t, float(y[k]),
+                                        float(y[n + k]), "the friction torque it needs "
+                                        "exceeds the static capacity",
+                                        {"assembly": co.parts[k].coordinate}))
             elif c.kind == "release" and co.multi[k] and co.resting[k]:
                 hs = co.resting[k].pop()
                 released_now.add(k)
@@ -1248,7 +1301,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float,
         if impacted:
             pieces.append(_Piece(t, t, None, y.copy(), co.direction.copy(), list(co.held),
                                  co.v_in.copy(), e_impact,
-                                 [list(r) for r in co.resting]))
+                                 [list(r) for r in co.resting], [list(j) for j in co.stuck]))
     else:
         status, msg = "max_events", (f"ended after {opt.max_events} events at t = {t:.6g} s "
                                      "(a decaying oscillation)")
@@ -1281,8 +1334,109 @@ def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_C
                 r = float(kin.rates_n(d.path.state(yy[sl]))[jx] @ np.asarray(a.alpha))
                 return math.copysign(1.0, r) if r else 1.0
             out.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0,
-                             start_side=leaves))
+                             name=jf.name, start_side=leaves))
     return out
+
+
+#: an assembly with several coordinates whose rates all fall below this (rad/s, m/s)
+#: at a reversal of a joint's relative motion has stalled: its rates are set to zero
+#: (the kinetic energy left, below ~1e-9 J, is booked with the impact losses)
+STALL_RATE = 1e-4
+
+
+def _multi_stall(co: CoupledOperation, k: int, t: float, y: np.ndarray, events: list[Event],
+                 held_on: dict[int, tuple[str, str]]) -> float | None:
+    """At a reversal of a joint's motion in assembly k (several coordinates): when its
+    rates are all below :data:`STALL_RATE` it stalls (rates zeroed, the kinetic energy
+    left booked), and static friction holds it when the drive along its tendency does
+    not exceed the static capacity (:meth:`Kinetostatics.stick_check_n`).  Returns the
+    kinetic energy booked (J), None when it has not stalled."""
+    n = co.n
+    sl = co.slots[k]
+    if not np.all(np.abs(y[n + sl]) < STALL_RATE):
+        return None
+    a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
+    assert a.ms is not None
+    w = y[n + sl].copy()
+    lost = 0.5 * float(w @ a.I @ w)  # type: ignore[operator]
+    y[n + sl] = 0.0
+    sticks, drive, cap = False, 0.0, 0.0
+    if co.fric[k]:
+        a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
+        assert a.ms is not None
+        sticks, drive, cap = co.kin[k].stick_check_n(a.ms, a.fe.Q, a.I,  # type: ignore[arg-type]
+                                                     co.held_gradients(k, a.ms))
+    events.append(Event("stall", f"stall {co.parts[k].coordinate}", t, float(y[k]), 0.0,
+                        f"every rate below {STALL_RATE:g}; kinetic energy {lost:.3g} J "
+                        "booked", {"assembly": co.parts[k].coordinate, "loss_J": lost,
+                                   "drive": drive, "static_capacity": cap}))
+    if sticks:
+        co.held[k] = True
+        held_on[k] = ("friction", "")
+        events.append(Event("stalled", f"stalled {co.parts[k].coordinate}", t, float(y[k]),
+                            0.0, f"drive {drive:.6g} <= static friction capacity {cap:.6g}",
+                            {"assembly": co.parts[k].coordinate, "drive_moment": drive,
+                             "static_capacity": cap, "deficit": cap - drive}))
+    return lost
+
+
+def _still_joints(co: CoupledOperation, k: int, y: np.ndarray) -> set[str]:
+    """Joints of assembly k (several coordinates) that cannot move relatively at state
+    ``y``: stuck by static friction, or stopped by the stops it rests on."""
+    kin = co.kin[k]
+    out = {kin.joints[j].name for j in co.stuck[k]}
+    if co.resting[k]:
+        ms = co.dyn[k].path.state(y[co.slots[k]])  # type: ignore[arg-type]
+        held = co.held_gradients(k, ms)
+        if co.stuck[k]:
+            W = kin._unit_wrenches(ms.column(0))[:, co.stuck[k]]
+            held = W if held is None else np.hstack((held, W))
+        lk = kin.locked_joints(ms, held)
+        out |= {jf.name for jf, f in zip(kin.joints, lk, strict=True) if f}
+    return out
+
+
+def _slip_fn(co: CoupledOperation, k: int, jx: int) -> Callable[[np.ndarray], float]:
+    """|friction torque| − static capacity of stuck joint jx of assembly k (> 0: it
+    slips)."""
+    n = co.n
+
+    def fn(yy: np.ndarray) -> float:
+        a = co.evaluate(yy[:n], yy[n:2 * n]).asm[k]
+        assert a.kst is not None
+        assert a.stop_forces is not None
+        j = len(co.resting[k]) + co.stuck[k].index(jx)
+        return abs(float(a.stop_forces[j])) - float(co.kin[k].static_capacity(a.kst.lam)[jx])
+    return fn
+
+
+def _try_stick(co: CoupledOperation, k: int, joint: str, t: float, y: np.ndarray,
+               events: list[Event]) -> None:
+    """A revolute joint of assembly k (several coordinates) whose relative motion
+    reverses sticks when holding it (its relative rate zero) needs a friction torque
+    within its static capacity; the assembly moves on with one degree of freedom less."""
+    kin = co.kin[k]
+    jx = next(j for j, jf in enumerate(kin.joints) if jf.name == joint)
+    if kin.joints[jx].kind != "revolute" or jx in co.stuck[k]:
+        return
+    co.stuck[k].append(jx)
+    n = co.n
+    co._memo = {}
+    try:
+        a = co.evaluate(y[:n], y[n:2 * n]).asm[k]
+        ok = False
+        if a.kst is not None and a.stop_forces is not None:
+            need = abs(float(a.stop_forces[-1]))
+            ok = need <= float(kin.static_capacity(a.kst.lam)[jx])
+    except np.linalg.LinAlgError:
+        ok = False  # holding it would lock the assembly: it does not stick
+    if not ok:
+        co.stuck[k].remove(jx)
+        co._memo = {}
+        return
+    events.append(Event("stick", f"joint {joint} sticks", t, float(y[k]), float(y[n + k]),
+                        f"static friction holds joint {joint} ({need:.6g} N·m)",
+                        {"assembly": co.parts[k].coordinate, "friction_torque": need}))
 
 
 def _settles_n(co: CoupledOperation, k: int, hs: HardStop, ev: Event, y: np.ndarray,
@@ -1441,6 +1595,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         co.v_in = pc.v_in.copy()
         co.held = list(pc.held)
         co.resting = [list(r) for r in pc.resting] if pc.resting is not None else co.resting
+        co.stuck = [list(j) for j in pc.stuck] if pc.stuck is not None else co.stuck
         yy = Y[:, i]
         ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off")
         T_total = 0.0

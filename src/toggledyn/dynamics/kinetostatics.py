@@ -310,9 +310,24 @@ class Kinetostatics:
         n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ."""
         return np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
 
+    def locked_joints(self, ms: MultiState, held: np.ndarray | None) -> np.ndarray:
+        """Joints whose relative motion the held constraints (q-gradients ``held``,
+        nq × p) stop altogether: their relative rate vanishes for every motion the
+        constraints allow (a pin of a body resting on a stop).  Boolean per joint."""
+        if held is None or not held.shape[1]:
+            return np.zeros(self.nj, dtype=bool)
+        gh = ms.H.T @ held
+        u, sv, _ = np.linalg.svd(gh, full_matrices=True)
+        rank = int(np.sum(sv > 1e-12 * max(1.0, float(sv[0]))))
+        N = u[:, rank:]  # the motions the constraints allow
+        R = self.rates_n(ms)
+        free = np.linalg.norm(R @ N, axis=1) if N.shape[1] else np.zeros(self.nj)
+        return free <= 1e-9 * (np.linalg.norm(R, axis=1) + 1e-300)
+
     def solve_n(self, ms: MultiState, Q: np.ndarray, Mm: np.ndarray, qv: np.ndarray,
                 omegas: np.ndarray, direction: np.ndarray, *, friction: bool = True,
-                held: np.ndarray | None = None) -> tuple[KinetoState, np.ndarray]:
+                held: np.ndarray | None = None,
+                stuck: tuple[int, ...] | list[int] = ()) -> tuple[KinetoState, np.ndarray]:
         """Consistent θ'' (n-vector), multipliers and friction of an n-coordinate
         assembly at one state: the generalized equations
 
@@ -323,10 +338,12 @@ class Kinetostatics:
         (R θ')ⱼ; at relative rest opposing the relative acceleration the motion would
         have without friction, or (R d)ⱼ for ``direction`` d) and ``held`` (nq × p) the
         q-gradients C of the channels held on stops (linear in q), whose multipliers
-        λₛ ≥ 0 are the stop forces (N·m or N).  Friction magnitudes are solved as in
-        :meth:`solve`.  Returns the state (``alpha`` the n-vector θ'', ``Mf`` the
-        generalized friction forces, ``rate`` the joints' relative rates in rad/s or
-        m/s) and λₛ."""
+        λₛ ≥ 0 are the stop forces (N·m or N).  ``stuck``: revolute joints held by static
+        friction, each one more constraint (its relative rate zero) whose multiplier,
+        appended to λₛ, is the friction torque it carries (N·m, signed; no kinetic
+        friction there).  Friction magnitudes are solved as in :meth:`solve`.  Returns
+        the state (``alpha`` the n-vector θ'', ``Mf`` the generalized friction forces,
+        ``rate`` the joints' relative rates in rad/s or m/s) and λₛ."""
         assert ms.Jinv is not None
         JT = ms.Jinv.T
         mb = self.sys.mass_diag
@@ -335,6 +352,10 @@ class Kinetostatics:
         R = self.rates_n(ms)
         rr = R @ omegas
         Ch = np.zeros((self.sys.nq, 0)) if held is None else held
+        if stuck:
+            W = self._unit_wrenches(ms.column(0))
+            Ch = np.hstack((Ch, W[:, list(stuck)]))
+        locked = self.locked_joints(ms, Ch) if friction and self.has_friction else None
         p = Ch.shape[1]
         gh = H.T @ Ch
         K = np.zeros((n + p, n + p))
@@ -354,8 +375,15 @@ class Kinetostatics:
         if friction and self.has_friction:
             L = JT @ (G + Ch @ XF[n:] - mb[:, None] * (H @ XF[:n]))
             visc = self._visc * np.abs(rr)
+            off = None
+            if stuck or (locked is not None and locked.any()):
+                off = np.zeros(self.nj)  # no kinetic friction where a joint cannot slip
+                off[list(stuck)] = 1.0
+                if locked is not None:
+                    off[locked] = 1.0
+                visc = visc * (1.0 - off)
             F = self._consistent(lam0, L, Q, visc, False,
-                                 f"θ = {np.array2string(ms.thetas, precision=6)}")
+                                 f"θ = {np.array2string(ms.thetas, precision=6)}", off=off)
             it = self._iterations
             lam = lam0 + L @ F
         else:
@@ -367,13 +395,49 @@ class Kinetostatics:
         st = KinetoState(alpha, lam, F, rr, HG @ F, G @ F, it)  # type: ignore[arg-type]
         return st, lam_s
 
+    def static_capacity(self, lam: np.ndarray) -> np.ndarray:
+        """Static friction capacity of every joint from the multipliers: μₛ ρ |R| (N·m),
+        μₛ (|F₁| + |F₂|) (N)."""
+        return self._mu_s * self._rad * self.normal_loads(lam)
+
+    def stick_check_n(self, ms: MultiState, Q: np.ndarray, Mm: np.ndarray,
+                      held: np.ndarray | None = None) -> tuple[bool, float, float]:
+        """At rest, an n-coordinate assembly: does static friction hold it?
+
+        The tendency is the acceleration u the assembly would take without friction
+        (with the stops it rests on); the driving force along it is uᵀ I α₀ and the
+        static capacity Σⱼ μₛ ρⱼ |Rⱼ| |(R u)ⱼ|, the static friction of every joint
+        (loads from the reactions with kinetic friction acting) times its relative
+        rate along u.  With one coordinate this is :meth:`stick_check`'s comparison.
+        Returns (sticks, drive, capacity) in N·m per unit |u|."""
+        n = ms.H.shape[1]
+        zero = np.zeros(n)
+        st0, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, np.ones(n),
+                              friction=False, held=held)
+        a0 = np.asarray(st0.alpha)
+        norm = float(np.linalg.norm(a0))
+        if norm == 0.0:
+            return True, 0.0, 0.0
+        u = a0 / norm
+        drive = float(u @ Mm @ a0)
+        if not self.has_friction:
+            return False, drive, 0.0
+        st, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, u, friction=True,
+                             held=held)
+        Fs = self._mu_s * self._rad * self.normal_loads(st.lam)
+        cap = float(np.sum(Fs * np.abs(self.rates_n(ms) @ u)))
+        return drive <= cap, drive, cap
+
     def _consistent(self, lam0: np.ndarray, L: np.ndarray, Q: np.ndarray, visc: np.ndarray,
                     static: bool, where: str, tol: float = 1e-13,
-                    maxit: int = 50) -> np.ndarray:
+                    maxit: int = 50, off: np.ndarray | None = None) -> np.ndarray:
         """Friction magnitudes F (N·m or N) consistent with the multipliers
-        λ = λ₀ + L F they produce: F = μ ρ |R(λ)| + viscous, by Newton's method."""
+        λ = λ₀ + L F they produce: F = μ ρ |R(λ)| + viscous, by Newton's method
+        (``off``: 1 for joints without kinetic friction, held by static friction)."""
         nj = self.nj
         k_ = (self._mu_s if static else self._mu) * self._rad
+        if off is not None:
+            k_ = k_ * (1.0 - off)
         if self._F_last is not None and not static and len(self._F_last) == nj:
             F = self._F_last
         else:
