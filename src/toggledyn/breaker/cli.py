@@ -50,6 +50,10 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     p.add_argument("--align-time", type=ALIGN_TIME, default=None,
                    help="time of that event in the measured curve, ms or with a unit")
     p.add_argument("--measured-plot", metavar="FILE.png", help="overlay plot")
+    p.add_argument("--trip-at", metavar="WHEN", default=None,
+                   help="close: trip-free operation, the trip latch released at a time "
+                        "after release (e.g. 10ms) or a pole travel from open (e.g. 5mm); "
+                        "runs on the coupled engine (two degrees of freedom)")
     if not sequence:
         p.add_argument("--spec", metavar="SPEC.toml",
                        help="tolerance windows for the simulated analyser test report (a spec "
@@ -212,6 +216,47 @@ def _check_options(args: argparse.Namespace) -> None:
     check_outputs(args, plot_is_dir=True)
 
 
+def _run_trip_free(args: argparse.Namespace) -> int:
+    """``toggledyn close MODEL --trip-at WHEN``: the trip-free run and its numbers."""
+    from toggledyn.breaker.results import breaker_of, open_positions
+    from toggledyn.breaker.tripfree import format_trip_free, trip_free_results
+    from toggledyn.cli import load_model_arg
+    from toggledyn.dynamics.tripfree import Trip, simulate_trip_free
+
+    for name, given in (("--measured", args.measured), ("--spec", args.spec)):
+        if given is not None:
+            raise OptionError(f"{name} does not apply to a trip-free run (--trip-at)")
+    if getattr(args, "engine", "auto") == "tabulated":
+        raise OptionError("a trip-free run (--trip-at) needs the coupled engine (the main "
+                          "linkage moves with two degrees of freedom): use --engine coupled "
+                          "or auto")
+    _check_options(args)
+    trip = Trip.parse(args.trip_at)
+    mech = load_model_arg(args.model)
+    br = breaker_of(mech)
+    if br.closing is None:
+        from toggledyn.errors import ModelError
+
+        raise ModelError("the [breaker] table names no closing operation", mech.name)
+    op = mech.operation(br.closing)
+    xo = open_positions(mech)
+    r = simulate_trip_free(mech, trip, settings=_settings(args, op), friction=args.friction,
+                           t_end=args.t_end, x_open=xo)
+    tfr = trip_free_results(r, mech, x_open=xo)
+    for p in br.poles:  # travel from the open position, m
+        r.channels[f"travel.{p.name}"] = r[p.travel] - xo[p.name]
+    if args.csv:
+        r.to_csv(args.csv, mech)
+    if args.json:
+        print(dumps_json({"model": mech.name, "trip_free": tfr.as_dict(),
+                          "settings": r.settings}))
+        return 0
+    print(f"model {mech.name}   friction: {args.friction}   engine: "
+          f"{r.settings.get('engine', '?')} (exact provider; trip-free needs it)")
+    print(format_trip_free(tfr))
+    return 0
+
+
 def _run_one(args: argparse.Namespace, which: str) -> int:
     from toggledyn.breaker.analyser import analyse, format_report, tolerances_of
     from toggledyn.breaker.results import breaker_of, breaker_results
@@ -306,12 +351,17 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
 
 
 def cmd_close(args: argparse.Namespace) -> int:
-    """Close a breaker model: closing time, touch speed, wipe, bounce, ledger, margins."""
+    """Close a breaker model: closing time, touch speed, wipe, bounce, ledger, margins;
+    with ``--trip-at``, a trip-free run."""
+    if getattr(args, "trip_at", None) is not None:
+        return _run_trip_free(args)
     return _run_one(args, "closing")
 
 
 def cmd_open(args: argparse.Namespace) -> int:
     """Open a breaker model: opening time, speed at separation, ledger."""
+    if getattr(args, "trip_at", None) is not None:
+        raise OptionError("--trip-at applies to toggledyn close (a trip during the closing)")
     return _run_one(args, "opening")
 
 

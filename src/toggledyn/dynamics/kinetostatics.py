@@ -308,7 +308,13 @@ class Kinetostatics:
     def rates_n(self, ms: MultiState) -> np.ndarray:
         """Relative rotation / sliding coefficients of every joint per coordinate of an
         n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ."""
-        return np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
+        if self._pri:
+            return np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
+        s = self.sys
+        n = ms.H.shape[1]
+        hphi = np.zeros((s.nb + 1 + len(s.fixed), n))
+        hphi[:s.nb] = ms.H.reshape(s.nb, 3, n)[:, 2, :]
+        return hphi[self._rev_b] - hphi[self._rev_a]
 
     def locked_joints(self, ms: MultiState, held: np.ndarray | None) -> np.ndarray:
         """Joints whose relative motion the held constraints (q-gradients ``held``,
@@ -382,8 +388,7 @@ class Kinetostatics:
                 if locked is not None:
                     off[locked] = 1.0
                 visc = visc * (1.0 - off)
-            F = self._consistent(lam0, L, Q, visc, False,
-                                 f"θ = {np.array2string(ms.thetas, precision=6)}", off=off)
+            F = self._consistent(lam0, L, Q, visc, False, ms.thetas, off=off)
             it = self._iterations
             lam = lam0 + L @ F
         else:
@@ -429,7 +434,7 @@ class Kinetostatics:
         return drive <= cap, drive, cap
 
     def _consistent(self, lam0: np.ndarray, L: np.ndarray, Q: np.ndarray, visc: np.ndarray,
-                    static: bool, where: str, tol: float = 1e-13,
+                    static: bool, where: str | np.ndarray, tol: float = 1e-13,
                     maxit: int = 50, off: np.ndarray | None = None) -> np.ndarray:
         """Friction magnitudes F (N·m or N) consistent with the multipliers
         λ = λ₀ + L F they produce: F = μ ρ |R(λ)| + viscous, by Newton's method
@@ -461,7 +466,7 @@ class Kinetostatics:
         if not ok or np.any(-tol * scale > F):
             raise FrictionLockError(
                 f"operation {self.sys.op.name!r}: joint friction has no consistent solution "
-                f"at {where} (the friction loads grow without bound): the "
+                f"at {_where(where)} (the friction loads grow without bound): the "
                 "mechanism self-locks (friction lock near a toggle); lower the friction "
                 "coefficients or pin radii, or move the dead centre")
         F = np.maximum(F, 0.0)
@@ -486,3 +491,10 @@ class Kinetostatics:
         st = self.solve(ks, fe, 1.0, 0.0, 0.0, d, alpha=0.0, static=True)
         cap = float(np.sum(st.F * np.abs(st.rate)))
         return abs(M) <= cap, abs(M), cap
+
+
+def _where(where: str | np.ndarray) -> str:
+    """The state of a message: a text, or the coordinates θ of an n-DOF assembly."""
+    if isinstance(where, str):
+        return where
+    return f"θ = {np.array2string(np.asarray(where), precision=6)}"
