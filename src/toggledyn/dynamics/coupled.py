@@ -48,7 +48,7 @@ from toggledyn.dynamics.generalized import Dynamics, MultiDynamics
 from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
-from toggledyn.errors import LockupError, ModelError, SimulationError
+from toggledyn.errors import FrictionLockError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate
 from toggledyn.kinematics.multipath import MultiPath, MultiState
 from toggledyn.kinematics.system import KinState, cross
@@ -1103,7 +1103,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         evfns = []
         t_start = t
         for c in allc:
-            if id(c) not in sides and c.start_side is not None and c.fn(y) == 0.0:
+            if id(c) not in sides and c.start_side is not None and abs(c.fn(y)) <= RATE_NOISE:
                 sides[id(c)] = c.start_side(y)
             if id(c) not in sides and c.kind in ("stall", "touch", "part", "impact", "arm"):
                 g0 = c.fn(y)
@@ -1116,7 +1116,10 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                    ts: float = t_start) -> float:
                 if side and tt <= ts:
                     return side * 1e-300
-                return c.fn(yy)
+                v = c.fn(yy)
+                if side and c.start_side is not None and abs(v) <= RATE_NOISE:
+                    return side * 1e-300  # a relative rate at rounding level: not a crossing
+                return v
             ev.terminal = c.terminal  # type: ignore[attr-defined]
             ev.direction = c.direction  # type: ignore[attr-defined]
             evfns.append(ev)
@@ -1215,6 +1218,12 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                 events.append(Event("release", "breaks away", t, float(y[k]), 0.0,
                                     f"{co.parts[k].coordinate} released (the drive exceeds "
                                     "static friction)", {"assembly": co.parts[k].coordinate}))
+            elif c.kind == "stall" and co.multi[k]:
+                if not co.held[k]:
+                    lost = _multi_stall(co, k, t, y, events, held_on)
+                    if lost is not None:
+                        e_impact += lost
+                        impacted.add(k)
             elif c.kind == "kink" and co.multi[k] and not co.held[k] and c.start_side:
                 lost = _multi_stall(co, k, t, y, events, held_on)
                 if lost is not None:
@@ -1314,7 +1323,8 @@ def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_C
     kinks and the reversal of each joint's relative motion (friction changes sign)."""
     n = co.n
     sl = co.slots[k]
-    out: list[_Cond] = []
+    out: list[_Cond] = [_Cond("stall", "stall", k,
+                              lambda yy: float(np.max(np.abs(yy[n + sl]))) - STALL_RATE, -1)]
     for name, ia, ib, Lk in d.forces.kink_lengths(d.free_lengths):
         def kf(yy: np.ndarray, ia: int = ia, ib: int = ib, Lk: float = Lk) -> float:
             P = d.path.state(yy[sl]).P
@@ -1338,6 +1348,9 @@ def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_C
     return out
 
 
+#: a joint's relative rate (rad/s, m/s) at rounding level: no reversal is seen there
+RATE_NOISE = 1e-14
+
 #: an assembly with several coordinates whose rates all fall below this (rad/s, m/s)
 #: at a reversal of a joint's relative motion has stalled: its rates are set to zero
 #: (the kinetic energy left, below ~1e-9 J, is booked with the impact losses)
@@ -1353,7 +1366,7 @@ def _multi_stall(co: CoupledOperation, k: int, t: float, y: np.ndarray, events: 
     kinetic energy booked (J), None when it has not stalled."""
     n = co.n
     sl = co.slots[k]
-    if not np.all(np.abs(y[n + sl]) < STALL_RATE):
+    if not np.all(np.abs(y[n + sl]) <= STALL_RATE * (1.0 + 1e-6)):
         return None
     a = co.evaluate(y[:n], y[n:2 * n], friction=False).asm[k]
     assert a.ms is not None
@@ -1428,7 +1441,7 @@ def _try_stick(co: CoupledOperation, k: int, joint: str, t: float, y: np.ndarray
         if a.kst is not None and a.stop_forces is not None:
             need = abs(float(a.stop_forces[-1]))
             ok = need <= float(kin.static_capacity(a.kst.lam)[jx])
-    except np.linalg.LinAlgError:
+    except (np.linalg.LinAlgError, FrictionLockError):
         ok = False  # holding it would lock the assembly: it does not stick
     if not ok:
         co.stuck[k].remove(jx)
