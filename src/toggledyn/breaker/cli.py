@@ -54,6 +54,9 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
                    help="close: trip-free operation, the trip latch released at a time "
                         "after release (e.g. 10ms) or a pole travel from open (e.g. 5mm); "
                         "runs on the coupled engine (two degrees of freedom)")
+    p.add_argument("--trip-window", metavar="N", type=int, default=None,
+                   help="close: the trip-free window, a trip at every 1/N of the closing "
+                        "stroke (release to latched); a table, and with --plot DIR its plot")
     if not sequence:
         p.add_argument("--spec", metavar="SPEC.toml",
                        help="tolerance windows for the simulated analyser test report (a spec "
@@ -216,6 +219,64 @@ def _check_options(args: argparse.Namespace) -> None:
     check_outputs(args, plot_is_dir=True)
 
 
+def _run_trip_window(args: argparse.Namespace) -> int:
+    """``toggledyn close MODEL --trip-window N``: a trip at every 1/N of the stroke."""
+    from toggledyn.breaker.tripfree import format_window, trip_free_window
+    from toggledyn.cli import load_model_arg
+
+    if args.trip_at is not None:
+        raise OptionError("give --trip-at (one trip) or --trip-window (the window), not both")
+    if not 1 <= args.trip_window <= 50:
+        raise OptionError(f"--trip-window takes 1 … 50 trips, got {args.trip_window}")
+    if getattr(args, "engine", "auto") == "tabulated":
+        raise OptionError("the trip-free window needs the coupled engine: use --engine "
+                          "coupled or auto")
+    _check_options(args)
+    mech = load_model_arg(args.model)
+    op = mech.operation(breaker_of_model(mech))
+    n = args.trip_window
+    pts = trip_free_window(mech, [(i + 1) / n for i in range(n)], friction=args.friction,
+                           settings=_settings(args, op), t_end=args.t_end)
+    files = []
+    if args.plot:
+        from toggledyn.report.breaker_plots import plot_trip_free_window
+        from toggledyn.report.plots import save
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        f = out / f"{mech.name}-trip-free-window.png"
+        save(plot_trip_free_window([p.result.trip_time_s * 1e3 for p in pts],
+                                   [p.result.max_travel_m * 1e3 for p in pts],
+                                   [p.result.parting_time_s * 1e3 for p in pts],
+                                   [p.result.parted for p in pts],
+                                   stroke_pct=[p.fraction * 100 for p in pts],
+                                   title=f"{mech.name}: trip-free window"), str(f))
+        files.append(f)
+    if args.json:
+        print(dumps_json({"model": mech.name, "trip_free_window": [
+            {"fraction": p.fraction, **p.result.as_dict()} for p in pts],
+            "plots": [str(f) for f in files]}))
+        return 0
+    print(f"model {mech.name}   friction: {args.friction}   engine: coupled (exact "
+          "provider; trip-free needs it)")
+    print(format_window(pts))
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def breaker_of_model(mech: Any) -> str:
+    """The name of the closing operation of ``mech``'s [breaker] table."""
+    from toggledyn.breaker.results import breaker_of
+
+    br = breaker_of(mech)
+    if br.closing is None:
+        from toggledyn.errors import ModelError
+
+        raise ModelError("the [breaker] table names no closing operation", mech.name)
+    return br.closing
+
+
 def _run_trip_free(args: argparse.Namespace) -> int:
     """``toggledyn close MODEL --trip-at WHEN``: the trip-free run and its numbers."""
     from toggledyn.breaker.results import breaker_of, open_positions
@@ -353,6 +414,8 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
 def cmd_close(args: argparse.Namespace) -> int:
     """Close a breaker model: closing time, touch speed, wipe, bounce, ledger, margins;
     with ``--trip-at``, a trip-free run."""
+    if getattr(args, "trip_window", None) is not None:
+        return _run_trip_window(args)
     if getattr(args, "trip_at", None) is not None:
         return _run_trip_free(args)
     return _run_one(args, "closing")
@@ -360,8 +423,9 @@ def cmd_close(args: argparse.Namespace) -> int:
 
 def cmd_open(args: argparse.Namespace) -> int:
     """Open a breaker model: opening time, speed at separation, ledger."""
-    if getattr(args, "trip_at", None) is not None:
-        raise OptionError("--trip-at applies to toggledyn close (a trip during the closing)")
+    if getattr(args, "trip_at", None) is not None or getattr(args, "trip_window", None):
+        raise OptionError("--trip-at and --trip-window apply to toggledyn close (a trip "
+                          "during the closing)")
     return _run_one(args, "opening")
 
 

@@ -170,3 +170,76 @@ def format_trip_free(r: TripFreeResults) -> str:
              f"{f(r.closure_residual_rel, 1.0, 3)})",
              f"  engine {r.engine.get('engine')} / provider {r.engine.get('provider')}"]
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class WindowPoint:
+    """One trip of the trip-free window: the trip instant as a fraction of the closing
+    stroke (time from release to latched) and the trip-free numbers."""
+
+    fraction: float
+    result: TripFreeResults
+
+
+def closing_stroke_s(mech: Mechanism, *, friction: str = "coupled",
+                     settings: object | None = None) -> float:
+    """The closing stroke's duration (s): release to latched (to the end of the run when
+    the closing does not latch), from a normal closing on the coupled engine."""
+    from toggledyn.breaker.results import breaker_results
+    from toggledyn.dynamics.coupled import CoupledSettings, simulate_coupled
+
+    br = breaker_of(mech)
+    if br.closing is None:
+        from toggledyn.errors import ModelError
+
+        raise ModelError("the [breaker] table names no closing operation", mech.name)
+    op = mech.operation(br.closing)
+    opt = settings if isinstance(settings, CoupledSettings) else CoupledSettings.of_operation(op)
+    r = simulate_coupled(mech, op, settings=opt, friction=friction)
+    b = breaker_results(r, mech, kind="closing")
+    return float(b.time_to_latched_s) if math.isfinite(b.time_to_latched_s) else float(r.t[-1])
+
+
+def trip_free_window(mech: Mechanism, fractions: tuple[float, ...] | list[float], *,
+                     friction: str = "coupled", settings: object | None = None,
+                     stroke_s: float | None = None, t_end: float | None = None,
+                     after_s: float | None = None) -> list[WindowPoint]:
+    """Trip-free behaviour against the trip instant across the closing stroke: a trip at
+    each ``fraction`` of the stroke (0 … 1 of the time from release to latched, or of
+    ``stroke_s`` s).  ``t_end``: end of every run (s, default the closing operation's);
+    ``after_s``: or each run ends this long after its trip."""
+    from toggledyn.dynamics.tripfree import Trip, simulate_trip_free
+
+    for f in fractions:
+        if not (math.isfinite(f) and 0.0 <= f <= 1.0):
+            from toggledyn.errors import ModelError
+
+            raise ModelError(f"a trip fraction of the closing stroke must lie in 0 … 1, got "
+                             f"{f!r}", "trip window")
+    stroke = stroke_s if stroke_s is not None else closing_stroke_s(
+        mech, friction=friction, settings=settings)
+    xo = open_positions(mech)
+    out = []
+    for f in fractions:
+        tt = f * stroke
+        end = t_end if after_s is None else tt + after_s
+        r = simulate_trip_free(mech, Trip("time", tt), settings=settings, friction=friction,
+                               t_end=end, x_open=xo)
+        out.append(WindowPoint(float(f), trip_free_results(r, mech, x_open=xo)))
+    return out
+
+
+def format_window(points: list[WindowPoint]) -> str:
+    """The trip-free window as a table: one row per trip instant."""
+    def f(v: float, scale: float = 1.0) -> str:
+        return "      -" if not math.isfinite(v) else f"{v * scale:7.3f}"
+    rows = ["stroke  trip[ms] travel[mm] touched parted part[ms] max[mm] v_open[m/s] "
+            "books[J]"]
+    for p in points:
+        r = p.result
+        rows.append(f"{p.fraction * 100:5.0f}%  {f(r.trip_time_s, 1e3)}  "
+                    f"{f(r.trip_travel_m, 1e3)}    {'yes' if r.touched else ' no'}    "
+                    f"{'yes' if r.parted else ' NO'}  {f(r.parting_time_s, 1e3)} "
+                    f"{f(r.max_travel_m, 1e3)}  {f(r.peak_opening_speed_m_s)}    "
+                    f"{r.closure_J:.1e}")
+    return "\n".join(rows)

@@ -501,3 +501,34 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     target = Path(path)
     save(fig, str(target))
     return target
+
+
+def plot_trip_free_window(trip_ms: Sequence[float], max_travel_mm: Sequence[float],
+                          parting_ms: Sequence[float], parted: Sequence[bool], *,
+                          stroke_pct: Sequence[float] | None = None,
+                          title: str = "trip-free window") -> Figure:
+    """The trip-free window: against the trip instant (ms after release), the largest
+    pole travel reached (mm) and the parting time (ms, where the contacts had touched);
+    a trip whose contacts do not end open is marked with a red cross."""
+    x = np.asarray(trip_ms, float)
+    fig, axes = subplots(2, 1, sharex=True, figsize=(7.0, 5.5))
+    ax0, ax1 = axes
+    ax0.plot(x, np.asarray(max_travel_mm, float), "o-", label="max travel")
+    bad = ~np.asarray(parted, bool)
+    if bad.any():
+        ax0.plot(x[bad], np.asarray(max_travel_mm, float)[bad], "rx", ms=10,
+                 label="contacts not open at the end")
+    ax0.set_ylabel("max travel [mm]")
+    ax0.legend(loc="best")
+    ax0.set_title(title)
+    ax1.plot(x, np.asarray(parting_ms, float), "s-", color="C1", label="parting time")
+    ax1.plot(x, x, ":", color="0.5", label="trip instant")
+    ax1.set_ylabel("time after release [ms]")
+    ax1.set_xlabel("trip instant [ms after release]")
+    ax1.legend(loc="best")
+    if stroke_pct is not None:
+        sec = ax0.secondary_xaxis("top", functions=(
+            lambda v: np.interp(v, x, np.asarray(stroke_pct, float)),
+            lambda p: np.interp(p, np.asarray(stroke_pct, float), x)))
+        sec.set_xlabel("trip instant [% of the closing stroke]")
+    return fig
