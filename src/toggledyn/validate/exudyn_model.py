@@ -82,7 +82,7 @@ from toggledyn.model.elements import (
 )
 
 if TYPE_CHECKING:
-    from toggledyn.dynamics.generalized import Dynamics
+    from toggledyn.dynamics.generalized import Dynamics, MultiDynamics
 
 ExudynFriction = Literal["off", "implicit", "lagged"]
 ExudynSolver = Literal["trapezoidal", "generalized-alpha"]
@@ -258,7 +258,7 @@ class ExudynModel:
     ``v0`` (initial CG coordinates and velocities, per free body, toggledyn order).
     """
 
-    def __init__(self, mech: Mechanism, op: Operation, dyn: Dynamics,
+    def __init__(self, mech: Mechanism, op: Operation, dyn: Dynamics | MultiDynamics,
                  settings: ExudynSettings) -> None:
         import exudyn as exu
         from exudyn import itemInterface as ii  # noqa: N813 - Exudyn's module name
@@ -282,9 +282,17 @@ class ExudynModel:
         self.ground_node = mbs.AddNode(ii.NodePointGround())
         self._ground_coord = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=self.ground_node,
                                                                    coordinate=0))
-        ks = dyn.path.state(op.theta0)
-        self.q0 = np.array(ks.q, float)
-        self.v0 = np.array(ks.h, float) * float(op.omega0)
+        from toggledyn.dynamics.generalized import MultiDynamics
+
+        if isinstance(dyn, MultiDynamics):  # several coordinates: its start state
+            st = dyn.path.start
+            om = np.array([op.omega0] + [a.omega0 for a in op.free_coordinates], float)
+            self.q0 = np.array(st.q, float)
+            self.v0 = st.H @ om
+        else:
+            ks = dyn.path.state(op.theta0)
+            self.q0 = np.array(ks.q, float)
+            self.v0 = np.array(ks.h, float) * float(op.omega0)
         self.free_lengths = dict(dyn.free_lengths)
         locked = set(op.locked)
         self.sides: dict[str, _Side] = {GROUND: _Side(GROUND, False)}
@@ -804,12 +812,15 @@ class ExudynModel:
 
 
 def build(mech: Mechanism, operation: Operation | str | None = None, *,
-          settings: ExudynSettings | None = None, dynamics: Dynamics | None = None
-          ) -> ExudynModel:
+          settings: ExudynSettings | None = None,
+          dynamics: Dynamics | MultiDynamics | None = None) -> ExudynModel:
     """An Exudyn model of ``operation`` of ``mech`` (default: its first operation).
 
     ``dynamics``: a prepared :class:`toggledyn.Dynamics` for the same operation (its
-    assembled start and resolved free lengths are used); made here when None.
+    assembled start and resolved free lengths are used), or a
+    :class:`~toggledyn.dynamics.generalized.MultiDynamics` of an assembly with several
+    coordinates (its start configuration, the rates θ'₀ of the operation and of its
+    ``free_coordinates`` — a free latch); made here when None.
     Raises :class:`ModelError` when Exudyn is not installed.
     """
     try:
@@ -820,7 +831,8 @@ def build(mech: Mechanism, operation: Operation | str | None = None, *,
     from toggledyn.dynamics.generalized import Dynamics
 
     dyn = dynamics if dynamics is not None else Dynamics(mech, operation)
-    return ExudynModel(mech, dyn.op, dyn, settings or ExudynSettings())
+    op = operation if isinstance(operation, Operation) else dyn.op  # its free coordinates
+    return ExudynModel(mech, op, dyn, settings or ExudynSettings())
 
 
 def run(mech: Mechanism, operation: Operation | str | None = None, *, t_end: float,
