@@ -1113,13 +1113,24 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             side = sides.get(id(c), 0.0)
 
             def ev(tt: float, yy: np.ndarray, c: _Cond = c, side: float = side,
-                   ts: float = t_start) -> float:
+                   ts: float = t_start, seen: dict[float, float] | None = None) -> float:
                 if side and tt <= ts:
                     return side * 1e-300
+                if seen is not None and tt in seen:
+                    # the root search asks again at the step's ends, from the dense
+                    # output: the same instant gives the same value (no false sign change)
+                    return seen[tt]
                 v = c.fn(yy)
                 if side and c.start_side is not None and abs(v) <= RATE_NOISE:
-                    return side * 1e-300  # a relative rate at rounding level: not a crossing
+                    v = side * 1e-300  # a relative rate at rounding level: not a crossing
+                if seen is not None:
+                    if len(seen) > 64:
+                        seen.clear()
+                    seen[tt] = v
                 return v
+            # with several-coordinate assemblies (positions by Newton iterations) every
+            # condition remembers its values; one-DOF runs are left exactly as they were
+            ev.__defaults__ = (c, side, t_start, {} if co.n > co.na else None)
             ev.terminal = c.terminal  # type: ignore[attr-defined]
             ev.direction = c.direction  # type: ignore[attr-defined]
             evfns.append(ev)
