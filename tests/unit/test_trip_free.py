@@ -31,7 +31,7 @@ MODEL = Path(examples.__file__).parent / "vacuum-breaker.toml"
 def test_trip_after_touch_parts_the_contacts_and_closes_the_books() -> None:
     mech = load_model(MODEL)
     trip = Trip.parse("18.3 ms")  # 60 % of the 30.4 ms closing stroke, after touch (17.1 ms)
-    r = simulate_trip_free(mech, trip, t_end=0.026, settings=CoupledSettings(n_out=101))
+    r = simulate_trip_free(mech, trip, t_end=0.022, settings=CoupledSettings(n_out=101))
     res = trip_free_results(r, mech)
     assert r.settings["engine"] == "coupled"
     assert r.settings["provider"] == "exact"

@@ -122,7 +122,12 @@ def trip_free_results(result: SimulationResult, mech: Mechanism, *,
     trip_x = float(np.interp(t_trip, t, view._x(br.poles[0]))) if math.isfinite(t_trip) \
         else math.nan
     trip = tf.get("trip_at") or {}
-    text = (f"{trip.get('kind', '?')} {trip.get('value', math.nan):g}" if trip else "none")
+    if trip:
+        from toggledyn.dynamics.tripfree import Trip
+
+        text = Trip(str(trip["kind"]), float(trip["value"])).describe()
+    else:
+        text = "none"
     return TripFreeResults(
         trip=text, trip_time_s=t_trip, trip_travel_m=trip_x, status=result.status,
         touched=any(q.touched for q in poles), parted=all(q.parted for q in poles),
