@@ -21,6 +21,7 @@ from pathlib import Path
 
 import toggledyn.examples as examples
 from toggledyn.breaker.tripfree import closing_stroke_s, format_window, trip_free_window
+from toggledyn.errors import ToggledynError
 from toggledyn.model.loader import load_model
 
 
@@ -34,12 +35,21 @@ def main() -> int:
     t0 = time.perf_counter()
     stroke = closing_stroke_s(mech)
     t_stroke = time.perf_counter() - t0
-    pts, walls = [], []
+    pts, walls, failed = [], [], []
     for i in range(a.n):
         t1 = time.perf_counter()
-        pts += trip_free_window(mech, [(i + 1) / a.n], stroke_s=stroke)
+        try:
+            pts += trip_free_window(mech, [(i + 1) / a.n], stroke_s=stroke)
+        except ToggledynError as exc:  # reported, and the check fails
+            failed.append(f"{(i + 1) / a.n:.0%}: {exc}")
+            print(f"trip at {(i + 1) / a.n:.0%} of the stroke FAILED: {exc}", flush=True)
+            continue
         walls.append(time.perf_counter() - t1)
-    ok_open = all(p.result.parted for p in pts)
+        if not a.json:
+            r = pts[-1].result
+            print(f"  {(i + 1) / a.n:4.0%}: parted {r.parted}, books {r.closure_J:.1e} J, "
+                  f"{walls[-1]:.1f} s", flush=True)
+    ok_open = all(p.result.parted for p in pts) and not failed
     ok_books = all(p.result.closure_J <= 1e-6 for p in pts)
     if a.plot:
         from toggledyn.report.breaker_plots import plot_trip_free_window
@@ -52,6 +62,7 @@ def main() -> int:
                                    stroke_pct=[p.fraction * 100 for p in pts]), a.plot)
     if a.json:
         print(json.dumps({"stroke_s": stroke, "wall_s": walls, "all_parted": ok_open,
+                          "failed": failed,
                           "books_closed": ok_books,
                           "trips": [{"fraction": p.fraction, **p.result.as_dict()}
                                     for p in pts]}, default=str))

@@ -39,9 +39,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from toggledyn.dynamics.guards import Limits
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import AssemblyStart, Mechanism, Operation, StopCondition
 from toggledyn.result import Event, SimulationResult
+
+#: the guards of a trip-free run's phases: as a one-DOF run's, with 10 min of wall time
+TRIP_FREE_LIMITS = Limits(max_wall_s=600.0)
 
 #: channels that accumulate a loss (J): phase 2 continues from phase 1's final value
 _ACCUMULATED = ("energy.dissipated", "energy.contact", "energy.friction", "energy.impact")
@@ -107,15 +111,19 @@ def trip_operation(mech: Mechanism, closing: Operation) -> tuple[Operation, tupl
 def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = None,
                        settings: object | None = None, friction: str = "coupled",
                        t_end: float | None = None,
-                       x_open: Mapping[str, float] | None = None) -> SimulationResult:
+                       x_open: Mapping[str, float] | None = None,
+                       limits: Limits | None = None) -> SimulationResult:
     """Close ``mech`` (its breaker's closing operation, or ``operation``) and trip it at
     ``trip``; returns the joined run (see the module docstring).  ``x_open``: the
     poles' travel channel values at the open position (for a trip at a travel;
     default: computed).  ``t_end`` (s): end of the whole run (default the closing
-    operation's)."""
+    operation's).  ``limits``: the guards of each phase (default
+    :data:`TRIP_FREE_LIMITS`: the two-DOF phase takes some 20–60 s of wall time on a
+    shared machine, more than a one-DOF run's default guard)."""
     from toggledyn.dynamics.coupled import CoupledOperation, CoupledSettings, simulate_coupled
     from toggledyn.kinematics.system import System
 
+    limits = limits or TRIP_FREE_LIMITS
     br = mech.breaker
     name = operation or (br.closing if br is not None else None)
     if name is None:
@@ -147,7 +155,7 @@ def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = N
         r1 = None
     else:
         r1 = simulate_coupled(mech, closing, settings=phase1_opt, friction=friction,
-                              t_end=t1_end, stops=stops or None, compiled=co1)
+                              t_end=t1_end, stops=stops or None, compiled=co1, limits=limits)
     tripped = r1 is None or (r1.status in ("stop", "t_end") and (
         trip.kind == "time" or r1.status == "stop"))
     if r1 is not None and not tripped:  # the stroke ended before the travel was reached
@@ -189,7 +197,7 @@ def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = N
         opt2 = replace(opt, t_out=later or None)
     r2 = simulate_coupled(mech, op2, settings=opt2, friction=friction,
                           t_end=tf - t_trip, compiled=co2, omega0s=omega0s,
-                          contact_speeds=speeds)
+                          contact_speeds=speeds, limits=limits)
     out = _join(r1, r2, t_trip, released, further.coordinate, trip)
     out.settings.update(_declared(trip, t_trip, released, further.coordinate, True))
     return out
