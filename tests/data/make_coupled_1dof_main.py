@@ -10,7 +10,7 @@ from toggledyn.dynamics.coupled import CoupledSettings, simulate_coupled
 from toggledyn.model.loader import load_model
 
 ROOT = pathlib.Path(ex.__file__).parent
-CASES = [("vacuum-breaker", "close", 0.018), ("vacuum-breaker", "open", 0.004),
+CASES = [("vacuum-breaker", "close", 0.018), ("vacuum-breaker", "open", 0.012),
          ("fourbar-toggle", None, None)]
 ENERGY = ("energy.closure", "energy.friction", "energy.impact", "energy.total",
           "energy.contact")

@@ -24,7 +24,7 @@ ROOT = Path(examples.__file__).parent
 
 
 @pytest.mark.parametrize(("model", "op", "t_end"), [
-    ("vacuum-breaker", "close", 0.018), ("vacuum-breaker", "open", 0.004),
+    ("vacuum-breaker", "close", 0.018), ("vacuum-breaker", "open", 0.012),
     ("fourbar-toggle", None, None)])
 def test_one_dof_assemblies_bit_for_bit(model: str, op: str | None, t_end: float | None) -> None:
     m = load_model(ROOT / f"{model}.toml")

@@ -1039,6 +1039,13 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         for k in range(na):
             if co.multi[k]:  # friction opposes each joint's relative motion
                 sl = co.slots[k]
+                w = np.abs(y[n + sl])
+                if not co.held[k] and k not in released_now and 0.0 < w.max() < STALL_RATE:
+                    # it came to rest at an event (a plastic impact on its last free
+                    # direction): a stall now, as at the stall condition
+                    lost = _multi_stall(co, k, t, y, events, held_on)
+                    if lost is not None:
+                        e_impact += lost
                 nz = y[n + sl] != 0.0
                 co.direction[sl[nz]] = np.sign(y[n + sl[nz]])
                 continue
