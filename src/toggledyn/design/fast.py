@@ -37,8 +37,7 @@ from typing import Any
 import numpy as np
 
 from toggledyn.breaker.results import RunEvent, breaker_numbers
-from toggledyn.design.responses import BREAKER_RESPONSES as _BREAKER
-from toggledyn.design.responses import book_response
+from toggledyn.design.responses import RunOutcome, responses_of
 from toggledyn.dynamics.tabulated import (
     TabRun,
     TabulatedOperation,
@@ -222,16 +221,6 @@ class KernelView:
         return math.nan, math.nan, math.nan, math.nan
 
 
-def breaker_responses(tab: TabulatedOperation, run: TabRun, mech: Mechanism, kind: str,
-                      book: Ledger | None = None) -> dict[str, float]:
-    """The breaker responses of a tabulated run, by response name — read by
-    :func:`toggledyn.breaker.results.breaker_numbers`, as every engine's are."""
-    brk = breaker_numbers(KernelView(tab, run), mech, kind, operation=tab.op.name,
-                          books=book)
-    return {name: float(getattr(brk, attr)) for name, (_u, _d, attr) in _BREAKER.items()
-            if attr and name != "latch_load_N"}
-
-
 def _stop_asm(tab: TabulatedOperation, name: str) -> int:
     return next((k for k, hs in tab.s_list if hs.name == name), -1)
 
@@ -261,51 +250,39 @@ def tabulated_run(mech: Mechanism, operation: str | None, names: Sequence[str],
                                         reactions=reactions)
     if run is None:
         return None, engine
-    op = tab.op.name
-    book = ledger_of(tab, run, mech)
-    kind = mech.breaker.kind_of(op) if mech.breaker is not None else None
-    brk = breaker_responses(tab, run, mech, kind, book) if kind is not None and any(
-        nm in _BREAKER and nm != "latch_load_N" for nm in names) else {}
-    out: dict[str, float] = {}
-    n = tab.n
-    for name in names:
-        if name == "latch_load_N":
-            v = max(run.latch_loads.values()) if run.latch_loads else math.nan
-        elif name in _BREAKER:
-            if kind is None:
-                return None, "a breaker response of an operation that is not the breaker's"
-            if name == "efficiency_eq5_pct":
-                v = book_response(name, book, options)
-            else:
-                v = brk.get(name, math.nan)
-        elif name == "closed":
-            v = 1.0 if run.status in ("rest", "stop") else 0.0
-        elif name == "t_final_s":
-            v = run.t_final
-        elif name == "theta_final":
-            v = float(run.y_final[0])
-        elif name == "omega_final":
-            v = 0.0 if run.end["held"][0] else float(run.y_final[n])
-        elif name == "energy_released_J":
-            v = book.total_released
-        elif name in ("closing_spring_energy_J", "energy_margin_pct"):
-            v = book_response(name, book, options)
-        elif name == "kinetic_energy_max_J":
-            v = run.kinetic_max
-        elif name == "friction_loss_J":
-            v = sum(book.friction.values())
-        elif name == "impact_loss_J":
-            v = sum(book.impacts.values())
-        elif name == "impacts":
-            v = float(sum(1 for x in run.events if x[0] == "impact"))
-        elif name == "closure_residual_rel":
-            v = book.residual_rel
-        elif name == "peak_reaction_N":
-            v = max(run.peak_loads.values()) if run.peak_loads else math.nan
-        else:  # pragma: no cover - SUPPORTED guards
-            return None, f"response {name!r}"
-        out[name] = float(v)
+    out = responses_of(outcome_of_run(tab, run, mech), names, options)
+    if out is None:
+        return None, "a breaker response of an operation that is not the breaker's"
     return out, engine
+
+
+def outcome_of_run(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> RunOutcome:
+    """The :class:`~toggledyn.design.responses.RunOutcome` of a kernel run of design
+    ``mech``: the end state, the kinetic-energy maximum and joint loads the kernel
+    tracked, its ledger (:func:`ledger_of`) and breaker numbers (:class:`KernelView`;
+    None for an operation that is not the breaker's closing or opening)."""
+    cache: dict[str, Any] = {}
+
+    def books() -> Ledger:
+        if "books" not in cache:
+            cache["books"] = ledger_of(tab, run, mech)
+        return cache["books"]
+
+    def breaker() -> Any:
+        if "breaker" not in cache:
+            kind = mech.breaker.kind_of(tab.op.name) if mech.breaker is not None else None
+            latch = max(run.latch_loads.values()) if run.latch_loads else math.nan
+            cache["breaker"] = None if kind is None else breaker_numbers(
+                KernelView(tab, run), mech, kind, operation=tab.op.name, books=books(),
+                latch_peak=latch)
+        return cache["breaker"]
+
+    n = tab.n
+    return RunOutcome(run.status, run.t_final, float(run.y_final[0]),
+                      0.0 if run.end["held"][0] else float(run.y_final[n]), run.kinetic_max,
+                      sum(1 for x in run.events if x[0] == "impact"),
+                      max(run.peak_loads.values()) if run.peak_loads else math.nan,
+                      books, breaker)
 
 
 def _latch_ok(mech: Mechanism, operation: str | None, options: Mapping[str, Any],

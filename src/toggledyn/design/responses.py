@@ -20,8 +20,8 @@ it once breaker operations exist; the interface stays.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -134,10 +134,106 @@ def book_response(name: str, book: Any, options: Mapping[str, Any]) -> float:
     raise AssertionError(name)  # pragma: no cover - callers pass these three only
 
 
+@dataclass
+class RunOutcome:
+    """What the responses read from one simulated operation, whichever engine ran it: a
+    sampled :class:`~toggledyn.result.SimulationResult` (:func:`outcome_of_result`) or
+    a compiled kernel run (:func:`toggledyn.design.fast.outcome_of_run`).  SI units.
+
+    ``status``: the run's end status; ``t_final`` (s), ``theta_final`` (rad or m) and
+    ``omega_final`` (rad/s or m/s; 0 when held) at the end; ``kinetic_max``: the
+    largest kinetic energy the engine saw (J; the sampled result's samples, the kernel's
+    steps); ``impacts``: the number of impacts on hard stops; ``peak_reaction``: the
+    largest joint load (N, NaN when not tracked); ``books``: the energy ledger
+    (computed on first use); ``breaker``: the breaker numbers (None when the engine
+    cannot give them for this operation; computed on first use)."""
+
+    status: str
+    t_final: float
+    theta_final: float
+    omega_final: float
+    kinetic_max: float
+    impacts: int
+    peak_reaction: float
+    books: Callable[[], Any]
+    breaker: Callable[[], Any]
+
+
+def outcome_of_result(res: Any, mech: Mechanism) -> RunOutcome:
+    """The :class:`RunOutcome` of a sampled simulation result of ``mech``."""
+    from toggledyn.energy import ledger
+
+    cache: dict[str, Any] = {}
+
+    def books() -> Any:
+        if "books" not in cache:
+            cache["books"] = ledger(res, mech)
+        return cache["books"]
+
+    def breaker() -> Any:
+        if "breaker" not in cache:
+            from toggledyn.breaker.results import breaker_results
+
+            cache["breaker"] = breaker_results(res, mech)
+        return cache["breaker"]
+
+    peaks = [float(np.max(np.abs(a))) for k, a in res.channels.items()
+             if k.startswith("reaction.") and k.endswith(".magnitude")]
+    return RunOutcome(res.status, res.t_end, float(res.theta[-1]), float(res.omega[-1]),
+                      float(np.max(res.channels["energy.kinetic"])), len(res.impacts),
+                      max(peaks) if peaks else math.nan, books, breaker)
+
+
+def responses_of(out: RunOutcome, names: Sequence[str],
+                 options: Mapping[str, Any]) -> dict[str, float] | None:
+    """The named responses of one run (the one definition of every response, whichever
+    engine ran): SI floats, yes/no as 0.0/1.0, NaN where undefined; None when a breaker
+    response is asked of a run whose engine cannot give the breaker numbers."""
+    values: dict[str, float] = {}
+    for name in names:
+        if name in BREAKER_RESPONSES:
+            brk = out.breaker()
+            if brk is None:
+                return None
+            if name == "efficiency_eq5_pct":
+                v = book_response(name, out.books(), options)
+            else:
+                v = float(getattr(brk, BREAKER_RESPONSES[name][2]))
+        elif name == "closed":
+            v = 1.0 if out.status in ("rest", "stop") else 0.0
+        elif name == "t_final_s":
+            v = out.t_final
+        elif name == "theta_final":
+            v = out.theta_final
+        elif name == "omega_final":
+            v = out.omega_final
+        elif name == "energy_released_J":
+            v = out.books().total_released
+        elif name == "kinetic_energy_max_J":
+            v = out.kinetic_max
+        elif name == "friction_loss_J":
+            v = sum(out.books().friction.values())
+        elif name == "impact_loss_J":
+            v = sum(out.books().impacts.values())
+        elif name == "impacts":
+            v = float(out.impacts)
+        elif name == "closure_residual_rel":
+            v = out.books().residual_rel
+        elif name == "peak_reaction_N":
+            v = out.peak_reaction
+        elif name in ("closing_spring_energy_J", "energy_margin_pct"):
+            v = book_response(name, out.books(), options)
+        else:  # pragma: no cover - the callers check the names
+            raise AssertionError(name)
+        values[name] = float(v)
+    return values
+
+
 def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[str],
                       options: Mapping[str, Any]) -> dict[str, float]:
     """Simulate ``operation`` of ``mech`` (default: its first) and return the named
-    responses (SI floats; yes/no as 0.0/1.0; NaN where undefined).
+    responses (SI floats; yes/no as 0.0/1.0; NaN where undefined; see
+    :func:`responses_of`).
 
     ``options``: keys of :data:`OPTIONS` (friction scheme, integrator, end time) and of
     :data:`INTERNAL_OPTIONS`.  Raises :class:`~toggledyn.errors.ModelError` for an
@@ -145,7 +241,6 @@ def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[st
     simulation raises.
     """
     import toggledyn as td
-    from toggledyn.energy import ledger
 
     unknown = [n for n in names if n not in RESPONSES]
     if unknown:
@@ -156,52 +251,8 @@ def compute_responses(mech: Mechanism, operation: str | None, names: Sequence[st
                       friction=options.get("friction", "coupled"),
                       t_end=None if t_end is None else float(t_end),
                       engine=options.get("engine", "auto"))
-    out: dict[str, float] = {}
-    book = None
-    brk = None
-    for name in names:
-        if name in BREAKER_RESPONSES:
-            from toggledyn.breaker.results import breaker_results
-
-            if brk is None:
-                brk = breaker_results(res, mech)
-            attr = BREAKER_RESPONSES[name][2]
-            if name == "efficiency_eq5_pct":
-                v = book_response(name, brk.ledger, options)
-            else:
-                v = float(getattr(brk, attr))
-            out[name] = float(v)
-            continue
-        if name == "closed":
-            v = 1.0 if res.status in ("rest", "stop") else 0.0
-        elif name == "t_final_s":
-            v = res.t_end
-        elif name == "theta_final":
-            v = float(res.theta[-1])
-        elif name == "omega_final":
-            v = float(res.omega[-1])
-        elif name == "energy_released_J":
-            v = res.energy_released
-        elif name == "kinetic_energy_max_J":
-            v = float(np.max(res.channels["energy.kinetic"]))
-        elif name == "friction_loss_J":
-            v = res.friction_loss["total"]
-        elif name == "impact_loss_J":
-            v = float(res.channels["energy.impact"][-1])
-        elif name == "impacts":
-            v = float(len(res.impacts))
-        elif name == "closure_residual_rel":
-            v = res.closure_residual_rel
-        elif name == "peak_reaction_N":
-            peaks = [float(np.max(np.abs(a))) for k, a in res.channels.items()
-                     if k.startswith("reaction.") and k.endswith(".magnitude")]
-            v = max(peaks) if peaks else math.nan
-        elif name in ("closing_spring_energy_J", "energy_margin_pct"):
-            book = book or ledger(res, mech)
-            v = book_response(name, book, options)
-        else:  # pragma: no cover - guarded above
-            raise AssertionError(name)
-        out[name] = float(v)
+    out = responses_of(outcome_of_result(res, mech), names, options)
+    assert out is not None  # a sampled result always gives the breaker numbers
     return out
 
 
