@@ -9,10 +9,11 @@ Every response is a float in SI units (s, m, rad, N, J; ``%`` where the name say
 yes/no responses are 0.0 / 1.0; a response that is not defined for a run (no touch,
 no closing spring) is NaN.
 
-The implementation here is *provisional*: it reads the single-operation
-:class:`~toggledyn.result.SimulationResult` and its energy ledger.  The breaker
-responses (latched, closing time to touch, contact speed, wipe, margins, ...) replace
-it once breaker operations exist; the interface stays.
+Every response has one definition, :func:`responses_of`, which reads a
+:class:`RunOutcome`: the end state, the books (:class:`toggledyn.energy.Ledger`) and the
+breaker numbers (:func:`toggledyn.breaker.results.breaker_numbers`) of one run, made
+from a sampled :class:`~toggledyn.result.SimulationResult` (:func:`outcome_of_result`)
+or from a compiled kernel run (:func:`toggledyn.design.fast.outcome_of_run`).
 
 :func:`scale_closing_energy` is the closing-energy knob of the minimum-energy study.
 """
@@ -44,7 +45,8 @@ RESPONSES: dict[str, tuple[str, str]] = {
     "friction_loss_J": ("J", "total joint-friction loss"),
     "impact_loss_J": ("J", "total energy lost in impacts on hard stops"),
     "impacts": ("", "number of impacts on hard stops"),
-    "closure_residual_rel": ("", "residual of the energy books, relative"),
+    "closure_residual_rel": ("", "residual of the energy ledger at the end of the run, "
+                             "relative (toggledyn.energy.Ledger.residual_rel)"),
     "peak_reaction_N": ("N", "largest joint-reaction magnitude over the motion (all joints)"),
     "energy_margin_pct": ("%", "the paper's energy margin E7/E1 (needs closing-role springs); "
                           "NaN without"),
