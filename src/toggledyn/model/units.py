@@ -122,10 +122,19 @@ def shown(value: Any, limit: int = 60) -> str:
 
 @lru_cache(maxsize=1)
 def registry() -> Any:
-    """The package's pint unit registry (created on first use)."""
-    import pint
+    """The package's pint unit registry (created on first use).  pint keeps its parsed
+    definitions in the user's cache directory (``cache_folder=":auto:"``: about 0.06 s
+    to create instead of 0.2 s); where that directory cannot be written the registry is
+    built without a cache."""
+    import os
 
-    return pint.UnitRegistry()
+    import pint
+    from platformdirs import user_cache_dir  # a dependency of pint's
+
+    folder = user_cache_dir("pint")
+    parent = os.path.dirname(folder) or "."
+    writable = os.access(folder if os.path.isdir(folder) else parent, os.W_OK)
+    return pint.UnitRegistry(cache_folder=":auto:" if writable else None)
 
 
 def parse_quantity(value: str, expected: str, where: str) -> tuple[float, Any]:
