@@ -1101,6 +1101,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             ch[name] = np.zeros(m)
         return ch[name]
     alpha0 = np.zeros(m)
+    states: list[list[KinState]] = []  # each sample's kinematic state of every assembly
     mech = co.mech
     contact_names = [c.element.name for c in co.contacts]
     for i in range(m):
@@ -1110,6 +1111,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         co.held = list(pc.held)
         yy = Y[:, i]
         ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off")
+        states.append([a.ks for a in ev.asm])
         T_total = 0.0
         for k, a in enumerate(ev.asm):
             d = co.dyn[k]
@@ -1198,7 +1200,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         chn = parse_output(mech, out)
         vals = np.empty(m)
         for i in range(m):
-            ks = d.path.state(float(Y[k, i]), clamp=True)
+            ks = states[i][k]
             fe = d.forces.evaluate(ks, 0.0) if chn.kind == "spring" else None
             vals[i] = evaluate(chn, d.system, ks, 0.0, fe)
         ch[out] = vals
