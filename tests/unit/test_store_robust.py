@@ -19,6 +19,7 @@ from typing import Any
 
 import pytest
 
+import toggledyn.design.study as study_mod
 from toggledyn.design.store import Row, StoreError, StudyStore
 from toggledyn.design.study import load_study, run_study, study_from_dict
 from toggledyn.fileio import atomic_write
@@ -138,6 +139,7 @@ def test_disk_full_mid_study_keeps_the_finished_designs(tmp_path: Path,
         real(self, rows)
 
     monkeypatch.setattr(StudyStore, "put_many", flaky)
+    monkeypatch.setattr(study_mod, "COMMIT_INTERVAL_S", 0.0)  # a commit per design
     with pytest.raises(StoreError, match="disk is full"):
         run_study(study, evaluator=analytic, workers=1, store=path)
     monkeypatch.setattr(StudyStore, "put_many", real)

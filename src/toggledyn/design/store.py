@@ -1,7 +1,8 @@
 """The study file: an SQLite database into which a study's designs stream.
 
-One row per finished design, committed as it finishes (WAL journal, so a reader can
-look while the study runs and an interrupted study loses nothing that finished).
+One row per finished design, committed in batches while the study runs (every
+``COMMIT_INTERVAL_S`` of :mod:`toggledyn.design.study`, and when the run ends for any
+reason; WAL journal, so a reader can look while the study runs).
 Rerunning the same study opens the same file and takes every finished design from it.
 The file remembers the hash of the study definition it was made for; opening it for a
 different definition is an error unless ``restart`` discards its rows.

@@ -307,6 +307,10 @@ def _keys(table: Any, allowed: set[str], where: str, required: Sequence[str] = (
         raise StudyError(f"missing required key(s) {', '.join(missing)}", where)
 
 
+#: how often (s) a running study commits the designs that finished to its study file
+#: (a rerun after an interruption recomputes at most this much work)
+COMMIT_INTERVAL_S = 0.5
+
 #: the largest whole number a study setting takes (samples, iterations, seeds)
 _MOST = 10**8
 
@@ -1070,20 +1074,31 @@ class _Session:
         if self.limit is not None and len(todo) > self.limit - self.evaluated:
             todo = todo[:max(0, self.limit - self.evaluated)]
             hit_limit = True
-        for outcomes in self.runner.map([(k, d) for k, (_, d) in todo]):
-            rows = []
-            for o in outcomes:
-                idx, d = pending[o.key]
-                rec = Record(self._index(idx), o.key, d, o.responses, o.status, o.error,
-                             o.elapsed_s, engine=o.engine)
-                rows.append(Row(o.key, rec.index, d, o.responses, o.status, o.error,
-                                o.elapsed_s, engine=o.engine))
-                self._remember(rec)
-                self.evaluated += 1
-            if self.store is not None:
-                self.store.put_many(rows)
-            if self._bar is not None:
-                self._bar.update(len(outcomes))
+        rows: list[Row] = []  # finished, not yet committed
+        flushed = time.monotonic()
+        try:
+            for outcomes in self.runner.map([(k, d) for k, (_, d) in todo]):
+                for o in outcomes:
+                    idx, d = pending[o.key]
+                    rec = Record(self._index(idx), o.key, d, o.responses, o.status, o.error,
+                                 o.elapsed_s, engine=o.engine)
+                    rows.append(Row(o.key, rec.index, d, o.responses, o.status, o.error,
+                                    o.elapsed_s, engine=o.engine))
+                    self._remember(rec)
+                    self.evaluated += 1
+                # one transaction per COMMIT_INTERVAL_S of work, not per design (a commit
+                # costs about as much as a fast design); what finished is committed
+                # below whatever ends the loop
+                if self.store is not None and time.monotonic() - flushed >= COMMIT_INTERVAL_S:
+                    batch, rows = rows, []  # a batch that fails to commit is not retried
+                    self.store.put_many(batch)
+                    flushed = time.monotonic()
+                if self._bar is not None:
+                    self._bar.update(len(outcomes))
+        finally:
+            if self.store is not None and rows:
+                batch, rows = rows, []
+                self.store.put_many(batch)
         if hit_limit:
             raise _LimitReachedError
         return [self.memo[k] for k, _, _ in keyed]
