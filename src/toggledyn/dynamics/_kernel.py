@@ -77,6 +77,15 @@ MAX_EV = 512
 #: caller for the whole call, so nothing can be freed under them.
 _REFCOUNT = False
 
+#: The thin wrappers of :func:`forces` (``moment_nofric``, ``stick_check``, ``refresh``,
+#: ``_track_loads``) are inlined into their callers (``inline="always"``).  numba gives
+#: every compiled function a library of its own, into which the machine code of every
+#: function it calls is linked, optimized and generated again; as separate functions these
+#: four added four more copies of ``forces`` to compile, about a fifth of the first
+#: compile (cold start 70.0 → 55.9 s and 66.6 → 59.0 s of CPU, loaded machine; the
+#: trajectories are bit-identical).  Inlining the larger ``_dp_step`` and ``cond_all``
+#: too made it slower (81 s): their bodies then are compiled once per call site.
+
 
 def needs_compile() -> bool:
     """Whether the integrator's machine code is neither loaded in this process nor in
@@ -449,7 +458,7 @@ Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "
 # ``rt``, ``jc``, ``jv``: per joint, scratch of the friction loop of :func:`forces`
 
 
-@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
 def moment_nofric(m, p, w, y, k):
     """Generalized moment of assembly k at y without friction (N·m or N)."""
     forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
@@ -472,7 +481,7 @@ def _joint_load(m, lam, j_par, j, off):
     return load
 
 
-@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
 def stick_check(m, p, w, y, k):
     """(sticks, |M|, static capacity) of assembly k at rest at y."""
     MI = m.MI
@@ -523,7 +532,7 @@ def stick_check(m, p, w, y, k):
     return abs(M) <= cap, abs(M), cap
 
 
-@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
 def refresh(m, p, w, y):
     """Bring the tables (w.vals) and the frictionless moments (w.Mg) up to state y."""
     forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
@@ -662,7 +671,7 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     return math.sqrt(err / ny), st
 
 
-@njit(cache=True, error_model="numpy", boundscheck=False)
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def _track_loads(m, p, w, y, friction, track):
     """The load of every joint at y (|R| of a revolute joint; the larger of the normal
     force and the edge load 2|M|/length of a prismatic one, N) into the maxima
