@@ -39,6 +39,11 @@ class LockupError(AssemblyError):
     """The constraint Jacobian is singular: the input coordinate cannot move further."""
 
 
+class BranchChangeError(AssemblyError):
+    """Past a change point the motion could only go on along another assembly branch:
+    the velocities would have to jump (an impulse) at the joint named in ``joint``."""
+
+
 class SimulationError(ToggledynError, RuntimeError):
     """The integration failed (non-finite state, non-positive generalized inertia, ...)."""
 

@@ -125,6 +125,7 @@ class _Phase:
     F: np.ndarray | None = None  # lagged friction magnitudes per RK4 sample
     e_impact: float = 0.0  # impact losses before this phase, J
     path: Any = None  # the chart (Path) the phase was integrated in (None: the own one)
+    knots: np.ndarray | None = None  # adaptive: the accepted step times
 
 
 @dataclass
@@ -473,6 +474,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         try:
             phases, events, status, msg = _run(model, integrator, th0, om0, tf, stops,
                                                max_phases)
+            events = sorted(events + _change_point_events(dyn, phases), key=lambda e: e.t)
             break
         except LockupError:
             if attempt == 3:
@@ -695,6 +697,53 @@ def _switch(dyn: Dynamics, joint: str, ks: KinState, t: float, y: np.ndarray,
     return u, factor * float(y[1])
 
 
+def _change_point_events(dyn: Dynamics, phases: list[_Phase]) -> list[Event]:
+    """An event ``change_point`` wherever the motion crossed a change point of the
+    chart it was integrated in (:class:`~toggledyn.kinematics.path.ChangePoint`): the
+    time, the operation's own coordinate and rate there, the joints in line."""
+    out: list[Event] = []
+    for ph in phases:
+        path = ph.path or dyn.path.root
+        if not path.change_points or not ph.t1 > ph.t0:
+            continue
+        if ph.dense is not None:
+            ts = ph.knots if ph.knots is not None else np.linspace(ph.t0, ph.t1, 257)
+            ys = ph.dense(ts)
+
+            def at(tt: float, f: Callable = ph.dense) -> np.ndarray:
+                return f(np.array([tt]))[:, 0]
+        else:
+            assert ph.ts is not None
+            assert ph.ys is not None
+            ts, ys = ph.ts, ph.ys
+
+            def at(tt: float, ts: np.ndarray = ts, ys: np.ndarray = ys) -> np.ndarray:
+                k = min(max(int(np.searchsorted(ts, tt)) - 1, 0), len(ts) - 2)
+                t0, t1 = ts[k], ts[k + 1]
+                return np.array([_hermite(t0, t1, ys[0, k], ys[0, k + 1], ys[1, k],
+                                          ys[1, k + 1], tt),
+                                 ys[1, k] + (tt - t0) / (t1 - t0) * (ys[1, k + 1] - ys[1, k])])
+        for cp in path.change_points:
+            g = ys[0] - cp.theta
+            for k in np.flatnonzero(g[:-1] * g[1:] < 0):
+                tc = float(brentq(lambda tt, c=cp: float(at(tt)[0]) - c.theta,
+                                  float(ts[k]), float(ts[k + 1]), xtol=1e-15))
+                w = float(at(tc)[1])
+                th, a, _ = path.user_coordinate(path.state(cp.theta))
+                unit = (f"{math.degrees(cp.theta):.9g} deg" if path.sys.drive_kind == "revolute"
+                        else f"{cp.theta * 1e3:.9g} mm")
+                joints = ", ".join(cp.joints)
+                out.append(Event(
+                    "change_point", f"change point ({joints})", tc, th, a * w,
+                    f"two assembly branches meet at joint {path.coordinate} = {unit}: the "
+                    f"constraint Jacobian loses rank (joints {joints} in line; their reactions "
+                    "carry an indeterminate self-stress there); the motion continues on the "
+                    "branch that keeps the velocities continuous (no impulse)",
+                    {"coordinate": path.coordinate, "chart_coordinate": cp.theta,
+                     "joints": list(cp.joints), "tangent_mismatch": cp.jump}))  # type: ignore[dict-item]
+    return out
+
+
 def _own_event(dyn: Dynamics, e: Event) -> Event:
     """An event of the chart in use, its θ and θ' in the operation's own coordinate."""
     if dyn.path.is_own:
@@ -732,6 +781,7 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
         raise ModelError(f"unknown adaptive method {opt.method!r}; use DOP853, RK45 or Radau")
     allc = conds + kinks
     pieces: list[tuple[float, float, Callable]] = []
+    knots: list[np.ndarray] = []
     events: list[Event] = []
     just_fired: dict[int, float] = {}
     t_start, y = t0, y0.copy()
@@ -759,6 +809,7 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
             raise guard.confirm(float(sol.t[-1]), sol.y[:, -1], sol.message)
         t1 = float(sol.t[-1])
         pieces.append((t_start, t1, sol.sol))
+        knots.append(sol.t)
         stopper: tuple[int, float, np.ndarray] | None = None
         for i, (c, te, ye) in enumerate(zip(allc, sol.t_events or [], sol.y_events or [],
                                             strict=False)):
@@ -812,7 +863,8 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
                 out[:, sel] = f(ts[sel])
         return out
 
-    return _Phase(t0, end.t, model.direction, dense=dense), events, end
+    return (_Phase(t0, end.t, model.direction, dense=dense,
+                   knots=np.unique(np.concatenate(knots)) if knots else None), events, end)
 
 
 def _hermite(t0: float, t1: float, y0: float, y1: float, d0: float, d1: float,
@@ -1107,6 +1159,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         settings["rejected_trial_stages"] = model.guard.rejected_trials
     switched = any(p is not dyn.path.root for p in paths)
     settings["coordinate_switches"] = sum(1 for e in events if e.kind == "switch")
+    settings["change_points"] = sum(1 for e in events if e.kind == "change_point")
     if switched:
         ch["chart_coordinate"] = np.array(ys[0])  # the coordinate integrated, per sample
         alpha = own_a * alpha + own_b * ys[1] * ys[1]

@@ -19,12 +19,25 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from toggledyn.errors import AssemblyError, LockupError, ModelError
+from toggledyn.errors import AssemblyError, BranchChangeError, LockupError, ModelError
 from toggledyn.kinematics.system import KinState, System
 
 #: loop-closure tolerance relative to the mechanism's size: default, and the range
 #: :meth:`Path.set_tolerance` keeps it in (the lower end is about 45 machine epsilons)
 CLOSURE_REL_DEFAULT, CLOSURE_REL_MIN, CLOSURE_REL_MAX = 1e-13, 1e-14, 1e-12
+
+#: half-width of the window about a change point, in anchor steps (0.6° for a revolute
+#: coordinate): states inside it come from the branch's quintic Hermite interpolant
+#: between the two exact states at its edges, where the position solve is still well
+#: conditioned (its error grows as 1/distance³ in h' towards the change point)
+CHANGE_HALF_WIDTH = 0.3
+#: largest relative difference between the velocity coefficients found past a change
+#: point and those continued from before it for the branch to count as the same
+#: (velocity-continuous) one; the other branch differs by order one
+CHANGE_TANGENT_TOL = 0.05
+#: rank-loss ratio of Φ_q (:meth:`Path._rank_drop`) below which a step is checked for
+#: a change point ahead (about 0.5 rad from the change point of a parallelogram)
+CHANGE_RANK_NEAR = 0.05
 
 
 @dataclass(frozen=True)
@@ -35,6 +48,25 @@ class Lockup:
     direction: int
     reason: str
     state: KinState | None = None  # the last assembled configuration before the lock-up
+
+
+@dataclass(frozen=True)
+class ChangePoint:
+    """A change point (bifurcation) on the branch: two assembly branches meet at
+    coordinate ``theta`` (rad or m) and the constraint Jacobian Φ_q loses rank there.
+
+    The path continues on the branch whose velocity coefficients are continuous
+    (no impulse); ``lo`` and ``hi`` are its exact states at the edges of the window
+    ``[theta − w, theta + w]`` inside which states are interpolated; ``joints`` the
+    joints whose constraints become dependent (the self-stress: their reactions are
+    indeterminate at the change point); ``jump`` the relative difference between the
+    coefficients found past the change point and those continued from before it."""
+
+    theta: float
+    lo: KinState
+    hi: KinState
+    joints: tuple[str, ...]
+    jump: float
 
 
 @dataclass(frozen=True)
@@ -82,6 +114,10 @@ class Path:
             step = math.radians(2.0) if system.drive_kind == "revolute" else 0.01 * self.scale
         self.step = float(step)
         self.limits: dict[int, Lockup] = {}
+        #: change points met on this branch, in the order found (see :class:`ChangePoint`)
+        self.change_points: list[ChangePoint] = []
+        self._hw = np.ones(system.nq)  # weights of h for comparisons: positions / size
+        self._hw[0::3] = self._hw[1::3] = 1.0 / self.scale
         self._check_mobility(guess)
         q0 = self._assemble(theta0, guess)
         a0 = self._complete(theta0, q0)
@@ -285,6 +321,29 @@ class Path:
             keys.append(direction * new.theta)
 
     def _try_step(self, a: KinState, dtheta: float) -> KinState | None:
+        """The branch's state at ``a.theta + dtheta`` continued from anchor ``a``, or None
+        when the step fails (too long, or no assembly there).  A step across a change
+        point returns the state at the far edge of its window instead (found or made
+        here: :meth:`_cross`)."""
+        theta = a.theta + dtheta
+        cp = self._window_ahead(a.theta, theta)
+        if cp is not None:
+            return cp.hi if dtheta > 0 else cp.lo
+        ks = self._corrected(a, dtheta)
+        if ks is None or math.copysign(1.0, ks.detJ) != math.copysign(1.0, a.detJ):
+            # the determinant changes sign between: a change point (Φ_q loses rank, the
+            # coefficients stay finite), or a jump to another branch near a fold
+            return self._cross(a, dtheta, ks)
+        if self._rank_drop(a) < CHANGE_RANK_NEAR and self._hnorm(
+                ks.h - a.h - a.hp * dtheta) > CHANGE_TANGENT_TOL * self._hnorm(a.h):
+            # near a change point the corrector may land on the other branch past it
+            # (there the determinant has the sign of this one): h must be continued
+            return self._cross(a, dtheta, None)
+        return ks
+
+    def _corrected(self, a: KinState, dtheta: float) -> KinState | None:
+        """Newton's corrector from the Taylor predictor off ``a`` (None: no convergence,
+        a singular Jacobian, or a corrector that left the predictor)."""
         theta = a.theta + dtheta
         pred = a.q + a.h * dtheta + 0.5 * a.hp * dtheta**2
         q, ok, _, pre = self._newton(pred, theta, 12, False)
@@ -294,14 +353,184 @@ class Path:
             ks = self._complete(theta, q, pre)
         except LockupError:
             return None
-        if math.copysign(1.0, ks.detJ) != math.copysign(1.0, a.detJ):
-            return None
         # the corrector must stay near the predictor (no branch jump)
         err = np.abs(q - pred)
         if np.max(err[2::3], initial=0.0) > 0.05 or np.max(
                 np.concatenate([err[0::3], err[1::3]]), initial=0.0) > 0.05 * self.scale:
             return None
         return ks
+
+    # ------------------------------------------------------------ change points
+    def _hnorm(self, h: np.ndarray) -> float:
+        """Size of a coefficient vector, positions divided by the mechanism's size."""
+        return float(np.max(np.abs(h * self._hw)))
+
+    def _rank_drop(self, ks: KinState) -> float:
+        """Smallest over largest singular value of the constraint Jacobian Φ_q at ``ks``
+        (angle columns × the mechanism's size): 0 where the constraints become
+        dependent (a change point), of order one elsewhere, also at a limit position."""
+        s = self.sys
+        if not s.n_constraints:
+            return 1.0
+        J = s.jacobian(ks.q, ks.P, ks.rel)[:-1] / self._hw
+        sv = np.linalg.svd(J, compute_uv=False)
+        return float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
+
+    def _window_ahead(self, t0: float, t1: float) -> ChangePoint | None:
+        """A known change point strictly between ``t0`` (not inside its window) and
+        ``t1``: the step from t0 to t1 crosses it."""
+        for cp in self.change_points:
+            if t1 > t0 and t0 <= cp.lo.theta and t1 > cp.theta:
+                return cp
+            if t1 < t0 and t0 >= cp.hi.theta and t1 < cp.theta:
+                return cp
+        return None
+
+    def _window(self, theta: float) -> ChangePoint | None:
+        for cp in self.change_points:
+            if cp.lo.theta < theta < cp.hi.theta:
+                return cp
+        return None
+
+    def _cross(self, a: KinState, dtheta: float, found: KinState | None) -> KinState | None:
+        """Continue from anchor ``a`` through a change point between ``a.theta`` and
+        ``a.theta + dtheta``, if there is one; returns the state at the far edge of its
+        window (and records the :class:`ChangePoint`), or None when there is none (the
+        step was only too long, or a limit position lies ahead).
+
+        Near a change point the determinant of the driven Jacobian is linear in θ while
+        h stays finite (at a limit position instead h grows without bound and Φ_q keeps
+        its rank): the change point θc is found by secants of det J on the near side;
+        the state at θc + w is solved from the Taylor predictor off the state at θc − w,
+        and it must continue the velocity coefficients (the branch needing no impulse).
+        Raises :class:`~toggledyn.errors.BranchChangeError` when the only assembly past
+        it is the other branch."""
+        direction = 1.0 if dtheta > 0 else -1.0
+        if found is None and abs(dtheta) > self.step:
+            return None
+        r_a = self._rank_drop(a)
+        if r_a > 4.0 * CHANGE_RANK_NEAR:  # Φ_q far from losing rank: no change point near
+            return None
+        w = CHANGE_HALF_WIDTH * self.step
+        # a second state on the near side, behind a
+        back = self._corrected(a, -direction * min(w, 0.5 * abs(dtheta)))
+        if back is None or math.copysign(1.0, back.detJ) != math.copysign(1.0, a.detJ):
+            return None
+        cur, prev = a, back
+        tc = math.nan
+        for _ in range(12):
+            slope = (cur.detJ - prev.detJ) / (cur.theta - prev.theta)
+            if slope == 0.0:
+                return None
+            tc = cur.theta - cur.detJ / slope
+            ahead = direction * (tc - cur.theta)
+            if not 0.0 < ahead <= 1.5 * abs(dtheta) + w:
+                return None
+            if ahead <= w:
+                break
+            nxt = self._corrected(cur, direction * 0.7 * ahead)
+            if nxt is None or math.copysign(1.0, nxt.detJ) != math.copysign(1.0, cur.detJ):
+                return None
+            if self._hnorm(nxt.h) > 4.0 * self._hnorm(a.h):
+                return None  # h grows: a limit position, not a change point
+            cur, prev = nxt, cur
+        else:
+            return None
+        near = self._corrected(cur, tc - direction * w - cur.theta)
+        if near is None or math.copysign(1.0, near.detJ) != math.copysign(1.0, a.detJ):
+            return None
+        if self._rank_drop(near) > 0.5 * r_a and abs(near.theta - a.theta) > w:
+            return None  # Φ_q does not lose rank towards θc
+        far = self._corrected(near, 2.0 * direction * w)
+        h_pred = near.h + near.hp * (2.0 * direction * w)
+        scale = max(self._hnorm(near.h), 1e-300)
+        jump = math.inf if far is None else self._hnorm(far.h - h_pred) / scale
+        if far is None or math.copysign(1.0, far.detJ) == math.copysign(1.0, near.detJ) \
+                or jump > CHANGE_TANGENT_TOL:
+            # once more from closer in (the predictor's error falls as w², the distance
+            # between the branches only as w)
+            near2 = self._corrected(near, direction * 0.75 * w)
+            far2 = (self._corrected(near2, direction * 0.5 * w) if near2 is not None
+                    else None)
+            if near2 is not None and far2 is not None:
+                j2 = self._hnorm(far2.h - near2.h - near2.hp * (0.5 * direction * w)) / max(
+                    self._hnorm(near2.h), 1e-300)
+                if (math.copysign(1.0, far2.detJ) != math.copysign(1.0, near2.detJ)
+                        and j2 <= CHANGE_TANGENT_TOL):
+                    near, far, jump = near2, far2, j2
+            if far is None or math.copysign(1.0, far.detJ) == math.copysign(1.0, near.detJ) \
+                    or jump > CHANGE_TANGENT_TOL:
+                if far is None:
+                    return None
+                raise self._branch_error(near, far, tc)
+        lo, hi = (near, far) if direction > 0 else (far, near)
+        theta_c = self._locate(lo, hi)
+        cp = ChangePoint(theta_c, lo, hi, self._stressed_joints(lo, hi, theta_c), jump)
+        self.change_points.append(cp)
+        self._memo.clear()
+        return far
+
+    def _branch_error(self, near: KinState, far: KinState, tc: float) -> BranchChangeError:
+        """The error for a change point past which only another branch assembles: the
+        joint whose relative rate would jump most."""
+        s = self.sys
+        pred = near.h + near.hp * (far.theta - near.theta)
+        _, w0 = s.ext_coeff(pred)
+        _, w1 = s.ext_coeff(far.h)
+        worst, jump = "", -1.0
+        for name, ia, ib in zip(s.rev_names, s.rev_a, s.rev_b, strict=True):
+            ba, bb = s._pt_body[int(ia)], s._pt_body[int(ib)]
+            d = abs(float((w1[bb] - w1[ba]) - (w0[bb] - w0[ba])))
+            if d > jump:
+                worst, jump = name, d
+        return BranchChangeError(
+            f"operation {s.op.name!r}: change point at θ = {tc:.9g} (joint "
+            f"{s.op.coordinate!r}): past it only the other assembly branch assembles, and "
+            f"moving onto it would make the rate of joint {worst!r} jump by {jump:.3g} per "
+            "unit rate of the coordinate (an impulse); the motion cannot continue without "
+            "one — change the geometry away from the change point (a + b = c + d) or stop "
+            "the run before it", theta=tc, joint=worst or None)
+
+    def _locate(self, lo: KinState, hi: KinState) -> float:
+        """The change point in the window [lo, hi]: where det J of the interpolated
+        branch changes sign (its states there are accurate, unlike solved ones)."""
+        s = self.sys
+
+        def det(th: float) -> float:
+            q = _hermite5(lo, hi, th)[0]
+            P, rel = s.points(q)
+            return float(np.linalg.det(s.jacobian(q, P, rel)))
+        return float(brentq(det, lo.theta, hi.theta, xtol=1e-15, rtol=4 * np.finfo(float).eps))
+
+    def _stressed_joints(self, lo: KinState, hi: KinState, theta: float) -> tuple[str, ...]:
+        """The joints in the left null vector of Φ_q at the change point (their
+        constraints become dependent: a self-stress)."""
+        s = self.sys
+        q = _hermite5(lo, hi, theta)[0]
+        P, rel = s.points(q)
+        J = s.jacobian(q, P, rel)[:-1] / self._hw
+        u = np.linalg.svd(J)[0][:, -1]
+        m = float(np.max(np.abs(u)))
+        return tuple(n for n, sl in s.joint_rows.items()
+                     if float(np.max(np.abs(u[sl]))) > 1e-3 * m)
+
+    def _window_state(self, cp: ChangePoint, theta: float) -> KinState:
+        """The state at ``theta`` inside the window of ``cp``: q, h = dq/dθ and
+        h' = d²q/dθ² of the quintic Hermite interpolant of the branch (consistent with
+        one another, so that I, C = ½ dI/dθ and M = −dV/dθ stay those of one
+        conservative motion)."""
+        s = self.sys
+        q, h, hp = _hermite5(cp.lo, cp.hi, theta)
+        P, rel = s.points(q)
+        J = s.jacobian(q, P, rel)
+        try:
+            Ji = np.linalg.inv(J)
+            ok = bool(np.all(np.isfinite(Ji)))
+        except np.linalg.LinAlgError:
+            ok = False
+        if not ok:
+            Ji = np.linalg.pinv(J)
+        return KinState(theta, q, h, hp, P, rel, float(np.linalg.det(J)), Ji)
 
     def _insert_anchor(self, ks: KinState) -> None:
         """Keep a solved state as an anchor (in θ order on its side)."""
@@ -362,6 +591,14 @@ class Path:
         d = theta - a.theta
         if d == 0.0:
             return a
+        if self.change_points:
+            cp = self._window(theta)
+            if cp is not None:
+                return self._window_state(cp, theta)
+            cp = self._window_ahead(a.theta, theta)
+            if cp is not None:  # the nearest anchor lies across a change point
+                a = cp.hi if theta > a.theta else cp.lo
+                d = theta - a.theta
         for direction, lim in self.limits.items():
             if direction * (theta - lim.theta) > 0:
                 raise LockupError(
@@ -389,8 +626,10 @@ class Path:
             d = min(d, abs(theta - cur.theta))
             nxt = self._try_step(cur, direction * d)
             if nxt is not None:
+                self._insert_anchor(nxt)
+                if nxt.theta != cur.theta + direction * d:
+                    return self._solve_state(theta)  # crossed a change point
                 cur = nxt
-                self._insert_anchor(cur)
                 d *= 2.0
                 continue
             d *= 0.5
@@ -562,7 +801,8 @@ class Path:
         from toggledyn.kinematics.batch import BatchKinematics
 
         thetas = np.asarray(thetas, float)
-        if len(thetas) < 4:
+        if len(thetas) < 4 or self.change_points:
+            # near change points (windows, anchors across them) one by one
             return [self.state(float(t)) for t in thetas]
         if not hasattr(self, "_batch"):
             self._batch = BatchKinematics(self.sys)
@@ -630,6 +870,26 @@ class Path:
                 kind = "maximum" if va > 0 else "minimum"
                 found.append(DeadCentre(name, t, value(self.state(t)), kind))
         return sorted(found, key=lambda d: d.theta)
+
+
+#: quintic Hermite basis on s ∈ [0, 1] (rows: value, slope, curvature at 0, then at 1;
+#: columns: coefficients of s⁰ … s⁵)
+_H5 = np.array([[1, 0, 0, -10, 15, -6], [0, 1, 0, -6, 8, -3], [0, 0, 0.5, -1.5, 1.5, -0.5],
+                [0, 0, 0, 10, -15, 6], [0, 0, 0, -4, 7, -3], [0, 0, 0, 0.5, -1, 0.5]], float)
+
+
+def _hermite5(lo: KinState, hi: KinState, theta: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, dq/dθ, d²q/dθ²) at ``theta`` of the quintic Hermite interpolant through the
+    states ``lo`` and ``hi`` (their q, h, h')."""
+    H = hi.theta - lo.theta
+    x = (theta - lo.theta) / H
+    p = x ** np.arange(6)
+    dp = np.array([0, 1, 2 * x, 3 * x**2, 4 * x**3, 5 * x**4])
+    ddp = np.array([0, 0, 2, 6 * x, 12 * x**2, 20 * x**3])
+    F = np.array([lo.q, H * lo.h, H * H * lo.hp, hi.q, H * hi.h, H * H * hi.hp])
+    c = _H5.T @ F  # (6 powers, nq)
+    return p @ c, (dp @ c) / H, (ddp @ c) / (H * H)
 
 
 def _rate_of(system: System, ks: KinState) -> float:
