@@ -55,45 +55,54 @@ class ChangePointFourBar:
     d: float
 
     @property
-    def parallelogram(self) -> bool:
-        return self.a == self.c and self.b == self.d
+    def kind(self) -> str:
+        if self.a == self.c and self.b == self.d:
+            return "parallelogram"
+        if self.a == self.d and self.b == self.c:
+            return "kite"
+        assert math.isclose(self.c - self.b, self.a - self.d), "not a change-point four-bar"
+        return "general"
 
-    def _half_g_sine(self, th: Any, e: Any) -> Any:
+    @property
+    def change_period(self) -> float:
+        """Crank angle between change points (they lie at its multiples), rad."""
+        return math.pi if self.kind == "parallelogram" else 2 * math.pi
+
+    def tips(self, th: Any) -> tuple[Any, Any]:
+        """Crank tip A and coupler tip B at crank angle θ on the velocity-continuous
+        branch (complex-safe, for the complex-step derivative)."""
         a, b, c, d = self.a, self.b, self.c, self.d
-        if self.parallelogram:
-            return a * d * np.sin(th) / np.sqrt(b * e * (e + d - a) * (e + d + a))
-        return np.sin(0.5 * th) * np.sqrt(a * d * (b + c - e) / ((e + d - a) * b * e))
-
-    def _psi_parts(self, th: Any) -> tuple[Any, Any, Any]:
-        A = self.a * np.array([np.cos(th), np.sin(th)])
-        D = np.array([self.d, 0.0]) - A
+        A = a * np.array([np.cos(th), np.sin(th)])
+        if self.kind == "kite":
+            # B on the bisector of the angle A O₂ O₄ (the kite's axis) at |AB| = b
+            r = a * np.cos(0.5 * th) + np.sqrt(b * b - (a * np.sin(0.5 * th)) ** 2)
+            return A, r * np.array([np.cos(0.5 * th), np.sin(0.5 * th)])
+        D = np.array([d, 0.0]) - A
         e = np.sqrt(D[0] * D[0] + D[1] * D[1])
-        return A, D, 2.0 * np.arcsin(self._half_g_sine(th, e))
+        if self.kind == "parallelogram":
+            z = a * d * np.sin(th) / np.sqrt(b * e * (e + d - a) * (e + d + a))
+        else:
+            z = np.sin(0.5 * th) * np.sqrt(a * d * (b + c - e) / ((e + d - a) * b * e))
+        cg, sg = 1.0 - 2.0 * z * z, 2.0 * z * np.sqrt(1.0 - z * z)  # cos g, sin g
+        return A, A + (b / e) * np.array([cg * D[0] - sg * D[1], sg * D[0] + cg * D[1]])
 
     def pose(self, th: float) -> tuple[np.ndarray, float, np.ndarray, float]:
         """Crank tip A, coupler angle ψ, coupler tip B and rocker angle φ at θ."""
-        A, D, g = self._psi_parts(th)
-        psi = math.atan2(D[1], D[0]) + float(g)
-        B = A + self.b * np.array([math.cos(psi), math.sin(psi)])
-        return A, psi, B, math.atan2(B[1], B[0] - self.d)
+        A, B = self.tips(th)
+        return (A, math.atan2(B[1] - A[1], B[0] - A[0]), B,
+                math.atan2(B[1], B[0] - self.d))
 
     def velocities(self, th: float) -> tuple[list[np.ndarray], list[float], np.ndarray]:
         """CG velocity coefficients (crank, coupler, rocker), their angular ones and the
         coupler midpoint's position."""
         hstep = 1e-30
-        A, D, _ = self._psi_parts(th)
-        A1 = self.a * np.array([-math.sin(th), math.cos(th)])
-        g1 = float(np.imag(self._psi_parts(complex(th, hstep))[2])) / hstep
-        e2 = float(D @ D)
-        _, psi, B, phi = self.pose(th)
-        # D' = −A'; d atan2(D)/dθ = (D_x D'_y − D_y D'_x) / e²
-        psi1 = (D[0] * -A1[1] - D[1] * -A1[0]) / e2 + g1
-        u1 = np.array([-math.sin(psi), math.cos(psi)])
-        B1 = A1 + self.b * psi1 * u1
+        A, B = self.tips(th)
+        A1, B1 = (np.imag(x) / hstep for x in self.tips(complex(th, hstep)))
         R = B - np.array([self.d, 0.0])
-        phi1 = (R[0] * B1[1] - R[1] * B1[0]) / (self.c * self.c)
-        G2 = A + 0.5 * self.b * np.array([math.cos(psi), math.sin(psi)])
-        return [0.5 * A1, A1 + 0.5 * self.b * psi1 * u1, 0.5 * B1], [1.0, psi1, phi1], G2
+        psi1 = ((B[0] - A[0]) * (B1[1] - A1[1]) - (B[1] - A[1]) * (B1[0] - A1[0])) / self.b**2
+        phi1 = (R[0] * B1[1] - R[1] * B1[0]) / self.c**2
+        return ([0.5 * A1, 0.5 * (A1 + B1), 0.5 * B1], [1.0, float(psi1), float(phi1)],
+                0.5 * (A + B))
 
     def inertia(self, th: float) -> float:
         """Generalized inertia I(θ), kg·m²."""
@@ -153,68 +162,95 @@ class Quadrature:
         assert left > 0, "the reference motion must turn the crank monotonically"
         return math.sqrt(2.0 * left / self.link.inertia(th))
 
-    def errors(self, t: np.ndarray, th: np.ndarray) -> np.ndarray:
-        """Angle errors θ'(θ)(t(θ) − t) of simulated samples (θ increasing)."""
+    def times(self, th: np.ndarray) -> np.ndarray:
+        """t(θ) (s) at increasing crank angles θ ≥ θ₀."""
         assert np.all(np.diff(th) > 0)
         f = lambda u: 1.0 / self.omega(u)  # noqa: E731
         out, t_ref, prev = [], 0.0, self.th0
-        for tk, thk in zip(t, th, strict=True):
+        for thk in th:
             # pieces between multiples of π: the change points are quadrature knots
             knots = [prev, *np.arange(math.floor(prev / math.pi) + 1, math.ceil(thk / math.pi))
                      * math.pi, thk]
             t_ref += sum(quad(f, x0, x1, epsabs=0.0, epsrel=2e-14, limit=200)[0]
                          for x0, x1 in itertools.pairwise(knots) if x1 > x0)
-            out.append(self.omega(thk) * (t_ref - tk))
+            out.append(t_ref)
             prev = thk
         return np.array(out)
+
+    def errors(self, t: np.ndarray, th: np.ndarray) -> np.ndarray:
+        """Angle errors θ'(θ)(t(θ) − t) of simulated samples (θ increasing)."""
+        return np.array([self.omega(x) for x in th]) * (self.times(th) - t)
 
 
 PARALLELOGRAM = ChangePointFourBar(a=0.01, b=0.03, c=0.01, d=0.03)
 GENERAL = ChangePointFourBar(a=0.01, b=0.035, c=0.015, d=0.03)
+KITE = ChangePointFourBar(a=0.015, b=0.03, c=0.03, d=0.015)
 
 
 def test_the_reference_is_the_closed_loop_and_regular_at_the_change_point() -> None:
-    """The reference's own checks: its B closes the loop (|O₄B| = c), its branch
-    formula passes the change point smoothly (the coupler angle's slope is continuous
-    there), and the parallelogram's coupler keeps its angle."""
-    for link in (PARALLELOGRAM, GENERAL):
+    """The reference's own checks: its B closes the loop (|AB| = b, |O₄B| = c), its
+    branch passes the change points smoothly (the coupler's angular coefficient is
+    continuous there), and the parallelogram's coupler keeps its angle."""
+    for link in (PARALLELOGRAM, GENERAL, KITE):
         for th in np.linspace(-1.0, 7.0, 37):
-            _, _, B, _ = link.pose(float(th))
+            A, _, B, _ = link.pose(float(th))
+            assert abs(math.hypot(*(B - A)) - link.b) < 1e-15
             assert abs(math.hypot(B[0] - link.d, B[1]) - link.c) < 1e-15
-        for tc in ((0.0, math.pi) if link.parallelogram else (0.0, 2 * math.pi)):
+        for tc in (0.0, link.change_period):
             w = [link.velocities(tc + s)[1][1] for s in (-1e-6, 1e-6)]
             assert abs(w[1] - w[0]) < 1e-4
     for th in np.linspace(-1.0, 7.0, 37):
         assert abs(math.remainder(PARALLELOGRAM.pose(float(th))[1], 2 * math.pi)) < 1e-14
 
 
-@pytest.mark.parametrize(("link", "th0_deg", "t_end", "n_cp"),
-                         [(PARALLELOGRAM, 30.0, 0.05, 4), (GENERAL, 150.0, 0.06, 2)],
-                         ids=["parallelogram", "general"])
+def _wrapped(x: np.ndarray | float) -> np.ndarray:
+    return np.abs(np.remainder(np.asarray(x) + math.pi, 2 * math.pi) - math.pi)
+
+
+@pytest.mark.parametrize(("link", "coordinate", "th0_deg", "t_end", "n_cp"), [
+    (PARALLELOGRAM, "O2", 30.0, 0.05, 4), (GENERAL, "O2", 150.0, 0.06, 2),
+    (KITE, "O2", 30.0, 0.035, 2), (GENERAL, "O4", 150.0, 0.06, 2),
+    (PARALLELOGRAM, "O4", 30.0, 0.03, 2)],
+    ids=["parallelogram", "general", "kite", "general-from-rocker", "parallelogram-from-rocker"])
 def test_driven_through_change_points_on_the_velocity_continuous_branch(
-        link: ChangePointFourBar, th0_deg: float, t_end: float, n_cp: int) -> None:
+        link: ChangePointFourBar, coordinate: str, th0_deg: float, t_end: float,
+        n_cp: int) -> None:
+    """Several crank turns through the change points: θ(t) is the reference's, the books
+    close, the branch is the velocity-continuous one (the coupler's angle is the
+    reference's, not the other branch's), and every crossing is an event at the
+    reference's time and change-point angle.  From the rocker (a rocker of the general
+    linkage: limit positions too) the engine also switches charts."""
     th0, w0 = math.radians(th0_deg), 300.0
-    mech = td.model_from_dict(link.model(th0_deg, w0, t_end))
+    om0 = w0 if coordinate == "O2" else link.velocities(th0)[1][2] * w0
+    mech = td.model_from_dict(link.model(th0_deg, om0, t_end, coordinate=coordinate))
     res = td.simulate(mech, rtol=1e-12, atol=1e-14, friction="off", stops=(),
                       t_out=np.linspace(0.0, t_end, 41))
     assert res.status == "t_end"
+    crank = res.channels["body.crank.angle"]
     ref = Quadrature(link, th0, w0)
-    # more than two crank turns: every change point crossed at least twice
-    assert res.theta[-1] - th0 > 4 * math.pi
-    err = ref.errors(res.t[1:], res.theta[1:])
+    err = ref.errors(res.t[1:], crank[1:])
     assert float(np.max(np.abs(err))) < 1e-8
     assert res.closure_residual_rel < 1e-9
-    # the branch: the coupler angle and the rocker angle are the reference's
-    psi = np.array([link.pose(float(x))[1] for x in res.theta])
-    np.testing.assert_allclose(res.channels["body.coupler.angle"], psi, rtol=0, atol=1e-9)
-    # an event per crossing, at the change point's crank angle (multiples of π / 2π)
+    # the branch: coupler and rocker angles are the reference's at the crank angle
+    poses = [link.pose(float(x)) for x in crank]
+    assert float(np.max(_wrapped(res.channels["body.coupler.angle"]
+                                 - [p[1] for p in poses]))) < 1e-9
+    rocker = np.array([p[3] for p in poses])
+    assert float(np.max(_wrapped(res.channels["body.rocker.angle"] - rocker))) < 1e-9
+    own = crank if coordinate == "O2" else rocker
+    assert float(np.max(_wrapped(res.theta - own))) < 1e-9
+    # an event per crossing, at the change point's time and coordinate
     cps = [e for e in res.events if e.kind == "change_point"]
-    period = math.pi if link.parallelogram else 2 * math.pi
-    expected = [k * period for k in range(math.ceil(th0 / period),
-                                          math.floor(res.theta[-1] / period) + 1)]
+    period = link.change_period
+    expected = np.array([k * period for k in range(math.ceil(th0 / period),
+                                                   math.floor(crank[-1] / period) + 1)])
     assert len(cps) == len(expected) >= n_cp
-    for e, tc in zip(cps, expected, strict=True):
-        assert abs(e.theta - tc) < 1e-9
+    t_ref = ref.times(expected)
+    for e, tc, te in zip(cps, expected, t_ref, strict=True):
+        p = link.pose(float(tc))
+        assert _wrapped(e.theta - (tc if coordinate == "O2" else p[3])) < 1e-9
+        assert abs(e.t - te) * ref.omega(float(tc)) < 1e-8
         assert set(e.data["joints"]) == {"O2", "A", "B", "O4"}
-        assert e.omega > 0
     assert res.settings["change_points"] == len(cps)
+    if coordinate == "O4" and link is GENERAL:
+        assert sum(e.kind == "switch" for e in res.events) >= 4
