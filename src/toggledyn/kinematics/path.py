@@ -35,9 +35,12 @@ CHANGE_HALF_WIDTH = 0.3
 #: point and those continued from before it for the branch to count as the same
 #: (velocity-continuous) one; the other branch differs by order one
 CHANGE_TANGENT_TOL = 0.05
-#: rank-loss ratio of Φ_q (:meth:`Path._rank_drop`) below which a step is checked for
-#: a change point ahead (about 0.5 rad from the change point of a parallelogram)
-CHANGE_RANK_NEAR = 0.05
+#: a step whose corrector changed the velocity coefficients more than that (or the sign
+#: of det J) is searched for a change point only when Φ_q's rank-loss ratio
+#: (:meth:`Path._rank_drop`) falls towards it: at the anchor below this fraction of its
+#: value half a step behind (a change point within the step gives at most 2/3; at a
+#: limit position of the coordinate it stays about the same)
+CHANGE_RANK_FALL = 0.8
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,8 @@ class Path:
         self.limits: dict[int, Lockup] = {}
         #: change points met on this branch, in the order found (see :class:`ChangePoint`)
         self.change_points: list[ChangePoint] = []
+        # (anchor θ, direction) → the longest step from it searched for a change point
+        self._no_change: dict[tuple[float, int], float] = {}
         self._hw = np.ones(system.nq)  # weights of h for comparisons: positions / size
         self._hw[0::3] = self._hw[1::3] = 1.0 / self.scale
         self._check_mobility(guess)
@@ -330,15 +335,18 @@ class Path:
         if cp is not None:
             return cp.hi if dtheta > 0 else cp.lo
         ks = self._corrected(a, dtheta)
-        if ks is None or math.copysign(1.0, ks.detJ) != math.copysign(1.0, a.detJ):
+        if ks is None:
+            return None  # too long a step (it is halved), or no assembly beyond a limit
+        if math.copysign(1.0, ks.detJ) != math.copysign(1.0, a.detJ):
             # the determinant changes sign between: a change point (Φ_q loses rank, the
             # coefficients stay finite), or a jump to another branch near a fold
             return self._cross(a, dtheta, ks)
-        if self._rank_drop(a) < CHANGE_RANK_NEAR and self._hnorm(
-                ks.h - a.h - a.hp * dtheta) > CHANGE_TANGENT_TOL * self._hnorm(a.h):
-            # near a change point the corrector may land on the other branch past it
-            # (there the determinant has the sign of this one): h must be continued
-            return self._cross(a, dtheta, None)
+        if self._hnorm(ks.h - a.h - a.hp * dtheta) > CHANGE_TANGENT_TOL * self._hnorm(a.h):
+            # past a change point the corrector may land on the other branch (where the
+            # determinant has this one's sign): h was not continued — unless this is only
+            # a long step near a limit position (h grows fast there)
+            crossed = self._cross(a, dtheta, None)
+            return ks if crossed is None else crossed
         return ks
 
     def _corrected(self, a: KinState, dtheta: float) -> KinState | None:
@@ -406,15 +414,24 @@ class Path:
         Raises :class:`~toggledyn.errors.BranchChangeError` when the only assembly past
         it is the other branch."""
         direction = 1.0 if dtheta > 0 else -1.0
-        if found is None and abs(dtheta) > self.step:
+        key = (a.theta, int(direction))
+        if abs(dtheta) <= self._no_change.get(key, 0.0):
+            return None  # looked for from this anchor as far before: none (a limit)
+        cp = self._cross_from(a, dtheta, direction)
+        if cp is None:
+            self._no_change[key] = abs(dtheta)
+        return cp
+
+    def _cross_from(self, a: KinState, dtheta: float, direction: float) -> KinState | None:
+        """:meth:`_cross` past its cache."""
+        w = CHANGE_HALF_WIDTH * self.step
+        # a second state on the near side, behind a: towards a change point within the
+        # step Φ_q's rank-loss ratio falls (linearly); towards a limit position it does not
+        back = self._corrected(a, -direction * 0.5 * min(abs(dtheta), self.step))
+        if back is None or math.copysign(1.0, back.detJ) != math.copysign(1.0, a.detJ):
             return None
         r_a = self._rank_drop(a)
-        if r_a > 4.0 * CHANGE_RANK_NEAR:  # Φ_q far from losing rank: no change point near
-            return None
-        w = CHANGE_HALF_WIDTH * self.step
-        # a second state on the near side, behind a
-        back = self._corrected(a, -direction * min(w, 0.5 * abs(dtheta)))
-        if back is None or math.copysign(1.0, back.detJ) != math.copysign(1.0, a.detJ):
+        if not r_a < CHANGE_RANK_FALL * self._rank_drop(back):
             return None
         cur, prev = a, back
         tc = math.nan
