@@ -9,21 +9,25 @@ report each crossing as an event ``change_point``.
 Reference (numpy/scipy only, nothing from toggledyn): Lagrange's equation in the crank
 angle θ, conservative, solved by quadrature of the energy integral
 t(θ) = ∫ dθ / θ'(θ), θ'(θ) = √(2 (E − V(θ)) / I(θ)).  The velocity-continuous branch
-is written in a closed form that is smooth through the change points: with
-D = O₄ − A, e = |D| and g the angle between AB and AO₄ (cos g from the law of cosines),
+is written in a closed form that is smooth through the change points:
 
-* general change point (c − b = a − d, one change point per crank turn, at θ ≡ 0):
-  sin(g/2) = sin(θ/2) √(a d (b + c − e) / ((e + d − a) b e));
-* parallelogram (a = c, b = d, two per turn, at θ ≡ 0 and π):
-  sin(g/2) = a d sin θ / √(b e (e + d − a)(e + d + a)),
+* parallelogram (a = c, b = d; change points at θ ≡ 0 and π) and rhombus (all four
+  equal; at θ ≡ 0 three branches meet): the coupler keeps its angle, B = A + (b, 0);
+* general change point (c − b = a − d; one change point per crank turn, at θ ≡ 0): with
+  D = O₄ − A, e = |D| and g the angle between AB and AO₄,
+  sin²(g/2) = (c − b + e)(c + b − e) / (4 b e), and c − b + e = e − (d − a) =
+  4 a d sin²(θ/2) / (e + d − a), so sin(g/2) = sin(θ/2) √(a d (b + c − e) /
+  ((e + d − a) b e)) — the sign of sin(θ/2) carries the branch through θ ≡ 0;
+  B = A + (b/e) R(g) D;
+* kite (a = d, b = c; at θ ≡ 0 the crank tip meets the rocker pivot): B lies on the
+  kite's axis at angle θ/2, |O₂B| = a cos(θ/2) + √(b² − a² sin²(θ/2)).
 
-both from sin²(g/2) = (c − b + e)(c + b − e) / (4 b e) with the factors that vanish at
-the change points written as squares of sines; then ψ = atan2(D) + g for the coupler,
-B = A + b e_ψ, and the velocity coefficients by the complex-step derivative (exact to
-rounding, no subtraction).  A simulated sample (t, θ) is judged by the angle error
-θ'(θ) · (t(θ) − t).  Expected: θ within 1e-8 rad, energy books closed to 1e-9, one
-change-point event per crossing at the crossing's crank angle, and no run longer than
-1 s (a benchmark figure, printed by ``benchmarks/change_points.py``).
+The velocity coefficients come from the complex-step derivative of B(θ) (exact to
+rounding).  A simulated sample (t, θ) is judged by the angle error θ'(θ) · (t(θ) − t).
+Expected: θ within 1e-8 rad, energy books closed to 1e-9, the coupler and rocker angles
+of the reference's branch, one change-point event per crossing at the reference's time
+and coordinate.  Wall times (no run longer than 1 s) are printed by
+``benchmarks/change_points.py``, not asserted here.
 """
 
 from __future__ import annotations
@@ -77,12 +81,11 @@ class ChangePointFourBar:
             # B on the bisector of the angle A O₂ O₄ (the kite's axis) at |AB| = b
             r = a * np.cos(0.5 * th) + np.sqrt(b * b - (a * np.sin(0.5 * th)) ** 2)
             return A, r * np.array([np.cos(0.5 * th), np.sin(0.5 * th)])
+        if self.kind == "parallelogram":  # the coupler keeps its angle
+            return A, A + np.array([b, 0.0])
         D = np.array([d, 0.0]) - A
         e = np.sqrt(D[0] * D[0] + D[1] * D[1])
-        if self.kind == "parallelogram":
-            z = a * d * np.sin(th) / np.sqrt(b * e * (e + d - a) * (e + d + a))
-        else:
-            z = np.sin(0.5 * th) * np.sqrt(a * d * (b + c - e) / ((e + d - a) * b * e))
+        z = np.sin(0.5 * th) * np.sqrt(a * d * (b + c - e) / ((e + d - a) * b * e))
         cg, sg = 1.0 - 2.0 * z * z, 2.0 * z * np.sqrt(1.0 - z * z)  # cos g, sin g
         return A, A + (b / e) * np.array([cg * D[0] - sg * D[1], sg * D[0] + cg * D[1]])
 
@@ -185,13 +188,14 @@ class Quadrature:
 PARALLELOGRAM = ChangePointFourBar(a=0.01, b=0.03, c=0.01, d=0.03)
 GENERAL = ChangePointFourBar(a=0.01, b=0.035, c=0.015, d=0.03)
 KITE = ChangePointFourBar(a=0.015, b=0.03, c=0.03, d=0.015)
+RHOMBUS = ChangePointFourBar(a=0.02, b=0.02, c=0.02, d=0.02)
 
 
 def test_the_reference_is_the_closed_loop_and_regular_at_the_change_point() -> None:
     """The reference's own checks: its B closes the loop (|AB| = b, |O₄B| = c), its
     branch passes the change points smoothly (the coupler's angular coefficient is
     continuous there), and the parallelogram's coupler keeps its angle."""
-    for link in (PARALLELOGRAM, GENERAL, KITE):
+    for link in (PARALLELOGRAM, GENERAL, KITE, RHOMBUS):
         for th in np.linspace(-1.0, 7.0, 37):
             A, _, B, _ = link.pose(float(th))
             assert abs(math.hypot(*(B - A)) - link.b) < 1e-15
@@ -210,8 +214,9 @@ def _wrapped(x: np.ndarray | float) -> np.ndarray:
 @pytest.mark.parametrize(("link", "coordinate", "th0_deg", "t_end", "n_cp"), [
     (PARALLELOGRAM, "O2", 30.0, 0.05, 4), (GENERAL, "O2", 150.0, 0.06, 2),
     (KITE, "O2", 30.0, 0.035, 2), (GENERAL, "O4", 150.0, 0.06, 2),
-    (PARALLELOGRAM, "O4", 30.0, 0.03, 2)],
-    ids=["parallelogram", "general", "kite", "general-from-rocker", "parallelogram-from-rocker"])
+    (PARALLELOGRAM, "O4", 30.0, 0.03, 2), (RHOMBUS, "O2", 30.0, 0.03, 3)],
+    ids=["parallelogram", "general", "kite", "general-from-rocker", "parallelogram-from-rocker",
+         "rhombus"])
 def test_driven_through_change_points_on_the_velocity_continuous_branch(
         link: ChangePointFourBar, coordinate: str, th0_deg: float, t_end: float,
         n_cp: int) -> None:
@@ -254,3 +259,20 @@ def test_driven_through_change_points_on_the_velocity_continuous_branch(
     assert res.settings["change_points"] == len(cps)
     if coordinate == "O4" and link is GENERAL:
         assert sum(e.kind == "switch" for e in res.events) >= 4
+
+
+def test_a_change_point_needing_an_impulse_is_an_error_naming_the_joint(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fault injection: the branch found past the change point is declared not to
+    continue the velocities (as if only the other branch assembled there) — the run
+    must end just short of it with an error naming the change point and a joint,
+    neither jumping to a branch nor creeping into the change point."""
+    from toggledyn.dynamics.guards import Limits
+    from toggledyn.kinematics.path import Path
+
+    monkeypatch.setattr(Path, "_continues", lambda self, near, far: (False, 1.0))
+    mech = td.model_from_dict(PARALLELOGRAM.model(150.0, 300.0, 0.01))
+    with pytest.raises(td.ToggledynError, match=r"change point at θ = 3\.14159.*joint '(O2|A|B|O4)'"
+                       ) as info:
+        td.simulate(mech, friction="off", stops=(), limits=Limits(max_wall_s=20.0))
+    assert "impulse" in str(info.value)

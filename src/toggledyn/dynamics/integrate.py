@@ -261,6 +261,21 @@ def _switch_conditions(dyn: Dynamics) -> list[_Condition]:
     return out
 
 
+def _blocked_condition(dyn: Dynamics) -> _Condition:
+    """A terminal event just short of a change point past which the chart in use has
+    only the other assembly branch (found while integrating, so read at every call):
+    +1 while there is none, else the distance left to it (less a margin: trial stages
+    beyond it fail, and the motion would creep into it)."""
+    path = dyn.path
+    margin = 1e-6 * path.step
+
+    def fn(theta: float, omega: float) -> float:
+        if not path._blocked:
+            return 1.0
+        return min(d * (tc - theta) - margin for d, (tc, _) in path._blocked.items())
+    return _Condition("change point needs an impulse", "blocked", fn, 0, True)
+
+
 def _thresholds(path: Path) -> tuple[float, float]:
     """(away, back): :data:`SWITCH_AWAY` and :data:`SWITCH_BACK` scaled by the best
     conditioning the operation's own coordinate reaches (a chart other than the own
@@ -591,7 +606,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             g = dyn.at(float(y[0]), 0.0)
             model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
         conds = _conditions(dyn, stops, model.fixed_step)
-        phase_conds = list(conds) + _switch_conditions(dyn)
+        phase_conds = list(conds) + _switch_conditions(dyn) + [_blocked_condition(dyn)]
         if model.friction != "off":
             d = model.direction
             phase_conds.append(_Condition("stall", "stall", lambda th, om: om, -int(d), True))
@@ -603,6 +618,9 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         ph.path = dyn.path
         phases.append(ph)
         events += [_own_event(dyn, e) for e in evs]
+        if end.kind == "blocked":
+            # the motion reached a change point past which only the other branch lies
+            raise next(iter(dyn.path._blocked.values()))[1]
         if end.kind == "switch":
             t, y = end.t, end.y.copy()
             ks_now = dyn.path.state(float(y[0]))

@@ -121,6 +121,8 @@ class Path:
         self.change_points: list[ChangePoint] = []
         # (anchor θ, direction) → the longest step from it searched for a change point
         self._no_change: dict[tuple[float, int], float] = {}
+        # direction → (θ, error) of a change point past which only the other branch lies
+        self._blocked: dict[int, tuple[float, BranchChangeError]] = {}
         self._hw = np.ones(system.nq)  # weights of h for comparisons: positions / size
         self._hw[0::3] = self._hw[1::3] = 1.0 / self.scale
         self._check_mobility(guess)
@@ -334,6 +336,12 @@ class Path:
         cp = self._window_ahead(a.theta, theta)
         if cp is not None:
             return cp.hi if dtheta > 0 else cp.lo
+        block = self._blocked.get(1 if dtheta > 0 else -1)
+        if block is not None:  # short of a change point onto the other branch only
+            if dtheta * (block[0] - a.theta) <= 0:
+                raise block[1]
+            if dtheta * (theta - block[0]) > 0:
+                theta, dtheta = block[0], block[0] - a.theta
         ks = self._corrected(a, dtheta)
         if ks is None:
             return None  # too long a step (it is halved), or no assembly beyond a limit
@@ -385,12 +393,10 @@ class Path:
         return float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
 
     def _window_ahead(self, t0: float, t1: float) -> ChangePoint | None:
-        """A known change point strictly between ``t0`` (not inside its window) and
-        ``t1``: the step from t0 to t1 crosses it."""
+        """A known change point strictly between ``t0`` and ``t1``: the step from t0 to
+        t1 crosses it."""
         for cp in self.change_points:
-            if t1 > t0 and t0 <= cp.lo.theta and t1 > cp.theta:
-                return cp
-            if t1 < t0 and t0 >= cp.hi.theta and t1 < cp.theta:
+            if min(t0, t1) < cp.theta < max(t0, t1):
                 return cp
         return None
 
@@ -459,33 +465,45 @@ class Path:
         if self._rank_drop(near) > 0.5 * r_a and abs(near.theta - a.theta) > w:
             return None  # Φ_q does not lose rank towards θc
         far = self._corrected(near, 2.0 * direction * w)
-        h_pred = near.h + near.hp * (2.0 * direction * w)
-        scale = max(self._hnorm(near.h), 1e-300)
-        jump = math.inf if far is None else self._hnorm(far.h - h_pred) / scale
-        if far is None or math.copysign(1.0, far.detJ) == math.copysign(1.0, near.detJ) \
-                or jump > CHANGE_TANGENT_TOL:
+        ok, jump = self._continues(near, far)
+        if not ok:
             # once more from closer in (the predictor's error falls as w², the distance
             # between the branches only as w)
             near2 = self._corrected(near, direction * 0.75 * w)
             far2 = (self._corrected(near2, direction * 0.5 * w) if near2 is not None
                     else None)
-            if near2 is not None and far2 is not None:
-                j2 = self._hnorm(far2.h - near2.h - near2.hp * (0.5 * direction * w)) / max(
-                    self._hnorm(near2.h), 1e-300)
-                if (math.copysign(1.0, far2.detJ) != math.copysign(1.0, near2.detJ)
-                        and j2 <= CHANGE_TANGENT_TOL):
-                    near, far, jump = near2, far2, j2
-            if far is None or math.copysign(1.0, far.detJ) == math.copysign(1.0, near.detJ) \
-                    or jump > CHANGE_TANGENT_TOL:
+            ok2, j2 = self._continues(near2, far2)
+            if ok2:
+                near, far, ok, jump = near2, far2, ok2, j2  # type: ignore[assignment]
+            if not ok:
                 if far is None:
                     return None
-                raise self._branch_error(near, far, tc)
+                err = self._branch_error(near, far, tc)
+                # the motion ends half a window short of it (trial stages beyond fail)
+                self._blocked[int(direction)] = (tc - direction * 0.5 * w, err)
+                raise err
+        assert far is not None
         lo, hi = (near, far) if direction > 0 else (far, near)
         theta_c = self._locate(lo, hi)
+        for old in self.change_points:  # met before (from an anchor inside its window)
+            if old.lo.theta < theta_c < old.hi.theta:
+                return old.hi if direction > 0 else old.lo
         cp = ChangePoint(theta_c, lo, hi, self._stressed_joints(lo, hi, theta_c), jump)
         self.change_points.append(cp)
         self._memo.clear()
         return far
+
+    def _continues(self, near: KinState | None, far: KinState | None) -> tuple[bool, float]:
+        """Whether ``far`` (past a change point) continues the branch of ``near`` (before
+        it): the determinant changed sign and the velocity coefficients are those
+        continued from ``near`` to first order (within :data:`CHANGE_TANGENT_TOL`,
+        relative); and that relative difference."""
+        if near is None or far is None:
+            return False, math.inf
+        pred = near.h + near.hp * (far.theta - near.theta)
+        jump = self._hnorm(far.h - pred) / max(self._hnorm(near.h), 1e-300)
+        flipped = math.copysign(1.0, far.detJ) != math.copysign(1.0, near.detJ)
+        return flipped and jump <= CHANGE_TANGENT_TOL, jump
 
     def _branch_error(self, near: KinState, far: KinState, tc: float) -> BranchChangeError:
         """The error for a change point past which only another branch assembles: the
@@ -500,9 +518,11 @@ class Path:
             d = abs(float((w1[bb] - w1[ba]) - (w0[bb] - w0[ba])))
             if d > jump:
                 worst, jump = name, d
+        at = (f"{s.op.coordinate} = {math.degrees(tc):.9g} deg" if s.drive_kind == "revolute"
+              else f"{s.op.coordinate} = {tc * 1e3:.9g} mm")
         return BranchChangeError(
-            f"operation {s.op.name!r}: change point at θ = {tc:.9g} (joint "
-            f"{s.op.coordinate!r}): past it only the other assembly branch assembles, and "
+            f"operation {s.op.name!r}: change point at θ = {tc:.9g} ({at}): past it only "
+            "the other assembly branch assembles, and "
             f"moving onto it would make the rate of joint {worst!r} jump by {jump:.3g} per "
             "unit rate of the coordinate (an impulse); the motion cannot continue without "
             "one — change the geometry away from the change point (a + b = c + d) or stop "
@@ -592,6 +612,9 @@ class Path:
         hit = memo.get(theta)
         if hit is not None:
             return hit
+        for direction, (tc, err) in self._blocked.items():
+            if direction * (theta - tc) > 0:
+                raise err  # past a change point onto the other branch only
         ks = self._solve_state(theta)
         if len(memo) >= 32:
             memo.pop(next(iter(memo)))
@@ -760,7 +783,10 @@ class Path:
             for direction in (1, -1):
                 cur, walked, d = a0, 0.0, big
                 while walked < span and d >= big / 1024:
-                    nxt = root._try_step(cur, direction * d)
+                    try:
+                        nxt = root._try_step(cur, direction * d)
+                    except BranchChangeError:
+                        break  # the branch ends at a change point for the motion
                     if nxt is None:  # near a limit position: shorter steps, a few times
                         d *= 0.5
                         continue
