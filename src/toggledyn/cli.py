@@ -195,6 +195,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary["limit_positions"] = [{"theta": lk.theta, "direction": lk.direction}
                                   for lk in limits]
     summary["coordinate_switches"] = sum(1 for e in res.events if e.kind == "switch")
+    summary["change_points"] = sum(1 for e in res.events if e.kind == "change_point")
     from toggledyn.energy import ledger
 
     book = ledger(res, mech)

@@ -17,8 +17,10 @@ class Event:
     """Something that happened during a simulation.
 
     ``kind``: ``"stop"`` (a stop condition), ``"lockup"``, ``"t_end"``, ``"mark"``
-    (a non-terminal condition crossed); ``name`` its label; ``t`` s; ``theta`` rad or
-    m; ``omega`` rad/s or m/s.
+    (a non-terminal condition crossed), ``"switch"`` (the independent coordinate
+    changed at a limit position), ``"change_point"`` (the motion crossed a change point
+    on the velocity-continuous branch), ``"impact"``, ``"stall"``…; ``name`` its label;
+    ``t`` s; ``theta`` rad or m; ``omega`` rad/s or m/s.
     """
 
     kind: str

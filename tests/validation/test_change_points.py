@@ -57,6 +57,11 @@ class ChangePointFourBar:
     b: float
     c: float
     d: float
+    masses: tuple[float, float, float] = MASSES  # kg
+    inertias: tuple[float, float, float] = INERTIAS  # kg·m², about the CGs
+    k: float = SPRING_K  # N/m
+    L0: float = SPRING_L0  # m
+    W: tuple[float, float] = SPRING_W  # the spring's ground point, m
 
     @property
     def kind(self) -> str:
@@ -111,24 +116,24 @@ class ChangePointFourBar:
         """Generalized inertia I(θ), kg·m²."""
         vs, ws, _ = self.velocities(th)
         return sum(m * float(v @ v) + J * w * w
-                   for v, w, m, J in zip(vs, ws, MASSES, INERTIAS, strict=True))
+                   for v, w, m, J in zip(vs, ws, self.masses, self.inertias, strict=True))
 
     def potential(self, th: float) -> float:
         """Spring energy V(θ), J."""
         G2 = self.velocities(th)[2]
-        L = math.hypot(G2[0] - SPRING_W[0], G2[1] - SPRING_W[1])
-        return 0.5 * SPRING_K * (L - SPRING_L0) ** 2
+        L = math.hypot(G2[0] - self.W[0], G2[1] - self.W[1])
+        return 0.5 * self.k * (L - self.L0) ** 2
 
     def model(self, theta0_deg: float, omega0: float, t_end: float,
               coordinate: str = "O2") -> dict[str, Any]:
         """The four-bar as a toggledyn model dict drawn at crank angle θ₀."""
         th = math.radians(theta0_deg)
         A, psi, _, phi = self.pose(th)
-        (m1, m2, m3), (J1, J2, J3) = MASSES, INERTIAS
+        (m1, m2, m3), (J1, J2, J3) = self.masses, self.inertias
         theta0 = {"O2": th, "O4": phi}[coordinate]
         return {
             "schema_version": 1, "name": "change-point-four-bar",
-            "ground": {"O2": [0.0, 0.0], "O4": [self.d, 0.0], "W": list(SPRING_W)},
+            "ground": {"O2": [0.0, 0.0], "O4": [self.d, 0.0], "W": list(self.W)},
             "bodies": {
                 "crank": {"mass": m1, "inertia": J1, "cg": [0.5 * self.a, 0.0],
                           "points": {"O": [0.0, 0.0], "A": [self.a, 0.0]},
@@ -145,8 +150,8 @@ class ChangePointFourBar:
                 "A": {"type": "revolute", "a": "crank.A", "b": "coupler.A"},
                 "B": {"type": "revolute", "a": "coupler.B", "b": "rocker.B"},
                 "O4": {"type": "revolute", "a": "ground.O4", "b": "rocker.O"}},
-            "springs": {"pull": {"a": "ground.W", "b": "coupler.M", "stiffness": SPRING_K,
-                                 "free_length": SPRING_L0}},
+            "springs": {"pull": {"a": "ground.W", "b": "coupler.M", "stiffness": self.k,
+                                 "free_length": self.L0}},
             "operations": [{"name": "run", "coordinate": coordinate, "theta0": theta0,
                             "omega0": omega0, "t_end": t_end}],
         }
