@@ -6,6 +6,11 @@ continuation: it keeps *anchors* (solved configurations, at most ``step`` apart)
 answers :meth:`Path.state` for any θ by a Taylor predictor from the nearest anchor and a
 Newton corrector.  The answer for a given θ therefore does not depend on the order in
 which θ values are asked for, and the branch cannot jump.
+
+Through a change point (two assembly branches meet, Φ_q loses rank:
+:class:`ChangePoint`) the path continues on the branch whose velocity coefficients are
+continuous, and answers states within a small window about it from an interpolant of
+that branch (:meth:`Path._cross`, :meth:`Path._window_state`).
 """
 
 from __future__ import annotations
@@ -121,6 +126,7 @@ class Path:
         self.change_points: list[ChangePoint] = []
         # (anchor θ, direction) → the longest step from it searched for a change point
         self._no_change: dict[tuple[float, int], float] = {}
+        self._ranks: dict[int, tuple[KinState, float]] = {}  # _rank_drop per state
         # direction → (θ, error) of a change point past which only the other branch lies
         self._blocked: dict[int, tuple[float, BranchChangeError]] = {}
         self._hw = np.ones(system.nq)  # weights of h for comparisons: positions / size
@@ -384,13 +390,21 @@ class Path:
     def _rank_drop(self, ks: KinState) -> float:
         """Smallest over largest singular value of the constraint Jacobian Φ_q at ``ks``
         (angle columns × the mechanism's size): 0 where the constraints become
-        dependent (a change point), of order one elsewhere, also at a limit position."""
+        dependent (a change point), of order one elsewhere, also at a limit position
+        (kept per state: anchors are asked again)."""
+        hit = self._ranks.get(id(ks))
+        if hit is not None and hit[0] is ks:
+            return hit[1]
         s = self.sys
         if not s.n_constraints:
             return 1.0
         J = s.jacobian(ks.q, ks.P, ks.rel)[:-1] / self._hw
         sv = np.linalg.svd(J, compute_uv=False)
-        return float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
+        r = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
+        if len(self._ranks) > 4096:
+            self._ranks.clear()
+        self._ranks[id(ks)] = (ks, r)
+        return r
 
     def _window_ahead(self, t0: float, t1: float) -> ChangePoint | None:
         """A known change point strictly between ``t0`` and ``t1``: the step from t0 to
@@ -431,9 +445,11 @@ class Path:
     def _cross_from(self, a: KinState, dtheta: float, direction: float) -> KinState | None:
         """:meth:`_cross` past its cache."""
         w = CHANGE_HALF_WIDTH * self.step
-        # a second state on the near side, behind a: towards a change point within the
-        # step Φ_q's rank-loss ratio falls (linearly); towards a limit position it does not
-        back = self._corrected(a, -direction * 0.5 * min(abs(dtheta), self.step))
+        # a second state on the near side, behind a (the anchor there, else solved): towards
+        # a change point within the step Φ_q's rank-loss ratio falls (linearly), towards a
+        # limit position it does not
+        back = self._behind(a, direction, abs(dtheta)) or self._corrected(
+            a, -direction * 0.5 * min(abs(dtheta), self.step))
         if back is None or math.copysign(1.0, back.detJ) != math.copysign(1.0, a.detJ):
             return None
         r_a = self._rank_drop(a)
@@ -492,6 +508,21 @@ class Path:
         self.change_points.append(cp)
         self._memo.clear()
         return far
+
+    def _behind(self, a: KinState, direction: float, span: float) -> KinState | None:
+        """The anchor nearest to ``a`` behind it (opposite to ``direction``), if one lies
+        between ``span``/4 and ``span`` away."""
+        best: KinState | None = None
+        for keys, side, sgn in ((self._up_t, self._up, 1.0), (self._down_t, self._down, -1.0)):
+            i = bisect.bisect_left(keys, sgn * a.theta)
+            for k in (i - 2, i - 1, i, i + 1, i + 2):
+                if 0 <= k < len(side):
+                    b = side[k]
+                    gap = direction * (a.theta - b.theta)
+                    if 0.25 * span <= gap <= span and (
+                            best is None or direction * (b.theta - best.theta) > 0):
+                        best = b
+        return best
 
     def _continues(self, near: KinState | None, far: KinState | None) -> tuple[bool, float]:
         """Whether ``far`` (past a change point) continues the branch of ``near`` (before
@@ -871,7 +902,7 @@ class Path:
         """All anchors between ``lo`` and ``hi`` (extending up to a lock-up), ordered by θ."""
         for direction, target in ((+1, hi), (-1, lo)):
             if direction * (target - self.theta0) > 0:
-                with contextlib.suppress(LockupError):
+                with contextlib.suppress(LockupError, BranchChangeError):
                     self._extend(direction, target)
         out = [a for a in reversed(self._down[1:]) if a.theta >= lo - 1e-15]
         out += [a for a in self._up if a.theta <= hi + 1e-15]
