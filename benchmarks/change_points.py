@@ -16,7 +16,7 @@ the crank angle travelled), coordinate switches, the largest crank-angle error a
 the reference over the output samples and the energy-book residual; then a summary
 (runs, failures, wrong event counts, the largest error, books and wall time)::
 
-    python benchmarks/change_points.py [--n 20] [--seed 3] [--rtol 1e-13] [--json]
+    python benchmarks/change_points.py [--n 20] [--seed 3] [--rtol 2e-13] [--json]
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=20, help="random linkages (each run twice)")
     ap.add_argument("--seed", type=int, default=3)
-    ap.add_argument("--rtol", type=float, default=1e-13)
+    ap.add_argument("--rtol", type=float, default=2e-13)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     T = _test_module()

@@ -233,7 +233,7 @@ def test_driven_through_change_points_on_the_velocity_continuous_branch(
     th0, w0 = math.radians(th0_deg), 300.0
     om0 = w0 if coordinate == "O2" else link.velocities(th0)[1][2] * w0
     mech = td.model_from_dict(link.model(th0_deg, om0, t_end, coordinate=coordinate))
-    res = td.simulate(mech, rtol=1e-13, atol=1e-15, friction="off", stops=(),
+    res = td.simulate(mech, rtol=2e-13, atol=2e-15, friction="off", stops=(),
                       t_out=np.linspace(0.0, t_end, 41))
     assert res.status == "t_end"
     crank = res.channels["body.crank.angle"]
