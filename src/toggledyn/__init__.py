@@ -17,6 +17,7 @@ from toggledyn.dynamics.generalized import Dynamics, Generalized
 from toggledyn.dynamics.integrate import RK4, Adaptive, simulate
 from toggledyn.errors import (
     AssemblyError,
+    BranchChangeError,
     LockupError,
     ModelError,
     SimulationError,
@@ -24,7 +25,7 @@ from toggledyn.errors import (
     UnitError,
 )
 from toggledyn.examples import example_names, example_path, resolve_model
-from toggledyn.kinematics.path import DeadCentre, Path
+from toggledyn.kinematics.path import ChangePoint, DeadCentre, Path
 from toggledyn.kinematics.system import KinState, System
 from toggledyn.model.elements import (
     Body,
@@ -54,7 +55,8 @@ def load_model(source: str) -> Mechanism:
 
 
 __all__ = [
-    "RK4", "Adaptive", "AssemblyError", "Body", "Damper", "DeadCentre", "Dynamics", "Event",
+    "RK4", "Adaptive", "AssemblyError", "Body", "BranchChangeError", "ChangePoint", "Damper",
+    "DeadCentre", "Dynamics", "Event",
     "Force", "Generalized", "KinState", "LockupError", "Mechanism", "ModelError", "Operation",
     "Path", "Prismatic", "Revolute", "RotaryDamper", "SimulationError", "SimulationResult",
     "Spring", "StopCondition", "System", "ToggledynError", "Torque", "TorsionSpring",

@@ -277,7 +277,10 @@ def test_a_change_point_needing_an_impulse_is_an_error_naming_the_joint(
 
     monkeypatch.setattr(Path, "_continues", lambda self, near, far: (False, 1.0))
     mech = td.model_from_dict(PARALLELOGRAM.model(150.0, 300.0, 0.01))
-    with pytest.raises(td.ToggledynError, match=r"change point at θ = 3\.14159.*joint '(O2|A|B|O4)'"
-                       ) as info:
+    with pytest.raises(td.BranchChangeError,
+                       match=r"change point at θ = 3\.14159.*joint '(O2|A|B|O4)'") as info:
         td.simulate(mech, friction="off", stops=(), limits=Limits(max_wall_s=20.0))
     assert "impulse" in str(info.value)
+    assert info.value.joint in {"O2", "A", "B", "O4"}
+    assert info.value.theta is not None
+    assert abs(info.value.theta - math.pi) < 1e-3
