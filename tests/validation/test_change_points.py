@@ -333,3 +333,21 @@ def test_isosceles_slider_crank_through_its_change_points() -> None:
     for e, tc in zip(cps, expected, strict=True):
         assert abs(e.theta - tc) < 1e-9
         assert "guide" in e.data["joints"]
+
+
+def test_joint_friction_locks_the_rigid_linkage_at_a_change_point() -> None:
+    """With Coulomb friction in the pins the reactions at a change point grow as
+    1/distance and the friction loss ∫ dθ/|θ − θc| diverges: the rigid model cannot
+    cross.  The run must end ``stalled`` just short of the change point (within its
+    0.6° window), with the books closed — not hang, not jump."""
+    d = PARALLELOGRAM.model(150.0, 300.0, 0.01)
+    for j in d["joints"].values():
+        j["mu"], j["pin_radius"] = 0.1, 0.001
+    res = td.simulate(td.model_from_dict(d), friction="coupled", stops=())
+    assert res.status == "stalled"
+    ev = [e for e in res.events if e.kind == "stalled"]
+    assert len(ev) == 1
+    assert 0.0 < math.pi - ev[0].theta < math.radians(1.0)
+    assert set(ev[0].data["joints"]) == {"O2", "A", "B", "O4"}
+    assert res.channels["energy.friction"][-1] > 0
+    assert res.closure_residual_rel < 1e-9

@@ -261,19 +261,34 @@ def _switch_conditions(dyn: Dynamics) -> list[_Condition]:
     return out
 
 
-def _blocked_condition(dyn: Dynamics) -> _Condition:
-    """A terminal event just short of a change point past which the chart in use has
-    only the other assembly branch (found while integrating, so read at every call):
-    +1 while there is none, else the distance left to it (less a margin: trial stages
-    beyond it fail, and the motion would creep into it)."""
+def _blocked_condition(dyn: Dynamics, model: _Model) -> _Condition:
+    """A terminal event just short of a change point the motion cannot cross (change
+    points are found while integrating, so this is read at every call; +1 while there
+    is none ahead):
+
+    * past which the chart in use has only the other assembly branch (less a margin:
+      trial stages beyond it fail, and the motion would creep into it);
+    * with joint friction, any change point ahead, at the edge of its window: there the
+      reactions grow as 1/distance (the links in line), so does the Coulomb friction,
+      and its loss diverges — the rigid model locks (label ``friction``)."""
     path = dyn.path
     margin = 1e-6 * path.step
+    friction = model.friction != "off" and any(
+        jf.mu > 0 or jf.mu_static > 0 for jf in model.kin.joints)
+    direction = model.direction
 
     def fn(theta: float, omega: float) -> float:
-        if not path._blocked:
-            return 1.0
-        return min(d * (tc - theta) - margin for d, (tc, _) in path._blocked.items())
-    return _Condition("change point needs an impulse", "blocked", fn, 0, True)
+        out = 1.0
+        for d, (tc, _) in path._blocked.items():
+            out = min(out, d * (tc - theta) - margin)
+        if friction:
+            for cp in path.change_points:
+                if direction * (cp.theta - theta) > 0:
+                    edge = cp.lo.theta if direction > 0 else cp.hi.theta
+                    out = min(out, direction * (edge - theta))
+        return out
+    return _Condition("change point friction" if friction else "change point needs an impulse",
+                      "blocked", fn, 0, True)
 
 
 def _thresholds(path: Path) -> tuple[float, float]:
@@ -606,7 +621,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             g = dyn.at(float(y[0]), 0.0)
             model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
         conds = _conditions(dyn, stops, model.fixed_step)
-        phase_conds = list(conds) + _switch_conditions(dyn) + [_blocked_condition(dyn)]
+        phase_conds = list(conds) + _switch_conditions(dyn) + [_blocked_condition(dyn, model)]
         if model.friction != "off":
             d = model.direction
             phase_conds.append(_Condition("stall", "stall", lambda th, om: om, -int(d), True))
@@ -618,9 +633,30 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         ph.path = dyn.path
         phases.append(ph)
         events += [_own_event(dyn, e) for e in evs]
-        if end.kind == "blocked":
+        if end.kind == "blocked" and dyn.path._blocked and any(
+                d * (tc - float(end.y[0])) <= 2e-6 * dyn.path.step
+                for d, (tc, _) in dyn.path._blocked.items()):
             # the motion reached a change point past which only the other branch lies
             raise next(iter(dyn.path._blocked.values()))[1]
+        if end.kind == "blocked":
+            # joint friction at a change point: the friction lock of the rigid model
+            t, y = end.t, end.y.copy()
+            cp = min(dyn.path.change_points, key=lambda c: abs(c.theta - float(y[0])))
+            th, om = own(dyn, float(y[0]), float(y[1]))
+            at = describe_coordinate([dyn.path.coordinate],
+                                     [dyn.path.sys.drive_kind == "revolute"], rates=False)(
+                np.array([cp.theta, 0.0]))
+            detail = (f"the motion reaches the change point at {at} (joints "
+                      f"{', '.join(cp.joints)} in line) with joint friction: the reactions "
+                      "there grow as 1/distance (a load across the links in line), so does "
+                      "the Coulomb friction, and its loss diverges — the rigid linkage locks; "
+                      "the run ends at the edge of the change point's window")
+            phases[-1].t1 = t
+            events.append(Event("stalled", "friction at change point", t, th, om, detail,
+                                {"chart_coordinate": cp.theta,
+                                 "joints": list(cp.joints)}))  # type: ignore[dict-item]
+            status, msg = "stalled", f"stalled at a change point at t = {t:.6g} s: {detail}"
+            break
         if end.kind == "switch":
             t, y = end.t, end.y.copy()
             ks_now = dyn.path.state(float(y[0]))
