@@ -125,6 +125,7 @@ class _Phase:
     F: np.ndarray | None = None  # lagged friction magnitudes per RK4 sample
     e_impact: float = 0.0  # impact losses before this phase, J
     path: Any = None  # the chart (Path) the phase was integrated in (None: the own one)
+    knots: np.ndarray | None = None  # adaptive: the accepted step times
 
 
 @dataclass
@@ -258,6 +259,36 @@ def _switch_conditions(dyn: Dynamics) -> list[_Condition]:
                               lambda th, om, p=path: p.conditioning(p.state(th))[1]
                               - back, 1, True))
     return out
+
+
+def _blocked_condition(dyn: Dynamics, model: _Model) -> _Condition:
+    """A terminal event just short of a change point the motion cannot cross (change
+    points are found while integrating, so this is read at every call; +1 while there
+    is none ahead):
+
+    * past which the chart in use has only the other assembly branch (less a margin:
+      trial stages beyond it fail, and the motion would creep into it);
+    * with joint friction, any change point ahead, at the edge of its window: there the
+      reactions grow as 1/distance (the links in line), so does the Coulomb friction,
+      and its loss diverges — the rigid model locks (label ``friction``)."""
+    path = dyn.path
+    margin = 1e-6 * path.step
+    friction = model.friction != "off" and any(
+        jf.mu > 0 or jf.mu_static > 0 for jf in model.kin.joints)
+    direction = model.direction
+
+    def fn(theta: float, omega: float) -> float:
+        out = 1.0
+        for d, (tc, _) in path._blocked.items():
+            out = min(out, d * (tc - theta) - margin)
+        if friction:
+            for cp in path.change_points:
+                if direction * (cp.theta - theta) > 0:
+                    edge = cp.lo.theta if direction > 0 else cp.hi.theta
+                    out = min(out, direction * (edge - theta))
+        return out
+    return _Condition("change point friction" if friction else "change point needs an impulse",
+                      "blocked", fn, 0, True)
 
 
 def _thresholds(path: Path) -> tuple[float, float]:
@@ -473,6 +504,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         try:
             phases, events, status, msg = _run(model, integrator, th0, om0, tf, stops,
                                                max_phases)
+            events = sorted(events + _change_point_events(dyn, phases), key=lambda e: e.t)
             break
         except LockupError:
             if attempt == 3:
@@ -589,7 +621,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
             g = dyn.at(float(y[0]), 0.0)
             model.direction = math.copysign(1.0, g.M) if g.M != 0 else 1.0
         conds = _conditions(dyn, stops, model.fixed_step)
-        phase_conds = list(conds) + _switch_conditions(dyn)
+        phase_conds = list(conds) + _switch_conditions(dyn) + [_blocked_condition(dyn, model)]
         if model.friction != "off":
             d = model.direction
             phase_conds.append(_Condition("stall", "stall", lambda th, om: om, -int(d), True))
@@ -601,6 +633,30 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         ph.path = dyn.path
         phases.append(ph)
         events += [_own_event(dyn, e) for e in evs]
+        if end.kind == "blocked" and dyn.path._blocked and any(
+                d * (tc - float(end.y[0])) <= 2e-6 * dyn.path.step
+                for d, (tc, _) in dyn.path._blocked.items()):
+            # the motion reached a change point past which only the other branch lies
+            raise next(iter(dyn.path._blocked.values()))[1]
+        if end.kind == "blocked":
+            # joint friction at a change point: the friction lock of the rigid model
+            t, y = end.t, end.y.copy()
+            cp = min(dyn.path.change_points, key=lambda c: abs(c.theta - float(y[0])))
+            th, om = own(dyn, float(y[0]), float(y[1]))
+            at = describe_coordinate([dyn.path.coordinate],
+                                     [dyn.path.sys.drive_kind == "revolute"], rates=False)(
+                np.array([cp.theta, 0.0]))
+            detail = (f"the motion reaches the change point at {at} (joints "
+                      f"{', '.join(cp.joints)} in line) with joint friction: the reactions "
+                      "there grow as 1/distance (a load across the links in line), so does "
+                      "the Coulomb friction, and its loss diverges — the rigid linkage locks; "
+                      "the run ends at the edge of the change point's window")
+            phases[-1].t1 = t
+            events.append(Event("stalled", "friction at change point", t, th, om, detail,
+                                {"chart_coordinate": cp.theta,
+                                 "joints": list(cp.joints)}))  # type: ignore[dict-item]
+            status, msg = "stalled", f"stalled at a change point at t = {t:.6g} s: {detail}"
+            break
         if end.kind == "switch":
             t, y = end.t, end.y.copy()
             ks_now = dyn.path.state(float(y[0]))
@@ -695,6 +751,53 @@ def _switch(dyn: Dynamics, joint: str, ks: KinState, t: float, y: np.ndarray,
     return u, factor * float(y[1])
 
 
+def _change_point_events(dyn: Dynamics, phases: list[_Phase]) -> list[Event]:
+    """An event ``change_point`` wherever the motion crossed a change point of the
+    chart it was integrated in (:class:`~toggledyn.kinematics.path.ChangePoint`): the
+    time, the operation's own coordinate and rate there, the joints in line."""
+    out: list[Event] = []
+    for ph in phases:
+        path = ph.path or dyn.path.root
+        if not path.change_points or not ph.t1 > ph.t0:
+            continue
+        if ph.dense is not None:
+            ts = ph.knots if ph.knots is not None else np.linspace(ph.t0, ph.t1, 257)
+            ys = ph.dense(ts)
+
+            def at(tt: float, f: Callable = ph.dense) -> np.ndarray:
+                return f(np.array([tt]))[:, 0]
+        else:
+            assert ph.ts is not None
+            assert ph.ys is not None
+            ts, ys = ph.ts, ph.ys
+
+            def at(tt: float, ts: np.ndarray = ts, ys: np.ndarray = ys) -> np.ndarray:
+                k = min(max(int(np.searchsorted(ts, tt)) - 1, 0), len(ts) - 2)
+                t0, t1 = ts[k], ts[k + 1]
+                return np.array([_hermite(t0, t1, ys[0, k], ys[0, k + 1], ys[1, k],
+                                          ys[1, k + 1], tt),
+                                 ys[1, k] + (tt - t0) / (t1 - t0) * (ys[1, k + 1] - ys[1, k])])
+        for cp in path.change_points:
+            g = ys[0] - cp.theta
+            for k in np.flatnonzero(g[:-1] * g[1:] < 0):
+                tc = float(brentq(lambda tt, c=cp: float(at(tt)[0]) - c.theta,
+                                  float(ts[k]), float(ts[k + 1]), xtol=1e-15))
+                w = float(at(tc)[1])
+                th, a, _ = path.user_coordinate(path.state(cp.theta))
+                unit = (f"{math.degrees(cp.theta):.9g} deg" if path.sys.drive_kind == "revolute"
+                        else f"{cp.theta * 1e3:.9g} mm")
+                joints = ", ".join(cp.joints)
+                out.append(Event(
+                    "change_point", f"change point ({joints})", tc, th, a * w,
+                    f"two assembly branches meet at joint {path.coordinate} = {unit}: the "
+                    f"constraint Jacobian loses rank (joints {joints} in line; their reactions "
+                    "carry an indeterminate self-stress there); the motion continues on the "
+                    "branch that keeps the velocities continuous (no impulse)",
+                    {"coordinate": path.coordinate, "chart_coordinate": cp.theta,
+                     "joints": list(cp.joints), "tangent_mismatch": cp.jump}))  # type: ignore[dict-item]
+    return out
+
+
 def _own_event(dyn: Dynamics, e: Event) -> Event:
     """An event of the chart in use, its θ and θ' in the operation's own coordinate."""
     if dyn.path.is_own:
@@ -732,6 +835,7 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
         raise ModelError(f"unknown adaptive method {opt.method!r}; use DOP853, RK45 or Radau")
     allc = conds + kinks
     pieces: list[tuple[float, float, Callable]] = []
+    knots: list[np.ndarray] = []
     events: list[Event] = []
     just_fired: dict[int, float] = {}
     t_start, y = t0, y0.copy()
@@ -759,6 +863,7 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
             raise guard.confirm(float(sol.t[-1]), sol.y[:, -1], sol.message)
         t1 = float(sol.t[-1])
         pieces.append((t_start, t1, sol.sol))
+        knots.append(sol.t)
         stopper: tuple[int, float, np.ndarray] | None = None
         for i, (c, te, ye) in enumerate(zip(allc, sol.t_events or [], sol.y_events or [],
                                             strict=False)):
@@ -812,7 +917,8 @@ def _phase_adaptive(model: _Model, opt: Adaptive, t0: float, y0: np.ndarray, tf:
                 out[:, sel] = f(ts[sel])
         return out
 
-    return _Phase(t0, end.t, model.direction, dense=dense), events, end
+    return (_Phase(t0, end.t, model.direction, dense=dense,
+                   knots=np.unique(np.concatenate(knots)) if knots else None), events, end)
 
 
 def _hermite(t0: float, t1: float, y0: float, y1: float, d0: float, d1: float,
@@ -1107,6 +1213,7 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
         settings["rejected_trial_stages"] = model.guard.rejected_trials
     switched = any(p is not dyn.path.root for p in paths)
     settings["coordinate_switches"] = sum(1 for e in events if e.kind == "switch")
+    settings["change_points"] = sum(1 for e in events if e.kind == "change_point")
     if switched:
         ch["chart_coordinate"] = np.array(ys[0])  # the coordinate integrated, per sample
         alpha = own_a * alpha + own_b * ys[1] * ys[1]
