@@ -1618,6 +1618,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             ch[name] = np.zeros(m)
         return ch[name]
     alpha0 = np.zeros(m)
+    states: list[list[KinState]] = []  # each sample's kinematic state of every assembly
     mech = co.mech
     contact_names = [c.element.name for c in co.contacts]
     for i in range(m):
@@ -1629,6 +1630,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         co.stuck = [list(j) for j in pc.stuck] if pc.stuck is not None else co.stuck
         yy = Y[:, i]
         ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off")
+        states.append([a.ks for a in ev.asm])
         T_total = 0.0
         for k, a in enumerate(ev.asm):
             d = co.dyn[k]
@@ -1726,7 +1728,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
                 fe = d.forces.evaluate(ks, 1.0) if chn.kind == "spring" else None
                 vals[i] = evaluate(chn, d.system, ks, 1.0, fe)
                 continue
-            ks = d.path.state(float(Y[k, i]), clamp=True)
+            ks = states[i][k]
             fe = d.forces.evaluate(ks, 0.0) if chn.kind == "spring" else None
             vals[i] = evaluate(chn, d.system, ks, 0.0, fe)
         ch[out] = vals
