@@ -1574,6 +1574,28 @@ def _impact(co: CoupledOperation, k: int, hs: HardStop,
 
 
 # ====================================================================== recording
+def _record_bodies_and_elements(chan: Callable[[str], np.ndarray], i: int, sysk: Any,
+                                d: Any, fe: Any, qb: np.ndarray, vb: np.ndarray,
+                                ke: np.ndarray) -> None:
+    """Sample ``i`` of an assembly's body channels (pose ``qb`` m/rad, velocity ``vb``
+    m/s, rad/s and kinetic energy ``ke`` J per free body), its springs' lengths and
+    forces, its elements' potentials and gravity's (J) — for one-DOF and several-DOF
+    assemblies alike."""
+    for j, b in enumerate(sysk.free):
+        for c_, v in zip(("x", "y", "angle"), qb[j], strict=True):
+            chan(f"body.{b.name}.{c_}")[i] = v
+        for c_, v in zip(("vx", "vy", "omega"), vb[j], strict=True):
+            chan(f"body.{b.name}.{c_}")[i] = v
+        chan(f"body.{b.name}.kinetic")[i] = ke[j]
+    for s in d.forces.spring_names:
+        est = fe.elements[s]
+        chan(f"spring.{s}.length")[i] = est.length
+        chan(f"spring.{s}.force")[i] = est.force
+    for name, est in fe.elements.items():
+        chan(f"energy.element.{name}")[i] = est.potential
+    chan("energy.gravity")[i] += fe.gravity_potential
+
+
 def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             events: list[Event], status: str, msg: str, tf: float,
             friction: str) -> SimulationResult:
@@ -1649,19 +1671,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             vb = (a.ks.h * om).reshape(-1, 3)
             ke = d.kinetic_energy(a.ks, om)
             T_total += float(np.sum(ke))
-            for j, b in enumerate(sysk.free):
-                for c_, v in zip(("x", "y", "angle"), qb[j], strict=True):
-                    chan(f"body.{b.name}.{c_}")[i] = v
-                for c_, v in zip(("vx", "vy", "omega"), vb[j], strict=True):
-                    chan(f"body.{b.name}.{c_}")[i] = v
-                chan(f"body.{b.name}.kinetic")[i] = ke[j]
-            for s in d.forces.spring_names:
-                est = a.fe.elements[s]
-                chan(f"spring.{s}.length")[i] = est.length
-                chan(f"spring.{s}.force")[i] = est.force
-            for name, est in a.fe.elements.items():
-                chan(f"energy.element.{name}")[i] = est.potential
-            chan("energy.gravity")[i] += a.fe.gravity_potential
+            _record_bodies_and_elements(chan, i, sysk, d, a.fe, qb, vb, ke)
             kin = co.kin[k]
             st = a.st
             if st is None and kin.nj:
@@ -1804,19 +1814,7 @@ def _record_multi(co: CoupledOperation, k: int, d: MultiDynamics, a: AsmEval, yy
     ke = d.kinetic_energy(ms, om)
     qb = ms.q.reshape(-1, 3)
     vb = (ms.H @ om).reshape(-1, 3)
-    for j, b in enumerate(sysk.free):
-        for c_, v in zip(("x", "y", "angle"), qb[j], strict=True):
-            chan(f"body.{b.name}.{c_}")[i] = v
-        for c_, v in zip(("vx", "vy", "omega"), vb[j], strict=True):
-            chan(f"body.{b.name}.{c_}")[i] = v
-        chan(f"body.{b.name}.kinetic")[i] = ke[j]
-    for s in d.forces.spring_names:
-        est = a.fe.elements[s]
-        chan(f"spring.{s}.length")[i] = est.length
-        chan(f"spring.{s}.force")[i] = est.force
-    for name, est in a.fe.elements.items():
-        chan(f"energy.element.{name}")[i] = est.potential
-    chan("energy.gravity")[i] += a.fe.gravity_potential
+    _record_bodies_and_elements(chan, i, sysk, d, a.fe, qb, vb, ke)
     kin = co.kin[k]
     st = a.kst
     loads = kin.normal_loads(st.lam)
