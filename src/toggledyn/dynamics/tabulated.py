@@ -555,7 +555,7 @@ class TabulatedOperation:
                  like: TabulatedOperation | None = None, span: float = 1.0) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         if kern.needs_compile():
-            _log.info("compiling the simulation kernel (once after an install, about 30 s; "
+            _log.info("compiling the simulation kernel (once after an install, about 40 s; "
                       "later runs load it from numba's cache)")
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
