@@ -1574,6 +1574,26 @@ def _impact(co: CoupledOperation, k: int, hs: HardStop,
 
 
 # ====================================================================== recording
+def _record_joints(chan: Callable[[str], np.ndarray], i: int, kin: Kinetostatics,
+                   lam: np.ndarray, F: np.ndarray | None, energies: np.ndarray) -> None:
+    """Sample ``i`` of an assembly's joint channels: each joint's reaction (N, or N and
+    N·m for a prismatic joint) and its magnitude from the multipliers ``lam``, its
+    friction load ``F`` (0 without friction: None) and the friction energy integral
+    (J) from ``energies`` (the state's friction slots of this assembly, in joint
+    order)."""
+    loads = kin.normal_loads(lam)
+    for jx, jf in enumerate(kin.joints):
+        r = kin.reaction(jf, lam)
+        if jf.kind == "revolute":
+            chan(f"reaction.{jf.name}.x")[i], chan(f"reaction.{jf.name}.y")[i] = r
+        else:
+            chan(f"reaction.{jf.name}.normal")[i] = r[0]
+            chan(f"reaction.{jf.name}.moment")[i] = r[1]
+        chan(f"reaction.{jf.name}.magnitude")[i] = loads[jx]
+        chan(f"friction.{jf.name}.load")[i] = F[jx] if F is not None else 0.0
+        chan(f"friction.{jf.name}.energy")[i] = energies[jx]
+
+
 def _record_bodies_and_elements(chan: Callable[[str], np.ndarray], i: int, sysk: Any,
                                 d: Any, fe: Any, qb: np.ndarray, vb: np.ndarray,
                                 ke: np.ndarray) -> None:
@@ -1679,18 +1699,8 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
                                lagged_F=np.zeros(kin.nj),
                                alpha=0.0 if pc.held[k] else None)
             if st is not None:
-                loads = kin.normal_loads(st.lam)
-                for jx, jf in enumerate(kin.joints):
-                    r = kin.reaction(jf, st.lam)
-                    if jf.kind == "revolute":
-                        chan(f"reaction.{jf.name}.x")[i], chan(f"reaction.{jf.name}.y")[i] = r
-                    else:
-                        chan(f"reaction.{jf.name}.normal")[i] = r[0]
-                        chan(f"reaction.{jf.name}.moment")[i] = r[1]
-                    chan(f"reaction.{jf.name}.magnitude")[i] = loads[jx]
-                    chan(f"friction.{jf.name}.load")[i] = st.F[jx] if a.st is not None else 0.0
-                    j0 = 2 * n + 1 + co.nc + int(co.joint_offset[k])
-                    chan(f"friction.{jf.name}.energy")[i] = yy[j0 + jx]
+                _record_joints(chan, i, kin, st.lam, st.F if a.st is not None else None,
+                               yy[2 * n + 1 + co.nc + int(co.joint_offset[k]):])
                 if k == 0 and sysk.fixed:
                     for bname, W in kin.latch_loads(a.ks, a.fe, st.lam).items():
                         chan(f"latch.{bname}.fx")[i], chan(f"latch.{bname}.fy")[i] = W[0], W[1]
@@ -1817,18 +1827,7 @@ def _record_multi(co: CoupledOperation, k: int, d: MultiDynamics, a: AsmEval, yy
     _record_bodies_and_elements(chan, i, sysk, d, a.fe, qb, vb, ke)
     kin = co.kin[k]
     st = a.kst
-    loads = kin.normal_loads(st.lam)
-    for jx, jf in enumerate(kin.joints):
-        r = kin.reaction(jf, st.lam)
-        if jf.kind == "revolute":
-            chan(f"reaction.{jf.name}.x")[i], chan(f"reaction.{jf.name}.y")[i] = r
-        else:
-            chan(f"reaction.{jf.name}.normal")[i] = r[0]
-            chan(f"reaction.{jf.name}.moment")[i] = r[1]
-        chan(f"reaction.{jf.name}.magnitude")[i] = loads[jx]
-        chan(f"friction.{jf.name}.load")[i] = st.F[jx]
-        j0 = 2 * n + 1 + co.nc + int(co.joint_offset[k])
-        chan(f"friction.{jf.name}.energy")[i] = yy[j0 + jx]
+    _record_joints(chan, i, kin, st.lam, st.F, yy[2 * n + 1 + co.nc + int(co.joint_offset[k]):])
     if k == 0:
         alpha0[i] = a.alpha[0]  # type: ignore[index]
         chan("I")[i] = a.I[0, 0]  # type: ignore[index]
