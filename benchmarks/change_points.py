@@ -9,12 +9,13 @@ Two parts:
   link, a few centimetres, grams to a hundred grams, a random spring), each driven
   from the crank and from the rocker through at least two change points, run once.
 
-The reference is the test file's closed-form reduced-coordinate quadrature (numpy and
-scipy only; the test module is imported by its path).  Printed per run: status, wall
-time, right-hand-side evaluations, change-point events (and the number expected from
-the crank angle travelled), coordinate switches, the largest crank-angle error against
-the reference over the output samples and the energy-book residual; then a summary
-(runs, failures, wrong event counts, the largest error, books and wall time)::
+The reference is the closed-form reduced-coordinate quadrature of
+``benchmarks/linkage_references.py`` that the test uses (numpy and scipy only).
+Printed per run: status, wall time, right-hand-side evaluations, change-point
+events (and the number expected from the crank angle travelled), coordinate
+switches, the largest crank-angle error against the reference over the output
+samples and the energy-book residual; then a summary (runs, failures, wrong event
+counts, the largest error, books and wall time)::
 
     python benchmarks/change_points.py [--n 20] [--seed 3] [--rtol 2e-13] [--json]
 """
@@ -22,32 +23,18 @@ the reference over the output samples and the energy-book residual; then a summa
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import statistics
-import sys
 import time
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import linkage_references  # the sibling script (benchmarks/ is on sys.path)
 import numpy as np
 
 import toggledyn as td
 from toggledyn.dynamics.guards import Limits
-
-TEST = Path(__file__).resolve().parents[1] / "tests" / "validation" / "test_change_points.py"
-
-
-def _test_module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("test_change_points", TEST)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["test_change_points"] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def run_case(T: ModuleType, link: Any, coordinate: str, th0_deg: float, w0: float,
@@ -108,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rtol", type=float, default=2e-13)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    T = _test_module()
+    T = linkage_references
     rows: list[dict[str, Any]] = []
     cases = [("parallelogram", T.PARALLELOGRAM, "O2", 30.0, 0.05),
              ("general", T.GENERAL, "O2", 150.0, 0.06), ("kite", T.KITE, "O2", 30.0, 0.035),

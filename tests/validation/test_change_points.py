@@ -6,7 +6,8 @@ through one, the linkage goes on along the branch that keeps its velocities cont
 the engine must do the same (never jump to the other branch, never create energy) and
 report each crossing as an event ``change_point``.
 
-Reference (numpy/scipy only, nothing from toggledyn): Lagrange's equation in the crank
+Reference (``benchmarks/linkage_references.py``, numpy/scipy only, nothing from
+toggledyn): Lagrange's equation in the crank
 angle θ, conservative, solved by quadrature of the energy integral
 t(θ) = ∫ dθ / θ'(θ), θ'(θ) = √(2 (E − V(θ)) / I(θ)).  The velocity-continuous branch
 is written in a closed form that is smooth through the change points:
@@ -32,168 +33,19 @@ and coordinate.  Wall times (no run longer than 1 s) are printed by
 
 from __future__ import annotations
 
-import itertools
 import math
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
+from benchmark_module import benchmark_module
 
 import toggledyn as td
 
-MASSES = (0.004, 0.006, 0.005)
-INERTIAS = (4e-8, 6e-7, 2.6e-7)
-SPRING_K, SPRING_L0, SPRING_W = 50.0, 0.01, (0.0, -0.02)
-
-
-@dataclass
-class ChangePointFourBar:
-    """Crank O₂A (a) about the origin, coupler AB (b), rocker O₄B (c) about (d, 0); CGs
-    at the links' midpoints; a spring from W to the coupler's midpoint.  Lengths m."""
-
-    a: float
-    b: float
-    c: float
-    d: float
-    masses: tuple[float, float, float] = MASSES  # kg
-    inertias: tuple[float, float, float] = INERTIAS  # kg·m², about the CGs
-    k: float = SPRING_K  # N/m
-    L0: float = SPRING_L0  # m
-    W: tuple[float, float] = SPRING_W  # the spring's ground point, m
-
-    @property
-    def kind(self) -> str:
-        if self.a == self.c and self.b == self.d:
-            return "parallelogram"
-        if self.a == self.d and self.b == self.c:
-            return "kite"
-        assert math.isclose(self.c - self.b, self.a - self.d), "not a change-point four-bar"
-        return "general"
-
-    @property
-    def change_period(self) -> float:
-        """Crank angle between change points (they lie at its multiples), rad."""
-        return math.pi if self.kind == "parallelogram" else 2 * math.pi
-
-    def tips(self, th: Any) -> tuple[Any, Any]:
-        """Crank tip A and coupler tip B at crank angle θ on the velocity-continuous
-        branch (complex-safe, for the complex-step derivative)."""
-        a, b, c, d = self.a, self.b, self.c, self.d
-        A = a * np.array([np.cos(th), np.sin(th)])
-        if self.kind == "kite":
-            # B on the bisector of the angle A O₂ O₄ (the kite's axis) at |AB| = b
-            r = a * np.cos(0.5 * th) + np.sqrt(b * b - (a * np.sin(0.5 * th)) ** 2)
-            return A, r * np.array([np.cos(0.5 * th), np.sin(0.5 * th)])
-        if self.kind == "parallelogram":  # the coupler keeps its angle
-            return A, A + np.array([b, 0.0])
-        D = np.array([d, 0.0]) - A
-        e = np.sqrt(D[0] * D[0] + D[1] * D[1])
-        z = np.sin(0.5 * th) * np.sqrt(a * d * (b + c - e) / ((e + d - a) * b * e))
-        cg, sg = 1.0 - 2.0 * z * z, 2.0 * z * np.sqrt(1.0 - z * z)  # cos g, sin g
-        return A, A + (b / e) * np.array([cg * D[0] - sg * D[1], sg * D[0] + cg * D[1]])
-
-    def pose(self, th: float) -> tuple[np.ndarray, float, np.ndarray, float]:
-        """Crank tip A, coupler angle ψ, coupler tip B and rocker angle φ at θ."""
-        A, B = self.tips(th)
-        return (A, math.atan2(B[1] - A[1], B[0] - A[0]), B,
-                math.atan2(B[1], B[0] - self.d))
-
-    def velocities(self, th: float) -> tuple[list[np.ndarray], list[float], np.ndarray]:
-        """CG velocity coefficients (crank, coupler, rocker), their angular ones and the
-        coupler midpoint's position."""
-        hstep = 1e-30
-        A, B = self.tips(th)
-        A1, B1 = (np.imag(x) / hstep for x in self.tips(complex(th, hstep)))
-        R = B - np.array([self.d, 0.0])
-        psi1 = ((B[0] - A[0]) * (B1[1] - A1[1]) - (B[1] - A[1]) * (B1[0] - A1[0])) / self.b**2
-        phi1 = (R[0] * B1[1] - R[1] * B1[0]) / self.c**2
-        return ([0.5 * A1, 0.5 * (A1 + B1), 0.5 * B1], [1.0, float(psi1), float(phi1)],
-                0.5 * (A + B))
-
-    def inertia(self, th: float) -> float:
-        """Generalized inertia I(θ), kg·m²."""
-        vs, ws, _ = self.velocities(th)
-        return sum(m * float(v @ v) + J * w * w
-                   for v, w, m, J in zip(vs, ws, self.masses, self.inertias, strict=True))
-
-    def potential(self, th: float) -> float:
-        """Spring energy V(θ), J."""
-        G2 = self.velocities(th)[2]
-        L = math.hypot(G2[0] - self.W[0], G2[1] - self.W[1])
-        return 0.5 * self.k * (L - self.L0) ** 2
-
-    def model(self, theta0_deg: float, omega0: float, t_end: float,
-              coordinate: str = "O2") -> dict[str, Any]:
-        """The four-bar as a toggledyn model dict drawn at crank angle θ₀."""
-        th = math.radians(theta0_deg)
-        A, psi, _, phi = self.pose(th)
-        (m1, m2, m3), (J1, J2, J3) = self.masses, self.inertias
-        theta0 = {"O2": th, "O4": phi}[coordinate]
-        return {
-            "schema_version": 1, "name": "change-point-four-bar",
-            "ground": {"O2": [0.0, 0.0], "O4": [self.d, 0.0], "W": list(self.W)},
-            "bodies": {
-                "crank": {"mass": m1, "inertia": J1, "cg": [0.5 * self.a, 0.0],
-                          "points": {"O": [0.0, 0.0], "A": [self.a, 0.0]},
-                          "pose": [0.0, 0.0, th]},
-                "coupler": {"mass": m2, "inertia": J2, "cg": [0.5 * self.b, 0.0],
-                            "points": {"A": [0.0, 0.0], "B": [self.b, 0.0],
-                                       "M": [0.5 * self.b, 0.0]},
-                            "pose": [float(A[0]), float(A[1]), psi]},
-                "rocker": {"mass": m3, "inertia": J3, "cg": [0.5 * self.c, 0.0],
-                           "points": {"O": [0.0, 0.0], "B": [self.c, 0.0]},
-                           "pose": [self.d, 0.0, phi]}},
-            "joints": {
-                "O2": {"type": "revolute", "a": "ground.O2", "b": "crank.O"},
-                "A": {"type": "revolute", "a": "crank.A", "b": "coupler.A"},
-                "B": {"type": "revolute", "a": "coupler.B", "b": "rocker.B"},
-                "O4": {"type": "revolute", "a": "ground.O4", "b": "rocker.O"}},
-            "springs": {"pull": {"a": "ground.W", "b": "coupler.M", "stiffness": self.k,
-                                 "free_length": self.L0}},
-            "operations": [{"name": "run", "coordinate": coordinate, "theta0": theta0,
-                            "omega0": omega0, "t_end": t_end}],
-        }
-
-
-class Quadrature:
-    """The conservative motion from crank angle θ₀ at crank rate ω₀ > 0 (turning
-    monotonically): t(θ) by quadrature of 1/θ'(θ)."""
-
-    def __init__(self, link: ChangePointFourBar, th0: float, w0: float) -> None:
-        self.link, self.th0 = link, th0
-        self.E = 0.5 * link.inertia(th0) * w0 * w0 + link.potential(th0)
-
-    def omega(self, th: float) -> float:
-        left = self.E - self.link.potential(th)
-        assert left > 0, "the reference motion must turn the crank monotonically"
-        return math.sqrt(2.0 * left / self.link.inertia(th))
-
-    def times(self, th: np.ndarray) -> np.ndarray:
-        """t(θ) (s) at increasing crank angles θ ≥ θ₀."""
-        assert np.all(np.diff(th) > 0)
-        f = lambda u: 1.0 / self.omega(u)  # noqa: E731
-        out, t_ref, prev = [], 0.0, self.th0
-        for thk in th:
-            # pieces between multiples of π: the change points are quadrature knots
-            knots = [prev, *np.arange(math.floor(prev / math.pi) + 1, math.ceil(thk / math.pi))
-                     * math.pi, thk]
-            t_ref += sum(quad(f, x0, x1, epsabs=0.0, epsrel=2e-14, limit=200)[0]
-                         for x0, x1 in itertools.pairwise(knots) if x1 > x0)
-            out.append(t_ref)
-            prev = thk
-        return np.array(out)
-
-    def errors(self, t: np.ndarray, th: np.ndarray) -> np.ndarray:
-        """Angle errors θ'(θ)(t(θ) − t) of simulated samples (θ increasing)."""
-        return np.array([self.omega(x) for x in th]) * (self.times(th) - t)
-
-
-PARALLELOGRAM = ChangePointFourBar(a=0.01, b=0.03, c=0.01, d=0.03)
-GENERAL = ChangePointFourBar(a=0.01, b=0.035, c=0.015, d=0.03)
-KITE = ChangePointFourBar(a=0.015, b=0.03, c=0.03, d=0.015)
-RHOMBUS = ChangePointFourBar(a=0.02, b=0.02, c=0.02, d=0.02)
+#: the reference (numpy/scipy only): benchmarks/linkage_references.py, shared with
+#: benchmarks/change_points.py
+_REF = benchmark_module("linkage_references")
+ChangePointFourBar, Quadrature = _REF.ChangePointFourBar, _REF.Quadrature
+PARALLELOGRAM, GENERAL, KITE, RHOMBUS = _REF.PARALLELOGRAM, _REF.GENERAL, _REF.KITE, _REF.RHOMBUS
 
 
 def test_the_reference_is_the_closed_loop_and_regular_at_the_change_point() -> None:
