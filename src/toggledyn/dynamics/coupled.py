@@ -1661,6 +1661,7 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         return ch[name]
     alpha0 = np.zeros(m)
     states: list[list[KinState]] = []  # each sample's kinematic state of every assembly
+    batched = _sample_states(co, Y)
     mech = co.mech
     contact_names = [c.element.name for c in co.contacts]
     for i in range(m):
@@ -1671,7 +1672,8 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         co.resting = [list(r) for r in pc.resting] if pc.resting is not None else co.resting
         co.stuck = [list(j) for j in pc.stuck] if pc.stuck is not None else co.stuck
         yy = Y[:, i]
-        ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off")
+        ev = co.evaluate(yy[:n], yy[n:2 * n], friction=friction != "off",
+                         states=None if batched is None else [b[i] for b in batched])
         states.append([a.ks for a in ev.asm])
         T_total = 0.0
         for k, a in enumerate(ev.asm):
@@ -1772,6 +1774,33 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
         alpha=alpha0, channels=ch, events=tuple(events), success=True, message=msg,
         status=status, settings=settings, model=mech.name, operation=co.op.name,
         coordinate_unit=unit, output=mech.operation(co.op.name).output, joints=joints)
+
+
+def _sample_states(co: CoupledOperation, Y: np.ndarray) -> list[list[KinState]] | None:
+    """Each one-DOF assembly's kinematic state at every recorded sample (``Y``: the
+    samples' states, one column each), solved in one vectorized position solve per
+    assembly (:meth:`Path.states`, the same tolerances as one solve per sample); a
+    coordinate at or beyond a known lock-up takes the lock-up's state, as the
+    integrators' clamped evaluation does.  None for an operation with a several-DOF
+    assembly (its states are solved one by one)."""
+    if any(isinstance(d, MultiDynamics) for d in co.dyn):
+        return None
+    out: list[list[KinState]] = []
+    for k, d in enumerate(co.dyn):
+        path = d.path
+        uniq, inv = np.unique(Y[k], return_inverse=True)
+        beyond = np.zeros(len(uniq), bool)
+        for direction, lim in path.limits.items():
+            if lim.state is not None:
+                beyond |= direction * (uniq - lim.theta) >= 0
+        sts: list[KinState | None] = [None] * len(uniq)
+        inside = np.flatnonzero(~beyond)
+        for j, ks in zip(inside, path.states(uniq[inside]), strict=True):
+            sts[j] = ks
+        for j in np.flatnonzero(beyond):
+            sts[j] = path.state(float(uniq[j]), clamp=True)
+        out.append([sts[j] for j in inv])  # type: ignore[misc]
+    return out
 
 
 def _linear_gradient(d: MultiDynamics, hs: HardStop) -> np.ndarray:

@@ -90,8 +90,10 @@ def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover -
     M = np.empty((n, n))
     y = np.empty(n)
     for k in range(N):
-        M[:, :] = A[k]
-        y[:] = b[k]
+        for i in range(n):  # element loops: a slice assignment would compile numba's
+            y[i] = b[k, i]  # broadcast-shape checks and their messages (seconds)
+            for j in range(n):
+                M[i, j] = A[k, i, j]
         bad = False
         for c in range(n):
             p = c
@@ -114,7 +116,8 @@ def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover -
                         M[r, j] -= f * M[c, j]
                     y[r] -= f * y[c]
         if bad:
-            x[k, :] = np.nan
+            for j in range(n):
+                x[k, j] = np.nan
             continue
         for c in range(n - 1, -1, -1):
             acc = y[c]
@@ -135,10 +138,10 @@ def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cove
     M = np.empty((n, n))
     R = np.empty((n, n))
     for k in range(N):
-        M[:, :] = A[k]
-        R[:, :] = 0.0
-        for i in range(n):
-            R[i, i] = 1.0
+        for i in range(n):  # element loops (see _lu_solve)
+            for j in range(n):
+                M[i, j] = A[k, i, j]
+                R[i, j] = 1.0 if i == j else 0.0
         d = 1.0
         for c in range(n):
             p = c
@@ -168,10 +171,9 @@ def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cove
                             M[r, j] -= f * M[c, j]
                             R[r, j] -= f * R[c, j]
         det[k] = d
-        if d == 0.0:
-            inv[k, :, :] = np.nan
-        else:
-            inv[k, :, :] = R
+        for i in range(n):
+            for j in range(n):
+                inv[k, i, j] = np.nan if d == 0.0 else R[i, j]
     return inv, det
 
 
