@@ -38,7 +38,6 @@ from toggledyn.dynamics.generalized import Dynamics
 from toggledyn.dynamics.guards import GuardedRhs, Limits, check_reach, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
 from toggledyn.dynamics.kinetostatics import JointFriction, Kinetostatics
-from toggledyn.dynamics.table import EomTable, tabulable
 from toggledyn.errors import AssemblyError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate, evaluator
 from toggledyn.kinematics.path import Path
@@ -76,10 +75,10 @@ class Adaptive:
     ``max_step`` s; ``n_out`` evenly spaced output samples (event times are added), or
     ``t_out``: explicit output times (s; a tuple, or text such as ``"0:1ms:30ms"``) —
     the result then holds exactly these times up to the end of the run, the end itself,
-    and the state just after each impact.  ``table_step`` (rad, or m for a sliding
-    coordinate): integrate a tabulated equation of motion with this node spacing
-    (:mod:`toggledyn.dynamics.table`) when the operation is conservative — much faster,
-    to about 1e-10 relative at 0.5° (``math.radians(0.5)``); ignored when friction or dampers act.
+    and the state just after each impact.  ``table_step`` is retired: the tabulated
+    equation of motion this engine once integrated in Python is the compiled engine's
+    (:mod:`toggledyn.dynamics.engine`, ``engine="tabulated"``); giving it is an error
+    that says so.
     """
 
     method: str = "DOP853"
@@ -94,6 +93,13 @@ class Adaptive:
     def __post_init__(self) -> None:
         where = "Adaptive integrator"
         check_tolerances(self.rtol, self.atol, self.max_step, where)
+        if self.table_step is not None:
+            raise ModelError(
+                "Adaptive(table_step=...) is retired: the tabulated equation of motion is "
+                "the compiled engine's — run the operation with engine='tabulated' "
+                "(toggledyn.dynamics.engine.simulate_operation, or `toggledyn run MODEL "
+                "--engine tabulated`); leave table_step out for the exact evaluation",
+                where)
         if self.t_out is not None:
             object.__setattr__(self, "t_out", check_t_out(
                 parse_times(self.t_out, where + " t_out")
@@ -139,8 +145,7 @@ class _PhaseEnd:
 class _Model:
     """The right-hand side and bookkeeping shared by both integrators."""
 
-    def __init__(self, dyn: Dynamics, friction: FrictionScheme,
-                 table_step: float | None = None) -> None:
+    def __init__(self, dyn: Dynamics, friction: FrictionScheme) -> None:
         self.dyn = dyn
         self.kin = Kinetostatics(dyn.system)
         self.friction = friction if self.kin.has_friction else "off"
@@ -153,9 +158,6 @@ class _Model:
         self.guard: GuardedRhs | None = None  # the guarded rhs the steppers call
         # adaptive runs: refuse trial stages far beyond the solved branch (check_reach)
         self.check_reach = False
-        self.table: EomTable | None = None
-        if table_step is not None and tabulable(dyn, self.friction != "off"):
-            self.table = EomTable(dyn, table_step)
         # adaptive runs follow the motion through limit positions of the coordinate by
         # switching charts: a trial stage beyond a limit is a failed trial (the step
         # shrinks), never a clamped state; RK4 keeps clamping (it halves its step)
@@ -185,21 +187,6 @@ class _Model:
         return g, st
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        if self.table is not None and self.dyn.path.root is self.dyn.path:
-            theta = float(y[0])
-            for d, lim in self.dyn.path.limits.items():
-                if d * (theta - lim.theta) >= 0:
-                    self.clamped = True
-                    theta = lim.theta
-            try:
-                I, C, M, _ = self.table(theta)
-            except LockupError:
-                self.clamped = True
-                return self._rhs_exact(t, y)
-            out = np.zeros(self.ny)
-            out[0] = y[1]
-            out[1] = (M - C * y[1] * y[1]) / I
-            return out
         return self._rhs_exact(t, y)
 
     def _rhs_exact(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -495,7 +482,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     root = dyn.path.root
     for attempt in range(4):
         dyn.path = root  # every attempt starts in the operation's own coordinate
-        model = _Model(dyn, friction, getattr(integrator, "table_step", None))
+        model = _Model(dyn, friction)
         model.fixed_step = isinstance(integrator, RK4)
         model.check_reach = isinstance(integrator, Adaptive)
         model.guard = GuardedRhs(
@@ -1198,9 +1185,10 @@ def _record(model: _Model, integ: Integrator, phases: list[_Phase], events: list
     ch["energy.closure"] = E - E[0]
     unit = "m" if isinstance(dyn.system.driver, Prismatic) else "rad"
     settings: dict[str, object] = {
-        "engine": "single-assembly", "provider": "table" if model.table is not None else "exact",
+        "engine": "single-assembly", "provider": "exact",
         "integrator": integ.name, "friction": model.friction}
-    settings.update({k: v for k, v in integ.__dict__.items() if k != "name"})
+    settings.update({k: v for k, v in integ.__dict__.items()
+                     if k not in ("name", "table_step")})
     if settings.get("t_out") is not None:
         settings["t_out"] = list(settings["t_out"])  # type: ignore[call-overload]
         settings["n_out"] = None  # the explicit output times replace the even samples
