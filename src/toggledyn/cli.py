@@ -45,8 +45,8 @@ def check_operation(operation: str | None) -> None:
                           "(leave the option out for the model's first operation)")
 
 
-def tolerances(args: argparse.Namespace, rtol_default: float, atol_ratio: float
-               ) -> dict[str, Any]:
+def tolerances(args: argparse.Namespace, rtol_default: float, atol_ratio: float,
+               declared: bool = False) -> dict[str, Any]:
     """The adaptive integrator's settings of ``--rtol`` / ``--atol`` / ``--max-step`` /
     ``--t-out``: each as given, an absent ``--atol`` as ``--rtol`` × ``atol_ratio``,
     none given: empty (the engine's or the operation table's defaults).
@@ -54,13 +54,15 @@ def tolerances(args: argparse.Namespace, rtol_default: float, atol_ratio: float
     ``--max-step`` and ``--t-out`` set the coupled engine's integrator; a command that
     may run on the tabulated engine (an ``--engine`` option other than ``coupled``)
     refuses them rather than ignore them, and a sequence refuses ``--t-out`` (its
-    steps each start their own clock)."""
+    steps each start their own clock).  ``declared``: the command's engine rule
+    (:func:`toggledyn.dynamics.engine.refusal`) takes them itself (``run``: they send
+    the run to the exact engine)."""
     out: dict[str, Any] = {}
     max_step, t_out = getattr(args, "max_step", None), getattr(args, "t_out", None)
     for name, val in (("--max-step", max_step), ("--t-out", t_out)):
         if val is None:
             continue
-        if getattr(args, "engine", "coupled") != "coupled":
+        if not declared and getattr(args, "engine", "coupled") != "coupled":
             raise OptionError(f"{name} sets the coupled engine's adaptive integrator; the "
                               "compiled tabulated engine chooses its own steps and samples: "
                               "add --engine coupled")
@@ -142,15 +144,36 @@ def cmd_examples(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Simulate one operation and print a summary."""
+    """Simulate one operation and print a summary.
+
+    The engine (``--engine``): ``auto`` runs the compiled tabulated engine whenever
+    :func:`toggledyn.dynamics.engine.refusal` has no objection (as ``close`` does),
+    else the exact engine — the single-assembly engine (``td.simulate``: coordinate
+    switching at limit positions, change points, RK4, lagged friction) for one assembly,
+    the coupled engine for several assemblies or contacts; ``exact`` always the exact
+    engine, ``coupled`` the coupled engine, ``tabulated`` refuses what the tables do
+    not take.  A tabulated run that leaves its tables' range re-runs on the exact engine
+    and says so (``settings["fallback"]``)."""
     import toggledyn as td
 
     _check_run_options(args)
     mech = load_model_arg(args.model, args.operation)
-    from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled, simulate_coupled
+    from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled
+    from toggledyn.dynamics.engine import simulate_operation
 
     op = mech.operation(args.operation)
     coupled = needs_coupled(mech, op)
+    engine = args.engine
+    for what, given in (("--method rk4", args.method == "rk4"),
+                        ("--friction lagged", args.friction == "lagged")):
+        if given and engine == "tabulated":
+            raise OptionError(f"{what} runs on the exact single-assembly engine; the "
+                              "compiled tabulated engine is Dormand–Prince with coupled "
+                              "friction: use --engine auto or exact")
+        if given and engine == "coupled" and not coupled:
+            raise OptionError(f"{what} runs on the single-assembly engine; the coupled "
+                              "engine is adaptive with coupled friction: use --engine auto "
+                              "or exact")
     if coupled and args.method == "rk4":
         raise OptionError(f"--method rk4: operation {shorten(op.name)!r} has contacts or "
                           "several assemblies, which run with the adaptive integrator only; "
@@ -163,20 +186,34 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.method == "rk4":
         dt = args.dt if args.dt is not None else t_end / 2000
         opt.check_rk4_step(dt, t_end)
-    if coupled:  # several assemblies or contacts: the coupled engine (no single path)
+    t_end_run = args.t_end
+    exact = None
+    if coupled:  # several assemblies or contacts: no single path
         dyn = None
-        given = tolerances(args, op.rtol or CoupledSettings.rtol, 1e-2)
-        t_end_run = args.t_end
+        given = tolerances(args, op.rtol or CoupledSettings.rtol, 1e-2, declared=True)
         if t_end_run is None and "t_out" in given:
             t_end_run = given["t_out"][-1]
-        res = simulate_coupled(mech, op, settings=CoupledSettings.of_operation(op, **given),
-                               friction=args.friction, t_end=t_end_run)
+        settings = CoupledSettings.of_operation(op, **given)
     else:
         dyn = td.Dynamics(mech, args.operation)
+        given = tolerances(args, op.rtol or td.Adaptive.rtol, 1e-2, declared=True)
         # the operation table's settings, then the options (td.simulate merges them)
-        res = td.simulate(mech, op, integrator=td.RK4(dt=dt) if args.method == "rk4" else None,
-                          t_end=args.t_end, dynamics=dyn, friction=args.friction,
-                          **tolerances(args, op.rtol or td.Adaptive.rtol, 1e-2))
+        from toggledyn.dynamics.integrate import _integrator_for
+
+        integ = _integrator_for(op, None, **{k: given.get(k)
+                                             for k in ("rtol", "atol", "max_step", "t_out")})
+        if t_end_run is None and integ.t_out is not None:
+            t_end_run = integ.t_out[-1]
+        settings = CoupledSettings(method="RK4" if args.method == "rk4" else integ.method,
+                                   rtol=integ.rtol, atol=integ.atol, max_step=integ.max_step,
+                                   n_out=integ.n_out, t_out=integ.t_out)
+
+        def exact() -> td.SimulationResult:
+            return td.simulate(mech, op, integrator=td.RK4(dt=dt) if args.method == "rk4"
+                               else None, t_end=args.t_end, dynamics=dyn,
+                               friction=args.friction, **given)
+    res = simulate_operation(mech, op, settings=settings, friction=args.friction,
+                             t_end=t_end_run, engine=engine, exact=exact)
     lo, hi = float(min(res.theta)), float(max(res.theta))
     from toggledyn.kinematics.channels import dead_centres
 
@@ -233,6 +270,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"operation  {res.operation}  (coordinate: joint {op.coordinate})")
     print(f"integrator {describe_settings(res.settings)}  status: {res.status} — "
           f"{res.message}")
+    print(f"engine     {describe_engine(res.settings)}")
     print(f"t_end      {res.t_end * 1e3:.4f} ms")
     print(f"theta      {_fmt_theta(res.theta[0], u)} -> {_fmt_theta(res.theta[-1], u)}")
     rate = "rad/s" if u == "rad" else "m/s"
@@ -328,7 +366,7 @@ def _clamp_forces(mech: Any, res: Any) -> dict[str, float]:
 def describe_settings(settings: dict[str, Any]) -> str:
     """The integrator and the tolerances (or step) actually used, in the CLI's terms."""
     parts = [str(settings.get("integrator", "?"))]
-    if settings.get("method"):
+    if settings.get("method") and settings.get("engine") != "tabulated":  # the kernel: DP5
         parts[0] += f" {settings['method']}"
     extra = []
     if settings.get("dt") is not None:
@@ -342,6 +380,17 @@ def describe_settings(settings: dict[str, Any]) -> str:
     if settings.get("t_out") is not None:
         extra.append(f"{len(settings['t_out'])} output times")
     return parts[0] + (f" ({', '.join(extra)})" if extra else "")
+
+
+def describe_engine(settings: dict[str, Any]) -> str:
+    """The engine that ran, its provider and why it is not the compiled one (a refusal
+    or a fallback), from a result's settings."""
+    out = f"{settings.get('engine', '?')} (provider {settings.get('provider', '?')})"
+    if settings.get("fallback"):
+        out += f"; {settings['fallback']}"
+    elif settings.get("tabulated_refused"):
+        out += f"; not tabulated: {settings['tabulated_refused']}"
+    return out
 
 
 Command = tuple[Callable[[argparse.Namespace], int], Callable[[argparse.ArgumentParser], None]]
@@ -365,6 +414,11 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="joint friction: consistent with the reactions at every evaluation "
                    "(coupled, default), the paper's one-step lag (lagged, needs --method rk4), "
                    "or none")
+    p.add_argument("--engine", choices=("auto", "tabulated", "coupled", "exact"),
+                   default="auto",
+                   help="auto (default): the compiled tabulated engine where it models the "
+                   "run, else the exact engine (single-assembly or coupled); exact: always "
+                   "the exact engine; the one that ran is in the summary's settings")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write θ(t) and output travel")
     p.add_argument("--csv", metavar="FILE.csv", help="write all time series (SI)")

@@ -172,7 +172,9 @@ def test_units_rtol_atol_and_strict_json(capsys: pytest.CaptureFixture[str]) -> 
     assert d["settings"]["max_step"] is None
     assert main(["run", "fourbar-toggle", "--t-end", "2ms", "--rtol", "1e-7"]) == 0
     out = capsys.readouterr().out
-    assert "integrator adaptive DOP853 (rtol 1.0e-07, atol 1.0e-09)" in out
+    # the compiled engine runs it (its Dormand–Prince 5(4) kernel at the options' tolerances)
+    assert "integrator kernel-dopri5 (rtol 1.0e-07, atol 1.0e-09)" in out
+    assert "engine     tabulated (provider table)" in out
     assert main(["run", "fourbar-toggle", "--method", "rk4", "--dt", "100us", "--t-end",
                  "2 ms", "--json"]) == 0
     d = _strict(capsys.readouterr().out)

@@ -214,9 +214,15 @@ def test_single_assembly_engine_agrees(friction: str) -> None:
         assert fast[n] == pytest.approx(ref[n], rel=1e-5, abs=1e-9), n
 
 
-def test_stop_conditions_are_refused() -> None:
-    with pytest.raises(TabulationError, match="stop conditions"):
-        TabulatedOperation(td.load_model("fourbar-toggle"))
+def test_velocity_level_stop_conditions_are_refused() -> None:
+    """Stop conditions on position-level channels are kernel conditions (compared with
+    the exact engine in test_kernel_stops.py); one on ω is not a tabulated channel."""
+    from toggledyn.model.elements import StopCondition
+
+    mech = td.load_model("fourbar-toggle")
+    assert TabulatedOperation(mech).stops == mech.operations[0].stops
+    with pytest.raises(TabulationError, match="velocity"):
+        TabulatedOperation(mech, stops=(StopCondition("omega", 0.0),))
 
 
 def test_peak_reaction_and_latch_load_agree(mech: td.Mechanism) -> None:

@@ -6,7 +6,7 @@ in each assembly's coordinate), the force laws of springs, dampers, torsion spri
 compliant contacts, Coulomb joint friction from the tabulated reaction maps, and an
 adaptive Dormand–Prince 5(4) integrator with event location (impacts, latches, rest on a
 stop and release, friction stall and stick, contact touch and separation, travel marks,
-lock-up).  The physics and the event rules are those of
+lock-up, stop conditions).  The physics and the event rules are those of
 :mod:`toggledyn.dynamics.coupled`; this module only makes them fast.
 
 Units: SI throughout (m, rad, s, N, N·m, J).
@@ -45,7 +45,9 @@ BLOCKS = {
     "rj": (("j_asm", "j_col", "j_row", "j_kind", "j_G"), ()),
     "rl": (("l_asm", "l_dir"), ("l_theta",)),
     "rk": (("ch_asm", "ch_col"), ()),
-    "rh": (("mk_ch", "mk_dir"), ("mk_level",)),
+    # travel marks (level from the start value) and stop conditions (absolute level,
+    # mk_abs 1; mk_term 1: a terminal one ends the run with status ST_STOP)
+    "rh": (("mk_ch", "mk_dir", "mk_abs", "mk_term"), ("mk_level",)),
     # the latch load of each locked body (slot) of the first assembly: its weight
     # (kind 2, force in the float columns), the net applied force at each of its points
     # (kind 0, the point) and each joint's force on it (kind 1, the joint, sign)
@@ -65,6 +67,7 @@ EV_STALLED = 12
 # run status
 ST_TEND, ST_REST, ST_LOCKUP, ST_STUCK, ST_STALLED, ST_MAXEV = 0, 1, 2, 3, 4, 5
 ST_RANGE, ST_SELFLOCK, ST_START, ST_MAXSTEP, ST_FAILED, ST_WALL = 6, 7, 8, 9, 10, 11
+ST_STOP = 12
 # condition kinds
 C_IMPACT, C_ARM, C_LOCKUP, C_STALL, C_TOUCH, C_PART, C_MARK, C_RELEASE = 0, 1, 2, 3, 4, 5, 6, 7
 
@@ -825,9 +828,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     gi = np.zeros(ncond)
     # ---- start on a stop / latch state
     refresh(m, p, w, y)
-    for i in range(m.nmk):  # travel marks are measured from the start
+    for i in range(m.nmk):  # travel marks are measured from the start, stops absolute
         ch = MI[m.rh + i, 0]
-        w.mk_base[i] = w.vals[MI[m.rk + ch, 0], MI[m.rk + ch, 1]]
+        w.mk_base[i] = 0.0 if MI[m.rh + i, 2] else w.vals[MI[m.rk + ch, 0], MI[m.rk + ch, 1]]
     for s in range(ns):
         k = MI[m.rs + s, 0]
         g0 = w.vals[k, MI[m.rs + s, 1]] - s_par[s, 3]
@@ -846,6 +849,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     k7 = np.zeros(ny)
     yt = np.zeros(ny)
     y1 = np.zeros(ny)
+    q2, q3, q4, q5, q6, q7, yq = (np.zeros(ny), np.zeros(ny), np.zeros(ny), np.zeros(ny),
+                                  np.zeros(ny), np.zeros(ny), np.zeros(ny))
     yi = np.zeros(ny)
     yprev = np.zeros(ny)
     yt2 = np.zeros((n, 1))
@@ -977,7 +982,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 if st == 2 and h < 1e-14 * max(1.0, t):
                     return ST_SELFLOCK, nev, t, y, steps
                 fac = 0.9 * err ** -0.2 if err > 0 and math.isfinite(err) else 0.2
-                if fac < 0.2:
+                if fac < 0.2 or st != 0:  # a trial beyond the tables (or self-locking) shrinks
                     fac = 0.2
                 h *= fac
                 if h < 1e-15 * max(1.0, t):
@@ -1019,16 +1024,27 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     a_, b_ = 0.0, 1.0
                     fa, fb = g0, g1
                     sidek = 0
+                    stopc = ckind[i] == C_MARK and MI[m.rh + cidx[i], 2] == 1
                     for _it in range(100):
                         s = 0.5 * (a_ + b_) if fb == fa else b_ - fb * (b_ - a_) / (fb - fa)
                         if not (s > a_ and s < b_):
                             s = 0.5 * (a_ + b_)
-                        _hermite(y, k1, y1, k7, h, s, yi)
+                        if stopc:
+                            # a stop condition: on the state a step of length s h lands
+                            # on, so that the event's state (landed on by such a step,
+                            # below) lies on the condition's level, not O(h⁴) off it
+                            _dp_step(m, p, w, friction, y, s * h, k1, q2, q3, q4, q5, q6,
+                                     q7, yq, yi)
+                        else:
+                            _hermite(y, k1, y1, k7, h, s, yi)
                         refresh(m, p, w, yi)
                         onehot[i] = True
                         cond_all(m, p, w, yi, onehot, ckind, cidx, casm, gi)
                         onehot[i] = False
                         fs = gi[i]
+                        if fs == 0 and stopc:  # on a stop condition's root: its instant
+                            b_ = s
+                            break
                         if (fs > 0) == (fb > 0) and fs != 0:
                             b_, fb = s, fs
                             if sidek == -1:
@@ -1112,6 +1128,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
         # which conditions fire at this instant (their own root within a tolerance)
         tol_t = 1e-12 * max(1.0, t) + 1e-13
         stop_run = False
+        stop_cond = False
         impacted = np.zeros(n, np.bool_)
         for order in range(8):
             for i in range(ncond):
@@ -1220,7 +1237,13 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                         ev_y[nev, :] = y
                         nev += 1
                 elif kd == C_MARK:
-                    marked[cidx[i]] = True
+                    if MI[m.rh + cidx[i], 3]:  # a terminal stop condition ends the run
+                        stop_run = True
+                        stop_cond = True
+                    elif MI[m.rh + cidx[i], 2]:  # a stop condition marks every crossing
+                        side[i] = 1.0 if gs[i] < 0 else -1.0
+                    else:  # a travel mark times its first crossing
+                        marked[cidx[i]] = True
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_MARK, cidx[i], t
                         ev_y[nev, :] = y
@@ -1232,7 +1255,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 if r_ == r_ and r_ <= fired_t + tol_t:
                     side[i] = float(cdir[i])
         if stop_run:
-            status = ST_LOCKUP
+            status = ST_STOP if stop_cond else ST_LOCKUP
             break
     else:
         status = ST_MAXEV

@@ -1,16 +1,20 @@
-"""Which engine runs an operation with several coupled assemblies or contacts.
+"""Which engine runs an operation.
 
 One rule, declared once: the compiled tabulated engine
 (:mod:`toggledyn.dynamics.tabulated`, integration on per-design tables of the exact
 kinematics; channels recorded by the exact provider, :mod:`toggledyn.dynamics.trajectory`)
-runs every operation it declares it can model (:func:`tabulated.unsupported` is None)
-when the run asks for nothing it does not take (explicit stop conditions, start-state
-overrides, a prepared coupled operation); otherwise the coupled engine
-(:mod:`toggledyn.dynamics.coupled`, the exact provider at every evaluation) runs it.
-``engine="coupled"`` forces the coupled engine, ``engine="tabulated"`` refuses a run
-the tables cannot take.  The engine that ran, the provider and the tolerances are in
-the result's ``settings``; a tabulated run that leaves its tables' range is re-run on
-the coupled engine at the same tolerances and says so (``settings["fallback"]``).
+runs every operation it declares it can model (:func:`refusal` is None: every element
+and stop condition one the tables model, a friction scheme and method the kernel has);
+otherwise the *exact engine* of the operation runs it: the coupled engine
+(:mod:`toggledyn.dynamics.coupled`) for several assemblies or contacts, the
+single-assembly engine (:func:`toggledyn.dynamics.integrate.simulate`, with its
+limit-position coordinate switching and change points) for one assembly — both with
+the exact provider at every evaluation.  ``engine="exact"`` forces the exact engine,
+``engine="coupled"`` the coupled engine, ``engine="tabulated"`` refuses a run the
+tables cannot take.  The engine that ran, the provider and the tolerances are in the
+result's ``settings``; a tabulated run that leaves its tables' range (a limit position:
+status ``"range"``) is re-run on the exact engine at the same tolerances and says so
+(``settings["fallback"]``).
 
 The tables of a model's operation are built once per process (a small cache keyed by
 the model and the operation) with the breaker's travel-window marks, so that a command
@@ -19,8 +23,10 @@ and the design searches it runs (the dynamic margin) share them.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from toggledyn.errors import ModelError
@@ -32,7 +38,7 @@ if TYPE_CHECKING:
     from toggledyn.dynamics.tabulated import TabulatedOperation
     from toggledyn.result import SimulationResult
 
-ENGINES = ("auto", "tabulated", "coupled")
+ENGINES = ("auto", "tabulated", "coupled", "exact")
 
 _TABLES: dict[tuple, TabulatedOperation | Exception] = {}
 
@@ -56,50 +62,57 @@ def window_marks(mech: Mechanism, operation: str) -> tuple[tuple[str, float, int
 
 def build_tables(mech: Mechanism, operation: str, *, friction: str = "coupled",
                  like: TabulatedOperation | None = None, span: float = 1.0,
-                 channels: tuple[str, ...] = ()) -> TabulatedOperation:
+                 channels: tuple[str, ...] = (),
+                 stops: Sequence[StopCondition] | None = None) -> TabulatedOperation:
     """New tables of ``operation`` of ``mech`` with the breaker's window marks; ``like``
     a nearby geometry's tables to seed the branch (and to take unchanged assemblies'
     tables from), ``span`` a factor on the tabulated range (with as many more nodes:
     the same spacing), ``channels`` further channels to tabulate (besides the poles'
-    travels).  Raises ``TabulationError`` for a model the tables do not take."""
+    travels), ``stops`` the stop conditions the kernel watches (default: the
+    operation's).  Raises ``TabulationError`` for a model the tables do not take."""
     from toggledyn.dynamics.tabulated import TabulatedOperation
 
     nodes = 1 + round(1200 * span)
     seed = like if like is not None and span == like.span else None
     return TabulatedOperation(mech, operation, friction=friction,
                               marks=window_marks(mech, operation), like=seed, span=span,
-                              nodes=nodes, channels=tuple(channels))
+                              nodes=nodes, channels=tuple(channels), stops=stops)
 
 
 def tables_key(mech: Mechanism, operation: str, friction: str,
-               text: str | None = None, channels: tuple[str, ...] = ()) -> tuple:
+               text: str | None = None, channels: tuple[str, ...] = (),
+               stops: Sequence[StopCondition] | None = None) -> tuple:
     """What a model's tables depend on: its geometry and element topology
     (:func:`~toggledyn.dynamics.tabulated.geometry_key`), the operation, the friction
     scheme and the timed window marks — not the force laws, which each run sets.
     ``text`` (a model file's text) adds the file to the key; ``channels`` the further
-    tabulated channels."""
+    tabulated channels; ``stops`` explicit stop conditions (None: the operation's,
+    which the geometry key holds)."""
     from toggledyn.dynamics.tabulated import geometry_key
 
     g = hashlib.sha256(repr(geometry_key(mech, operation)).encode()).hexdigest()
     t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
-    return (g, t, operation, friction, window_marks(mech, operation), tuple(channels))
+    return (g, t, operation, friction, window_marks(mech, operation), tuple(channels),
+            None if stops is None else tuple(stops))
 
 
 def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
-               text: str | None = None, channels: tuple[str, ...] = ()
-               ) -> TabulatedOperation:
+               text: str | None = None, channels: tuple[str, ...] = (),
+               stops: Sequence[StopCondition] | None = None) -> TabulatedOperation:
     """The tabulated operation of ``mech`` (built once per process for each
     :func:`tables_key`: designs that differ only in force laws share them), with the
-    further ``channels`` tabulated.  Raises
+    further ``channels`` tabulated and the stop conditions ``stops`` watched (default:
+    the operation's).  Raises
     ``TabulationError`` for a model the tables do not take (check
     :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
     from toggledyn.dynamics.tabulated import TabulationError
 
-    key = tables_key(mech, operation, friction, text, tuple(channels))
+    key = tables_key(mech, operation, friction, text, tuple(channels), stops)
     tab = _TABLES.get(key)
     if tab is None:
         try:
-            tab = build_tables(mech, operation, friction=friction, channels=tuple(channels))
+            tab = build_tables(mech, operation, friction=friction, channels=tuple(channels),
+                               stops=stops)
         except TabulationError as exc:  # remembered: a model refused once is refused fast
             tab = exc
         if len(_TABLES) >= 8:
@@ -111,19 +124,25 @@ def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
 
 
 def refusal(mech: Mechanism, op: Operation, *, friction: str = "coupled",
-            method: str = "DOP853", overrides: bool = False) -> str | None:
+            method: str = "DOP853", stops: Sequence[StopCondition] | None = None,
+            t_out: Sequence[float] | None = None, max_step: float = math.inf
+            ) -> str | None:
     """The rule, declared once: None when the tabulated engine runs ``op`` of ``mech``
-    (every element one the tables model, a friction scheme and method the kernel
-    has, no stop-condition or start-state ``overrides``), else why not, as a phrase."""
+    with the stop conditions ``stops`` (default: the operation's) — every element and
+    stop condition one the tables model, a friction scheme and method the kernel has,
+    no explicit output times ``t_out`` (s) nor step bound ``max_step`` (s), which the
+    kernel does not take — else why not, as a phrase."""
     from toggledyn.dynamics.tabulated import unsupported
 
-    why = unsupported(mech, op)
+    why = unsupported(mech, op, stops)
     if why is None and friction not in ("coupled", "off"):
         why = f"friction {friction!r} (the tabulated engine takes 'coupled' or 'off')"
-    if why is None and overrides:
-        why = "explicit stop conditions or start-state overrides"
     if why is None and method != "DOP853":
         why = f"integration method {method!r} (the kernel is Dormand–Prince)"
+    if why is None and t_out is not None:
+        why = "explicit output times t_out (the compiled run records even samples)"
+    if why is None and math.isfinite(max_step):
+        why = f"a step bound max_step = {max_step:g} s (the kernel's steps are unbounded)"
     return why
 
 
@@ -135,20 +154,26 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                        free_lengths: Mapping[str, float] | None = None,
                        guesses: Mapping[str, float] | None = None,
                        limits: Limits | None = None,
-                       engine: str = "auto") -> SimulationResult:
-    """Simulate ``op`` of ``mech`` (several assemblies or contacts) on the engine the
-    module docstring's rule picks; the arguments are those of
-    :func:`toggledyn.dynamics.coupled.simulate_coupled`, plus ``guesses``: start
-    guesses (rad or m, by coordinate joint name) of the assemblies that start in
-    equilibrium — e.g. where a previous operation left them.  A start given by
-    ``theta0s``/``omega0s``/``free_lengths`` runs on the tabulated engine as a declared
-    start does."""
-    from toggledyn.dynamics.coupled import CoupledOperation, simulate_coupled
+                       engine: str = "auto",
+                       exact: Callable[[], SimulationResult] | None = None
+                       ) -> SimulationResult:
+    """Simulate ``op`` of ``mech`` on the engine the module docstring's rule picks; the
+    arguments are those of :func:`toggledyn.dynamics.coupled.simulate_coupled`, plus
+    ``guesses``: start guesses (rad or m, by coordinate joint name) of the assemblies
+    that start in equilibrium — e.g. where a previous operation left them.  A start
+    given by ``theta0s``/``omega0s``/``free_lengths`` runs on the tabulated engine as a
+    declared start does; ``stops`` (default: the operation's) are watched by the kernel
+    where :func:`refusal` allows.  ``exact``: the run of the exact engine to take where
+    the tables do not (default: the coupled engine for several assemblies or contacts,
+    :func:`toggledyn.dynamics.integrate.simulate` at ``settings``' tolerances for one
+    assembly)."""
+    from toggledyn.dynamics.coupled import CoupledOperation, needs_coupled, simulate_coupled
 
     if engine not in ENGINES:
         raise ModelError(f"engine must be one of {', '.join(ENGINES)}; got {engine!r}",
                          "simulation")
     started = bool(theta0s or omega0s or free_lengths is not None or guesses)
+    several = needs_coupled(mech, op)
 
     def coupled() -> SimulationResult:
         co = None
@@ -159,21 +184,38 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                                 stops=stops, compiled=co, theta0s=theta0s, omega0s=omega0s,
                                 limits=limits)
 
+    def single() -> SimulationResult:  # the single-assembly engine at these settings
+        from toggledyn.dynamics.integrate import Adaptive, simulate
+
+        if free_lengths is not None or guesses:
+            raise ModelError("free lengths and start guesses are for several assemblies; "
+                             "give theta0s / omega0s", f"operation {op.name}")
+        return simulate(mech, op, friction=friction,  # type: ignore[arg-type]
+                        theta0=(theta0s or {}).get(op.coordinate),
+                        omega0=(omega0s or {}).get(op.coordinate), t_end=t_end, stops=stops,
+                        limits=limits,
+                        integrator=Adaptive(method=settings.method, rtol=settings.rtol,
+                                            atol=settings.atol, max_step=settings.max_step,
+                                            n_out=settings.n_out, t_out=settings.t_out))
+
+    run_exact = exact if exact is not None else coupled if several else single
     why = None
-    if engine != "coupled":
-        why = refusal(mech, op, friction=friction, method=settings.method,
-                      overrides=stops is not None)
+    if engine not in ("coupled", "exact"):
+        why = refusal(mech, op, friction=friction, method=settings.method, stops=stops,
+                      t_out=settings.t_out, max_step=settings.max_step)
         if why is not None and engine == "tabulated":
             raise ModelError(f"the tabulated engine cannot run this: {why}; use engine "
-                             "'auto' or 'coupled'", f"operation {op.name}")
-    if engine == "coupled" or why is not None:
-        res = coupled()
+                             "'auto' or 'exact'", f"operation {op.name}")
+    if engine == "coupled":
+        return coupled()
+    if engine == "exact" or why is not None:
+        res = run_exact()
         if why is not None:
             res.settings["tabulated_refused"] = why
         return res
     from toggledyn.dynamics.trajectory import result_of
 
-    tab = tables_for(mech, op.name, friction=friction)
+    tab = tables_for(mech, op.name, friction=friction, stops=stops)
     p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
                   omega0s=omega0s, guesses=guesses)
     p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
@@ -190,9 +232,10 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
             f"(guard max_wall_s) and reached t = {run.t_final:.6g} s, {where}; loosen "
             "rtol/atol, shorten t_end or raise max_wall_s")
     if run.status in ("range", "max_steps", "failed", "selflock", "start"):
-        res = coupled()
+        res = run_exact()
         res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "
-                                    f"t = {run.t_final:.6g} s; the coupled engine ran it")
+                                    f"t = {run.t_final:.6g} s; the "
+                                    f"{res.settings.get('engine', 'exact')} engine ran it")
         return res
     if tab.mech is mech and not started:
         co = tab.co
@@ -200,4 +243,8 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
         co = CoupledOperation(mech, op, friction=friction, free_lengths={},
                               theta0s={part.coordinate: float(th) for part, th
                                        in zip(tab.co.parts, p.theta0, strict=True)})
-    return result_of(tab, run, co, n_out=settings.n_out, friction=friction)
+    res = result_of(tab, run, co, n_out=settings.n_out, friction=friction)
+    if run.status == "stop":  # the stop condition that ended the run, as the exact engines say
+        label = next(name for kind, name, *_ in reversed(run.events) if kind == "stop")
+        res = dataclasses.replace(res, message=f"stopped by {label} at t = {run.t_final:.6g} s")
+    return res

@@ -30,8 +30,14 @@ reference breaker, so a design that changes the geometry gets tables of its own
 control: every column against the exact provider (a position solve and the per-state
 coefficients at each point) between the nodes.
 
+Stop conditions on position-level channels (the coordinate, body and point
+coordinates, joint coordinates) are kernel conditions on their tabulated channel at an
+absolute level: a terminal one ends the run with status ``"stop"``, another logs a mark
+at every crossing, as the exact engines do.
+
 What it does not model it refuses with :class:`TabulationError` (applied forces
-and torques, tabulated spring laws, stop conditions, spring channels on stops; and
+and torques, tabulated spring laws, stop conditions on velocity- or force-level
+channels, spring channels on hard stops; and
 in :meth:`TabulatedOperation.params`, a design of another geometry than the tables');
 a design that leaves the tabulated range of an assembly's coordinate comes back with
 status ``"range"``.  The design studies run such designs with the coupled engine
@@ -48,7 +54,7 @@ import hashlib
 import logging
 import math
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -79,6 +85,7 @@ from toggledyn.model.elements import (
     Prismatic,
     RotaryDamper,
     Spring,
+    StopCondition,
     Torque,
     TorsionSpring,
 )
@@ -87,7 +94,7 @@ STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
           kern.ST_STUCK: "stuck",
           kern.ST_STALLED: "stalled", kern.ST_MAXEV: "max_events", kern.ST_RANGE: "range",
           kern.ST_SELFLOCK: "selflock", kern.ST_START: "start", kern.ST_MAXSTEP: "max_steps",
-          kern.ST_FAILED: "failed", kern.ST_WALL: "wall"}
+          kern.ST_FAILED: "failed", kern.ST_WALL: "wall", kern.ST_STOP: "stop"}
 
 
 _log = logging.getLogger("toggledyn")
@@ -97,17 +104,40 @@ class TabulationError(ModelError):
     """The model or the design has something the tabulated engine does not model."""
 
 
-def unsupported(mech: Mechanism, op: Operation) -> str | None:
+#: the channel kinds a stop condition may watch in the kernel: position-level channels
+#: the tables carry as splines of an assembly's coordinate
+STOP_CHANNELS = ("theta", "body", "point", "joint")
+
+
+def stop_unsupported(mech: Mechanism, stop: StopCondition) -> str | None:
+    """None when the kernel can watch stop condition ``stop`` (a position-level channel
+    the tables carry: ``theta``, ``body.*``, ``point.*``, ``joint.*.coordinate``), else
+    why not, as a sentence naming the condition."""
+    kind = parse_output(mech, stop.output, f"stop condition {stop.label}").kind
+    if kind in STOP_CHANNELS:
+        return None
+    what = ("a velocity" if kind == "omega" else
+            "a spring force or length" if kind == "spring" else f"a {kind} channel")
+    return (f"stop condition {stop.label}: {stop.output} is {what}, which the tables do "
+            "not carry (the kernel watches position-level channels: theta, body, point, "
+            "joint coordinate)")
+
+
+def unsupported(mech: Mechanism, op: Operation,
+                stops: Sequence[StopCondition] | None = None) -> str | None:
     """The declared capability of the tabulated engine: None when it models operation
-    ``op`` of ``mech``, else the first element it does not model, as a sentence."""
+    ``op`` of ``mech`` with the stop conditions ``stops`` (default: the operation's),
+    else the first element it does not model, as a sentence."""
+    for s in (op.stops if stops is None else stops):
+        why = stop_unsupported(mech, s)
+        if why is not None:
+            return why
     for f in mech.forces:
         if isinstance(f, Force | Torque):
             return (f"{type(f).__name__.lower()} {f.name}: applied forces and torques are "
                     "not tabulated")
         if isinstance(f, Spring) and f.table:
             return f"spring {f.name}: force-deflection tables are not tabulated"
-    if op.stops:
-        return f"operation {op.name}: stop conditions are not tabulated"
     for hs in mech.hard_stops:
         if hs.output.startswith("spring."):
             return f"hard stop {hs.name}: a spring channel is not tabulated"
@@ -534,7 +564,9 @@ class TabulatedOperation:
     ``rtol`` / ``atol``: the integrator's tolerances; ``channels``: further channels to
     tabulate (travel channels of the breaker's poles are always included);
     ``marks``: ``(channel, level, direction)`` crossings to time exactly, the level
-    measured from the channel's value at the start; ``like``: the tables of a nearby
+    measured from the channel's value at the start; ``stops``: the stop conditions
+    (default: the operation's; see :func:`stop_unsupported`), whose channels are
+    tabulated too; ``like``: the tables of a nearby
     geometry of the same operation (a design study's base model), whose node
     configurations seed the position solve — the tables do not depend on it, only
     the time to build them; ``span``: a factor on the tabulated range, by default
@@ -552,15 +584,17 @@ class TabulatedOperation:
                  friction: str = "coupled", nodes: int = 1201, rtol: float = 1e-8,
                  atol: float = 1e-11, channels: tuple[str, ...] = (),
                  marks: tuple[tuple[str, float, int], ...] = (),
-                 like: TabulatedOperation | None = None, span: float = 1.0) -> None:
+                 like: TabulatedOperation | None = None, span: float = 1.0,
+                 stops: Sequence[StopCondition] | None = None) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
+        self.stops: tuple[StopCondition, ...] = tuple(op.stops if stops is None else stops)
         if kern.needs_compile():
             _log.info("compiling the simulation kernel (once after an install, about 40 s; "
                       "later runs load it from numba's cache)")
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
-        self._check(mech, op)
+        self._check(mech, op, self.stops)
         span_factor = float(span)
         self.span = span_factor
         self.mech, self.op, self.friction = mech, op, friction
@@ -607,7 +641,7 @@ class TabulatedOperation:
         chans = list(channels)
         if br is not None:
             chans += [p.travel for p in br.poles if p.travel not in chans]
-        for c_, _, _ in marks:
+        for c_ in [c_ for c_, _, _ in marks] + [s_.output for s_ in self.stops]:
             if c_ not in chans:
                 chans.append(c_)
         self.channels = chans
@@ -633,7 +667,8 @@ class TabulatedOperation:
         ch_k = []
         for ci, name in enumerate(chans):
             bodies = _channel_bodies(mech, name)
-            k = next((owner[b] for b in bodies if b in owner), -1)
+            # "theta": the first assembly's coordinate, as the coupled engine reads it
+            k = 0 if name == "theta" else next((owner[b] for b in bodies if b in owner), -1)
             if k < 0:
                 raise TabulationError(f"channel {name!r} does not move in operation "
                                             f"{op.name!r}", "tabulated engine")
@@ -653,6 +688,14 @@ class TabulatedOperation:
             span = float(span_factor) * (0.5 * math.pi if s.drive_kind == "revolute"
                                          else 1.0 * d.path.scale)
             lo, hi = th0 - span, th0 + span
+            nodes_k = nodes
+            # a stop condition on the coordinate beyond that range: the range reaches
+            # past it (by a twentieth of the span), with as many more nodes
+            levels = [float(s_.value) for s_ in self.stops if s_.output == "theta" and k == 0]
+            if levels and (min(levels) < lo or max(levels) > hi):
+                lo = min(lo, min(levels) - 0.05 * span)
+                hi = max(hi, max(levels) + 0.05 * span)
+                nodes_k = 1 + math.ceil((nodes - 1) * (hi - lo) / (2.0 * span))
             ncon = s.n_constraints
             self.lam_rows.append(ncon)
             fr = bool(co.fric[k])
@@ -674,7 +717,7 @@ class TabulatedOperation:
                              [(si, self.s_list[si][1]) for si in my_s], my_j,
                              [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr)
             self._specs.append(spec)
-            fp = spec.fingerprint(lo, hi, nodes)
+            fp = spec.fingerprint(lo, hi, nodes_k)
             self._fingerprints.append(fp)
             same = like is not None and like.assemblies == [p.coordinate for p in co.parts]
             if same and like is not None and like._fingerprints[k] == fp:
@@ -693,7 +736,7 @@ class TabulatedOperation:
                                     r_asm, r_col, r_lam, s_col, j_col, j_row, j_G, ch_col)
                 continue
             seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
-            gs, lims = _branch_on_grid(d, lo, hi, nodes, float(co.scale[k]), seed)
+            gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
             self.node_q.append(gs.q)
             for direction, lim_theta in lims:
                 self.limits.append((k, lim_theta, direction))
@@ -778,9 +821,16 @@ class TabulatedOperation:
                 c_axis[i] = f.axis
                 c_has[i] = 1
         self.marks = list(marks)
-        mk_ch = np.array([chans.index(c_) for c_, _, _ in marks], np.int64)
-        mk_level = np.array([lv for _, lv, _ in marks], float)
-        mk_dir = np.array([dr for _, _, dr in marks], np.int64)
+        # the kernel's mark rows: travel marks (from the start value), then the stop
+        # conditions (absolute levels; terminal or not)
+        mk_rows = [(chans.index(c_), lv, dr, 0, 0) for c_, lv, dr in marks] + \
+            [(chans.index(s_.output), float(s_.value), int(s_.direction), 1,
+              1 if s_.terminal else 0) for s_ in self.stops]
+        mk_ch = np.array([r_[0] for r_ in mk_rows], np.int64)
+        mk_level = np.array([r_[1] for r_ in mk_rows], float)
+        mk_dir = np.array([r_[2] for r_ in mk_rows], np.int64)
+        mk_abs = np.array([r_[3] for r_ in mk_rows], np.int64)
+        mk_term = np.array([r_[4] for r_ in mk_rows], np.int64)
         nc = len(self.c_list)
         nj = len(self.j_list)
         self.ny = 2 * n + 1 + nc + nj
@@ -811,7 +861,8 @@ class TabulatedOperation:
                                np.int64), "j_G": j_G,
             "l_asm": np.array([k for k, _, _ in self.limits], np.int64),
             "l_dir": np.array([d for _, _, d in self.limits], np.int64),
-            "ch_asm": ch_asm, "ch_col": ch_col, "mk_ch": mk_ch, "mk_dir": mk_dir}
+            "ch_asm": ch_asm, "ch_col": ch_col, "mk_ch": mk_ch, "mk_dir": mk_dir,
+            "mk_abs": mk_abs, "mk_term": mk_term}
         floats: dict[str, np.ndarray] = {
             "tab_lo": tab_lo, "tab_h": tab_h, "p_fix_x": p_fix[:, 0], "p_fix_y": p_fix[:, 1],
             "r_const": r_const, "c_axis_x": c_axis[:, 0], "c_axis_y": c_axis[:, 1],
@@ -843,7 +894,7 @@ class TabulatedOperation:
                        "lq_fy": np.array([q[5] for q in lq], float)})
         sizes = {"ra": n, "rp": len(refs), "re": len(self.e_list), "rr": len(self.r_list),
                  "rc": nc, "rs": len(self.s_list), "rj": nj, "rl": len(self.limits),
-                 "rk": len(chans), "rh": len(self.marks), "rq": len(lq)}
+                 "rk": len(chans), "rh": len(mk_rows), "rq": len(lq)}
         rows = sum(sizes.values())
         MI = np.zeros((rows, 20), np.int64)
         MF = np.zeros((rows, 2))
@@ -897,8 +948,8 @@ class TabulatedOperation:
 
     # ------------------------------------------------------------------ checks
     @staticmethod
-    def _check(mech: Mechanism, op: Operation) -> None:
-        why = unsupported(mech, op)
+    def _check(mech: Mechanism, op: Operation, stops: Sequence[StopCondition]) -> None:
+        why = unsupported(mech, op, stops)
         if why is not None:
             raise TabulationError(why, "tabulated engine")
 
@@ -1093,8 +1144,8 @@ class TabulatedOperation:
                                                  *rec)
         events = []
         for i in range(nev):
-            events.append((self._ev_kind(int(ev_kind[i])), self._ev_name(int(ev_kind[i]),
-                                                                         int(ev_idx[i])),
+            events.append((self._ev_kind(int(ev_kind[i]), int(ev_idx[i])),
+                           self._ev_name(int(ev_kind[i]), int(ev_idx[i])),
                            float(ev_t[i]), ev_y[i].copy(), float(ev_v[i])))
         run = TabRun(STATUS[int(status)], float(t), events, np.array(y), y0, int(steps),
                      float(track[0]), float(track[1]), params=p)
@@ -1119,7 +1170,11 @@ class TabulatedOperation:
               kern.EV_LOCKUP: "lockup", kern.EV_TEND: "t_end", kern.EV_BREAKAWAY: "release",
               kern.EV_STALLED: "stalled"}
 
-    def _ev_kind(self, code: int) -> str:
+    def _ev_kind(self, code: int, idx: int) -> str:
+        """The event kind of a kernel event: a stop condition's crossing is ``"stop"``
+        (terminal) or ``"condition"`` (logged), a travel mark's ``"mark"``."""
+        if code == kern.EV_MARK and idx >= len(self.marks):
+            return "stop" if self.stops[idx - len(self.marks)].terminal else "condition"
         return self._KINDS[code]
 
     def _ev_name(self, code: int, idx: int) -> str:
@@ -1133,6 +1188,8 @@ class TabulatedOperation:
             return f"breaks away {self.assemblies[idx]}"
         if code in (kern.EV_TOUCH, kern.EV_SEPARATION):
             return self.c_list[idx].name
+        if code == kern.EV_MARK and idx >= len(self.marks):
+            return self.stops[idx - len(self.marks)].label
         if code == kern.EV_MARK:
             c_, lv, _dr = self.marks[idx]
             return f"{c_}@{lv:.9g}"

@@ -160,6 +160,9 @@ def _events(tab: TabulatedOperation, co: CoupledOperation, run: TabRun) -> list[
                              f"contact {name} separates", {}))
         elif kind == "lockup":
             out.append(Event("lockup", "lockup", t, float(y[0]), float(y[n])))
+        elif kind in ("stop", "condition"):  # a stop condition: ends the run, or a mark
+            out.append(Event("stop" if kind == "stop" else "mark", name, t, float(y[0]),
+                             float(y[n])))
         elif kind == "t_end":
             out.append(Event("t_end", "t_end", t, float(y[0]), float(y[n])))
         # travel marks are the kernel's own timing aids: not events of the motion
