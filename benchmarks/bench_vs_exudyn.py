@@ -13,9 +13,14 @@ For every bundled example (friction off), up to its first stop / impact:
    compile + assemble + integrate + output channels (one ``td.simulate`` call, which
    builds its ``td.Dynamics``; the set-up alone is shown too);
    Exudyn = model build + solve + sensor read-out (toggledyn's assembly of the start
-   excluded), and Exudyn's solver alone.
+   excluded), and Exudyn's solver alone;
+4. the compiled route (``engine.simulate_operation``, what ``toggledyn run`` takes by
+   default): ``comp`` = one call with the tables built afresh (tables + kernel +
+   recording by the exact provider), ``kern`` = the kernel's run alone on cached
+   tables, both at the loosest kernel rtol whose recorded angles meet the accuracy.
 
-Prints the ratio Exudyn / toggledyn.  Timings are wall-clock on a shared machine:
+Prints the ratios Exudyn / toggledyn, Exudyn / compiled route and Exudyn's solver /
+kernel.  Timings are wall-clock on a shared machine:
 compare the ratios measured in the same run, not absolute numbers across machines.
 """
 
@@ -57,6 +62,43 @@ def _angle_error(names: list[str], t_ref: np.ndarray, ref: dict[str, np.ndarray]
     t, keep = np.unique(t, return_index=True)  # an event time may repeat a sample
     return max(float(np.max(np.abs(CubicSpline(t, get(n)[keep])(t_ref) - ref[n])))
                for n in names)
+
+
+def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndarray,
+              ref: dict[str, np.ndarray], accuracy: float, repeat: int
+              ) -> tuple[float, float, float, float]:
+    """(rtol, angle error rad, median ms of one simulate_operation call with fresh
+    tables, median ms of the kernel's run alone on cached tables) of the compiled
+    route at the loosest kernel rtol that meets ``accuracy``."""
+    from toggledyn.dynamics import engine
+    from toggledyn.dynamics.coupled import CoupledSettings
+
+    op = mech.operations[0]
+
+    def run(rtol: float) -> td.SimulationResult:
+        res = engine.simulate_operation(
+            mech, op, settings=CoupledSettings(rtol=rtol, atol=rtol * 1e-2, n_out=N_OUT),
+            friction="off", t_end=t_end, stops=(), engine="tabulated")
+        if "fallback" in res.settings:
+            raise RuntimeError(f"{mech.name}: {res.settings['fallback']}")
+        return res
+
+    for r in RTOLS:
+        res = run(r)
+        e = _angle_error(names, t_ref, ref, res.t, res.__getitem__)
+        if e <= accuracy:
+            break
+    else:
+        raise RuntimeError(f"{mech.name}: the compiled route does not reach {accuracy:g} rad")
+
+    def fresh() -> td.SimulationResult:
+        engine._TABLES.clear()  # the tables are part of the call
+        return run(r)
+    t_comp, _ = _median_time(fresh, repeat)
+    tab = engine.tables_for(mech, op.name, friction="off", stops=())
+    p = tab.start(mech, t_end=t_end)._replace(rtol=r, atol=r * 1e-2)
+    t_kern, _ = _median_time(lambda: tab.run(p), max(repeat, 20))
+    return r, e, t_comp, t_kern
 
 
 def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
@@ -111,7 +153,11 @@ def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
     t_setup, _ = _median_time(lambda: td.Dynamics(mech), repeat)
     t_ex, xr = _median_time(lambda: run_exu(step), repeat)
     solver = statistics.median([run_exu(step).wall_time_s for _ in range(repeat)])
-    return {"model": name, "t_end_ms": t_end * 1e3, "rtol": rtol, "err_td": err_td,
+    rtol_c, err_c, t_comp, t_kern = _compiled(mech, t_end, names, t_ref, ref, accuracy,
+                                              repeat)
+    return {"rtol_comp": rtol_c, "err_comp": err_c, "time_comp": t_comp,
+            "time_kern": t_kern,
+            "model": name, "t_end_ms": t_end * 1e3, "rtol": rtol, "err_td": err_td,
             "step": xr.step, "n_steps": xr.n_steps, "err_ex": err_ex, "time_td": t_td,
             "time_setup": t_setup, "rtol_tab": rtol_tab, "err_tab": err_tab,
             "time_tab": t_tab,
@@ -134,6 +180,7 @@ def main() -> None:
           f"{'tab rtol':>8} {'tab err':>9} {'tab ms':>8} "
           f"{'exu step':>9} {'steps':>6} {'exu err':>9} {'exu ms':>8} {'solver ms':>9} "
           f"{'exu/td':>7} {'exu/tab':>7} {'ref chk':>9}")
+    rows = []
     from toggledyn.dynamics.coupled import needs_coupled
 
     for name in td.example_names():
@@ -150,6 +197,18 @@ def main() -> None:
               f"{b['err_ex']:9.2e} {b['time_ex'] * 1e3:8.1f} {b['time_ex_solver'] * 1e3:9.1f} "
               f"{b['time_ex'] / b['time_td']:7.2f} {b['time_ex'] / b['time_tab']:7.2f} "
               f"{b['ref_check']:9.1e}")
+        rows.append(b)
+    print("\ncompiled route (engine.simulate_operation, friction off): comp = one call "
+          "with fresh tables (tables + kernel + exact recording), kern = kernel run alone "
+          "(tables cached)")
+    print(f"{'example':<21} {'rtol':>8} {'err':>9} {'comp ms':>8} {'kern ms':>8} "
+          f"{'exu ms':>8} {'solver ms':>9} {'exu/comp':>8} {'solv/kern':>9}")
+    for b in rows:
+        print(f"{b['model']:<21} {b['rtol_comp']:8.0e} {b['err_comp']:9.2e} "
+              f"{b['time_comp'] * 1e3:8.1f} {b['time_kern'] * 1e3:8.3f} "
+              f"{b['time_ex'] * 1e3:8.1f} {b['time_ex_solver'] * 1e3:9.1f} "
+              f"{b['time_ex'] / b['time_comp']:8.2f} "
+              f"{b['time_ex_solver'] / b['time_kern']:9.1f}")
 
 
 if __name__ == "__main__":

@@ -141,21 +141,30 @@ def test_a_geometry_parameter_runs_on_tables_of_its_own(tmp_path: Path) -> None:
 
 
 def test_a_model_the_tables_refuse_is_fitted_on_the_exact_engine(tmp_path: Path) -> None:
-    """The four-bar toggle ends at a stop condition, which the tables do not model: the
-    curve is declared to come from the exact engine, with the reason, when the study is
-    loaded; its values are the simulation's own channel at the measured times (here
-    without friction, to keep the test short)."""
+    """The four-bar toggle with a second stop condition on θ' (never reached: the
+    motion is the example's), which the tables do not model: the curve is declared to
+    come from the exact engine, with the reason, when the study is loaded; its values
+    are the simulation's own channel at the measured times (here without friction, to
+    keep the test short).  The example itself (a θ condition) runs on the tables."""
     t = np.arange(0.0, 0.05, 1e-3)
     f = _write(tmp_path / "a.csv", t, np.zeros_like(t), header="t [s],angle [rad]")
-    st = study_from_dict({"kind": "fit", "model": "fourbar-toggle",
-                          "simulation": {"friction": "off"},
-                          "measured": [{"file": str(f), "channel": "body.rocker.angle",
-                                        "offset": False}],
-                          "parameters": [{"path": "springs.drive.stiffness", "lower": 300,
-                                          "upper": 800}]})
+    model = tmp_path / "fourbar-omega-stop.toml"
+    model.write_text(td.example_path("fourbar-toggle").read_text(encoding="utf-8")
+                     + '\n[[operations.stops]]\nname = "very fast"\noutput = "omega"\n'
+                     'value = -1e5\ndirection = -1\n', encoding="utf-8")
+
+    def fit_of(name: str) -> dict[str, object]:
+        return {"kind": "fit", "model": name, "simulation": {"friction": "off"},
+                "measured": [{"file": str(f), "channel": "body.rocker.angle",
+                              "offset": False}],
+                "parameters": [{"path": "springs.drive.stiffness", "lower": 300,
+                                "upper": 800}]}
+    assert study_from_dict(fit_of("fourbar-toggle")).config["measured"][0].provider == "table"
+    st = study_from_dict(fit_of(str(model)))
     (c,) = st.config["measured"]
     assert c.provider == "exact"
-    assert "stop conditions" in c.why
+    assert "very fast" in c.why
+    assert "velocity" in c.why
     sims, _, label = st.evaluator().simulate({"springs.drive.stiffness": 500.0})
     assert label == "exact"
     res = td.simulate(td.load_model("fourbar-toggle"), friction="off",
@@ -163,7 +172,7 @@ def test_a_model_the_tables_refuse_is_fitted_on_the_exact_engine(tmp_path: Path)
     ref = np.interp(t, res.t, res.channels["body.rocker.angle"])
     assert np.max(np.abs(sims[0] - ref)) < 1e-6
     with pytest.raises(StudyError, match="tabulated engine cannot provide this curve"):
-        study_from_dict({"kind": "fit", "model": "fourbar-toggle",
+        study_from_dict({"kind": "fit", "model": str(model),
                          "simulation": {"engine": "tabulated"},
                          "measured": [{"file": str(f), "channel": "body.rocker.angle"}],
                          "parameters": [{"path": "springs.drive.stiffness", "lower": 300,
