@@ -78,7 +78,9 @@ def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndar
     def run(rtol: float) -> td.SimulationResult:
         res = engine.simulate_operation(
             mech, op, settings=CoupledSettings(rtol=rtol, atol=rtol * 1e-2, n_out=N_OUT),
-            friction="off", t_end=t_end, stops=(), engine="tabulated")
+            friction="off", t_end=t_end, engine="tabulated")  # the operation's stops
+    # (their tables reach the stop: past ±90° of the start for fourbar-toggle), ending
+    # at t_end just short of the first stop as the other columns do
         if "fallback" in res.settings:
             raise RuntimeError(f"{mech.name}: {res.settings['fallback']}")
         return res
@@ -95,7 +97,7 @@ def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndar
         engine._TABLES.clear()  # the tables are part of the call
         return run(r)
     t_comp, _ = _median_time(fresh, repeat)
-    tab = engine.tables_for(mech, op.name, friction="off", stops=())
+    tab = engine.tables_for(mech, op.name, friction="off")
     p = tab.start(mech, t_end=t_end)._replace(rtol=r, atol=r * 1e-2)
     t_kern, _ = _median_time(lambda: tab.run(p), max(repeat, 20))
     return r, e, t_comp, t_kern
