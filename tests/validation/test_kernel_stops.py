@@ -155,3 +155,24 @@ def test_run_declares_the_engine(capsys: pytest.CaptureFixture[str]) -> None:
         "single-assembly", "exact")
     assert out["auto"]["status"] == out["exact"]["status"] == "stop"
     assert math.isclose(out["auto"]["t_end_s"], out["exact"]["t_end_s"], rel_tol=1e-8)
+
+
+def test_a_run_leaving_the_tables_falls_back_to_the_exact_engine() -> None:
+    """Reference: the single-assembly engine's own run of the same operation and
+    settings.  Without its stop condition the four-bar crank swings past the tables'
+    ±90° about its start (120°): the kernel ends with status ``range`` at the table's
+    edge (30°; a trial beyond it shrinks the step, it never loops), the exact engine
+    runs it instead and the result says so."""
+    mech = td.load_model("fourbar-toggle")
+    op = mech.operations[0]
+    settings = CoupledSettings(rtol=1e-9, atol=1e-11, n_out=101)
+    res = simulate_operation(mech, op, settings=settings, friction="off", stops=(),
+                             t_end=0.04)
+    assert res.settings["engine"] == "single-assembly"
+    assert "status 'range'" in res.settings["fallback"]
+    assert "single-assembly engine ran it" in res.settings["fallback"]
+    ref = td.simulate(mech, op, friction="off", stops=(), t_end=0.04,
+                      integrator=td.Adaptive(rtol=1e-9, atol=1e-11, n_out=101))
+    assert res.status == ref.status
+    np.testing.assert_array_equal(res.theta, ref.theta)
+    assert min(res.theta) < math.radians(30.0)  # the motion does leave the tables
