@@ -571,7 +571,8 @@ class TabulatedOperation:
     configurations seed the position solve — the tables do not depend on it, only
     the time to build them; ``span``: a factor on the tabulated range, by default
     ±90° about the start for a revolute coordinate and ± the mechanism's size for a
-    sliding one (stopped short of a lock-up).
+    sliding one (stopped short of a lock-up), widened on the first assembly to reach a
+    ``theta`` stop condition beyond it (with as many more nodes: the same spacing).
 
     Building the tables takes a few tens of milliseconds: the assemblies are
     assembled at their drawing, each branch is solved on its grid by batched
