@@ -27,7 +27,6 @@ compare the ratios measured in the same run, not absolute numbers across machine
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 from collections.abc import Callable
@@ -40,7 +39,6 @@ from toggledyn.validate.compare import _first_end
 from toggledyn.validate.exudyn_model import ExudynSettings, build
 
 N_OUT = 401
-TABLE_STEP = math.radians(0.5)
 RTOLS = (1e-4, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 1e-10, 1e-11, 1e-12)
 STEPS = (4e-5, 2e-5, 1.4e-5, 1e-5, 7e-6, 5e-6, 3.5e-6, 2.5e-6)
 
@@ -120,21 +118,18 @@ def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
         raise RuntimeError(f"{name}: reference and Exudyn's Richardson extrapolation differ by "
                            f"{ref_vs_exu:.2e} rad")
 
-    def run_td(rtol: float, table: float | None = None) -> td.SimulationResult:
+    def run_td(rtol: float) -> td.SimulationResult:
         return td.simulate(mech, friction="off", t_end=t_end, stops=(),
-                           integrator=td.Adaptive(rtol=rtol, atol=rtol * 1e-2, n_out=N_OUT,
-                                                  table_step=table))
+                           integrator=td.Adaptive(rtol=rtol, atol=rtol * 1e-2, n_out=N_OUT))
 
-    def loosest(table: float | None) -> tuple[float, float]:
+    def loosest() -> tuple[float, float]:
         for r in RTOLS:
-            e = _angle_error(names, t_ref, ref, (res := run_td(r, table)).t,
-                             res.__getitem__)
+            e = _angle_error(names, t_ref, ref, (res := run_td(r)).t, res.__getitem__)
             if e <= accuracy:
                 return r, e
         raise RuntimeError(f"{name}: toggledyn does not reach {accuracy:g} rad")
 
-    rtol, err_td = loosest(None)
-    rtol_tab, err_tab = loosest(TABLE_STEP)
+    rtol, err_td = loosest()
     dyn = td.Dynamics(mech)
 
     def run_exu(h: float):  # type: ignore[no-untyped-def]
@@ -151,7 +146,6 @@ def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
     if step is None:
         raise RuntimeError(f"{name}: Exudyn does not reach {accuracy:g} rad")
     t_td, _ = _median_time(lambda: run_td(rtol), repeat)  # simulate builds its Dynamics
-    t_tab, _ = _median_time(lambda: run_td(rtol_tab, TABLE_STEP), repeat)
     t_setup, _ = _median_time(lambda: td.Dynamics(mech), repeat)
     t_ex, xr = _median_time(lambda: run_exu(step), repeat)
     solver = statistics.median([run_exu(step).wall_time_s for _ in range(repeat)])
@@ -161,8 +155,7 @@ def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
             "time_kern": t_kern,
             "model": name, "t_end_ms": t_end * 1e3, "rtol": rtol, "err_td": err_td,
             "step": xr.step, "n_steps": xr.n_steps, "err_ex": err_ex, "time_td": t_td,
-            "time_setup": t_setup, "rtol_tab": rtol_tab, "err_tab": err_tab,
-            "time_tab": t_tab,
+            "time_setup": t_setup,
             "time_ex": t_ex, "time_ex_solver": solver, "ref_check": ref_vs_exu}
 
 
@@ -176,12 +169,11 @@ def main() -> None:
         raise SystemExit("this benchmark needs Exudyn: pip install '.[validate]'")
     print(f"toggledyn {td.__version__} vs Exudyn {ver}; every body angle within "
           f"{args.accuracy:g} rad of the reference; median of {args.repeat} runs")
-    print("td = exact evaluation at every step; tab = tabulated equation of motion "
-          f"(Adaptive(table_step={math.degrees(TABLE_STEP):g} deg))")
+    print("td = the exact single-assembly engine (td.simulate: exact evaluation at every "
+          "step)")
     print(f"{'example':<21} {'t_end ms':>8} {'td rtol':>8} {'td err':>9} {'td ms':>8} "
-          f"{'tab rtol':>8} {'tab err':>9} {'tab ms':>8} "
           f"{'exu step':>9} {'steps':>6} {'exu err':>9} {'exu ms':>8} {'solver ms':>9} "
-          f"{'exu/td':>7} {'exu/tab':>7} {'ref chk':>9}")
+          f"{'exu/td':>7} {'ref chk':>9}")
     rows = []
     from toggledyn.dynamics.coupled import needs_coupled
 
@@ -194,10 +186,9 @@ def main() -> None:
             continue
         b = bench(name, args.repeat, args.accuracy)
         print(f"{b['model']:<21} {b['t_end_ms']:8.2f} {b['rtol']:8.0e} {b['err_td']:9.2e} "
-              f"{b['time_td'] * 1e3:8.1f} {b['rtol_tab']:8.0e} {b['err_tab']:9.2e} "
-              f"{b['time_tab'] * 1e3:8.1f} {b['step']:9.2e} {b['n_steps']:6d} "
+              f"{b['time_td'] * 1e3:8.1f} {b['step']:9.2e} {b['n_steps']:6d} "
               f"{b['err_ex']:9.2e} {b['time_ex'] * 1e3:8.1f} {b['time_ex_solver'] * 1e3:9.1f} "
-              f"{b['time_ex'] / b['time_td']:7.2f} {b['time_ex'] / b['time_tab']:7.2f} "
+              f"{b['time_ex'] / b['time_td']:7.2f} "
               f"{b['ref_check']:9.1e}")
         rows.append(b)
     print("\ncompiled route (engine.simulate_operation, friction off): comp = one call "
