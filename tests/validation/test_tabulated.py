@@ -269,3 +269,20 @@ def test_a_study_records_the_engine_of_every_design(tmp_path: Path) -> None:
     again = run_study(study, workers=1, store=store)  # reused from the file, labels too
     assert again.reused == 2
     assert again.engines == {"tabulated": 2}
+
+
+def test_event_times_agree_at_a_tight_tolerance(mech: td.Mechanism) -> None:
+    """At rtol 1e-10 every event of the closing (impacts, touches, separations,
+    latching, marks) comes at the coupled engine's instant to 3e-10 s (measured
+    2.9e-11 s).  The kernel's root search once kept the far end of its bracket when a
+    condition evaluated to exactly zero, off by 3.1e-9 s here."""
+    from toggledyn.dynamics.coupled import CoupledSettings
+    from toggledyn.dynamics.engine import simulate_operation
+
+    op = mech.operation("close")
+    s = CoupledSettings.of_operation(op, rtol=1e-10, atol=1e-12)
+    fast = simulate_operation(mech, op, settings=s, engine="tabulated")
+    ref = simulate_operation(mech, op, settings=s, engine="coupled")
+    assert [(e.kind, e.name) for e in fast.events] == [(e.kind, e.name) for e in ref.events]
+    worst = max(abs(a.t - b.t) for a, b in zip(fast.events, ref.events, strict=True))
+    assert worst <= 3e-10

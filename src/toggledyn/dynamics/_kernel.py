@@ -1042,20 +1042,21 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                         cond_all(m, p, w, yi, onehot, ckind, cidx, casm, gi)
                         onehot[i] = False
                         fs = gi[i]
-                        if fs == 0 and stopc:  # on a stop condition's root: its instant
-                            b_ = s
-                            break
-                        if (fs > 0) == (fb > 0) and fs != 0:
-                            b_, fb = s, fs
-                            if sidek == -1:
-                                fa *= 0.5
-                            sidek = -1
-                        else:
+                        # the near end keeps the side before the event (fa ≠ 0); a
+                        # value exactly on the level counts as crossed (the detection's
+                        # rule), so the search goes on (by bisection once fb is 0) to
+                        # the earliest instant on the event's side
+                        if fs != 0 and (fs > 0) == (fa > 0):
                             a_, fa = s, fs
                             if sidek == 1:
                                 fb *= 0.5
                             sidek = 1
-                        if (b_ - a_) * h <= 1e-14 * max(1.0, t) or fs == 0:
+                        else:
+                            b_, fb = s, fs
+                            if sidek == -1:
+                                fa *= 0.5
+                            sidek = -1
+                        if (b_ - a_) * h <= 1e-14 * max(1.0, t):
                             break
                     # the root: the far end of the bracket (on the event's side)
                     ge[i] = t + b_ * h
