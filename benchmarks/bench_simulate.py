@@ -2,8 +2,12 @@
 
 Run:  python benchmarks/bench_simulate.py [--repeat N]
 
-Prints, per example and case (integrator and tolerance; friction off or coupled), the
-median and spread of N runs, and the set-up (compile + assembly) alone.  Timings are
+Prints, per example and case (engine, integrator and tolerance; friction off or
+coupled), the median and spread of N runs, and the set-up (compile + assembly) alone.
+``compiled`` is what ``toggledyn run`` does by default (``engine.simulate_operation``,
+engine auto: fresh tables of the run's geometry, the compiled kernel, the channels
+recorded by the exact kinematics; the tables are cleared before each run so every run
+pays for them); ``adaptive`` and ``rk4`` are the exact single-assembly engine.  Timings are
 wall-clock on a shared machine: compare ratios measured in
 the same run, not absolute numbers across machines.
 """
@@ -15,6 +19,18 @@ import statistics
 import time
 
 import toggledyn as td
+from toggledyn.dynamics import engine
+from toggledyn.dynamics.coupled import CoupledSettings, needs_coupled
+
+
+def _compiled(mech: td.Mechanism, rtol: float, friction: str) -> None:
+    """One run as ``toggledyn run`` makes it, tables built afresh."""
+    engine._TABLES.clear()
+    op = mech.operations[0]
+    res = engine.simulate_operation(
+        mech, op, settings=CoupledSettings.of_operation(op, rtol=rtol, atol=rtol * 1e-2),
+        friction=friction)
+    assert res.settings["engine"] == "tabulated", res.settings.get("tabulated_refused")
 
 
 def _time(fn, repeat: int) -> list[float]:  # type: ignore[no-untyped-def]
@@ -34,8 +50,14 @@ def main() -> None:
     loose = td.Adaptive(rtol=1e-8, atol=1e-10)
     for name in td.example_names():
         mech = td.load_model(name)
+        if needs_coupled(mech, mech.operations[0]):  # the breaker: bench_breaker.py
+            print(f"{name:<22} skipped: several assemblies (benchmarks/bench_breaker.py)")
+            continue
         cases = {
             "setup": lambda m=mech: td.Dynamics(m),
+            "compiled(1e-11) off": lambda m=mech: _compiled(m, 1e-11, "off"),
+            "compiled(1e-11) fric": lambda m=mech: _compiled(m, 1e-11, "coupled"),
+            "compiled(1e-8) fric": lambda m=mech: _compiled(m, 1e-8, "coupled"),
             "adaptive(1e-11) off": lambda m=mech: td.simulate(m, friction="off"),
             "adaptive(1e-8) off": lambda m=mech: td.simulate(m, integrator=loose,
                                                               friction="off"),

@@ -33,6 +33,9 @@ STEP = 1e-5  # s
 TOL_ANGLE = 1e-5  # rad
 TOL_REACTION = 5e-4  # of peak
 FRICTION_STEPS = (2e-5, 1e-5, 5e-6)
+#: toggledyn's side of sections 1 and 2: the exact single-assembly engine and the
+#: compiled engine `toggledyn run` takes by default
+ENGINES = ("exact", "tabulated")
 
 
 
@@ -70,19 +73,22 @@ def examples_frictionless(lines: list[str]) -> None:
               "models neither).  Energy: max |ΔE_toggledyn − ΔE_Exudyn| / max kinetic "
               "energy, ΔE the change of T + V since the start.", ""]
     rows, joints = [], []
-    for name in _one_assembly_examples():
-        c = compare(td.load_model(name), step=STEP)
-        rows.append([name, c.operation, c.end_reason, f"{c.t_end * 1e3:.3f}",
+    for name, eng in [(n, e) for n in _one_assembly_examples() for e in ENGINES]:
+        c = compare(td.load_model(name), step=STEP, engine=eng)
+        rows.append([name, eng, c.operation, c.end_reason, f"{c.t_end * 1e3:.3f}",
                      f"{c.step_used:.3e} ({c.n_steps})", _e(c.max_angle_diff_rad),
                      _e(c.max_cg_diff_m), _e(c.max_reaction_diff_N),
                      _e(c.max_reaction_diff_rel), _e(c.energy_diff_rel),
                      _e(c.exudyn_energy_drift_rel), f"{c.toggledyn_time_s:.3f}",
                      f"{c.exudyn_time_s:.3f}", _ok(c.within(TOL_ANGLE, TOL_REACTION))])
+        if eng != "exact":  # the per-joint table is the exact engine's
+            continue
         for ch in c.channels:
             if ch.kind in ("reaction", "moment"):
                 joints.append([name, ch.name, ch.unit, _e(ch.max_abs), f"{ch.peak:.4g}",
                                _e(ch.rel)])
-    lines += _table(["model", "operation", "ends at", "t_end [ms]", "Exudyn step [s] (steps)",
+    lines += _table(["model", "toggledyn engine", "operation", "ends at", "t_end [ms]",
+                     "Exudyn step [s] (steps)",
                      "max angle diff [rad]", "max CG diff [m]", "max reaction diff [N]",
                      "reaction diff / peak", "energy diff", "Exudyn energy drift",
                      "toggledyn [s]", "Exudyn [s]", "within tolerance"], rows)
@@ -98,13 +104,13 @@ def examples_richardson(lines: list[str]) -> None:
               "toggledyn's difference from the reference lying far below it shows the "
               "remaining difference in section 1 is Exudyn's time-discretization error.", ""]
     rows = []
-    for name in _one_assembly_examples():
-        c = compare(td.load_model(name), step=STEP, richardson=True)
-        rows.append([name, f"{c.step_used:.3e}", _e(c.max_angle_diff_rad),
+    for name, eng in [(n, e) for n in _one_assembly_examples() for e in ENGINES]:
+        c = compare(td.load_model(name), step=STEP, richardson=True, engine=eng)
+        rows.append([name, eng, f"{c.step_used:.3e}", _e(c.max_angle_diff_rad),
                      _e(c.exudyn_error_angle_rad), _e(c.max_reaction_diff_rel),
                      _e(c.exudyn_error_reaction_rel), _e(c.max_cg_diff_m),
                      _e(c.energy_diff_rel)])
-    lines += _table(["model", "h [s]", "toggledyn − ref: angle [rad]",
+    lines += _table(["model", "toggledyn engine", "h [s]", "toggledyn − ref: angle [rad]",
                      "Exudyn's own error: angle [rad]", "toggledyn − ref: reaction / peak",
                      "Exudyn's own error: reaction / peak", "CG [m]", "energy"], rows)
 
@@ -265,8 +271,12 @@ def main() -> None:
         f"* toggledyn {td.__version__}; Exudyn {ver}; Python {platform.python_version()}; "
         f"numpy {np.__version__}; scipy {scipy.__version__}; {platform.machine()} "
         f"{platform.system()}",
-        "* toggledyn: `Adaptive` (scipy DOP853), rtol 1e-12, atol 1e-14, 401 output samples "
-        "(the comparison points).",
+        "* toggledyn: rtol 1e-12, atol 1e-14, 401 output samples (the comparison points); "
+        "engine `exact` = the single-assembly engine (`Adaptive`, scipy DOP853, a position "
+        "solve at every evaluation), `tabulated` = the compiled engine `toggledyn run` takes "
+        "by default (tables of the exact kinematics, the compiled Dormand–Prince kernel, "
+        "channels recorded by the exact kinematics; sections 1 and 2). Sections 3–5 use "
+        "the exact engine.",
         "* Exudyn: `DynamicSolverType.TrapezoidalIndex2` (Newmark β = 1/4, γ = 1/2, "
         "constraints reduced to index 2), fixed step ≤ the stated step so that every "
         f"toggledyn sample is an Exudyn step; full Newton (modified Newton off), relative "

@@ -46,6 +46,10 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rtol", type=opt.number(lo, hi, lo_open=True, what="a tolerance"),
                         default=1e-12, help="toggledyn's adaptive relative tolerance "
                         f"(default 1e-12; in ({lo:g}, {hi:g}])")
+    parser.add_argument("--engine", choices=("auto", "exact", "tabulated"), default="auto",
+                        help="toggledyn's side: auto (default, the engine `toggledyn run` "
+                             "takes), exact (a position solve at every evaluation) or "
+                             "tabulated (the compiled engine)")
     parser.add_argument("--plot", metavar="FILE.png", default=None,
                         help="write an overlay plot of both engines")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -87,7 +91,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     mech = load_model_arg(args.model, args.operation)
     op = mech.operation(args.operation)
     c = compare(mech, op, step=args.step, t_end=args.t_end, friction=args.friction,
-                richardson=args.richardson, rtol=args.rtol)
+                richardson=args.richardson, rtol=args.rtol, engine=args.engine)
     passed = c.within(args.tol_angle, args.tol_reaction)
     if args.plot:
         from toggledyn.validate.plots import save_comparison_plot
@@ -106,7 +110,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
           f"vs Exudyn {c.engine_version})")
     print(f"motion     0 -> {c.t_end * 1e3:.4f} ms (ends at: {c.end_reason}); friction "
           f"{c.friction}" + (f" (Exudyn: {c.exudyn_friction})" if c.friction != "off" else ""))
-    print(f"settings   toggledyn adaptive DOP853 rtol {c.toggledyn_settings['rtol']:.0e}; "
+    ts = c.toggledyn_settings
+    print(f"settings   toggledyn {ts['engine']} engine ({ts['integrator']}) rtol "
+          f"{ts['rtol']:.0e}; "
           f"Exudyn {c.exudyn_settings['solver']} (TrapezoidalIndex2 = Newmark "
           f"beta 1/4, gamma 1/2, index-2 constraints), step {c.step_used:.4g} s, "
           f"{c.n_steps} steps" + (", Richardson reference" if c.richardson else ""))

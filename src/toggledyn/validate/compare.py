@@ -215,7 +215,8 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
             exudyn_friction: Literal["implicit", "lagged"] = "implicit",
             richardson: bool = False, rtol: float = 1e-12, n_out: int = 401,
             solver: Literal["trapezoidal", "generalized-alpha"] = "trapezoidal",
-            spectral_radius: float = 0.9) -> Comparison:
+            spectral_radius: float = 0.9,
+            engine: Literal["auto", "exact", "tabulated"] = "exact") -> Comparison:
     """Simulate ``operation`` of ``mech`` with both engines and compare.
 
     Parameters
@@ -231,6 +232,11 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
     rtol: toggledyn's adaptive tolerance (atol = rtol/100).
     n_out: toggledyn output samples (the comparison points).
     solver, spectral_radius: Exudyn's integrator (see ExudynSettings).
+    engine: toggledyn's side: ``"exact"`` the single-assembly engine (a position solve
+        at every evaluation), ``"tabulated"`` the compiled engine (tables of the exact
+        kinematics, the compiled kernel, channels recorded by the exact kinematics),
+        ``"auto"`` the one :func:`toggledyn.dynamics.engine.simulate_operation` picks, as
+        ``toggledyn run`` does.  The engine that ran is in ``toggledyn_settings``.
     """
     import toggledyn as td
     from toggledyn.validate.exudyn_model import ExudynSettings, build
@@ -252,19 +258,33 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
                          "contacts (validated against closed forms and the one-assembly "
                          "engine instead, tests/validation/test_coupled.py)",
                          f"operation {op_.name}")
+    if engine not in ("auto", "exact", "tabulated"):
+        raise ModelError(f"engine must be 'auto', 'exact' or 'tabulated', got {engine!r}",
+                         "validation")
     dyn = td.Dynamics(mech, operation)
     op = dyn.op
     integ = td.Adaptive(rtol=rtol, atol=rtol * 1e-2, n_out=n_out)
+
+    def run(t_stop: float | None, stops: tuple | None) -> SimulationResult:
+        if engine == "exact":
+            return td.simulate(mech, op, integrator=integ, friction=friction, dynamics=dyn,
+                               t_end=t_stop, stops=stops)
+        from toggledyn.dynamics.coupled import CoupledSettings
+        from toggledyn.dynamics.engine import simulate_operation
+
+        return simulate_operation(
+            mech, op, settings=CoupledSettings(rtol=rtol, atol=rtol * 1e-2, n_out=n_out),
+            friction=friction, t_end=t_stop, stops=stops, engine=engine)
+
     if t_end is None:
-        first = td.simulate(mech, op, integrator=integ, friction=friction, dynamics=dyn)
+        first = run(None, None)
         t_cmp, reason = _first_end(first)
         if reason != "t_end":
             t_cmp *= 1.0 - 1e-9  # just before the event: both engines on the same motion
     else:
         t_cmp, reason = float(t_end), "t_end"
     t0 = time.perf_counter()
-    res = td.simulate(mech, op, integrator=integ, friction=friction, dynamics=dyn,
-                      t_end=t_cmp, stops=())
+    res = run(t_cmp, ())
     td_time = time.perf_counter() - t0
     t_cmp2, reason2 = _first_end(res)
     notes: list[str] = []
@@ -413,6 +433,8 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
         exudyn_error_angle_rad=err_angle, exudyn_error_reaction_rel=err_react,
         toggledyn_time_s=td_time, exudyn_time_s=fine.wall_time_s,
         exudyn_build_time_s=fine.build_time_s,
-        toggledyn_settings={"integrator": "adaptive DOP853", "rtol": rtol, "atol": rtol * 1e-2,
-                            "n_out": n_out, "friction": friction},
+        toggledyn_settings={"engine": res.settings.get("engine"),
+                            "provider": res.settings.get("provider"),
+                            "integrator": str(res.settings.get("integrator")), "rtol": rtol,
+                            "atol": rtol * 1e-2, "n_out": n_out, "friction": friction},
         exudyn_settings=fine.settings, channels=chans, notes=notes, series=series)
