@@ -47,7 +47,7 @@ from toggledyn.dynamics.forces import ForceEval, ForceSet, free_lengths_from
 from toggledyn.dynamics.generalized import Dynamics, MultiDynamics
 from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
-from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
+from toggledyn.dynamics.kinetostatics import REL_RATE_NOISE, KinetoState, Kinetostatics
 from toggledyn.errors import FrictionLockError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate
 from toggledyn.kinematics.multipath import MultiPath, MultiState
@@ -726,6 +726,9 @@ class _Cond:
     #: the side the condition leaves to when it starts exactly at zero (None: the
     #: condition's default rule)
     start_side: Callable[[np.ndarray], float] | None = None
+    #: the condition's rounding level at a state (with ``start_side``; default
+    #: :data:`RATE_NOISE`): a value within it at the start is on ``start_side``
+    noise: Callable[[np.ndarray], float] | None = None
 
 
 @dataclass
@@ -1034,15 +1037,22 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
     sides: dict[int, float] = {}  # condition index → side just after it fired
     h_last = 0.0
     released_now: set[int] = set()
+    #: several-coordinate assemblies that left a stop at the last event: at rest there
+    #: (rates below the stall rate, zero included) static friction may hold them
+    left_stop: set[int] = set()
     for _ in range(opt.max_events):
         # held assemblies at zero speed; stalled assemblies with friction ---------
         for k in range(na):
             if co.multi[k]:  # friction opposes each joint's relative motion
                 sl = co.slots[k]
                 w = np.abs(y[n + sl])
-                if not co.held[k] and k not in released_now and 0.0 < w.max() < STALL_RATE:
+                resting_now = w.max() < STALL_RATE and (w.max() > 0.0 or k in left_stop)
+                if not co.held[k] and (k not in released_now or k in left_stop) and resting_now:
                     # it came to rest at an event (a plastic impact on its last free
-                    # direction): a stall now, as at the stall condition
+                    # direction), or it left a stop at rest (the stop force fell to zero:
+                    # the drive away from the stop is nil there, and static friction
+                    # holds it until the drive exceeds the capacity): a stall now, as at
+                    # the stall condition
                     lost = _multi_stall(co, k, t, y, events, held_on)
                     if lost is not None:
                         e_impact += lost
@@ -1071,6 +1081,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             elif y[n + k] != 0.0:
                 co.direction[k] = math.copysign(1.0, y[n + k])
         released_now = set()
+        left_stop = set()
         if all(co.held):
             kinds = {held_on[k][0] for k in range(na)}
             if "friction" in kinds and held_on[0][0] == "friction":
@@ -1110,7 +1121,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         evfns = []
         t_start = t
         for c in allc:
-            if id(c) not in sides and c.start_side is not None and abs(c.fn(y)) <= RATE_NOISE:
+            lvl = RATE_NOISE if c.noise is None else c.noise(y)
+            if id(c) not in sides and c.start_side is not None and abs(c.fn(y)) <= lvl:
                 sides[id(c)] = c.start_side(y)
             if id(c) not in sides and c.kind in ("stall", "touch", "part", "impact", "arm"):
                 g0 = c.fn(y)
@@ -1120,7 +1132,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             side = sides.get(id(c), 0.0)
 
             def ev(tt: float, yy: np.ndarray, c: _Cond = c, side: float = side,
-                   ts: float = t_start, seen: dict[float, float] | None = None) -> float:
+                   ts: float = t_start, seen: dict[float, float] | None = None,
+                   lvl: float = lvl) -> float:
                 if side and tt <= ts:
                     return side * 1e-300
                 if seen is not None and tt in seen:
@@ -1128,7 +1141,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                     # output: the same instant gives the same value (no false sign change)
                     return seen[tt]
                 v = c.fn(yy)
-                if side and c.start_side is not None and abs(v) <= RATE_NOISE:
+                if side and c.start_side is not None and abs(v) <= lvl:
                     v = side * 1e-300  # a relative rate at rounding level: not a crossing
                 if seen is not None:
                     if len(seen) > 64:
@@ -1137,7 +1150,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                 return v
             # with several-coordinate assemblies (positions by Newton iterations) every
             # condition remembers its values; one-DOF runs are left exactly as they were
-            ev.__defaults__ = (c, side, t_start, {} if co.n > co.na else None)
+            ev.__defaults__ = (c, side, t_start, {} if co.n > co.na else None, lvl)
             ev.terminal = c.terminal  # type: ignore[attr-defined]
             ev.direction = c.direction  # type: ignore[attr-defined]
             evfns.append(ev)
@@ -1248,10 +1261,13 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                     e_impact += lost
                     impacted.add(k)
                 else:
-                    _try_stick(co, k, c.name, t, y, events)
+                    e_impact += _try_stick(co, k, c.name, t, y, events)
             elif c.kind == "unstick" and c.name:
                 jx = next(j for j, jf in enumerate(co.kin[k].joints) if jf.name == c.name)
                 if jx in co.stuck[k]:
+                    # the stuck constraint held the relative rate at the acceleration
+                    # level: its drift is removed before the joint slips from rest
+                    e_impact += _zero_relative_rate(co, k, jx, y)
                     co.stuck[k].remove(jx)
                     released_now.add(k)
                     events.append(Event("slip", f"joint {c.name} slips", t, float(y[k]),
@@ -1261,6 +1277,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             elif c.kind == "release" and co.multi[k] and co.resting[k]:
                 hs = co.resting[k].pop()
                 released_now.add(k)
+                left_stop.add(k)
                 for cj in conds:
                     if cj.kind == "impact" and cj.name == hs.name:
                         sides[id(cj)] = 1.0
@@ -1358,16 +1375,27 @@ def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_C
                 return float(kin.rates_n(d.path.state(yy[sl]))[jx] @ yy[n + sl])
 
             def leaves(yy: np.ndarray, jx: int = jx) -> float:
+                # the side the relative rate leaves zero to: the sign of the relative
+                # acceleration without friction, the velocity terms included
                 a = co.evaluate(yy[:n], yy[n:2 * n], friction=False).asm[k]
-                r = float(kin.rates_n(d.path.state(yy[sl]))[jx] @ np.asarray(a.alpha))
+                assert a.ms is not None
+                qv = d.accel_terms(a.ms, yy[n + sl])
+                r = float(kin.relative_accelerations_n(a.ms, np.asarray(a.alpha), qv)[jx])
                 return math.copysign(1.0, r) if r else 1.0
+            def noise(yy: np.ndarray, jx: int = jx) -> float:
+                R = kin.rates_n(d.path.state(yy[sl]))[jx]
+                return RATE_NOISE + REL_RATE_NOISE * float(np.abs(R) @ np.abs(yy[n + sl]))
             out.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0,
-                             name=jf.name, start_side=leaves))
+                             name=jf.name, start_side=leaves, noise=noise))
     return out
 
 
 #: a joint's relative rate (rad/s, m/s) at rounding level: no reversal is seen there
 RATE_NOISE = 1e-14
+
+#: a stuck joint's relative acceleration on release, as a fraction of the terms that
+#: make it, below which the release does not yet move it (it stays stuck)
+SLIP_NOISE = 1e-9
 
 #: an assembly with several coordinates whose rates all fall below this (rad/s, m/s)
 #: at a reversal of a joint's relative motion has stalled: its rates are set to zero
@@ -1428,28 +1456,76 @@ def _still_joints(co: CoupledOperation, k: int, y: np.ndarray) -> set[str]:
 
 
 def _slip_fn(co: CoupledOperation, k: int, jx: int) -> Callable[[np.ndarray], float]:
-    """|friction torque| − static capacity of stuck joint jx of assembly k (> 0: it
-    slips)."""
+    """> 0 when stuck joint jx of assembly k slips: the friction torque holding it
+    exceeds its static capacity, and the motion released — the joint's kinetic
+    friction opposing the way it starts to slip — moves it that way (its relative
+    acceleration along it positive; with equal static and kinetic coefficients the
+    capacity alone would let a joint slip that its kinetic friction stops at once).
+    Returns min(|torque| − capacity, way · relative acceleration) (N·m, rad/s²)."""
     n = co.n
+    d = co.dyn[k]
+    kin = co.kin[k]
+    sl = co.slots[k]
 
     def fn(yy: np.ndarray) -> float:
         a = co.evaluate(yy[:n], yy[n:2 * n]).asm[k]
         assert a.kst is not None
         assert a.stop_forces is not None
+        assert a.ms is not None
         j = len(co.resting[k]) + co.stuck[k].index(jx)
-        return abs(float(a.stop_forces[j])) - float(co.kin[k].static_capacity(a.kst.lam)[jx])
+        torque = float(a.stop_forces[j])
+        excess = abs(torque) - float(kin.static_capacity(a.kst.lam)[jx])
+        if excess < 0.0 or torque == 0.0:
+            return excess
+        way = -math.copysign(1.0, torque)  # the holding torque opposes the way it slips
+        om = yy[n + sl]
+        qv = d.accel_terms(a.ms, om)  # type: ignore[union-attr]
+        st, _ = kin.solve_n(a.ms, a.fe.Q, a.I, qv, om, co.direction[sl],  # type: ignore[arg-type]
+                            friction=True, held=co.held_gradients(k, a.ms),
+                            stuck=[x for x in co.stuck[k] if x != jx], slip={jx: way})
+        r = float(kin.relative_accelerations_n(a.ms, np.asarray(st.alpha), qv)[jx])
+        # at the rounding level of the terms that make it, r has no sign yet
+        R = kin.rates_n(a.ms)[jx]  # type: ignore[arg-type]
+        lvl = SLIP_NOISE * float(np.abs(R) @ np.abs(np.asarray(st.alpha)) + np.max(np.abs(qv)))
+        return min(excess, way * r - lvl)
     return fn
 
 
+def _zero_relative_rate(co: CoupledOperation, k: int, jx: int, y: np.ndarray) -> float:
+    """Set joint jx's relative rate (R θ')ⱼ of assembly k (several coordinates) to zero
+    in ``y``, by the smallest change of the rates in the kinetic-energy metric that also
+    keeps the stops it rests on and its other stuck joints at rest (an impulse along
+    I⁻¹ Aᵀ); used where the rate is zero but for rounding or the drift of a stuck
+    joint.  Returns the kinetic energy removed (J, ≥ 0, of rounding size)."""
+    n = co.n
+    sl = co.slots[k]
+    d = co.dyn[k]
+    assert isinstance(d, MultiDynamics)
+    ms = d.path.state(y[sl])
+    Mm = d.mass_matrix(ms)
+    R = co.kin[k].rates_n(ms)
+    rows = [R[jx]] + [R[j] for j in co.stuck[k] if j != jx]
+    Ch = co.held_gradients(k, ms)
+    A = np.vstack(rows + ([(ms.H.T @ Ch).T] if Ch is not None else []))
+    w = y[n + sl].copy()
+    MiAt = np.linalg.solve(Mm, A.T)
+    lam = np.linalg.lstsq(A @ MiAt, A @ w, rcond=None)[0]
+    w_new = w - MiAt @ lam
+    y[n + sl] = w_new
+    co._memo = {}
+    return max(0.0, 0.5 * float(w @ Mm @ w - w_new @ Mm @ w_new))
+
+
 def _try_stick(co: CoupledOperation, k: int, joint: str, t: float, y: np.ndarray,
-               events: list[Event]) -> None:
+               events: list[Event]) -> float:
     """A revolute joint of assembly k (several coordinates) whose relative motion
     reverses sticks when holding it (its relative rate zero) needs a friction torque
-    within its static capacity; the assembly moves on with one degree of freedom less."""
+    within its static capacity; the assembly moves on with one degree of freedom less.
+    Returns the kinetic energy of the rate's rounding removed when it sticks (J)."""
     kin = co.kin[k]
     jx = next(j for j, jf in enumerate(kin.joints) if jf.name == joint)
     if kin.joints[jx].kind != "revolute" or jx in co.stuck[k]:
-        return
+        return 0.0
     co.stuck[k].append(jx)
     n = co.n
     co._memo = {}
@@ -1464,10 +1540,11 @@ def _try_stick(co: CoupledOperation, k: int, joint: str, t: float, y: np.ndarray
     if not ok:
         co.stuck[k].remove(jx)
         co._memo = {}
-        return
+        return 0.0
     events.append(Event("stick", f"joint {joint} sticks", t, float(y[k]), float(y[n + k]),
                         f"static friction holds joint {joint} ({need:.6g} N·m)",
                         {"assembly": co.parts[k].coordinate, "friction_torque": need}))
+    return _zero_relative_rate(co, k, jx, y)
 
 
 def _settles_n(co: CoupledOperation, k: int, hs: HardStop, ev: Event, y: np.ndarray,

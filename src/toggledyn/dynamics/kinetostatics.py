@@ -41,6 +41,10 @@ from toggledyn.kinematics.multipath import MultiState
 from toggledyn.kinematics.system import KinState, System, cross, perp, rot
 from toggledyn.model.elements import Prismatic, Revolute
 
+#: a joint's relative rate (R θ')ⱼ no larger than this fraction of Σᵢ |Rⱼᵢ θᵢ'| is at
+#: rounding level (the drift of a stuck joint): the joint is at relative rest
+REL_RATE_NOISE = 1e-12
+
 
 @dataclass(frozen=True)
 class JointFriction:
@@ -316,6 +320,17 @@ class Kinetostatics:
         hphi[:s.nb] = ms.H.reshape(s.nb, 3, n)[:, 2, :]
         return hphi[self._rev_b] - hphi[self._rev_a]
 
+    def relative_accelerations_n(self, ms: MultiState, alpha: np.ndarray,
+                                 qv: np.ndarray) -> np.ndarray:
+        """Relative angular (rad/s²) or sliding (m/s²) acceleration of every joint of an
+        n-coordinate assembly moving with θ'' = ``alpha`` and velocity terms ``qv``
+        (Σ Hᵢⱼ' θᵢ'θⱼ', :meth:`MultiDynamics.accel_terms`): Wᵀ (H θ'' + qv), W the
+        joints' unit wrenches.  Exact for revolute joints (a relative angle is linear
+        in the body angles); for a prismatic joint the curvature term of its slide is
+        left out.  The time derivative of the relative rates (R θ')ⱼ."""
+        W = self._unit_wrenches(ms.column(0))
+        return W.T @ (ms.H @ np.asarray(alpha, float) + qv)
+
     def locked_joints(self, ms: MultiState, held: np.ndarray | None) -> np.ndarray:
         """Joints whose relative motion the held constraints (q-gradients ``held``,
         nq × p) stop altogether: their relative rate vanishes for every motion the
@@ -333,7 +348,8 @@ class Kinetostatics:
     def solve_n(self, ms: MultiState, Q: np.ndarray, Mm: np.ndarray, qv: np.ndarray,
                 omegas: np.ndarray, direction: np.ndarray, *, friction: bool = True,
                 held: np.ndarray | None = None,
-                stuck: tuple[int, ...] | list[int] = ()) -> tuple[KinetoState, np.ndarray]:
+                stuck: tuple[int, ...] | list[int] = (),
+                slip: dict[int, float] | None = None) -> tuple[KinetoState, np.ndarray]:
         """Consistent θ'' (n-vector), multipliers and friction of an n-coordinate
         assembly at one state: the generalized equations
 
@@ -347,7 +363,9 @@ class Kinetostatics:
         λₛ ≥ 0 are the stop forces (N·m or N).  ``stuck``: revolute joints held by static
         friction, each one more constraint (its relative rate zero) whose multiplier,
         appended to λₛ, is the friction torque it carries (N·m, signed; no kinetic
-        friction there).  Friction magnitudes are solved as in :meth:`solve`.  Returns
+        friction there).  ``slip``: joints at relative rest given the way they start to
+        slip (±1, by joint index), their friction opposing it.  Friction magnitudes are
+        solved as in :meth:`solve`.  Returns
         the state (``alpha`` the n-vector θ'', ``Mf`` the generalized friction forces,
         ``rate`` the joints' relative rates in rad/s or m/s) and λₛ."""
         assert ms.Jinv is not None
@@ -358,8 +376,8 @@ class Kinetostatics:
         R = self.rates_n(ms)
         rr = R @ omegas
         Ch = np.zeros((self.sys.nq, 0)) if held is None else held
+        W = self._unit_wrenches(ms.column(0))
         if stuck:
-            W = self._unit_wrenches(ms.column(0))
             Ch = np.hstack((Ch, W[:, list(stuck)]))
         locked = self.locked_joints(ms, Ch) if friction and self.has_friction else None
         p = Ch.shape[1]
@@ -371,10 +389,17 @@ class Kinetostatics:
         b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
         X0 = np.linalg.solve(K, b0)
         # a joint at relative rest slips the way the motion without friction would
-        # accelerate it (then the way of ``direction``)
-        start = R @ X0[:n]
-        sgn = np.sign(np.where(rr != 0.0, rr, np.where(start != 0.0, start, R @ direction)))
-        G = self._unit_wrenches(ms.column(0)) * (-sgn)
+        # accelerate it relatively (then the way of ``direction``): its relative
+        # acceleration Wᵀ q'' with q'' = H θ'' + qv, the velocity terms included
+        start = W.T @ (H @ X0[:n] + qv)
+        # (a relative rate at the rounding level of the rates that make it — the drift
+        # of a joint that was stuck — counts as relative rest)
+        moving = np.abs(rr) > REL_RATE_NOISE * (np.abs(R) @ np.abs(omegas))
+        sgn = np.sign(np.where(moving, rr, np.where(start != 0.0, start, R @ direction)))
+        for j, way in (slip or {}).items():
+            if not moving[j]:
+                sgn[j] = way
+        G = W * (-sgn)
         HG = H.T @ G
         XF = np.linalg.solve(K, np.vstack((HG, np.zeros((p, self.nj)))))
         lam0 = JT @ (Q + Ch @ X0[n:] - mb * (H @ X0[:n] + qv))
