@@ -387,6 +387,8 @@ class CoupledOperation:
         #: its kinetostatics), each one constraint more while it sticks
         self.stuck: list[list[int]] = [[] for _ in self.parts]
         self._memo: dict[tuple, CoupledEval] = {}
+        #: accepted integration steps of the last run (:func:`simulate_coupled`)
+        self.integration_steps = 0
         # ---------------------------------------------- free lengths and start
         self.scale = [1.0 if d.system.drive_kind == "revolute" else d.path.scale
                       for d in self.dyn]
@@ -832,6 +834,7 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
         revolute[k] = d.system.drive_kind == "revolute"
     describe = describe_coordinate(co.coordinate_names, revolute)
     for attempt in range(4):
+        co.integration_steps = 0
         guard = GuardedRhs(co.rhs, where=f"operation {op.name!r}", limits=limits,
                            started=started, describe=describe)
         try:
@@ -844,7 +847,9 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
     res.settings.update({"max_evaluations": limits.max_evaluations,
                          "max_wall_s": limits.max_wall_s,
                          "rhs_evaluations": guard.evaluations,
-                         "rejected_trial_stages": guard.rejected_trials})
+                         "rejected_trial_stages": guard.rejected_trials,
+                         "integration_steps": co.integration_steps,
+                         "events": len(res.events)})
     return res
 
 
@@ -1161,6 +1166,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         sol = solve_ivp(guard, (t, tf), y, method=opt.method, rtol=opt.rtol, atol=opt.atol,
                         max_step=max_step, first_step=first, events=evfns or None,
                         dense_output=True)
+        co.integration_steps += len(sol.t) - 1
         if len(sol.t) > 2:
             h_last = float(sol.t[-2] - sol.t[-3]) if len(sol.t) > 3 else float(
                 sol.t[-1] - sol.t[-2])
