@@ -437,22 +437,23 @@ def _shown(v: float) -> float:
 def format_summary(sq: Any) -> str:
     """The sequence's summary table (one row per operation, the energy columns summed)
     and its books, as text."""
-    head = (f"{'step':<6}{'op':<4}{'start s':>11}{'time ms':>9}{'speed m/s':>10}"
-            f"{'closed':>7}{'latched':>8}{'released J':>11}{'stored J':>10}"
+    head = (f"{'step':<12}{'op':<4}{'start s':>11}{'time ms':>9}{'speed m/s':>10}"
+            f"{'closed':>7}{'latched':>8}{'parted':>7}{'released J':>11}{'stored J':>10}"
             f"{'dissip. J':>10}{'recharge J':>11}")
     lines = [f"summary of {sq.sequence}", head, "-" * len(head)]
     for r in sq.rows():
         tag = f"{r['step']} {r['part']}" if r["part"] != r["operation"] else str(r["step"])
         yes = {True: "yes", False: "no"}
         lines.append(
-            f"{tag:<6}{r['operation']:<4}{r['start_s']:>11.4f}{_fmt(r['time_s'], 1e3, 2):>9}"
+            f"{tag:<12}{r['operation']:<4}{r['start_s']:>11.4f}{_fmt(r['time_s'], 1e3, 2):>9}"
             f"{_fmt(r['speed_m_s']):>10}{yes[r['closed']]:>7}"
             f"{yes[r['latched']] if r['kind'] == 'closing' else '':>8}"
+            f"{yes[r['parted']] if r.get('parted') is not None else '':>7}"
             f"{_fmt(r['released_J'], 1, 3):>11}{_fmt(r['stored_J'], 1, 3):>10}"
             f"{_fmt(r['dissipated_J'], 1, 3):>10}{_fmt(_shown(r['recharge_J']), 1, 3):>11}")
     t = sq.totals()
     lines += ["-" * len(head),
-              f"{'total':<45}{t['released_J']:>11.3f}{t['stored_J']:>10.3f}"
+              f"{'total':<58}{t['released_J']:>11.3f}{t['stored_J']:>10.3f}"
               f"{t['dissipated_J']:>10.3f}{t['recharge_J']:>11.3f}"]
     bk = sq.books()
     kin = bk["kinetic_change_J"] + bk["kinetic_between_J"]
@@ -493,6 +494,11 @@ def cmd_sequence(args: argparse.Namespace) -> int:
         if s.returned:
             print(f"  return before this operation (recharge, latch reset): "
                   f"{s.return_work_J:.4f} J of work done on the springs")
-        print(format_results(s.breaker))
+        if s.trip_free is not None:  # a trip-free CO: the close tripped while closing
+            from toggledyn.breaker.tripfree import format_trip_free
+
+            print(format_trip_free(s.trip_free))
+        else:
+            print(format_results(s.breaker))
     print(format_summary(sq))
     return 0

@@ -2,11 +2,15 @@
 (``O-0.3s-CO-3min-CO``, ``CO-15s-CO``, ``O-3min-CO-3min-CO``).
 
 Grammar (:func:`parse_sequence`): steps joined by ``-`` (or an en/em dash or a comma),
-each an *operation* — ``O`` (open), ``C`` (close) or ``CO`` (close, then open at once)
-— or a *dead time* between two operations, a non-negative number with the unit ``s``,
-``ms`` or ``min`` (``0.3s``, ``300 ms``, ``3min``).  Two operations without a dead time
-between them run back to back.  A sequence starts and ends with an operation and
-alternates as a breaker can: ``O`` needs a closed breaker, ``C`` and ``CO`` an open one.
+each an *operation* — ``O`` (open), ``C`` (close), ``CO`` (close, then open at once) or
+``CO@10ms`` / ``CO@5mm`` (a *trip-free* CO, IEC 62271-100: a close with the trip
+command at that instant, a time after the close's release or a travel of the first pole
+from open, run by :func:`toggledyn.dynamics.tripfree.simulate_trip_free`) — or a *dead
+time* between two operations, a non-negative number with the unit ``s``, ``ms`` or
+``min`` (``0.3s``, ``300 ms``, ``3min``).  Two operations without a dead time between
+them run back to back.  A sequence starts and ends with an operation and alternates as
+a breaker can: ``O`` needs a closed breaker, ``C`` and ``CO`` an open one; a trip-free
+CO ends with the breaker open.
 
 The sequence clock (s, from the release of the first operation):
 
@@ -29,8 +33,15 @@ linkage to the operation's declared start; the work of that return (the change o
 every element's stored energy between the previous end and the new start) is booked
 as ``return_work_J``, so the books of the whole sequence close.
 
+A trip-free CO is one run (the close and, from the trip, the released linkage with two
+degrees of freedom) and one row of the summary: its ``parted`` column says whether the
+contacts are open at its end, its time is the parting time (from its release; none when
+the contacts never touched) and its speed the average opening speed.  It starts like a C
+(its declared start after a return, or the state the previous step left) and discharges
+the closing spring like a C: the next closing needs the recharge.
+
 The sequence starts with the closing spring charged.  The recharge begins when a
-closing latches (or its run ends, if it did not latch);
+closing latches (or its run ends, if it did not latch — a trip-free CO never latches);
 a model declaring ``[breaker] recharge_time`` gets an error naming the step when the
 next closing would start before the recharge is complete.
 """
@@ -45,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from toggledyn.breaker.results import BreakerResults, breaker_of, breaker_results, open_positions
+from toggledyn.breaker.tripfree import trip_free_results
 from toggledyn.errors import ModelError
 from toggledyn.kinematics.system import rot
 from toggledyn.model.elements import Mechanism
@@ -57,6 +69,7 @@ DEAD_TIME_UNITS = {"ms": 1e-3, "s": 1.0, "min": 60.0}
 OPERATIONS = ("O", "C", "CO")
 EXAMPLE = "'O-0.3s-CO-3min-CO'"
 _NUMBER = re.compile(r"^(?P<num>(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(?P<unit>\S*)$")
+_TRIP = re.compile(r"^(?P<op>[A-Za-z]+)\s*@\s*(?P<at>.*)$")
 
 
 @dataclass(frozen=True)
@@ -68,6 +81,23 @@ class PlannedStep:
     operation: str
     dead_time_s: float = 0.0
     dead_time_text: str = ""
+    #: a trip-free CO: the trip instant as written (``"10ms"``, ``"5mm"``), else ""
+    trip_text: str = ""
+
+    @property
+    def trip(self) -> Any:
+        """The :class:`~toggledyn.dynamics.tripfree.Trip` of a trip-free CO (None
+        otherwise)."""
+        if not self.trip_text:
+            return None
+        from toggledyn.dynamics.tripfree import Trip
+
+        return Trip.parse(self.trip_text)
+
+    @property
+    def text(self) -> str:
+        """The step as written in a sequence (``CO@10ms``)."""
+        return f"{self.operation}@{self.trip_text}" if self.trip_text else self.operation
 
 
 def _fail(sequence: str, message: str) -> ModelError:
@@ -81,6 +111,34 @@ def _dead_time(token: str) -> tuple[float, str] | None:
     if m is None:
         return None
     return float(m.group("num")), m.group("unit")
+
+
+def _trip_step(sequence: str, tok: str, nxt: str | None) -> str:
+    """The trip instant of a trip-free token ``CO@…`` (checked: a time after release or
+    a travel, non-negative); a :class:`ModelError` naming the token otherwise."""
+    from toggledyn.dynamics.tripfree import Trip
+
+    m = _TRIP.match(tok)
+    assert m is not None
+    op, at = m.group("op").upper(), m.group("at").strip()
+    if op != "CO":
+        raise _fail(sequence, f"{tok!r}: only a CO takes a trip instant (a trip-free CO, "
+                              "the close tripped while it closes), e.g. 'CO@10ms' or "
+                              "'CO@5mm'")
+    if not at:
+        if nxt is not None and _dead_time(nxt) is not None:
+            raise _fail(sequence, f"'{tok}-{nxt}': a negative trip instant; give the trip "
+                                  "as a time after the close's release or a pole travel "
+                                  "from open, zero or more, e.g. 'CO@10ms' or 'CO@5mm'")
+        raise _fail(sequence, f"{tok!r}: the trip instant after '@' is missing; write "
+                              "e.g. 'CO@10ms' (10 ms after the close's release) or "
+                              "'CO@5mm' (at 5 mm of pole travel)")
+    try:
+        Trip.parse(at)
+    except ModelError as exc:
+        raise _fail(sequence, f"{tok!r}: cannot read the trip instant {at!r} ({exc}); "
+                              "write a time such as '10ms' or a travel such as '5mm'") from None
+    return at
 
 
 def parse_sequence(sequence: str) -> tuple[PlannedStep, ...]:
@@ -107,7 +165,12 @@ def parse_sequence(sequence: str) -> tuple[PlannedStep, ...]:
                                   "time between them, e.g. 'O-C' or 'O-0.3s-C'")
         up = tok.upper().replace(" ", "")
         dt = _dead_time(tok)
-        if up in OPERATIONS:
+        if _TRIP.match(tok):
+            at = _trip_step(sequence, tok, nxt)
+            steps.append(PlannedStep(len(steps) + 1, "CO", dead[0] if dead else 0.0,
+                                     dead[1] if dead else "", at))
+            dead, last = None, "op"
+        elif up in OPERATIONS:
             steps.append(PlannedStep(len(steps) + 1, up, dead[0] if dead else 0.0,
                                      dead[1] if dead else ""))
             dead, last = None, "op"
@@ -143,7 +206,7 @@ def parse_sequence(sequence: str) -> tuple[PlannedStep, ...]:
     for s in steps:
         need = "closed" if s.operation == "O" else "open"
         if state != need:
-            raise _fail(sequence, f"step {s.index} {s.operation!r}: the breaker is {state} "
+            raise _fail(sequence, f"step {s.index} {s.text!r}: the breaker is {state} "
                                   f"there and {'an opening' if need == 'closed' else 'a closing'}"
                                   f" needs it {need}; O follows a C, and C or CO an O or a CO")
         state = "open" if s.operation in ("O", "CO") else "closed"
@@ -175,6 +238,8 @@ class Step:
     dead_time_s: float = 0.0
     kinetic_at_command_J: float = 0.0
     returned: bool = False
+    #: a trip-free CO: its trip-free numbers (:class:`TripFreeResults`), else None
+    trip_free: Any = None
 
     @property
     def duration_s(self) -> float:
@@ -187,23 +252,33 @@ class Step:
         that gave energy up, stored in those that took it, dissipated (friction,
         impacts, contacts, dampers), and the return (recharge) work before it (J)."""
         b = self.breaker
-        L = b.ledger
+        tf = self.trip_free
+        L = b.ledger if tf is None else tf.ledger
         closing = b.kind == "closing"
         released = sum(v for v in L.released.values() if v > 0.0) if L else math.nan
         stored = -sum(v for v in L.released.values() if v < 0.0) if L else math.nan
+        if tf is not None:  # a trip-free CO: parting time and opening speed
+            time_s, speed = tf.parting_time_s, tf.opening_speed_m_s
+            closed, latched, kind = tf.touched, False, "trip-free"
+        else:
+            time_s = b.closing_time_s if closing else b.opening_time_s
+            speed = b.contact_speed_at_touch_m_s if closing else b.opening_speed_m_s
+            closed, latched, kind = b.closed, b.latched, b.kind
         return {"step": self.step, "part": self.part, "operation": self.letter,
-                "name": self.operation, "kind": b.kind, "start_s": self.start_s,
+                "name": self.operation, "kind": kind, "start_s": self.start_s,
                 "dead_time_s": self.dead_time_s,
-                "time_s": b.closing_time_s if closing else b.opening_time_s,
-                "speed_m_s": b.contact_speed_at_touch_m_s if closing else b.opening_speed_m_s,
-                "closed": b.closed, "latched": b.latched,
+                "time_s": time_s, "speed_m_s": speed,
+                "closed": closed, "latched": latched,
+                "trip_s": tf.trip_time_s if tf is not None else None,
+                "parted": tf.parted if tf is not None else None,
                 "released_J": released, "stored_J": stored,
                 "dissipated_J": L.total_losses if L else math.nan,
                 "kinetic_start_J": L.kinetic_start if L else math.nan,
                 "kinetic_end_J": sum(L.kinetic_end.values()) if L else math.nan,
                 "recharge_J": self.return_work_J,
                 "residual_J": L.residual if L else math.nan,
-                "residual_rel": b.closure_residual_rel}
+                "residual_rel": (b.closure_residual_rel if tf is None
+                                 else tf.closure_residual_rel)}
 
 
 #: the summary's energy columns summed over the operations
@@ -223,7 +298,7 @@ class SequenceResult:
     @property
     def residual_rel(self) -> float:
         """Largest closure residual of the steps' books."""
-        return max(s.breaker.closure_residual_rel for s in self.steps)
+        return max(s.row()["residual_rel"] for s in self.steps)
 
     def rows(self) -> list[dict[str, Any]]:
         """The summary table: one row per operation (:meth:`Step.row`)."""
@@ -270,7 +345,9 @@ class SequenceResult:
                        "return_work_J": s.return_work_J,
                        "start_potential_J": s.start_potential_J,
                        "end_potential_J": s.end_potential_J,
-                       **s.breaker.as_dict()} for s in self.steps],
+                       **s.breaker.as_dict(),
+                       **({"trip_free": s.trip_free.as_dict()} if s.trip_free is not None
+                          else {})} for s in self.steps],
             "summary": {"rows": self.rows(), "totals": self.totals(), "books": self.books()}})
 
 
@@ -299,11 +376,16 @@ def _spring_potential(result: SimulationResult, k: int) -> float:
     return held
 
 
+#: the letter of a trip-free CO's one run (a close that discharges the closing spring)
+TRIP_FREE = "T"
+
+
 def _flatten(plan: tuple[PlannedStep, ...]) -> list[tuple[PlannedStep, str]]:
-    """(step, letter) per operation run: a CO is its C and then its O."""
+    """(step, letter) per operation run: a CO is its C and then its O; a trip-free CO is
+    one run, letter :data:`TRIP_FREE`."""
     out: list[tuple[PlannedStep, str]] = []
     for p in plan:
-        out += [(p, c) for c in p.operation]
+        out += [(p, TRIP_FREE)] if p.trip_text else [(p, c) for c in p.operation]
     return out
 
 
@@ -328,7 +410,7 @@ def _clock(flat: list[tuple[PlannedStep, str]], durations: list[float],
         starts.append(t0)
         lat = latched_at[k]
         off = 0.0 if bound else (lat if lat is not None else durations[k])
-        charge.append(t0 + off if c == "C" else math.nan)
+        charge.append(t0 + off if c in ("C", TRIP_FREE) else math.nan)
     return starts, charge
 
 
@@ -340,13 +422,13 @@ def _check_recharge(sequence: str, flat: list[tuple[PlannedStep, str]], starts: 
         return
     prev: int | None = None
     for k, (p, c) in enumerate(flat):
-        if c != "C":
+        if c not in ("C", TRIP_FREE):  # a trip-free CO discharges the spring as a C
             continue
         if prev is not None:
             avail = starts[k] - charge[prev]
             if avail < recharge:
                 short = recharge - avail
-                raise _fail(sequence, f"step {p.index} {p.operation!r}"
+                raise _fail(sequence, f"step {p.index} {p.text!r}"
                             + (f" after the dead time {p.dead_time_text!r}" if p.dead_time_text
                                else "")
                             + f": the closing spring recharges in {recharge:g} s "
@@ -376,11 +458,25 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
     br = breaker_of(mech)
     plan = parse_sequence(sequence)
     flat = _flatten(plan)
-    names = {"O": br.opening, "C": br.closing}
+    names = {"O": br.opening, "C": br.closing, TRIP_FREE: br.closing}
     for c in {c for _, c in flat}:
         if names[c] is None:
             raise ModelError(f"the [breaker] table names no {'opening' if c == 'O' else 'closing'}"
                              " operation", "sequence")
+    for p, c in flat:
+        if c != TRIP_FREE:
+            continue
+        if engine not in ("auto", "coupled"):
+            raise _fail(sequence, f"step {p.index} {p.text!r}: a trip-free CO runs on the "
+                                  f"coupled engine only (its kernel-free two-degree-of-freedom "
+                                  f"phase), not on engine {engine!r}; use engine 'auto' or "
+                                  "'coupled'")
+        trip, close = p.trip, mech.operation(br.closing)  # type: ignore[arg-type]
+        if trip.kind == "time" and trip.value >= close.t_end:
+            raise _fail(sequence, f"step {p.index} {p.text!r}: the trip at "
+                                  f"{trip.describe()} lies at or after the end of the close's "
+                                  f"run ({close.t_end * 1e3:g} ms, t_end of operation "
+                                  f"{close.name!r}); trip earlier or raise its t_end")
     # before anything runs, the most time there can be: every run as long as its t_end,
     # the recharge from the start of each closing
     longest = [mech.operation(names[c]).t_end for _, c in flat]  # type: ignore[arg-type]
@@ -392,30 +488,37 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
     opt = settings or CoupledSettings()
     runs: list[tuple[str, Any, SimulationResult, BreakerResults, float, float, float]] = []
     returns: list[bool] = []
+    trip_free: list[Any] = []
     prev: SimulationResult | None = None
     prev_mech = mech
     for _p, c in flat:
         op = mech.operation(names[c])  # type: ignore[arg-type]
         returns.append(prev is not None and op.start == "declared")
+        start: dict[str, Any] = {}
         if prev is None or op.start == "declared":
             m_used = mech
-            r = simulate_operation(mech, op, settings=opt, friction=friction, engine=engine)
         else:  # the state the previous step left
             m_used = _final_poses(prev_mech, prev)
             left = drawn_coordinates(m_used, op)  # every assembly's coordinate there
+            start = {"theta0s": {op.coordinate: left[op.coordinate]},
+                     "guesses": {k: v for k, v in left.items() if k != op.coordinate},
+                     "free_lengths": free_lengths}
+        if c == TRIP_FREE:
+            r = _trip_free_run(mech, op.name, _p, sequence, opt, friction, x_open, start)
+            trip_free.append(trip_free_results(r, m_used, x_open=x_open))
+        else:
             r = simulate_operation(mech, op, settings=opt, friction=friction, engine=engine,
-                                   theta0s={op.coordinate: left[op.coordinate]},
-                                   guesses={k: v for k, v in left.items()
-                                            if k != op.coordinate},
-                                   free_lengths=free_lengths)
+                                   **start)
+            trip_free.append(None)
         res = breaker_results(r, m_used, x_open=x_open,
-                              kind="closing" if c == "C" else "opening")
+                              kind="opening" if c == "O" else "closing")
         v0 = _spring_potential(r, 0)
         w_ret = 0.0 if prev is None else v0 - _spring_potential(prev, -1)
         runs.append((c, op.name, r, res, w_ret, v0, _spring_potential(r, -1)))
         prev, prev_mech = r, m_used
     durations = [float(r[2].t[-1] - r[2].t[0]) for r in runs]
-    latched = [r[3].time_to_latched_s if r[3].latched else None for r in runs]
+    latched = [r[3].time_to_latched_s if r[3].latched and r[0] != TRIP_FREE else None
+               for r in runs]
     starts, charge = _clock(flat, durations, latched)
     _check_recharge(sequence, flat, starts, charge, br.recharge_time)
     steps = []
@@ -426,7 +529,28 @@ def run_sequence(mech: Mechanism, sequence: str, *, friction: str = "coupled",
             t_cmd = starts[k] - starts[k - 1] + float(rc.t[0])
             ke = float(np.interp(t_cmd, rc.t, rc["energy.kinetic"]))
         first_of_step = k == 0 or flat[k - 1][0] is not p
-        steps.append(Step(*run, step=p.index, part=p.operation, start_s=starts[k],
+        steps.append(Step(*run, step=p.index, part=p.text, start_s=starts[k],
                           dead_time_s=p.dead_time_s if first_of_step else 0.0,
-                          kinetic_at_command_J=ke, returned=returns[k]))
+                          kinetic_at_command_J=ke, returned=returns[k],
+                          trip_free=trip_free[k]))
     return SequenceResult(tuple(steps), sequence, plan, br.recharge_time)
+
+
+def _trip_free_run(mech: Mechanism, closing: str, step: PlannedStep, sequence: str,
+                   settings: Any, friction: str, x_open: dict[str, float],
+                   start: dict[str, Any]) -> SimulationResult:
+    """The one run of trip-free CO ``step``: the close ``closing`` tripped at the step's
+    instant (:func:`~toggledyn.dynamics.tripfree.simulate_trip_free`), from ``start``
+    (empty: the declared start; else the previous step's state).  A close that never
+    reaches a trip travel is an error naming the step."""
+    from toggledyn.dynamics.coupled import CoupledSettings
+    from toggledyn.dynamics.tripfree import simulate_trip_free
+
+    opt = settings if isinstance(settings, CoupledSettings) else None
+    r = simulate_trip_free(mech, step.trip, operation=closing, settings=opt,
+                           friction=friction, x_open=x_open, **start)
+    if not (r.settings.get("trip_free") or {}).get("tripped", False):
+        raise _fail(sequence, f"step {step.index} {step.text!r}: the close never reached the "
+                              f"trip at {step.trip.describe()} (it ended with status "
+                              f"{r.status!r}); give a travel within the stroke, or a time")
+    return r

@@ -389,6 +389,7 @@ class CoupledOperation:
         self._memo: dict[tuple, CoupledEval] = {}
         #: accepted integration steps of the last run (:func:`simulate_coupled`)
         self.integration_steps = 0
+        self._held: dict[tuple[int, tuple[str, ...]], np.ndarray] = {}
         # ---------------------------------------------- free lengths and start
         self.scale = [1.0 if d.system.drive_kind == "revolute" else d.path.scale
                       for d in self.dyn]
@@ -647,8 +648,12 @@ class CoupledOperation:
         gradients, oriented towards the allowed side): each is linear in q."""
         if not self.resting[k]:
             return None
-        return np.column_stack([_linear_gradient(self.dyn[k], hs)
-                                for hs in self.resting[k]])
+        key = (k, tuple(hs.name for hs in self.resting[k]))
+        hit = self._held.get(key)
+        if hit is None:  # constant: the channels are linear in q
+            hit = self._held[key] = np.column_stack([_linear_gradient(self.dyn[k], hs)
+                                                     for hs in self.resting[k]])
+        return hit
 
     def _evaluate_multi(self, k: int, ms: MultiState, fe: ForceEval, Qx: np.ndarray,
                         omegas: np.ndarray, friction: bool) -> AsmEval:
@@ -662,7 +667,7 @@ class CoupledOperation:
         Q = fe.Q + Qx if Qx.any() else fe.Q
         Mm = d.mass_matrix(ms)
         qv = d.accel_terms(ms, om)
-        if not np.all(np.linalg.eigvalsh(Mm) > 0):
+        if not _positive_definite(Mm):
             raise SimulationError(f"assembly {self.parts[k].coordinate}: its mass matrix is "
                                   "not positive definite (a body without mass or inertia)")
         st, lam_s = self.kin[k].solve_n(ms, Q, Mm, qv, om, self.direction[sl],
@@ -698,6 +703,14 @@ class CoupledOperation:
         out[2 * n] = ev.damper_power
         out[2 * n + 1:2 * n + 1 + self.nc] = ev.contact_power
         return out
+
+
+def _positive_definite(Mm: np.ndarray) -> bool:
+    """Whether the symmetric matrix ``Mm`` (a mass matrix) is positive definite: its
+    leading principal minors are positive (Sylvester; explicit for 2 × 2)."""
+    if Mm.shape == (2, 2):
+        return bool(Mm[0, 0] > 0 and Mm[0, 0] * Mm[1, 1] - Mm[0, 1] * Mm[1, 0] > 0)
+    return bool(np.all(np.linalg.eigvalsh(Mm) > 0))
 
 
 _LAWS: dict[tuple, object] = {}

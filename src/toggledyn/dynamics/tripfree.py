@@ -112,14 +112,20 @@ def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = N
                        settings: object | None = None, friction: str = "coupled",
                        t_end: float | None = None,
                        x_open: Mapping[str, float] | None = None,
-                       limits: Limits | None = None) -> SimulationResult:
+                       limits: Limits | None = None,
+                       theta0s: Mapping[str, float] | None = None,
+                       guesses: Mapping[str, float] | None = None,
+                       free_lengths: Mapping[str, float] | None = None) -> SimulationResult:
     """Close ``mech`` (its breaker's closing operation, or ``operation``) and trip it at
     ``trip``; returns the joined run (see the module docstring).  ``x_open``: the
     poles' travel channel values at the open position (for a trip at a travel;
     default: computed).  ``t_end`` (s): end of the whole run (default the closing
     operation's).  ``limits``: the guards of each phase (default
     :data:`TRIP_FREE_LIMITS`: the two-DOF phase takes some 20–60 s of wall time on a
-    shared machine, more than a one-DOF run's default guard)."""
+    shared machine, more than a one-DOF run's default guard).  ``theta0s``,
+    ``guesses``, ``free_lengths``: a start other than the closing's declared one (the
+    state a previous operation left, as :class:`CoupledOperation` takes them: start
+    coordinates, equilibrium guesses by coordinate joint, spring free lengths)."""
     from toggledyn.dynamics.coupled import CoupledOperation, CoupledSettings, simulate_coupled
     from toggledyn.kinematics.system import System
 
@@ -134,7 +140,8 @@ def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = N
         closing)
     tf = closing.t_end if t_end is None else float(t_end)
     op2, released, further = trip_operation(mech, closing)
-    co1 = CoupledOperation(mech, closing, friction=friction)
+    co1 = CoupledOperation(mech, closing, friction=friction, theta0s=theta0s,
+                           guesses=guesses, free_lengths=free_lengths)
     stops: list[StopCondition] = []
     t1_end = tf
     if trip.kind == "time":
@@ -163,14 +170,14 @@ def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = N
         return r1
     t_trip = 0.0 if r1 is None else float(r1.t[-1])
     # ---------------------------------------------------------------- phase 2 start
-    theta0s: dict[str, float] = {}
+    thetas2: dict[str, float] = {}
     omega0s: dict[str, float] = {}
     for k, p in enumerate(co1.parts):
         if r1 is None:
-            theta0s[p.coordinate] = float(co1.theta0[k])
+            thetas2[p.coordinate] = float(co1.theta0[k])
             omega0s[p.coordinate] = float(co1.omega0[k])
         else:
-            theta0s[p.coordinate] = float(r1.channels[f"assembly.{p.coordinate}.theta"][-1])
+            thetas2[p.coordinate] = float(r1.channels[f"assembly.{p.coordinate}.theta"][-1])
             omega0s[p.coordinate] = float(r1.channels[f"assembly.{p.coordinate}.omega"][-1])
     main = co1.parts[0]
     free_main = [b for b in mech.bodies if b.name in main.bodies or b.name in released]
@@ -187,7 +194,7 @@ def simulate_trip_free(mech: Mechanism, trip: Trip, *, operation: str | None = N
             assert ks0 is not None
             j = co1.dyn[0].system.body_index[b.name]
             q[3 * i:3 * i + 3] = ks0.q[3 * j:3 * j + 3]
-    co2 = CoupledOperation(mech, op2, free_lengths=co1.free_lengths, theta0s=theta0s,
+    co2 = CoupledOperation(mech, op2, free_lengths=co1.free_lengths, theta0s=thetas2,
                            friction=friction, configurations={main.coordinate: q})
     speeds = None if r1 is None else dict(zip([c.element.name for c in co1.contacts],
                                               co1.v_in.tolist(), strict=True))
