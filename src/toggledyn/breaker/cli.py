@@ -25,7 +25,9 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     if sequence:
         p.add_argument("sequence", help="operations O, C and CO joined by '-', with dead "
                                         "times (s, ms, min) between them, e.g. O-C-O or "
-                                        "O-0.3s-CO-3min-CO")
+                                        "O-0.3s-CO-3min-CO; CO@10ms or CO@5mm is a "
+                                        "trip-free CO (tripped 10 ms after release, or "
+                                        "at 5 mm of travel)")
     p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
     add_tolerances(p, f"relative tolerance (default {RTOL_DEFAULT:g})", ATOL_RATIO)
     p.add_argument("--engine", choices=("auto", "tabulated", "coupled"), default="auto",
