@@ -532,6 +532,21 @@ class CoupledOperation:
             self._memo[key] = ev
         return ev
 
+    def couplings_at(self, thetas: np.ndarray,
+                     omegas: np.ndarray) -> dict[str, tuple[float, float, float, float, float]]:
+        """The coupling elements' gaps (lengths), rates, forces, potentials and
+        dissipated powers at a state (as :meth:`evaluate` gives them): taken from the
+        evaluation already made there with friction when there is one (they do not
+        depend on the joint friction), else evaluated without friction."""
+        key = (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
+               True, True, self.direction.tobytes(), self.v_in.tobytes(),
+               tuple(tuple(h.name for h in r) for r in self.resting),
+               tuple(tuple(j) for j in self.stuck))
+        hit = self._memo.get(key)
+        if hit is not None:
+            return hit.couplings
+        return self.evaluate(thetas, omegas, friction=False).couplings
+
     def _evaluate(self, thetas: np.ndarray, omegas: np.ndarray, friction: bool, clamp: bool,
                   states: Sequence[KinState] | None) -> CoupledEval:
         mss: dict[int, MultiState] = {}
@@ -985,14 +1000,14 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         f = c.element
         if isinstance(f, Contact):
             def cg(yy: np.ndarray, name: str = f.name) -> float:
-                return co.evaluate(yy[:n], yy[n:2 * n], friction=False).couplings[name][0]
+                return co.couplings_at(yy[:n], yy[n:2 * n])[name][0]
             conds.append(_Cond(f.name, "touch", -1, cg, -1, name=f.name))
             conds.append(_Cond(f.name, "part", -1, cg, 1, name=f.name))
         elif isinstance(f, Spring) and f.mode != "both":
             Lk = c.free_length + (f.gap if f.mode == "tension" else -f.gap)
 
             def sk(yy: np.ndarray, name: str = f.name, Lk: float = Lk) -> float:
-                return co.evaluate(yy[:n], yy[n:2 * n], friction=False).couplings[name][0] - Lk
+                return co.couplings_at(yy[:n], yy[n:2 * n])[name][0] - Lk
             conds.append(_Cond(f"kink spring.{f.name}", "kink", -1, sk, 0))
     for s in stops:
         bodies = _channel_bodies(co.mech, s.output) if s.output not in ("theta", "omega") else set()
