@@ -2,8 +2,9 @@
 :func:`simulate_trip_free` from the close's declared start, ending with the contacts
 open, one row of the summary table whose energy columns are that run's own books
 (checked against the run's energy channels, not against the row code), and the books
-of the whole sequence closed.  Kept short: an early trip (0.5 ms after release) and
-the close's run cut to 6 ms, after the toggle has collapsed onto the open buffer."""
+of the whole sequence closed.  Kept short (about 6 s): an early trip (0.5 ms after
+release) and the close's run cut to 6 ms — the contacts never touch, the collapsing
+linkage still moves at the end (its kinetic energy is in the books)."""
 
 from __future__ import annotations
 
