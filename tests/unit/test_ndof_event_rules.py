@@ -113,3 +113,34 @@ def test_zeroing_a_relative_rate_keeps_the_resting_stop_at_rest(tripped) -> None
     assert abs(r @ w1) <= 1e-12 * (np.abs(r) @ np.abs(w))
     assert lost == pytest.approx(T0 - 0.5 * w1 @ Mm @ w1, rel=1e-9, abs=1e-12)
     assert lost >= 0.0
+
+
+def test_the_n_dof_stick_test_with_one_coordinate_is_the_one_dof_test() -> None:
+    """Static friction at rest, free of stops: the n-coordinate stick test's drive and
+    capacity (consistent static loads at rest) against the one-DOF test of the same
+    linkage (:meth:`Kinetostatics.stick_check`, a separate solution), with a static
+    coefficient twice the kinetic one so that the loads' hypothesis matters."""
+    from dataclasses import replace
+
+    import toggledyn as td
+    from toggledyn.dynamics.generalized import Dynamics, MultiDynamics
+    from toggledyn.dynamics.kinetostatics import Kinetostatics
+
+    mech = td.load_model("fourbar-toggle")
+    mech = replace(mech, joints=tuple(replace(j, mu_static=2.0 * j.mu) for j in mech.joints))
+    op = mech.operations[0]
+    d1 = Dynamics(mech, op)
+    results = []
+    for th in (op.theta0, op.theta0 + 0.3, op.theta0 + 0.6):
+        ks = d1.path.state(th)
+        one = Kinetostatics(d1.system).stick_check(ks, d1.forces.evaluate(ks, 0.0))
+        md = MultiDynamics(mech, replace(op, theta0=th), (), np.array([th]),
+                           free_lengths=d1.free_lengths)
+        ms = md.path.state(np.array([th]))
+        fe = md.forces.evaluate(ms.moving(np.zeros(1)), 1.0)
+        n_dof = Kinetostatics(md.system).stick_check_n(ms, fe.Q, md.mass_matrix(ms))
+        assert n_dof[0] == one[0]
+        assert n_dof[1] == pytest.approx(one[1], rel=1e-12)
+        assert n_dof[2] == pytest.approx(one[2], rel=1e-12)
+        results.append(one[0])
+    assert results == [False, True, False]  # both outcomes are exercised

@@ -436,10 +436,15 @@ class Kinetostatics:
 
         The tendency is the acceleration u the assembly would take without friction
         (with the stops it rests on); the driving force along it is uᵀ I α₀ and the
-        static capacity Σⱼ μₛ ρⱼ |Rⱼ| |(R u)ⱼ|, the static friction of every joint
-        (loads from the reactions with kinetic friction acting) times its relative
-        rate along u.  With one coordinate this is :meth:`stick_check`'s comparison.
-        Returns (sticks, drive, capacity) in N·m per unit |u|."""
+        static capacity Σⱼ Fⱼ |(R u)ⱼ|, the static friction of every joint times its
+        relative rate along u.  Free of stops, Fⱼ are the static friction magnitudes
+        consistent with the reactions at rest (θ'' = 0: λ = J⁻ᵀ (Q + G F), each joint's
+        friction opposing its relative rate along u, F = μₛ ρ |R(λ)|), exactly
+        :meth:`stick_check`'s hypothesis, so that with one coordinate this is its
+        comparison.  Resting on stops (``held``), whose forces are not determined at
+        rest, the loads are those of the motion with the stops and kinetic friction
+        acting, F = μₛ ρ |R(λ)|.  Returns (sticks, drive, capacity) in N·m per unit
+        |u|."""
         n = ms.H.shape[1]
         zero = np.zeros(n)
         st0, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, np.ones(n),
@@ -452,10 +457,17 @@ class Kinetostatics:
         drive = float(u @ Mm @ a0)
         if not self.has_friction:
             return False, drive, 0.0
-        st, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, u, friction=True,
-                             held=held)
-        Fs = self._mu_s * self._rad * self.normal_loads(st.lam)
-        cap = float(np.sum(Fs * np.abs(self.rates_n(ms) @ u)))
+        ru = self.rates_n(ms) @ u
+        if held is None or not held.shape[1]:  # at rest: static friction, consistent
+            assert ms.Jinv is not None
+            JT = ms.Jinv.T
+            G = self._unit_wrenches(ms.column(0)) * (-np.sign(ru))
+            Fs = self._consistent(JT @ Q, JT @ G, Q, np.zeros(self.nj), True, ms.thetas)
+        else:
+            st, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, u, friction=True,
+                                 held=held)
+            Fs = self._mu_s * self._rad * self.normal_loads(st.lam)
+        cap = float(np.sum(Fs * np.abs(ru)))
         return drive <= cap, drive, cap
 
     def _consistent(self, lam0: np.ndarray, L: np.ndarray, Q: np.ndarray, visc: np.ndarray,
