@@ -47,7 +47,7 @@ from toggledyn.dynamics.forces import ForceEval, ForceSet, free_lengths_from
 from toggledyn.dynamics.generalized import Dynamics, MultiDynamics
 from toggledyn.dynamics.guards import GuardedRhs, Limits, describe_coordinate
 from toggledyn.dynamics.impacts import rayleigh_split
-from toggledyn.dynamics.kinetostatics import KinetoState, Kinetostatics
+from toggledyn.dynamics.kinetostatics import REL_RATE_NOISE, KinetoState, Kinetostatics
 from toggledyn.errors import FrictionLockError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate
 from toggledyn.kinematics.multipath import MultiPath, MultiState
@@ -387,6 +387,9 @@ class CoupledOperation:
         #: its kinetostatics), each one constraint more while it sticks
         self.stuck: list[list[int]] = [[] for _ in self.parts]
         self._memo: dict[tuple, CoupledEval] = {}
+        #: accepted integration steps of the last run (:func:`simulate_coupled`)
+        self.integration_steps = 0
+        self._held: dict[tuple[int, tuple[str, ...]], np.ndarray] = {}
         # ---------------------------------------------- free lengths and start
         self.scale = [1.0 if d.system.drive_kind == "revolute" else d.path.scale
                       for d in self.dyn]
@@ -529,6 +532,21 @@ class CoupledOperation:
             self._memo[key] = ev
         return ev
 
+    def couplings_at(self, thetas: np.ndarray,
+                     omegas: np.ndarray) -> dict[str, tuple[float, float, float, float, float]]:
+        """The coupling elements' gaps (lengths), rates, forces, potentials and
+        dissipated powers at a state (as :meth:`evaluate` gives them): taken from the
+        evaluation already made there with friction when there is one (they do not
+        depend on the joint friction), else evaluated without friction."""
+        key = (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
+               True, True, self.direction.tobytes(), self.v_in.tobytes(),
+               tuple(tuple(h.name for h in r) for r in self.resting),
+               tuple(tuple(j) for j in self.stuck))
+        hit = self._memo.get(key)
+        if hit is not None:
+            return hit.couplings
+        return self.evaluate(thetas, omegas, friction=False).couplings
+
     def _evaluate(self, thetas: np.ndarray, omegas: np.ndarray, friction: bool, clamp: bool,
                   states: Sequence[KinState] | None) -> CoupledEval:
         mss: dict[int, MultiState] = {}
@@ -645,8 +663,12 @@ class CoupledOperation:
         gradients, oriented towards the allowed side): each is linear in q."""
         if not self.resting[k]:
             return None
-        return np.column_stack([_linear_gradient(self.dyn[k], hs)
-                                for hs in self.resting[k]])
+        key = (k, tuple(hs.name for hs in self.resting[k]))
+        hit = self._held.get(key)
+        if hit is None:  # constant: the channels are linear in q
+            hit = self._held[key] = np.column_stack([_linear_gradient(self.dyn[k], hs)
+                                                     for hs in self.resting[k]])
+        return hit
 
     def _evaluate_multi(self, k: int, ms: MultiState, fe: ForceEval, Qx: np.ndarray,
                         omegas: np.ndarray, friction: bool) -> AsmEval:
@@ -660,7 +682,7 @@ class CoupledOperation:
         Q = fe.Q + Qx if Qx.any() else fe.Q
         Mm = d.mass_matrix(ms)
         qv = d.accel_terms(ms, om)
-        if not np.all(np.linalg.eigvalsh(Mm) > 0):
+        if not _positive_definite(Mm):
             raise SimulationError(f"assembly {self.parts[k].coordinate}: its mass matrix is "
                                   "not positive definite (a body without mass or inertia)")
         st, lam_s = self.kin[k].solve_n(ms, Q, Mm, qv, om, self.direction[sl],
@@ -698,6 +720,14 @@ class CoupledOperation:
         return out
 
 
+def _positive_definite(Mm: np.ndarray) -> bool:
+    """Whether the symmetric matrix ``Mm`` (a mass matrix) is positive definite: its
+    leading principal minors are positive (Sylvester; explicit for 2 × 2)."""
+    if Mm.shape == (2, 2):
+        return bool(Mm[0, 0] > 0 and Mm[0, 0] * Mm[1, 1] - Mm[0, 1] * Mm[1, 0] > 0)
+    return bool(np.all(np.linalg.eigvalsh(Mm) > 0))
+
+
 _LAWS: dict[tuple, object] = {}
 
 
@@ -726,6 +756,9 @@ class _Cond:
     #: the side the condition leaves to when it starts exactly at zero (None: the
     #: condition's default rule)
     start_side: Callable[[np.ndarray], float] | None = None
+    #: the condition's rounding level at a state (with ``start_side``; default
+    #: :data:`RATE_NOISE`): a value within it at the start is on ``start_side``
+    noise: Callable[[np.ndarray], float] | None = None
 
 
 @dataclass
@@ -829,6 +862,7 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
         revolute[k] = d.system.drive_kind == "revolute"
     describe = describe_coordinate(co.coordinate_names, revolute)
     for attempt in range(4):
+        co.integration_steps = 0
         guard = GuardedRhs(co.rhs, where=f"operation {op.name!r}", limits=limits,
                            started=started, describe=describe)
         try:
@@ -841,7 +875,9 @@ def simulate_coupled(mech: Mechanism, operation: Operation | str | None = None, 
     res.settings.update({"max_evaluations": limits.max_evaluations,
                          "max_wall_s": limits.max_wall_s,
                          "rhs_evaluations": guard.evaluations,
-                         "rejected_trial_stages": guard.rejected_trials})
+                         "rejected_trial_stages": guard.rejected_trials,
+                         "integration_steps": co.integration_steps,
+                         "events": len(res.events)})
     return res
 
 
@@ -964,14 +1000,14 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         f = c.element
         if isinstance(f, Contact):
             def cg(yy: np.ndarray, name: str = f.name) -> float:
-                return co.evaluate(yy[:n], yy[n:2 * n], friction=False).couplings[name][0]
+                return co.couplings_at(yy[:n], yy[n:2 * n])[name][0]
             conds.append(_Cond(f.name, "touch", -1, cg, -1, name=f.name))
             conds.append(_Cond(f.name, "part", -1, cg, 1, name=f.name))
         elif isinstance(f, Spring) and f.mode != "both":
             Lk = c.free_length + (f.gap if f.mode == "tension" else -f.gap)
 
             def sk(yy: np.ndarray, name: str = f.name, Lk: float = Lk) -> float:
-                return co.evaluate(yy[:n], yy[n:2 * n], friction=False).couplings[name][0] - Lk
+                return co.couplings_at(yy[:n], yy[n:2 * n])[name][0] - Lk
             conds.append(_Cond(f"kink spring.{f.name}", "kink", -1, sk, 0))
     for s in stops:
         bodies = _channel_bodies(co.mech, s.output) if s.output not in ("theta", "omega") else set()
@@ -1034,15 +1070,22 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
     sides: dict[int, float] = {}  # condition index → side just after it fired
     h_last = 0.0
     released_now: set[int] = set()
+    #: several-coordinate assemblies that left a stop at the last event: at rest there
+    #: (rates below the stall rate, zero included) static friction may hold them
+    left_stop: set[int] = set()
     for _ in range(opt.max_events):
         # held assemblies at zero speed; stalled assemblies with friction ---------
         for k in range(na):
             if co.multi[k]:  # friction opposes each joint's relative motion
                 sl = co.slots[k]
                 w = np.abs(y[n + sl])
-                if not co.held[k] and k not in released_now and 0.0 < w.max() < STALL_RATE:
+                resting_now = w.max() < STALL_RATE and (w.max() > 0.0 or k in left_stop)
+                if not co.held[k] and (k not in released_now or k in left_stop) and resting_now:
                     # it came to rest at an event (a plastic impact on its last free
-                    # direction): a stall now, as at the stall condition
+                    # direction), or it left a stop at rest (the stop force fell to zero:
+                    # the drive away from the stop is nil there, and static friction
+                    # holds it until the drive exceeds the capacity): a stall now, as at
+                    # the stall condition
                     lost = _multi_stall(co, k, t, y, events, held_on)
                     if lost is not None:
                         e_impact += lost
@@ -1071,6 +1114,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             elif y[n + k] != 0.0:
                 co.direction[k] = math.copysign(1.0, y[n + k])
         released_now = set()
+        left_stop = set()
         if all(co.held):
             kinds = {held_on[k][0] for k in range(na)}
             if "friction" in kinds and held_on[0][0] == "friction":
@@ -1110,7 +1154,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         evfns = []
         t_start = t
         for c in allc:
-            if id(c) not in sides and c.start_side is not None and abs(c.fn(y)) <= RATE_NOISE:
+            lvl = RATE_NOISE if c.noise is None else c.noise(y)
+            if id(c) not in sides and c.start_side is not None and abs(c.fn(y)) <= lvl:
                 sides[id(c)] = c.start_side(y)
             if id(c) not in sides and c.kind in ("stall", "touch", "part", "impact", "arm"):
                 g0 = c.fn(y)
@@ -1120,7 +1165,8 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             side = sides.get(id(c), 0.0)
 
             def ev(tt: float, yy: np.ndarray, c: _Cond = c, side: float = side,
-                   ts: float = t_start, seen: dict[float, float] | None = None) -> float:
+                   ts: float = t_start, seen: dict[float, float] | None = None,
+                   lvl: float = lvl) -> float:
                 if side and tt <= ts:
                     return side * 1e-300
                 if seen is not None and tt in seen:
@@ -1128,7 +1174,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                     # output: the same instant gives the same value (no false sign change)
                     return seen[tt]
                 v = c.fn(yy)
-                if side and c.start_side is not None and abs(v) <= RATE_NOISE:
+                if side and c.start_side is not None and abs(v) <= lvl:
                     v = side * 1e-300  # a relative rate at rounding level: not a crossing
                 if seen is not None:
                     if len(seen) > 64:
@@ -1137,7 +1183,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                 return v
             # with several-coordinate assemblies (positions by Newton iterations) every
             # condition remembers its values; one-DOF runs are left exactly as they were
-            ev.__defaults__ = (c, side, t_start, {} if co.n > co.na else None)
+            ev.__defaults__ = (c, side, t_start, {} if co.n > co.na else None, lvl)
             ev.terminal = c.terminal  # type: ignore[attr-defined]
             ev.direction = c.direction  # type: ignore[attr-defined]
             evfns.append(ev)
@@ -1148,6 +1194,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
         sol = solve_ivp(guard, (t, tf), y, method=opt.method, rtol=opt.rtol, atol=opt.atol,
                         max_step=max_step, first_step=first, events=evfns or None,
                         dense_output=True)
+        co.integration_steps += len(sol.t) - 1
         if len(sol.t) > 2:
             h_last = float(sol.t[-2] - sol.t[-3]) if len(sol.t) > 3 else float(
                 sol.t[-1] - sol.t[-2])
@@ -1248,10 +1295,13 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
                     e_impact += lost
                     impacted.add(k)
                 else:
-                    _try_stick(co, k, c.name, t, y, events)
+                    e_impact += _try_stick(co, k, c.name, t, y, events)
             elif c.kind == "unstick" and c.name:
                 jx = next(j for j, jf in enumerate(co.kin[k].joints) if jf.name == c.name)
                 if jx in co.stuck[k]:
+                    # the stuck constraint held the relative rate at the acceleration
+                    # level: its drift is removed before the joint slips from rest
+                    e_impact += _zero_relative_rate(co, k, jx, y)
                     co.stuck[k].remove(jx)
                     released_now.add(k)
                     events.append(Event("slip", f"joint {c.name} slips", t, float(y[k]),
@@ -1261,6 +1311,7 @@ def _run(co: CoupledOperation, opt: CoupledSettings, y0: np.ndarray, tf: float, 
             elif c.kind == "release" and co.multi[k] and co.resting[k]:
                 hs = co.resting[k].pop()
                 released_now.add(k)
+                left_stop.add(k)
                 for cj in conds:
                     if cj.kind == "impact" and cj.name == hs.name:
                         sides[id(cj)] = 1.0
@@ -1358,16 +1409,27 @@ def _multi_conditions(co: CoupledOperation, k: int, d: MultiDynamics) -> list[_C
                 return float(kin.rates_n(d.path.state(yy[sl]))[jx] @ yy[n + sl])
 
             def leaves(yy: np.ndarray, jx: int = jx) -> float:
+                # the side the relative rate leaves zero to: the sign of the relative
+                # acceleration without friction, the velocity terms included
                 a = co.evaluate(yy[:n], yy[n:2 * n], friction=False).asm[k]
-                r = float(kin.rates_n(d.path.state(yy[sl]))[jx] @ np.asarray(a.alpha))
+                assert a.ms is not None
+                qv = d.accel_terms(a.ms, yy[n + sl])
+                r = float(kin.relative_accelerations_n(a.ms, np.asarray(a.alpha), qv)[jx])
                 return math.copysign(1.0, r) if r else 1.0
+            def noise(yy: np.ndarray, jx: int = jx) -> float:
+                R = kin.rates_n(d.path.state(yy[sl]))[jx]
+                return RATE_NOISE + REL_RATE_NOISE * float(np.abs(R) @ np.abs(yy[n + sl]))
             out.append(_Cond(f"kink joint {jf.name} reverses", "kink", k, rate, 0,
-                             name=jf.name, start_side=leaves))
+                             name=jf.name, start_side=leaves, noise=noise))
     return out
 
 
 #: a joint's relative rate (rad/s, m/s) at rounding level: no reversal is seen there
 RATE_NOISE = 1e-14
+
+#: a stuck joint's relative acceleration on release, as a fraction of the terms that
+#: make it, below which the release does not yet move it (it stays stuck)
+SLIP_NOISE = 1e-9
 
 #: an assembly with several coordinates whose rates all fall below this (rad/s, m/s)
 #: at a reversal of a joint's relative motion has stalled: its rates are set to zero
@@ -1428,28 +1490,76 @@ def _still_joints(co: CoupledOperation, k: int, y: np.ndarray) -> set[str]:
 
 
 def _slip_fn(co: CoupledOperation, k: int, jx: int) -> Callable[[np.ndarray], float]:
-    """|friction torque| − static capacity of stuck joint jx of assembly k (> 0: it
-    slips)."""
+    """> 0 when stuck joint jx of assembly k slips: the friction torque holding it
+    exceeds its static capacity, and the motion released — the joint's kinetic
+    friction opposing the way it starts to slip — moves it that way (its relative
+    acceleration along it positive; with equal static and kinetic coefficients the
+    capacity alone would let a joint slip that its kinetic friction stops at once).
+    Returns min(|torque| − capacity, way · relative acceleration) (N·m, rad/s²)."""
     n = co.n
+    d = co.dyn[k]
+    kin = co.kin[k]
+    sl = co.slots[k]
 
     def fn(yy: np.ndarray) -> float:
         a = co.evaluate(yy[:n], yy[n:2 * n]).asm[k]
         assert a.kst is not None
         assert a.stop_forces is not None
+        assert a.ms is not None
         j = len(co.resting[k]) + co.stuck[k].index(jx)
-        return abs(float(a.stop_forces[j])) - float(co.kin[k].static_capacity(a.kst.lam)[jx])
+        torque = float(a.stop_forces[j])
+        excess = abs(torque) - float(kin.static_capacity(a.kst.lam)[jx])
+        if excess < 0.0 or torque == 0.0:
+            return excess
+        way = -math.copysign(1.0, torque)  # the holding torque opposes the way it slips
+        om = yy[n + sl]
+        qv = d.accel_terms(a.ms, om)  # type: ignore[union-attr]
+        st, _ = kin.solve_n(a.ms, a.fe.Q, a.I, qv, om, co.direction[sl],  # type: ignore[arg-type]
+                            friction=True, held=co.held_gradients(k, a.ms),
+                            stuck=[x for x in co.stuck[k] if x != jx], slip={jx: way})
+        r = float(kin.relative_accelerations_n(a.ms, np.asarray(st.alpha), qv)[jx])
+        # at the rounding level of the terms that make it, r has no sign yet
+        R = kin.rates_n(a.ms)[jx]  # type: ignore[arg-type]
+        lvl = SLIP_NOISE * float(np.abs(R) @ np.abs(np.asarray(st.alpha)) + np.max(np.abs(qv)))
+        return min(excess, way * r - lvl)
     return fn
 
 
+def _zero_relative_rate(co: CoupledOperation, k: int, jx: int, y: np.ndarray) -> float:
+    """Set joint jx's relative rate (R θ')ⱼ of assembly k (several coordinates) to zero
+    in ``y``, by the smallest change of the rates in the kinetic-energy metric that also
+    keeps the stops it rests on and its other stuck joints at rest (an impulse along
+    I⁻¹ Aᵀ); used where the rate is zero but for rounding or the drift of a stuck
+    joint.  Returns the kinetic energy removed (J, ≥ 0, of rounding size)."""
+    n = co.n
+    sl = co.slots[k]
+    d = co.dyn[k]
+    assert isinstance(d, MultiDynamics)
+    ms = d.path.state(y[sl])
+    Mm = d.mass_matrix(ms)
+    R = co.kin[k].rates_n(ms)
+    rows = [R[jx]] + [R[j] for j in co.stuck[k] if j != jx]
+    Ch = co.held_gradients(k, ms)
+    A = np.vstack(rows + ([(ms.H.T @ Ch).T] if Ch is not None else []))
+    w = y[n + sl].copy()
+    MiAt = np.linalg.solve(Mm, A.T)
+    lam = np.linalg.lstsq(A @ MiAt, A @ w, rcond=None)[0]
+    w_new = w - MiAt @ lam
+    y[n + sl] = w_new
+    co._memo = {}
+    return max(0.0, 0.5 * float(w @ Mm @ w - w_new @ Mm @ w_new))
+
+
 def _try_stick(co: CoupledOperation, k: int, joint: str, t: float, y: np.ndarray,
-               events: list[Event]) -> None:
+               events: list[Event]) -> float:
     """A revolute joint of assembly k (several coordinates) whose relative motion
     reverses sticks when holding it (its relative rate zero) needs a friction torque
-    within its static capacity; the assembly moves on with one degree of freedom less."""
+    within its static capacity; the assembly moves on with one degree of freedom less.
+    Returns the kinetic energy of the rate's rounding removed when it sticks (J)."""
     kin = co.kin[k]
     jx = next(j for j, jf in enumerate(kin.joints) if jf.name == joint)
     if kin.joints[jx].kind != "revolute" or jx in co.stuck[k]:
-        return
+        return 0.0
     co.stuck[k].append(jx)
     n = co.n
     co._memo = {}
@@ -1464,10 +1574,11 @@ def _try_stick(co: CoupledOperation, k: int, joint: str, t: float, y: np.ndarray
     if not ok:
         co.stuck[k].remove(jx)
         co._memo = {}
-        return
+        return 0.0
     events.append(Event("stick", f"joint {joint} sticks", t, float(y[k]), float(y[n + k]),
                         f"static friction holds joint {joint} ({need:.6g} N·m)",
                         {"assembly": co.parts[k].coordinate, "friction_torque": need}))
+    return _zero_relative_rate(co, k, jx, y)
 
 
 def _settles_n(co: CoupledOperation, k: int, hs: HardStop, ev: Event, y: np.ndarray,
