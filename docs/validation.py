@@ -75,7 +75,8 @@ def examples_frictionless(lines: list[str]) -> None:
     rows, joints = [], []
     for name, eng in [(n, e) for n in _one_assembly_examples() for e in ENGINES]:
         c = compare(td.load_model(name), step=STEP, engine=eng)
-        rows.append([name, eng, c.operation, c.end_reason, f"{c.t_end * 1e3:.3f}",
+        rows.append([name, c.toggledyn_settings["engine"], c.operation, c.end_reason,
+                     f"{c.t_end * 1e3:.3f}",
                      f"{c.step_used:.3e} ({c.n_steps})", _e(c.max_angle_diff_rad),
                      _e(c.max_cg_diff_m), _e(c.max_reaction_diff_N),
                      _e(c.max_reaction_diff_rel), _e(c.energy_diff_rel),
@@ -106,7 +107,8 @@ def examples_richardson(lines: list[str]) -> None:
     rows = []
     for name, eng in [(n, e) for n in _one_assembly_examples() for e in ENGINES]:
         c = compare(td.load_model(name), step=STEP, richardson=True, engine=eng)
-        rows.append([name, eng, f"{c.step_used:.3e}", _e(c.max_angle_diff_rad),
+        rows.append([name, c.toggledyn_settings["engine"], f"{c.step_used:.3e}",
+                     _e(c.max_angle_diff_rad),
                      _e(c.exudyn_error_angle_rad), _e(c.max_reaction_diff_rel),
                      _e(c.exudyn_error_reaction_rel), _e(c.max_cg_diff_m),
                      _e(c.energy_diff_rel)])

@@ -77,13 +77,17 @@ def test_example_frictionless_matches_exudyn(name: str) -> None:
     assert c.energy_diff_rel <= 1e-4
 
 
-def test_richardson_reference_fourbar() -> None:
+@pytest.mark.parametrize("engine", ["exact", "tabulated"])
+def test_richardson_reference_fourbar(engine: str) -> None:
     """Fourbar, frictionless: against the Richardson extrapolation of Exudyn at h and 2h
     (second order) the difference falls far below Exudyn's own error at h.  Tolerances:
-    angles 1e-8 rad, reactions 1e-6 of peak; and below a tenth of Exudyn's own error."""
+    angles 1e-8 rad, reactions 1e-6 of peak; and below a tenth of Exudyn's own error —
+    for the exact engine and for the compiled engine `toggledyn run` takes."""
     from toggledyn.validate import compare
 
-    c = compare(td.load_model("fourbar-toggle"), step=STEP, richardson=True)
+    c = compare(td.load_model("fourbar-toggle"), step=STEP, richardson=True, engine=engine)
+    assert c.toggledyn_settings["engine"] == ("single-assembly" if engine == "exact"
+                                              else "tabulated")
     assert c.exudyn_error_angle_rad is not None
     _report("fourbar richardson angle", "Exudyn Richardson (h, 2h)", c.max_angle_diff_rad,
             1e-8, "rad")

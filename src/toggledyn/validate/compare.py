@@ -284,7 +284,10 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
     else:
         t_cmp, reason = float(t_end), "t_end"
     t0 = time.perf_counter()
-    res = run(t_cmp, ())
+    # up to t_cmp; the exact engine without the stop conditions (the end is given), the
+    # compiled one with them when the end is the first stop's (its tables reach the
+    # stop; the run ends just before it)
+    res = run(t_cmp, () if engine == "exact" or t_end is not None else None)
     td_time = time.perf_counter() - t0
     t_cmp2, reason2 = _first_end(res)
     notes: list[str] = []
