@@ -1,7 +1,8 @@
 """Timing of the bundled breaker studies against the design targets of issue 6: the
 least-energy optimization (target 30 s) and the 10,000-sample Monte Carlo of closing
-with friction and impacts (target 60 s on 2 cores), each run whole from its study file
-as the README's command does, into a fresh SQLite file (nothing is reused).
+with friction and impacts (target 60 s on 2 cores; issue 11 asks 10 s), each run whole
+from its study file as the README's command does, into a fresh SQLite file (nothing is
+reused).
 
     python benchmarks/bench_studies.py [--runs 3] [--workers 2] [--samples N]
 
@@ -46,7 +47,7 @@ def main() -> None:
                   f"{args.workers} workers; P(fail) {s['p_fail']:.4f} "
                   f"CI [{s['ci'][0]:.4f}, {s['ci'][1]:.4f}]")
         print(f"Monte Carlo: median {statistics.median(ts):.1f} s over {args.runs} runs "
-              f"(target 60 s for 10,000 samples on 2 cores)")
+              f"(targets for 10,000 samples on 2 cores: 60 s, issue 6; 10 s, issue 11)")
 
 
 def _runs(name: str, runs: int, workers: int, limit: int | None) -> tuple[list[float], list]:

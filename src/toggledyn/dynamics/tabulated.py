@@ -590,7 +590,7 @@ class TabulatedOperation:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.stops: tuple[StopCondition, ...] = tuple(op.stops if stops is None else stops)
         if kern.needs_compile():
-            _log.info("compiling the simulation kernel (once after an install, about 40 s; "
+            _log.info("compiling the simulation kernel (once after an install, about 30-60 s; "
                       "later runs load it from numba's cache)")
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
