@@ -10,11 +10,14 @@ a tension spring on the first crank.  Every
 position is solved by circle intersection here (an independent assembly) and written
 into the model as the drawing pose.
 
-Prints, per n: bodies, joints, the median wall time of ``toggledyn.simulate`` over
-``--repeat`` runs (after a warm-up), right-hand-side evaluations, time per evaluation,
-and the growth exponent of the time per evaluation between successive sizes (1 means
-linear in the number of loops).  The time is the whole call: compile the system,
-assemble, integrate and record every output channel.  Timings are wall-clock on a
+Prints, per n: bodies, joints, the median wall time of ``toggledyn.simulate`` (the exact
+single-assembly engine) over ``--repeat`` runs (after a warm-up), right-hand-side
+evaluations, time per evaluation, and the growth exponent of the time per evaluation
+between successive sizes (1 means linear in the number of loops); then the run as
+``toggledyn run`` makes it on the compiled engine (fresh tables, kernel, exact
+recording), its tables alone, and the growth exponent of the compiled run's time.  The
+time is the whole call: compile the system, assemble, integrate and record every output
+channel.  Timings are wall-clock on a
 shared machine: compare the ratios of one run, not absolute numbers across machines.
 """
 
@@ -107,8 +110,9 @@ def main() -> None:
     print(f"chain of n four-bar loops, friction {args.friction}, rtol {args.rtol:g}; "
           f"median of {args.repeat} runs")
     print(f"{'n':>2} {'bodies':>6} {'joints':>6} {'ms':>9} {'rhs evals':>9} "
-          f"{'us/eval':>8} {'growth':>7}")
+          f"{'us/eval':>8} {'growth':>7} {'compiled ms':>11} {'tables ms':>9} {'growth':>7}")
     prev: tuple[int, float] | None = None
+    prev_c: tuple[int, float] | None = None
     for n in range(1, args.max_loops + 1):
         mech = td.model_from_dict(chain(n, args.friction == "coupled"))
         res = td.simulate(mech, integrator=integ, friction=args.friction)  # warm-up
@@ -121,9 +125,39 @@ def main() -> None:
         evals = int(res.settings.get("rhs_evaluations", 0)) or 1
         per = med / evals
         growth = (math.log(per / prev[1]) / math.log(n / prev[0])) if prev else math.nan
+        comp, tab = _compiled(mech, args.rtol, args.friction, args.repeat)
+        growth_c = (math.log(comp / prev_c[1]) / math.log(n / prev_c[0])) if prev_c \
+            else math.nan
         print(f"{n:2d} {len(mech.bodies):6d} {len(mech.joints):6d} {med * 1e3:9.2f} "
-              f"{evals:9d} {per * 1e6:8.1f} {growth:7.2f}")
+              f"{evals:9d} {per * 1e6:8.1f} {growth:7.2f} {comp * 1e3:11.2f} "
+              f"{tab * 1e3:9.2f} {growth_c:7.2f}")
         prev = (n, per)
+        prev_c = (n, comp)
+
+
+def _compiled(mech: td.Mechanism, rtol: float, friction: str, repeat: int
+              ) -> tuple[float, float]:
+    """Median wall time (s) of the run as ``toggledyn run`` makes it (the compiled
+    engine: fresh tables of the exact kinematics, the kernel, the exact recording) and
+    of building the tables alone."""
+    from toggledyn.dynamics import engine
+    from toggledyn.dynamics.coupled import CoupledSettings
+
+    op = mech.operations[0]
+    st = CoupledSettings.of_operation(op, rtol=rtol, atol=rtol * 1e-2, n_out=401)
+    whole, tables = [], []
+    for _ in range(repeat + 1):  # the first is a warm-up
+        engine._TABLES.clear()
+        t0 = time.perf_counter()
+        engine.tables_for(mech, op.name, friction=friction)
+        t1 = time.perf_counter()
+        engine._TABLES.clear()
+        res = engine.simulate_operation(mech, op, settings=st, friction=friction)
+        t2 = time.perf_counter()
+        assert res.settings["engine"] == "tabulated", res.settings.get("tabulated_refused")
+        tables.append(t1 - t0)
+        whole.append(t2 - t1)
+    return statistics.median(whole[1:]), statistics.median(tables[1:])
 
 
 if __name__ == "__main__":
