@@ -93,8 +93,6 @@ def apply_design(mech: Mechanism, design: Mapping[str, float], *,
     if unknown:
         raise ModelError(f"unknown pseudo-variable(s) {', '.join(unknown)}; known: "
                          f"{', '.join(PSEUDO_VARIABLES)}", "design")
-    from dataclasses import replace
-
     from toggledyn.model.elements import _DEFER_CHECK
 
     springs = None if closing_springs is None else list(closing_springs)
@@ -113,13 +111,19 @@ def apply_design(mech: Mechanism, design: Mapping[str, float], *,
         _DEFER_CHECK.reset(token)
     if out is mech:
         return out
-    from toggledyn.model.validation import TRUSTED_REFERENCES
+    from toggledyn.model.validation import CHECKED_BASE, TRUSTED_REFERENCES, check_mechanism
 
-    trust = TRUSTED_REFERENCES.set(True)  # the values are checked; the references are mech's
+    # the finished variant is checked once: its point references are mech's (a design
+    # sets values only), and the elements it shares with mech (checked when mech was
+    # made) are not checked again; every changed element is
+    trust = TRUSTED_REFERENCES.set(True)
+    checked = CHECKED_BASE.set(mech)
     try:
-        return replace(out)
+        check_mechanism(out)
     finally:
+        CHECKED_BASE.reset(checked)
         TRUSTED_REFERENCES.reset(trust)
+    return out
 
 
 @dataclass(frozen=True)

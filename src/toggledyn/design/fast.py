@@ -28,7 +28,6 @@ chosen but could not run the design, with the reason).
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -42,6 +41,7 @@ from toggledyn.dynamics.tabulated import (
     TabRun,
     TabulatedOperation,
     TabulationError,
+    geometry_digest,
     geometry_key,
 )
 from toggledyn.energy import Ledger
@@ -111,7 +111,7 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
     if gk == tab.key and span == tab.span:
         return tab
     key = (id(tab), tab.op.name, tab.friction, tab.rtol, tuple(tab.marks),
-           span, hashlib.sha256(repr(gk).encode()).hexdigest())
+           span, geometry_digest(mech, tab.op.name))
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
         from toggledyn.dynamics.engine import build_tables
@@ -197,8 +197,8 @@ class KernelView:
         if self._wk is None:  # scratch for the tables' report, made once per view
             self._wk = self.tab.work()
             self._wk.v_in[:] = self.run.end["v_in"]
-        at = self.tab.report(self.run.params, self._wk, self.run.events[ev.index][3])
-        return float(at["e_len"][self._springs[spring]])
+        at = self.tab.spring_lengths(self.run.params, self._wk, self.run.events[ev.index][3])
+        return float(at[self._springs[spring]])
 
     def final_spring(self, spring: str) -> tuple[float, float]:
         i = self._springs[spring]

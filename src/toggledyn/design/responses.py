@@ -336,7 +336,10 @@ def scale_friction(mech: Mechanism, factor: float) -> Mechanism:
     if not (isinstance(factor, int | float) and math.isfinite(factor) and factor >= 0):
         raise ModelError(f"the friction factor must be a finite number >= 0, got {factor!r}",
                          "friction scaling")
-    joints = tuple(replace(j, mu=j.mu * factor,
+    # a frictionless joint keeps its object (0 × factor is 0): a study's variant shares
+    # it with the model, and its checks (toggledyn.model.validation.CHECKED_BASE)
+    joints = tuple(j if j.mu == 0.0 and not j.mu_static else
+                   replace(j, mu=j.mu * factor,
                            mu_static=None if j.mu_static is None else j.mu_static * factor)
                    for j in mech.joints)
     return replace(mech, joints=joints)

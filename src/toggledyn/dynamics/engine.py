@@ -88,9 +88,9 @@ def tables_key(mech: Mechanism, operation: str, friction: str,
     ``text`` (a model file's text) adds the file to the key; ``channels`` the further
     tabulated channels; ``stops`` explicit stop conditions (None: the operation's,
     which the geometry key holds)."""
-    from toggledyn.dynamics.tabulated import geometry_key
+    from toggledyn.dynamics.tabulated import geometry_digest
 
-    g = hashlib.sha256(repr(geometry_key(mech, operation)).encode()).hexdigest()
+    g = geometry_digest(mech, operation)  # sha256 of repr(geometry_key(mech, operation))
     t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
     return (g, t, operation, friction, window_marks(mech, operation), tuple(channels),
             None if stops is None else tuple(stops))

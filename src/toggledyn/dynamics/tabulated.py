@@ -144,11 +144,56 @@ def unsupported(mech: Mechanism, op: Operation,
     return None
 
 
+#: geometry keys and digests of recent mechanisms, by (id, operation); each entry holds
+#: its (frozen) mechanism, so the id cannot be reused while the entry lives
+_KEYS: dict[tuple[int, str], tuple[Mechanism, tuple, list[str]]] = {}
+#: repr texts of recent key parts (the bodies and operations tuples a model's designs
+#: share), by id; each entry holds its (immutable) part
+_REPRS: dict[int, tuple[object, str]] = {}
+#: how many entries each of the two memos keeps
+_MEMO = 32
+
+
 def geometry_key(mech: Mechanism, operation: str) -> tuple:
     """A value that is equal for two mechanisms exactly when the tabulated engine may
     share its tables between them: bodies (mass, inertia, points), joints without their
     friction data, ground, gravity, the operations, and the topology of the force
-    elements, contacts and hard stops (not their laws)."""
+    elements, contacts and hard stops (not their laws).  Memoized by the identity of
+    the (immutable) mechanism: a design's tables_for, tables_for_design and params
+    ask for the key of the same object."""
+    return _key_entry(mech, operation)[1]
+
+
+def geometry_digest(mech: Mechanism, operation: str) -> str:
+    """The sha256 hex digest of ``repr(geometry_key(mech, operation))`` (what keys
+    the tables caches), memoized like the key; the repr of a part the mechanism shares
+    with a recent one (its bodies, its operations) is taken from a memo by identity."""
+    entry = _key_entry(mech, operation)
+    if not entry[2]:
+        parts = []
+        for part in entry[1]:
+            hit = _REPRS.get(id(part))
+            if hit is None or hit[0] is not part:
+                if len(_REPRS) >= _MEMO:
+                    _REPRS.pop(next(iter(_REPRS)))
+                hit = _REPRS[id(part)] = (part, repr(part))
+            parts.append(hit[1])
+        # the repr of a tuple of several items, written out from its items' reprs
+        entry[2].append(hashlib.sha256(("(" + ", ".join(parts) + ")").encode()).hexdigest())
+    return entry[2][0]
+
+
+def _key_entry(mech: Mechanism, operation: str) -> tuple[Mechanism, tuple, list[str]]:
+    hit = _KEYS.get((id(mech), operation))
+    if hit is None or hit[0] is not mech:
+        if len(_KEYS) >= _MEMO:
+            _KEYS.pop(next(iter(_KEYS)))
+        hit = _KEYS[(id(mech), operation)] = (mech, _geometry_key(mech, operation), [])
+    return hit
+
+
+def _geometry_key(mech: Mechanism, operation: str) -> tuple:
+    """:func:`geometry_key`, computed."""
     joints = tuple((type(j).__name__, j.name, getattr(j, "a", None), getattr(j, "b", None),
                     getattr(j, "guide", None), getattr(j, "slider", None),
                     getattr(j, "axis", None)) for j in mech.joints)
@@ -601,6 +646,8 @@ class TabulatedOperation:
         self.mech, self.op, self.friction = mech, op, friction
         self.rtol, self.atol = float(rtol), float(atol)
         self.key = geometry_key(mech, op.name)
+        #: (kind, name) of a kernel event by its (code, index), filled as runs report them
+        self._ev_labels: dict[tuple[int, int], tuple[str, str]] = {}
         # each assembly is assembled at its drawing (one Newton solve, no continuation)
         # and without the start's settle: the tables depend on the geometry only, and
         # every design's start is settled by the kernel (:meth:`start`)
@@ -1144,10 +1191,15 @@ class TabulatedOperation:
                                                  ev_idx, ev_t, ev_y, ev_v, track, reactions,
                                                  *rec)
         events = []
-        for i in range(nev):
-            events.append((self._ev_kind(int(ev_kind[i]), int(ev_idx[i])),
-                           self._ev_name(int(ev_kind[i]), int(ev_idx[i])),
-                           float(ev_t[i]), ev_y[i].copy(), float(ev_v[i])))
+        labels = self._ev_labels
+        for code, idx, te, ye, ve in zip(ev_kind[:nev].tolist(), ev_idx[:nev].tolist(),
+                                         ev_t[:nev].tolist(), ev_y[:nev], ev_v[:nev].tolist(),
+                                         strict=True):
+            label = labels.get((code, idx))
+            if label is None:
+                label = labels[(code, idx)] = (self._ev_kind(code, idx),
+                                               self._ev_name(code, idx))
+            events.append((label[0], label[1], te, ye.copy(), ve))
         run = TabRun(STATUS[int(status)], float(t), events, np.array(y), y0, int(steps),
                      float(track[0]), float(track[1]), params=p)
         if reactions:
@@ -1198,18 +1250,25 @@ class TabulatedOperation:
             return self.assemblies[idx]
         return ""
 
+    def _report(self, p: Any, w: Any, y: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The kernel's report at state y: (e_len m, e_force N, e_pot J, r_pot J, c_gap m,
+        c_force N, c_pot J, vg J, channels (value, rate), kinetic J by body)."""
+        ne, nr, nc = len(self.e_list), len(self.r_list), len(self.c_list)
+        out = (np.empty(ne), np.empty(ne), np.empty(ne), np.empty(nr), np.empty(nc),
+               np.empty(nc), np.empty(nc), np.empty(self.n),
+               np.empty((len(self.channels), 2)), np.empty(len(self.body_names)))
+        kern.report(self.model, p, w, np.asarray(y, float), *out)
+        return out
+
+    def spring_lengths(self, p: Any, w: Any, y: np.ndarray) -> np.ndarray:
+        """The lengths (m) of the tabulated springs and dampers (``e_list``) at state y:
+        :meth:`report`'s ``e_len`` without the rest of the report."""
+        return self._report(p, w, y)[0]
+
     def report(self, p: Any, w: Any, y: np.ndarray) -> dict[str, Any]:
         """Element states, channels and kinetic energies at state y."""
-        m = self.model
-        ne, nr, nc = len(self.e_list), len(self.r_list), len(self.c_list)
-        e_len, e_force, e_pot = np.empty(ne), np.empty(ne), np.empty(ne)
-        r_pot = np.empty(nr)
-        c_gap, c_force, c_pot = np.empty(nc), np.empty(nc), np.empty(nc)
-        vg = np.empty(self.n)
-        chans = np.empty((len(self.channels), 2))
-        kin = np.empty(len(self.body_names))
-        kern.report(m, p, w, np.asarray(y, float), e_len, e_force, e_pot, r_pot, c_gap,
-                    c_force, c_pot, vg, chans, kin)
+        (e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, chans,
+         kin) = self._report(p, w, y)
         return {"e_len": e_len, "e_force": e_force, "e_pot": e_pot, "r_pot": r_pot,
                 "c_gap": c_gap, "c_force": c_force, "c_pot": c_pot, "vg": vg,
                 "channels": {name: (float(chans[i, 0]), float(chans[i, 1]))

@@ -10,7 +10,8 @@ from __future__ import annotations
 import contextvars
 import itertools
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from toggledyn.errors import ModelError
 from toggledyn.model.units import shown
@@ -19,6 +20,14 @@ from toggledyn.model.units import shown
 #: model (a design of a study: only values change), so they are not looked up again
 TRUSTED_REFERENCES: contextvars.ContextVar[bool] = contextvars.ContextVar(
     "trusted_references", default=False)
+
+#: set while checking a variant of an already checked model (a study's design): the
+#: elements the variant shares with it (the same immutable objects) are not checked
+#: again when :func:`_shares_checks_with` finds the variant built like it (the same
+#: bodies, equal ground points, the same element kinds and names in order); every element
+#: that differs is checked in full
+CHECKED_BASE: contextvars.ContextVar[Mechanism | None] = contextvars.ContextVar(
+    "checked_base", default=None)
 
 if TYPE_CHECKING:
     from toggledyn.model.elements import Mechanism
@@ -134,8 +143,46 @@ def _check_geometry(mech: Mechanism) -> None:
                     "at the same place; give the points their real positions", f"body {body}")
 
 
+def _shares_checks_with(mech: Mechanism, base: Mechanism | None) -> bool:
+    """Whether ``mech`` may skip the checks of the elements it shares with ``base``, an
+    already checked model: the checks of one element read its own values and the
+    names, kinds and points of the others, so ``mech`` must have ``base``'s bodies and
+    ground (the same objects) and elements of the same kinds and names in the same
+    order (the ground points: equal)."""
+    if base is None or base is mech:
+        return False
+    if mech.bodies is not base.bodies or mech.ground != base.ground:
+        return False
+    for attr in ("joints", "forces", "hard_stops", "contacts", "operations"):
+        mine, theirs = getattr(mech, attr), getattr(base, attr)
+        if mine is theirs:
+            continue
+        if len(mine) != len(theirs) or any(
+                type(a) is not type(b) or a.name != b.name
+                for a, b in zip(mine, theirs, strict=True)):
+            return False
+    return True
+
+
+def _same_pins(mech: Mechanism, base: Mechanism) -> bool:
+    """Whether every joint of ``mech`` has the references and pin radius of ``base``'s
+    joint in its place (what :func:`_check_geometry` reads of the joints)."""
+    if mech.joints is base.joints:
+        return True
+    return all(a is b or (getattr(a, "a", None) == getattr(b, "a", None)
+                          and getattr(a, "b", None) == getattr(b, "b", None)
+                          and getattr(a, "guide", None) == getattr(b, "guide", None)
+                          and getattr(a, "slider", None) == getattr(b, "slider", None)
+                          and getattr(a, "pin_radius", None) == getattr(b, "pin_radius", None))
+               for a, b in zip(mech.joints, base.joints, strict=True))
+
+
 def check_mechanism(mech: Mechanism) -> None:
-    """Validate names, references and values of ``mech``; raise :class:`ModelError`."""
+    """Validate names, references and values of ``mech``; raise :class:`ModelError`.
+
+    Inside ``CHECKED_BASE.set(base)`` (a design variant of the checked model ``base``),
+    the elements ``mech`` shares with ``base`` are not checked again when
+    :func:`_shares_checks_with` allows it; the others are checked in full."""
     from toggledyn.model.elements import (
         GROUND,
         Damper,
@@ -150,8 +197,20 @@ def check_mechanism(mech: Mechanism) -> None:
 
     if not mech.bodies:
         raise ModelError("a mechanism needs at least one moving body", mech.name)
+    base = CHECKED_BASE.get()
+    share = _shares_checks_with(mech, base)
+
+    def fresh(attr: str) -> Sequence[Any]:
+        """The elements of ``mech.<attr>`` to check: all, or those not shared with
+        ``base`` (names and kinds are base's then, so the name checks pass as there)."""
+        mine = getattr(mech, attr)
+        if not share:
+            return mine
+        return [x for x, y in zip(mine, getattr(base, attr), strict=True) if x is not y]
+
     seen: dict[str, str] = {}
-    groups = (("body", mech.bodies), ("joint", mech.joints), ("force element", mech.forces))
+    groups = () if share else (("body", mech.bodies), ("joint", mech.joints),
+                               ("force element", mech.forces))
     for kind, items in groups:
         for item in items:
             if not item.name or not isinstance(item.name, str):
@@ -173,11 +232,11 @@ def check_mechanism(mech: Mechanism) -> None:
         raise ModelError(f"'{GROUND}' is reserved for the fixed frame", f"{seen[GROUND]} {GROUND}")
     for g in mech.gravity:
         _finite(g, f"{mech.name}.gravity")
-    for pname, xy in mech.ground.items():
+    for pname, xy in () if share else mech.ground.items():
         for v in xy:
             _finite(v, f"ground.{pname}")
 
-    for b in mech.bodies:
+    for b in fresh("bodies"):
         where = f"body {b.name}"
         for v in (*b.cg, *b.pose, b.mass, b.inertia):
             _finite(v, where)
@@ -193,7 +252,7 @@ def check_mechanism(mech: Mechanism) -> None:
                 f"centroidal inertia must be >= 0 kg*m^2, got {shown(b.inertia)}", where)
 
     joints = {j.name: j for j in mech.joints}
-    for j in mech.joints:
+    for j in fresh("joints"):
         where = f"joint {j.name}"
         if isinstance(j, Revolute):
             check_point(mech, j.a, where + ".a")
@@ -229,9 +288,10 @@ def check_mechanism(mech: Mechanism) -> None:
             raise ModelError("a friction coefficient needs pin_radius > 0 (the friction "
                              "circle radius); give the pin radius", where)
 
-    _check_geometry(mech)
+    if not (share and _same_pins(mech, base)):  # type: ignore[arg-type]
+        _check_geometry(mech)
 
-    for f in mech.forces:
+    for f in fresh("forces"):
         where = f"force element {f.name}"
         if isinstance(f, Spring):
             where = f"spring {f.name}"
@@ -298,7 +358,7 @@ def check_mechanism(mech: Mechanism) -> None:
 
     from toggledyn.model.channels import parse_output
 
-    for hs in mech.hard_stops:
+    for hs in fresh("hard_stops"):
         where = f"hard stop {hs.name}"
         if hs.name in seen:
             raise ModelError(f"duplicate name {shown(hs.name)}", where)
@@ -318,7 +378,7 @@ def check_mechanism(mech: Mechanism) -> None:
         if hs.radius is not None and not hs.radius > 0:
             raise ModelError(f"radius must be > 0 m, got {shown(hs.radius)}", where + ".radius")
 
-    for c in mech.contacts:
+    for c in fresh("contacts"):
         where = f"contact {c.name}"
         if c.name in seen or "." in c.name:
             raise ModelError(f"duplicate or malformed name {shown(c.name)} (names are unique and "
@@ -350,7 +410,7 @@ def check_mechanism(mech: Mechanism) -> None:
                                  f"(length {n:.6g})", where)
 
     op_names: set[str] = set()
-    for op in mech.operations:
+    for op in fresh("operations"):
         where = f"operation {op.name}"
         if op.name in op_names:
             raise ModelError("duplicate operation name", where)
@@ -383,7 +443,8 @@ def check_mechanism(mech: Mechanism) -> None:
         if op.start not in ("previous", "declared"):
             raise ModelError(f"start must be 'previous' or 'declared', got "
                              f"{shown(op.start)}", where)
-    if mech.breaker is not None:
+    op_names |= {op.name for op in mech.operations}
+    if mech.breaker is not None and not (share and mech.breaker is base.breaker):  # type: ignore[union-attr]
         br = mech.breaker
         where = "breaker"
         if not br.poles:
