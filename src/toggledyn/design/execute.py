@@ -53,11 +53,23 @@ Evaluator = Callable[[Mapping[str, float]], Mapping[str, float]]
 
 _MODELS: dict[str, Mechanism] = {}
 _COUPLED: dict[tuple[str, str | None], bool] = {}
+#: sha256 hex digests of recent model texts, by the text (a str caches its own hash)
+_DIGESTS: dict[str, str] = {}
+
+
+def _digest(text: str) -> str:
+    """The sha256 hex digest of ``text`` (memoized: a study asks it of every design)."""
+    hit = _DIGESTS.get(text)
+    if hit is None:
+        if len(_DIGESTS) >= 8:
+            _DIGESTS.clear()
+        hit = _DIGESTS[text] = hashlib.sha256(text.encode()).hexdigest()
+    return hit
 
 
 def cached_model(text: str, name: str) -> Mechanism:
     """The mechanism of the model file text ``text`` (parsed once per process)."""
-    key = hashlib.sha256(text.encode()).hexdigest() + "/" + name
+    key = _digest(text) + "/" + name
     mech = _MODELS.get(key)
     if mech is None:
         import tomllib
@@ -161,7 +173,7 @@ class ModelEvaluator:
         """Whether the model's operation needs the coupled engine (contacts or several
         assemblies): there ``engine = "auto"`` takes the tabulated engine, elsewhere the
         single-assembly engine, which is fast already."""
-        key = (hashlib.sha256(self.model_text.encode()).hexdigest(), self.operation)
+        key = (_digest(self.model_text), self.operation)
         hit = _COUPLED.get(key)
         if hit is None:
             from toggledyn.dynamics.coupled import needs_coupled

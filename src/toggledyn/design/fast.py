@@ -33,8 +33,6 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from toggledyn.breaker.results import RunEvent, breaker_numbers
 from toggledyn.design.responses import RunOutcome, responses_of
 from toggledyn.dynamics.tabulated import (
@@ -142,7 +140,7 @@ def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
         released[f.name] = float(s["r_pot"][i] - e["r_pot"][i])
     for i, c in enumerate(tab.c_list):
         released[c.name] = float(s["c_pot"][i] - e["c_pot"][i])
-    g = float(np.sum(s["vg"]) - np.sum(e["vg"]))
+    g = float(s["vg"].sum() - e["vg"].sum())  # ndarray.sum: np.sum without its dispatch
     if g != 0.0:
         released["gravity"] = g
     n, nc = tab.n, len(tab.c_list)
@@ -154,8 +152,8 @@ def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
             impacts[name] = impacts.get(name, 0.0) + v
     contacts = {c.name: float(y[2 * n + 1 + i]) for i, c in enumerate(tab.c_list)}
     roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
-    potential = float(np.sum(s["e_pot"]) + np.sum(s["r_pot"]) + np.sum(s["c_pot"])
-                      + np.sum(s["vg"]))
+    potential = float(s["e_pot"].sum() + s["r_pot"].sum() + s["c_pot"].sum()
+                      + s["vg"].sum())
     kinetic = float(sum(s["kinetic"].values()))
     return Ledger(released, kinetic, dict(e["kinetic"]), friction, impacts, float(y[2 * n]),
                   roles, contacts, held=abs(potential) + kinetic)
