@@ -53,11 +53,23 @@ Evaluator = Callable[[Mapping[str, float]], Mapping[str, float]]
 
 _MODELS: dict[str, Mechanism] = {}
 _COUPLED: dict[tuple[str, str | None], bool] = {}
+#: sha256 hex digests of recent model texts, by the text (a str caches its own hash)
+_DIGESTS: dict[str, str] = {}
+
+
+def _digest(text: str) -> str:
+    """The sha256 hex digest of ``text`` (memoized: a study asks it of every design)."""
+    hit = _DIGESTS.get(text)
+    if hit is None:
+        if len(_DIGESTS) >= 8:
+            _DIGESTS.clear()
+        hit = _DIGESTS[text] = hashlib.sha256(text.encode()).hexdigest()
+    return hit
 
 
 def cached_model(text: str, name: str) -> Mechanism:
     """The mechanism of the model file text ``text`` (parsed once per process)."""
-    key = hashlib.sha256(text.encode()).hexdigest() + "/" + name
+    key = _digest(text) + "/" + name
     mech = _MODELS.get(key)
     if mech is None:
         import tomllib
@@ -93,8 +105,6 @@ def apply_design(mech: Mechanism, design: Mapping[str, float], *,
     if unknown:
         raise ModelError(f"unknown pseudo-variable(s) {', '.join(unknown)}; known: "
                          f"{', '.join(PSEUDO_VARIABLES)}", "design")
-    from dataclasses import replace
-
     from toggledyn.model.elements import _DEFER_CHECK
 
     springs = None if closing_springs is None else list(closing_springs)
@@ -113,13 +123,19 @@ def apply_design(mech: Mechanism, design: Mapping[str, float], *,
         _DEFER_CHECK.reset(token)
     if out is mech:
         return out
-    from toggledyn.model.validation import TRUSTED_REFERENCES
+    from toggledyn.model.validation import CHECKED_BASE, TRUSTED_REFERENCES, check_mechanism
 
-    trust = TRUSTED_REFERENCES.set(True)  # the values are checked; the references are mech's
+    # the finished variant is checked once: its point references are mech's (a design
+    # sets values only), and the elements it shares with mech (checked when mech was
+    # made) are not checked again; every changed element is
+    trust = TRUSTED_REFERENCES.set(True)
+    checked = CHECKED_BASE.set(mech)
     try:
-        return replace(out)
+        check_mechanism(out)
     finally:
+        CHECKED_BASE.reset(checked)
         TRUSTED_REFERENCES.reset(trust)
+    return out
 
 
 @dataclass(frozen=True)
@@ -157,7 +173,7 @@ class ModelEvaluator:
         """Whether the model's operation needs the coupled engine (contacts or several
         assemblies): there ``engine = "auto"`` takes the tabulated engine, elsewhere the
         single-assembly engine, which is fast already."""
-        key = (hashlib.sha256(self.model_text.encode()).hexdigest(), self.operation)
+        key = (_digest(self.model_text), self.operation)
         hit = _COUPLED.get(key)
         if hit is None:
             from toggledyn.dynamics.coupled import needs_coupled

@@ -28,13 +28,10 @@ chosen but could not run the design, with the reason).
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import Any
-
-import numpy as np
 
 from toggledyn.breaker.results import RunEvent, breaker_numbers
 from toggledyn.design.responses import RunOutcome, responses_of
@@ -42,6 +39,7 @@ from toggledyn.dynamics.tabulated import (
     TabRun,
     TabulatedOperation,
     TabulationError,
+    geometry_digest,
     geometry_key,
 )
 from toggledyn.energy import Ledger
@@ -111,7 +109,7 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
     if gk == tab.key and span == tab.span:
         return tab
     key = (id(tab), tab.op.name, tab.friction, tab.rtol, tuple(tab.marks),
-           span, hashlib.sha256(repr(gk).encode()).hexdigest())
+           span, geometry_digest(mech, tab.op.name))
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
         from toggledyn.dynamics.engine import build_tables
@@ -142,7 +140,7 @@ def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
         released[f.name] = float(s["r_pot"][i] - e["r_pot"][i])
     for i, c in enumerate(tab.c_list):
         released[c.name] = float(s["c_pot"][i] - e["c_pot"][i])
-    g = float(np.sum(s["vg"]) - np.sum(e["vg"]))
+    g = float(s["vg"].sum() - e["vg"].sum())  # ndarray.sum: np.sum without its dispatch
     if g != 0.0:
         released["gravity"] = g
     n, nc = tab.n, len(tab.c_list)
@@ -154,8 +152,8 @@ def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
             impacts[name] = impacts.get(name, 0.0) + v
     contacts = {c.name: float(y[2 * n + 1 + i]) for i, c in enumerate(tab.c_list)}
     roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
-    potential = float(np.sum(s["e_pot"]) + np.sum(s["r_pot"]) + np.sum(s["c_pot"])
-                      + np.sum(s["vg"]))
+    potential = float(s["e_pot"].sum() + s["r_pot"].sum() + s["c_pot"].sum()
+                      + s["vg"].sum())
     kinetic = float(sum(s["kinetic"].values()))
     return Ledger(released, kinetic, dict(e["kinetic"]), friction, impacts, float(y[2 * n]),
                   roles, contacts, held=abs(potential) + kinetic)
@@ -197,8 +195,8 @@ class KernelView:
         if self._wk is None:  # scratch for the tables' report, made once per view
             self._wk = self.tab.work()
             self._wk.v_in[:] = self.run.end["v_in"]
-        at = self.tab.report(self.run.params, self._wk, self.run.events[ev.index][3])
-        return float(at["e_len"][self._springs[spring]])
+        at = self.tab.spring_lengths(self.run.params, self._wk, self.run.events[ev.index][3])
+        return float(at[self._springs[spring]])
 
     def final_spring(self, spring: str) -> tuple[float, float]:
         i = self._springs[spring]
