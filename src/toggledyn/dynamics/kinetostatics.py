@@ -123,6 +123,11 @@ class Kinetostatics:
         self._rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.joints])
         self._visc = np.array([jf.viscous for jf in self.joints])
         self._F_last: np.ndarray | None = None  # warm start of the friction Newton solve
+        # n-coordinate assemblies: the unit wrenches when they are constant (revolute
+        # joints only), and the rate coefficients of the last state asked for (the
+        # evaluation and the event conditions ask for the same state several times)
+        self._W_const: np.ndarray | None = None
+        self._R_last: tuple[MultiState, np.ndarray] | None = None
         self.has_friction = any(jf.mu > 0 or jf.mu_static > 0 or jf.viscous > 0
                                 for jf in self.joints)
 
@@ -311,14 +316,34 @@ class Kinetostatics:
 
     def rates_n(self, ms: MultiState) -> np.ndarray:
         """Relative rotation / sliding coefficients of every joint per coordinate of an
-        n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ."""
+        n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ.  The result
+        of the last state is kept (read-only) and given again for the same state."""
+        last = self._R_last
+        if last is not None and last[0] is ms:
+            return last[1]
         if self._pri:
-            return np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
-        s = self.sys
-        n = ms.H.shape[1]
-        hphi = np.zeros((s.nb + 1 + len(s.fixed), n))
-        hphi[:s.nb] = ms.H.reshape(s.nb, 3, n)[:, 2, :]
-        return hphi[self._rev_b] - hphi[self._rev_a]
+            R = np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
+        else:
+            s = self.sys
+            n = ms.H.shape[1]
+            hphi = np.zeros((s.nb + 1 + len(s.fixed), n))
+            hphi[:s.nb] = ms.H.reshape(s.nb, 3, n)[:, 2, :]
+            R = hphi[self._rev_b] - hphi[self._rev_a]
+        R.flags.writeable = False
+        self._R_last = (ms, R)
+        return R
+
+    def unit_wrenches_n(self, ms: MultiState) -> np.ndarray:
+        """:meth:`_unit_wrenches` of an n-coordinate assembly at ``ms`` (nq × n_joints):
+        computed once when every joint is revolute (then they do not depend on the
+        configuration), read-only."""
+        if self._pri:
+            return self._unit_wrenches(ms.column(0))
+        if self._W_const is None:
+            W = self._unit_wrenches(ms.column(0))
+            W.flags.writeable = False
+            self._W_const = W
+        return self._W_const
 
     def relative_accelerations_n(self, ms: MultiState, alpha: np.ndarray,
                                  qv: np.ndarray) -> np.ndarray:
@@ -328,7 +353,7 @@ class Kinetostatics:
         joints' unit wrenches.  Exact for revolute joints (a relative angle is linear
         in the body angles); for a prismatic joint the curvature term of its slide is
         left out.  The time derivative of the relative rates (R θ')ⱼ."""
-        W = self._unit_wrenches(ms.column(0))
+        W = self.unit_wrenches_n(ms)
         return W.T @ (ms.H @ np.asarray(alpha, float) + qv)
 
     def locked_joints(self, ms: MultiState, held: np.ndarray | None) -> np.ndarray:
@@ -338,11 +363,22 @@ class Kinetostatics:
         if held is None or not held.shape[1]:
             return np.zeros(self.nj, dtype=bool)
         gh = ms.H.T @ held
-        u, sv, _ = np.linalg.svd(gh, full_matrices=True)
-        rank = int(np.sum(sv > 1e-12 * max(1.0, float(sv[0]))))
-        N = u[:, rank:]  # the motions the constraints allow
         R = self.rates_n(ms)
-        free = np.linalg.norm(R @ N, axis=1) if N.shape[1] else np.zeros(self.nj)
+        if gh.shape[1] == 1:
+            # one constraint g: the motions it allows are the complement of g, and the
+            # row norms of R N (N an orthonormal basis of it) are those of R (I − ĝĝᵀ)
+            g = gh[:, 0]
+            gg = float(g @ g)
+            if gg > 0.0 and gg ** 0.5 > 1e-12:  # rank 1 (the SVD's test, σ₁ = |g|)
+                Rf = R - np.outer(R @ g, g / gg)
+                free = np.linalg.norm(Rf, axis=1)
+            else:
+                free = np.linalg.norm(R, axis=1)
+        else:
+            u, sv, _ = np.linalg.svd(gh, full_matrices=True)
+            rank = int(np.sum(sv > 1e-12 * max(1.0, float(sv[0]))))
+            N = u[:, rank:]  # the motions the constraints allow
+            free = np.linalg.norm(R @ N, axis=1) if N.shape[1] else np.zeros(self.nj)
         return free <= 1e-9 * (np.linalg.norm(R, axis=1) + 1e-300)
 
     def solve_n(self, ms: MultiState, Q: np.ndarray, Mm: np.ndarray, qv: np.ndarray,
@@ -376,18 +412,23 @@ class Kinetostatics:
         R = self.rates_n(ms)
         rr = R @ omegas
         Ch = np.zeros((self.sys.nq, 0)) if held is None else held
-        W = self._unit_wrenches(ms.column(0))
+        W = self.unit_wrenches_n(ms)
         if stuck:
             Ch = np.hstack((Ch, W[:, list(stuck)]))
         locked = self.locked_joints(ms, Ch) if friction and self.has_friction else None
         p = Ch.shape[1]
-        gh = H.T @ Ch
-        K = np.zeros((n + p, n + p))
-        K[:n, :n] = Mm
-        K[:n, n:] = -gh
-        K[n:, :n] = gh.T
-        b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
-        X0 = np.linalg.solve(K, b0)
+        if p:
+            gh = H.T @ Ch
+            K = np.zeros((n + p, n + p))
+            K[:n, :n] = Mm
+            K[:n, n:] = -gh
+            K[n:, :n] = gh.T
+            b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
+        else:  # no constraint more: K is the mass matrix
+            K = Mm
+            b0 = H.T @ (Q - mb * qv)
+        Kinv = np.linalg.inv(K)  # (n + p)², small: both solves below with it
+        X0 = Kinv @ b0
         # a joint at relative rest slips the way the motion without friction would
         # accelerate it relatively (then the way of ``direction``): its relative
         # acceleration Wᵀ q'' with q'' = H θ'' + qv, the velocity terms included
@@ -401,10 +442,10 @@ class Kinetostatics:
                 sgn[j] = way
         G = W * (-sgn)
         HG = H.T @ G
-        XF = np.linalg.solve(K, np.vstack((HG, np.zeros((p, self.nj)))))
-        lam0 = JT @ (Q + Ch @ X0[n:] - mb * (H @ X0[:n] + qv))
+        XF = Kinv[:, :n] @ HG  # K⁻¹ [HG; 0]
+        lam0 = JT @ ((Q + Ch @ X0[n:] if p else Q) - mb * (H @ X0[:n] + qv))
         if friction and self.has_friction:
-            L = JT @ (G + Ch @ XF[n:] - mb[:, None] * (H @ XF[:n]))
+            L = JT @ ((G + Ch @ XF[n:] if p else G) - mb[:, None] * (H @ XF[:n]))
             visc = self._visc * np.abs(rr)
             off = None
             if stuck or (locked is not None and locked.any()):
@@ -461,7 +502,7 @@ class Kinetostatics:
         if held is None or not held.shape[1]:  # at rest: static friction, consistent
             assert ms.Jinv is not None
             JT = ms.Jinv.T
-            G = self._unit_wrenches(ms.column(0)) * (-np.sign(ru))
+            G = self.unit_wrenches_n(ms) * (-np.sign(ru))
             Fs = self._consistent(JT @ Q, JT @ G, Q, np.zeros(self.nj), True, ms.thetas)
         else:
             st, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, u, friction=True,
