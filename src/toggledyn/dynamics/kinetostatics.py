@@ -127,6 +127,7 @@ class Kinetostatics:
         # joints only), and the rate coefficients of the last state asked for (the
         # evaluation and the event conditions ask for the same state several times)
         self._W_const: np.ndarray | None = None
+        self._eye = np.eye(self.nj)
         self._R_last: tuple[MultiState, np.ndarray] | None = None
         self.has_friction = any(jf.mu > 0 or jf.mu_static > 0 or jf.viscous > 0
                                 for jf in self.joints)
@@ -244,13 +245,33 @@ class Kinetostatics:
 
     def _loads_and_grad(self, lam: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normal loads per joint and their derivative with respect to F (lam = λ0 + L F)."""
+        loads = self._loads(lam)
+        return loads, self._grad(lam, L, loads)
+
+    def _loads(self, lam: np.ndarray) -> np.ndarray:
+        """Normal loads per joint (N) from the multipliers: |R| (revolute), the larger
+        of |N| and 2|M|/length (prismatic)."""
         loads = np.empty(self.nj)
+        ri, r0, r1 = self._rev
+        if len(ri):
+            loads[ri] = np.hypot(lam[r0], lam[r1])
+        for k in self._pri:
+            jf = self.joints[k]
+            N, Mz = lam[jf.rows]
+            if jf.length > 0 and 2.0 * abs(Mz) / jf.length > abs(N):
+                loads[k] = 2.0 * abs(Mz) / jf.length
+            else:
+                loads[k] = abs(N)
+        return loads
+
+    def _grad(self, lam: np.ndarray, L: np.ndarray, loads: np.ndarray) -> np.ndarray:
+        """The derivative of :meth:`_loads` (``loads``, at ``lam``) with respect to F
+        (lam = λ0 + L F)."""
         grad = np.zeros((self.nj, self.nj))
         ri, r0, r1 = self._rev
         if len(ri):
             x, y = lam[r0], lam[r1]
-            m = np.hypot(x, y)
-            loads[ri] = m
+            m = loads[ri]
             safe = np.where(m > 0, m, 1.0)
             grad[ri] = (x[:, None] * L[r0] + y[:, None] * L[r1]) / safe[:, None] * (m > 0)[:, None]
         for k in self._pri:
@@ -258,12 +279,10 @@ class Kinetostatics:
             N, Mz = lam[jf.rows]
             Lr = L[jf.rows]
             if jf.length > 0 and 2.0 * abs(Mz) / jf.length > abs(N):
-                loads[k] = 2.0 * abs(Mz) / jf.length
                 grad[k] = 2.0 * math.copysign(1.0, Mz) * Lr[1] / jf.length
             else:
-                loads[k] = abs(N)
                 grad[k] = math.copysign(1.0, N) * Lr[0] if N != 0 else 0.0
-        return loads, grad
+        return grad
 
     def solve(self, ks: KinState, fe: ForceEval, I: float, C: float, omega: float,
               direction: float, *, alpha: float | None = None, static: bool = False,
@@ -524,16 +543,17 @@ class Kinetostatics:
         if self._F_last is not None and not static and len(self._F_last) == nj:
             F = self._F_last
         else:
-            F = k_ * self._loads_and_grad(lam0, L)[0] + visc
+            F = k_ * self._loads(lam0) + visc
         scale = 1.0 + float(np.max(np.abs(Q), initial=0.0))
         ok = False
         for it in range(1, maxit + 1):  # noqa: B007 - reported
-            loads, grad = self._loads_and_grad(lam0 + L @ F, L)
+            lam = lam0 + L @ F
+            loads = self._loads(lam)
             res = F - (k_ * loads + visc)
             if np.max(np.abs(res), initial=0.0) <= tol * (1.0 + np.max(F, initial=0.0)):
                 ok = True
                 break
-            Jn = np.eye(nj) - k_[:, None] * grad
+            Jn = self._eye - k_[:, None] * self._grad(lam, L, loads)
             try:
                 step = np.linalg.solve(Jn, res)
             except np.linalg.LinAlgError:
