@@ -90,11 +90,9 @@ def main() -> int:
     t_stroke = time.perf_counter() - t0
     xo = open_positions(mech)
     pts, walls, failed, counts = [], [], [], []
-    cpus: list[float] = []  # CPU seconds of this process (less sensitive to the load)
     for i in range(a.n):
         f = (i + 1) / a.n
         t1 = time.perf_counter()
-        c1 = time.process_time()
         try:
             r = simulate_trip_free(mech, Trip("time", f * stroke), x_open=xo)
             pts.append(WindowPoint(f, trip_free_results(r, mech, x_open=xo)))
@@ -103,13 +101,11 @@ def main() -> int:
             print(f"trip at {f:.0%} of the stroke FAILED: {exc}", flush=True)
             continue
         walls.append(time.perf_counter() - t1)
-        cpus.append(time.process_time() - c1)
         counts.append(run_counts(r))
         if not a.json:
             c = counts[-1]
             print(f"  {f:4.0%}: parted {pts[-1].result.parted}, books "
-                  f"{pts[-1].result.closure_J:.1e} J, {walls[-1]:.1f} s wall "
-                  f"({cpus[-1]:.1f} s CPU), steps "
+                  f"{pts[-1].result.closure_J:.1e} J, {walls[-1]:.1f} s wall, steps "
                   f"{c['steps']}, rhs {c['rhs_evaluations']}, events {c['events']}, impacts "
                   f"{c['impacts']}, stick/slip {c['stick']}/{c['slip']}", flush=True)
     ok_open = all(p.result.parted for p in pts) and not failed
@@ -123,11 +119,10 @@ def main() -> int:
                                    [p.result.parting_time_s * 1e3 for p in pts],
                                    [p.result.parted for p in pts],
                                    stroke_pct=[p.fraction * 100 for p in pts]), a.plot)
-    trips = [{"fraction": p.fraction, "wall_s": w, "cpu_s": u, **c, **p.result.as_dict()}
-             for p, w, u, c in zip(pts, walls, cpus, counts, strict=True)]
+    trips = [{"fraction": p.fraction, "wall_s": w, **c, **p.result.as_dict()}
+             for p, w, c in zip(pts, walls, counts, strict=True)]
     if a.json:
-        print(json.dumps({"stroke_s": stroke, "wall_s": walls, "cpu_s": cpus,
-                          "all_parted": ok_open,
+        print(json.dumps({"stroke_s": stroke, "wall_s": walls, "all_parted": ok_open,
                           "failed": failed,
                           "books_closed": ok_books,
                           "trips": trips}, default=str))
@@ -137,8 +132,6 @@ def main() -> int:
     print(format_window(pts))
     print("wall per trip [s]: " + " ".join(f"{w:.1f}" for w in walls)
           + f"   median {statistics.median(walls):.1f} s")
-    print("CPU per trip [s]: " + " ".join(f"{u:.1f}" for u in cpus)
-          + f"   median {statistics.median(cpus):.1f} s")
     print(f"every trip ends with the contacts open: {ok_open}")
     print(f"books closed to <= 1e-6 J in every trip: {ok_books} (largest "
           f"{max(p.result.closure_J for p in pts):.2e} J)")

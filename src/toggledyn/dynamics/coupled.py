@@ -51,7 +51,7 @@ from toggledyn.dynamics.kinetostatics import REL_RATE_NOISE, KinetoState, Kineto
 from toggledyn.errors import FrictionLockError, LockupError, ModelError, SimulationError
 from toggledyn.kinematics.channels import coefficient, evaluate
 from toggledyn.kinematics.multipath import MultiPath, MultiState
-from toggledyn.kinematics.system import KinState
+from toggledyn.kinematics.system import KinState, cross
 from toggledyn.model.channels import parse_output
 from toggledyn.model.elements import (
     GROUND,
@@ -198,9 +198,6 @@ class _Coupling:
     fixed: tuple[np.ndarray | None, np.ndarray | None]
     free_length: float = 0.0
     chi: float = 0.0
-    #: each end's first row in its assembly's body coordinates (3 × body index; −1
-    #: for a fixed point)
-    body_rows: tuple[int, int] = (-1, -1)
 
 
 @dataclass
@@ -370,10 +367,8 @@ class CoupledOperation:
                     ends.append((-1, -1))
                     fixed.append(fixed_point(ref))
             chi = CONTACT_LAWS[f.law](f.restitution) if isinstance(f, Contact) else 0.0
-            rows = tuple(-1 if k < 0 else 3 * int(self.dyn[k].system._pb[ip])
-                         for k, ip in ends)
             self.couplings.append(_Coupling(f, (ends[0], ends[1]), (fixed[0], fixed[1]),
-                                            chi=chi, body_rows=(rows[0], rows[1])))
+                                            chi=chi))
         self.contacts = [c for c in self.couplings if isinstance(c.element, Contact)]
         self.v_in = np.array([c.element.rest_speed for c in self.contacts])
         # ---------------------------------------------- friction
@@ -576,35 +571,33 @@ class CoupledOperation:
         cstates: dict[str, tuple[float, float, float, float, float]] = {}
         ci = 0
         vco: dict[int, np.ndarray] = {}  # point velocities of each assembly, m/s
-        # the coupling geometry in floats: the same operations, in the same order, as
-        # the 2-vector forms (d = P_b − P_a, e·d, F e), so the same numbers, faster
+        zero2 = np.zeros(2)
         for c in self.couplings:
-            ends = []
+            pos, vel = [], []
             for (k, ip), fx in zip(c.ends, c.fixed, strict=True):
                 if k < 0:
                     assert fx is not None
-                    px_, py_ = fx.tolist()
-                    ends.append((px_, py_, 0.0, 0.0))
+                    pos.append(fx)
+                    vel.append(zero2)
                 else:
                     ks = kss[k]
+                    pos.append(ks.P[ip])
                     if k not in vco:
                         vco[k] = self.dyn[k].system.point_velocity_coeff(ks.rel, ks.h) * \
                             (omegas[k] if k not in mss else 1.0)
-                    px_, py_ = ks.P[ip].tolist()
-                    vx_, vy_ = vco[k][ip].tolist()
-                    ends.append((px_, py_, vx_, vy_))
-            dx, dy = ends[1][0] - ends[0][0], ends[1][1] - ends[0][1]
-            dvx, dvy = ends[1][2] - ends[0][2], ends[1][3] - ends[0][3]
+                    vel.append(vco[k][ip])
+            d = pos[1] - pos[0]
+            dv = vel[1] - vel[0]
             f = c.element
             if isinstance(f, Contact):
                 if f.axis is not None:
-                    ex, ey = float(f.axis[0]), float(f.axis[1])
-                    gap = (ex * dx + ey * dy) - f.clearance
+                    e = np.array(f.axis)
+                    gap = float(e @ d) - f.clearance
                 else:
-                    L = math.hypot(dx, dy)
-                    ex, ey = (dx / L, dy / L) if L > 0 else (1.0, 0.0)
+                    L = math.hypot(d[0], d[1])
+                    e = d / L if L > 0 else np.array([1.0, 0.0])
                     gap = L - f.clearance
-                rate = ex * dvx + ey * dvy
+                rate = float(e @ dv)
                 pen = -gap
                 F = pot = pw = 0.0
                 if pen > 0:
@@ -617,15 +610,12 @@ class CoupledOperation:
                 V += pot
                 Pc[ci] = pw
                 ci += 1
-                fbx, fby = F * ex, F * ey  # on b, along +e (apart); on a the opposite
+                Fb = F * e  # on b, along +e (apart); on a the opposite
                 cstates[f.name] = (gap, rate, F, pot, pw)
             else:
-                L = math.hypot(dx, dy)
-                if L > 0:
-                    ex, ey = dx / L, dy / L
-                else:  # coincident ends: the vector form's 0/0 (nan), not an exception
-                    ex, ey = (np.array([dx, dy]) / np.float64(L)).tolist()
-                rate = ex * dvx + ey * dvy
+                L = math.hypot(d[0], d[1])
+                e = d / L
+                rate = float(e @ dv)
                 if isinstance(f, Spring):
                     ften, _, pot = ForceSet.spring_force(f, None if not f.table else
                                                          _law(f), L - c.free_length)
@@ -635,18 +625,17 @@ class CoupledOperation:
                     ften = f.damping * rate
                     pot, pw = 0.0, ften * rate
                     Pd += pw
-                fbx, fby = -ften * ex, -ften * ey  # tension pulls b towards a
+                Fb = -ften * e  # tension pulls b towards a
                 cstates[f.name] = (L, rate, ften, pot, pw)
-            # the end forces in body coordinates (Q[3b:3b+2] += ±F, Q[3b+2] += rel × ±F)
-            for (k, ip), sgn, bi in zip(c.ends, (-1.0, 1.0), c.body_rows, strict=True):
+            for (k, ip), sgn in zip(c.ends, (-1.0, 1.0), strict=True):
                 if k < 0:
                     continue
-                px, py = sgn * fbx, sgn * fby
-                Qk = Qx[k]
-                Qk[bi] += px
-                Qk[bi + 1] += py
-                rx, ry = kss[k].rel[ip].tolist()
-                Qk[bi + 2] += rx * py - ry * px
+                ks = kss[k]
+                sysk = self.dyn[k].system
+                bi = int(sysk._pb[ip])
+                Fp = sgn * Fb
+                Qx[k][3 * bi:3 * bi + 2] += Fp
+                Qx[k][3 * bi + 2] += cross(ks.rel[ip], Fp)
         out: list[AsmEval] = []
         for k, d in enumerate(self.dyn):
             ks, fe = kss[k], fes[k]

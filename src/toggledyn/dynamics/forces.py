@@ -198,27 +198,19 @@ class ForceSet:
         V = 0.0
         loss = 0.0
         elements: dict[str, ElementState] = {}
-        # springs and dampers in floats: the same operations, in the same order, as the
-        # 2-vector forms (d = P_b − P_a, e = d/L, v = h_r + perp(rel) h_φ, e·(v_b − v_a),
-        # Q += ±F e, rel × F e), so the same numbers, without small-array overhead
-        Pl, rell, hrl, hphil = P.tolist(), rel.tolist(), hr.tolist(), hphi.tolist()
         for f, extra in self.items:
             if isinstance(f, Spring | Damper):
                 ia, ib, L0, law = extra
-                (pax, pay), (pbx, pby) = Pl[ia], Pl[ib]
-                dx, dy = pbx - pax, pby - pay
-                L = math.hypot(dx, dy)
+                d = P[ib] - P[ia]
+                L = math.hypot(d[0], d[1])
                 if 1e-12 * s.length_scale_cached() > L:
                     raise SimulationError(
                         f"{type(f).__name__.lower()} {f.name}: its two points coincide at "
                         f"θ = {ks.theta:.6g} (zero length, no line of action); move a point")
-                ex, ey = dx / L, dy / L
-                ba_, bb_ = int(pb[ia]), int(pb[ib])
-                (rax, ray), (rbx, rby) = rell[ia], rell[ib]
-                wa, wb = hphil[ba_], hphil[bb_]
-                vax, vay = hrl[ba_][0] + (-ray) * wa, hrl[ba_][1] + rax * wa
-                vbx, vby = hrl[bb_][0] + (-rby) * wb, hrl[bb_][1] + rbx * wb
-                rate = ex * (vbx - vax) + ey * (vby - vay)
+                e = d / L
+                va = hr[pb[ia]] + np.array([-rel[ia, 1], rel[ia, 0]]) * hphi[pb[ia]]
+                vb = hr[pb[ib]] + np.array([-rel[ib, 1], rel[ib, 0]]) * hphi[pb[ib]]
+                rate = float(e @ (vb - va))
                 if isinstance(f, Spring):
                     ften, _, pot = self.spring_force(f, law, L - L0)
                     V += pot
@@ -228,13 +220,11 @@ class ForceSet:
                     pl = ften * rate * omega
                     loss += pl
                     st = ElementState(L, rate, ften, 0.0, pl)
-                fax, fay = ften * ex, ften * ey
-                Qb[ba_, 0] += fax
-                Qb[ba_, 1] += fay
-                Qb[ba_, 2] += rax * fay - ray * fax
-                Qb[bb_, 0] -= fax
-                Qb[bb_, 1] -= fay
-                Qb[bb_, 2] -= rbx * fay - rby * fax
+                Fa = ften * e
+                Qb[pb[ia], :2] += Fa
+                Qb[pb[ia], 2] += cross(rel[ia], Fa)
+                Qb[pb[ib], :2] -= Fa
+                Qb[pb[ib], 2] -= cross(rel[ib], Fa)
                 elements[f.name] = st
             elif isinstance(f, TorsionSpring | RotaryDamper):
                 ba, bb, a0, _ = extra

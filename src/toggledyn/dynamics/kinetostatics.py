@@ -123,12 +123,6 @@ class Kinetostatics:
         self._rad = np.array([jf.radius if jf.kind == "revolute" else 1.0 for jf in self.joints])
         self._visc = np.array([jf.viscous for jf in self.joints])
         self._F_last: np.ndarray | None = None  # warm start of the friction Newton solve
-        # n-coordinate assemblies: the unit wrenches when they are constant (revolute
-        # joints only), and the rate coefficients of the last state asked for (the
-        # evaluation and the event conditions ask for the same state several times)
-        self._W_const: np.ndarray | None = None
-        self._eye = np.eye(self.nj)
-        self._R_last: tuple[MultiState, np.ndarray] | None = None
         self.has_friction = any(jf.mu > 0 or jf.mu_static > 0 or jf.viscous > 0
                                 for jf in self.joints)
 
@@ -245,33 +239,13 @@ class Kinetostatics:
 
     def _loads_and_grad(self, lam: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normal loads per joint and their derivative with respect to F (lam = λ0 + L F)."""
-        loads = self._loads(lam)
-        return loads, self._grad(lam, L, loads)
-
-    def _loads(self, lam: np.ndarray) -> np.ndarray:
-        """Normal loads per joint (N) from the multipliers: |R| (revolute), the larger
-        of |N| and 2|M|/length (prismatic)."""
         loads = np.empty(self.nj)
-        ri, r0, r1 = self._rev
-        if len(ri):
-            loads[ri] = np.hypot(lam[r0], lam[r1])
-        for k in self._pri:
-            jf = self.joints[k]
-            N, Mz = lam[jf.rows]
-            if jf.length > 0 and 2.0 * abs(Mz) / jf.length > abs(N):
-                loads[k] = 2.0 * abs(Mz) / jf.length
-            else:
-                loads[k] = abs(N)
-        return loads
-
-    def _grad(self, lam: np.ndarray, L: np.ndarray, loads: np.ndarray) -> np.ndarray:
-        """The derivative of :meth:`_loads` (``loads``, at ``lam``) with respect to F
-        (lam = λ0 + L F)."""
         grad = np.zeros((self.nj, self.nj))
         ri, r0, r1 = self._rev
         if len(ri):
             x, y = lam[r0], lam[r1]
-            m = loads[ri]
+            m = np.hypot(x, y)
+            loads[ri] = m
             safe = np.where(m > 0, m, 1.0)
             grad[ri] = (x[:, None] * L[r0] + y[:, None] * L[r1]) / safe[:, None] * (m > 0)[:, None]
         for k in self._pri:
@@ -279,10 +253,12 @@ class Kinetostatics:
             N, Mz = lam[jf.rows]
             Lr = L[jf.rows]
             if jf.length > 0 and 2.0 * abs(Mz) / jf.length > abs(N):
+                loads[k] = 2.0 * abs(Mz) / jf.length
                 grad[k] = 2.0 * math.copysign(1.0, Mz) * Lr[1] / jf.length
             else:
+                loads[k] = abs(N)
                 grad[k] = math.copysign(1.0, N) * Lr[0] if N != 0 else 0.0
-        return grad
+        return loads, grad
 
     def solve(self, ks: KinState, fe: ForceEval, I: float, C: float, omega: float,
               direction: float, *, alpha: float | None = None, static: bool = False,
@@ -335,34 +311,14 @@ class Kinetostatics:
 
     def rates_n(self, ms: MultiState) -> np.ndarray:
         """Relative rotation / sliding coefficients of every joint per coordinate of an
-        n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ.  The result
-        of the last state is kept (read-only) and given again for the same state."""
-        last = self._R_last
-        if last is not None and last[0] is ms:
-            return last[1]
+        n-coordinate assembly (nj × n): joint j's relative rate is (R θ')ⱼ."""
         if self._pri:
-            R = np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
-        else:
-            s = self.sys
-            n = ms.H.shape[1]
-            hphi = np.zeros((s.nb + 1 + len(s.fixed), n))
-            hphi[:s.nb] = ms.H.reshape(s.nb, 3, n)[:, 2, :]
-            R = hphi[self._rev_b] - hphi[self._rev_a]
-        R.flags.writeable = False
-        self._R_last = (ms, R)
-        return R
-
-    def unit_wrenches_n(self, ms: MultiState) -> np.ndarray:
-        """:meth:`_unit_wrenches` of an n-coordinate assembly at ``ms`` (nq × n_joints):
-        computed once when every joint is revolute (then they do not depend on the
-        configuration), read-only."""
-        if self._pri:
-            return self._unit_wrenches(ms.column(0))
-        if self._W_const is None:
-            W = self._unit_wrenches(ms.column(0))
-            W.flags.writeable = False
-            self._W_const = W
-        return self._W_const
+            return np.column_stack([self.rates(ms.column(i)) for i in range(ms.H.shape[1])])
+        s = self.sys
+        n = ms.H.shape[1]
+        hphi = np.zeros((s.nb + 1 + len(s.fixed), n))
+        hphi[:s.nb] = ms.H.reshape(s.nb, 3, n)[:, 2, :]
+        return hphi[self._rev_b] - hphi[self._rev_a]
 
     def relative_accelerations_n(self, ms: MultiState, alpha: np.ndarray,
                                  qv: np.ndarray) -> np.ndarray:
@@ -372,7 +328,7 @@ class Kinetostatics:
         joints' unit wrenches.  Exact for revolute joints (a relative angle is linear
         in the body angles); for a prismatic joint the curvature term of its slide is
         left out.  The time derivative of the relative rates (R θ')ⱼ."""
-        W = self.unit_wrenches_n(ms)
+        W = self._unit_wrenches(ms.column(0))
         return W.T @ (ms.H @ np.asarray(alpha, float) + qv)
 
     def locked_joints(self, ms: MultiState, held: np.ndarray | None) -> np.ndarray:
@@ -382,22 +338,11 @@ class Kinetostatics:
         if held is None or not held.shape[1]:
             return np.zeros(self.nj, dtype=bool)
         gh = ms.H.T @ held
+        u, sv, _ = np.linalg.svd(gh, full_matrices=True)
+        rank = int(np.sum(sv > 1e-12 * max(1.0, float(sv[0]))))
+        N = u[:, rank:]  # the motions the constraints allow
         R = self.rates_n(ms)
-        if gh.shape[1] == 1:
-            # one constraint g: the motions it allows are the complement of g, and the
-            # row norms of R N (N an orthonormal basis of it) are those of R (I − ĝĝᵀ)
-            g = gh[:, 0]
-            gg = float(g @ g)
-            if gg > 0.0 and gg ** 0.5 > 1e-12:  # rank 1 (the SVD's test, σ₁ = |g|)
-                Rf = R - np.outer(R @ g, g / gg)
-                free = np.linalg.norm(Rf, axis=1)
-            else:
-                free = np.linalg.norm(R, axis=1)
-        else:
-            u, sv, _ = np.linalg.svd(gh, full_matrices=True)
-            rank = int(np.sum(sv > 1e-12 * max(1.0, float(sv[0]))))
-            N = u[:, rank:]  # the motions the constraints allow
-            free = np.linalg.norm(R @ N, axis=1) if N.shape[1] else np.zeros(self.nj)
+        free = np.linalg.norm(R @ N, axis=1) if N.shape[1] else np.zeros(self.nj)
         return free <= 1e-9 * (np.linalg.norm(R, axis=1) + 1e-300)
 
     def solve_n(self, ms: MultiState, Q: np.ndarray, Mm: np.ndarray, qv: np.ndarray,
@@ -431,23 +376,18 @@ class Kinetostatics:
         R = self.rates_n(ms)
         rr = R @ omegas
         Ch = np.zeros((self.sys.nq, 0)) if held is None else held
-        W = self.unit_wrenches_n(ms)
+        W = self._unit_wrenches(ms.column(0))
         if stuck:
             Ch = np.hstack((Ch, W[:, list(stuck)]))
         locked = self.locked_joints(ms, Ch) if friction and self.has_friction else None
         p = Ch.shape[1]
-        if p:
-            gh = H.T @ Ch
-            K = np.zeros((n + p, n + p))
-            K[:n, :n] = Mm
-            K[:n, n:] = -gh
-            K[n:, :n] = gh.T
-            b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
-        else:  # no constraint more: K is the mass matrix
-            K = Mm
-            b0 = H.T @ (Q - mb * qv)
-        Kinv = np.linalg.inv(K)  # (n + p)², small: both solves below with it
-        X0 = Kinv @ b0
+        gh = H.T @ Ch
+        K = np.zeros((n + p, n + p))
+        K[:n, :n] = Mm
+        K[:n, n:] = -gh
+        K[n:, :n] = gh.T
+        b0 = np.concatenate((H.T @ (Q - mb * qv), -(Ch.T @ qv)))
+        X0 = np.linalg.solve(K, b0)
         # a joint at relative rest slips the way the motion without friction would
         # accelerate it relatively (then the way of ``direction``): its relative
         # acceleration Wᵀ q'' with q'' = H θ'' + qv, the velocity terms included
@@ -461,10 +401,10 @@ class Kinetostatics:
                 sgn[j] = way
         G = W * (-sgn)
         HG = H.T @ G
-        XF = Kinv[:, :n] @ HG  # K⁻¹ [HG; 0]
-        lam0 = JT @ ((Q + Ch @ X0[n:] if p else Q) - mb * (H @ X0[:n] + qv))
+        XF = np.linalg.solve(K, np.vstack((HG, np.zeros((p, self.nj)))))
+        lam0 = JT @ (Q + Ch @ X0[n:] - mb * (H @ X0[:n] + qv))
         if friction and self.has_friction:
-            L = JT @ ((G + Ch @ XF[n:] if p else G) - mb[:, None] * (H @ XF[:n]))
+            L = JT @ (G + Ch @ XF[n:] - mb[:, None] * (H @ XF[:n]))
             visc = self._visc * np.abs(rr)
             off = None
             if stuck or (locked is not None and locked.any()):
@@ -521,7 +461,7 @@ class Kinetostatics:
         if held is None or not held.shape[1]:  # at rest: static friction, consistent
             assert ms.Jinv is not None
             JT = ms.Jinv.T
-            G = self.unit_wrenches_n(ms) * (-np.sign(ru))
+            G = self._unit_wrenches(ms.column(0)) * (-np.sign(ru))
             Fs = self._consistent(JT @ Q, JT @ G, Q, np.zeros(self.nj), True, ms.thetas)
         else:
             st, _ = self.solve_n(ms, Q, Mm, np.zeros(self.sys.nq), zero, u, friction=True,
@@ -543,17 +483,16 @@ class Kinetostatics:
         if self._F_last is not None and not static and len(self._F_last) == nj:
             F = self._F_last
         else:
-            F = k_ * self._loads(lam0) + visc
+            F = k_ * self._loads_and_grad(lam0, L)[0] + visc
         scale = 1.0 + float(np.max(np.abs(Q), initial=0.0))
         ok = False
         for it in range(1, maxit + 1):  # noqa: B007 - reported
-            lam = lam0 + L @ F
-            loads = self._loads(lam)
+            loads, grad = self._loads_and_grad(lam0 + L @ F, L)
             res = F - (k_ * loads + visc)
             if np.max(np.abs(res), initial=0.0) <= tol * (1.0 + np.max(F, initial=0.0)):
                 ok = True
                 break
-            Jn = self._eye - k_[:, None] * self._grad(lam, L, loads)
+            Jn = np.eye(nj) - k_[:, None] * grad
             try:
                 step = np.linalg.solve(Jn, res)
             except np.linalg.LinAlgError:

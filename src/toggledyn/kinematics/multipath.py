@@ -114,24 +114,19 @@ class MultiPath:
         except np.linalg.LinAlgError as exc:  # pragma: no cover - caught above
             raise LockupError(f"operation {s.op.name!r}: singular Jacobian") from exc
         m = s.n_constraints
+        H = Jinv[:, m:m + self.n].copy()
         n = self.n
-        H = Jinv[:, m:m + n].copy()
-        # Γ of the columns and of their pairwise sums (one vectorized evaluation): the
-        # bilinear form by Γ(a, b) = ½ (Γ(a + b) − Γ(a) − Γ(b)); all second derivatives
-        # in one product with the inverse (only its first m + 1 columns meet Γ, the
-        # further coordinate rows having no second derivative)
-        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
-        cols = [H] + ([np.column_stack([H[:, i] + H[:, j] for i, j in pairs])] if pairs else [])
-        Gall = s.gamma_columns(q, P, rel, np.hstack(cols) if pairs else H)
-        G = np.empty((m + 1, n + len(pairs)))
-        G[:, :n] = Gall[:, :n]
-        for c, (i, j) in enumerate(pairs):
-            G[:, n + c] = 0.5 * (Gall[:, n + c] - Gall[:, i] - Gall[:, j])
-        pairs = [(i, i) for i in range(n)] + pairs
-        X = -(Jinv[:, :m + 1] @ G)
         Hp = np.empty((s.nq, n, n))
-        for c, (i, j) in enumerate(pairs):
-            Hp[:, i, j] = Hp[:, j, i] = X[:, c]
+        pad = np.zeros(m + n)
+        for i in range(n):
+            for j in range(i, n):
+                if i == j:
+                    g = s.gamma(q, P, rel, H[:, i])
+                else:
+                    g = 0.25 * (s.gamma(q, P, rel, H[:, i] + H[:, j])
+                                - s.gamma(q, P, rel, H[:, i] - H[:, j]))
+                pad[:m + 1] = g
+                Hp[:, i, j] = Hp[:, j, i] = -(Jinv @ pad)
         return MultiState(thetas.copy(), q, H, Hp, P, rel, Jinv)
 
     def state(self, thetas: np.ndarray) -> MultiState:
@@ -145,8 +140,7 @@ class MultiPath:
         last = self._last
         assert last is not None
         d = thetas - last.thetas
-        nq = last.q.size
-        q = last.q + last.H @ d + 0.5 * (last.Hp.reshape(nq, -1) @ np.outer(d, d).ravel())
+        q = last.q + last.H @ d + 0.5 * np.einsum("qij,i,j->q", last.Hp, d, d)
         st = self._solve(thetas, q)
         if len(self._memo) > 16:
             self._memo.clear()

@@ -364,35 +364,22 @@ class System:
 
     def gamma(self, q: np.ndarray, P: np.ndarray, rel: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Γ(q, h): the part of d²[Φ; θ(q)]/dθ² quadratic in h (so J h' = −Γ)."""
-        return self.gamma_columns(q, P, rel, np.asarray(h)[:, None])[:, 0]
-
-    def gamma_columns(self, q: np.ndarray, P: np.ndarray, rel: np.ndarray,
-                      hs: np.ndarray) -> np.ndarray:
-        """:meth:`gamma` of every column of ``hs`` (nq × c) at once: (n_constraints + 1)
-        × c, column i = Γ(q, hs[:, i]) (the same operations per element)."""
-        c = hs.shape[1]
-        out = np.zeros((self.n_constraints + 1, c))
-        hb = hs.reshape(self.nb, 3, c)
-        hr = np.concatenate((hb[:, :2, :], np.zeros((len(self.r_fixed), 2, c))))
-        hphi = np.concatenate((hb[:, 2, :], np.zeros((len(self.phi_fixed), c))))
+        out = np.zeros(self.n_constraints + 1)
+        hr, hphi = self.ext_coeff(h)
         pb = self._pb
         nr = len(self.rev_a)
         if nr:
-            ca = -rel[self.rev_a][:, :, None] * (hphi[pb[self.rev_a]] ** 2)[:, None, :]
-            cb = -rel[self.rev_b][:, :, None] * (hphi[pb[self.rev_b]] ** 2)[:, None, :]
-            out[: 2 * nr] = (ca - cb).reshape(2 * nr, c)
-        if self.pri or self.drive_kind == "prismatic":
-            _, phi = self.ext_pose(q)
-            for i in range(c):
-                hri, hphii = hr[:, :, i], hphi[:, i]
-                for k, (pg, ps, gb, sb, u, _) in enumerate(self.pri):
-                    aG = perp(rot(phi[gb]) @ u)
-                    out[2 * nr + 2 * k, i] = self._projection_gamma(aG, pg, ps, gb, sb, P, rel,
-                                                                    hri, hphii)
-                if self.drive_kind == "prismatic":
-                    pg, ps, gb, sb, u, _ = self.drive_prismatic
-                    aG = rot(phi[gb]) @ u
-                    out[-1, i] = self._projection_gamma(aG, pg, ps, gb, sb, P, rel, hri, hphii)
+            ca = -rel[self.rev_a] * (hphi[pb[self.rev_a]] ** 2)[:, None]
+            cb = -rel[self.rev_b] * (hphi[pb[self.rev_b]] ** 2)[:, None]
+            out[: 2 * nr] = (ca - cb).ravel()
+        _, phi = self.ext_pose(q)
+        for k, (pg, ps, gb, sb, u, _) in enumerate(self.pri):
+            aG = perp(rot(phi[gb]) @ u)
+            out[2 * nr + 2 * k] = self._projection_gamma(aG, pg, ps, gb, sb, P, rel, hr, hphi)
+        if self.drive_kind == "prismatic":
+            pg, ps, gb, sb, u, _ = self.drive_prismatic
+            aG = rot(phi[gb]) @ u
+            out[-1] = self._projection_gamma(aG, pg, ps, gb, sb, P, rel, hr, hphi)
         return out
 
     @staticmethod
