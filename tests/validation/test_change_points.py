@@ -146,30 +146,10 @@ def test_isosceles_slider_crank_through_its_change_points() -> None:
     x = 2 r cos θ, rod angle −θ — through every crossing, with an event at each and
     the books closed (no energy created)."""
     r = 0.02
-    th0 = math.radians(30.0)
-    A = r * np.array([math.cos(th0), math.sin(th0)])
-    x0 = 2 * r * math.cos(th0)
-    mech = td.model_from_dict({
-        "schema_version": 1, "name": "isosceles-slider-crank",
-        "ground": {"O": [0.0, 0.0], "G": [0.0, 0.0], "W": [-0.05, 0.0]},
-        "bodies": {
-            "crank": {"mass": 0.003, "inertia": 2.5e-8, "cg": [0.01, 0.0],
-                      "points": {"O": [0.0, 0.0], "A": [r, 0.0]}, "pose": [0.0, 0.0, th0]},
-            "rod": {"mass": 0.002, "inertia": 1.5e-7, "cg": [0.01, 0.0],
-                    "points": {"A": [0.0, 0.0], "B": [r, 0.0]},
-                    "pose": [float(A[0]), float(A[1]), -th0]},
-            "slider": {"mass": 0.005, "inertia": 1e-8, "points": {"B": [0.0, 0.0]},
-                       "pose": [x0, 0.0, 0.0]}},
-        "joints": {
-            "O": {"type": "revolute", "a": "ground.O", "b": "crank.O"},
-            "A": {"type": "revolute", "a": "crank.A", "b": "rod.A"},
-            "B": {"type": "revolute", "a": "rod.B", "b": "slider.B"},
-            "guide": {"type": "prismatic", "guide": "ground.G", "slider": "slider.B",
-                      "axis": [1, 0]}},
-        "springs": {"pull": {"a": "ground.W", "b": "slider.B", "stiffness": 100.0,
-                             "free_length": 0.03}},
-        "operations": [{"name": "run", "coordinate": "O", "theta0": th0, "omega0": 600.0,
-                        "t_end": 0.012}]})
+    isosceles = _REF.SliderCrank(masses=(0.003, 0.002, 0.005), inertias=(2.5e-8, 1.5e-7, 1e-8),
+                                 k=100.0, L0=0.03, W=(-0.05, 0.0), r=r, l=r, c1=0.01, c2=0.01)
+    mech = td.model_from_dict(isosceles.model(30.0, 600.0, 0.012,
+                                              name="isosceles-slider-crank"))
     res = td.simulate(mech, rtol=1e-11, atol=1e-13, friction="off", stops=(),
                       t_out=np.linspace(0.0, 0.012, 41))
     assert res.status == "t_end"

@@ -1262,7 +1262,8 @@ class TabulatedOperation:
 
     def spring_lengths(self, p: Any, w: Any, y: np.ndarray) -> np.ndarray:
         """The lengths (m) of the tabulated springs and dampers (``e_list``) at state y:
-        :meth:`report`'s ``e_len`` without the rest of the report."""
+        :meth:`report`'s ``e_len`` (the same kernel report, without building its
+        dictionary)."""
         return self._report(p, w, y)[0]
 
     def report(self, p: Any, w: Any, y: np.ndarray) -> dict[str, Any]:

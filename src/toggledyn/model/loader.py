@@ -393,34 +393,8 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
                 direction=_direction(st.get("direction", 0), ws + ".direction"),
                 terminal=_bool(st.get("terminal", True), ws + ".terminal"),
                 name=_opt_str(st.get("name"), ws + ".name", "handle at -20 deg")))
-        assemblies = []
-        for i, a in enumerate(_array(o.get("assemblies", []), w + ".assemblies",
-                                     "[[operations.assemblies]] tables")):
-            wa = f"{w}.assemblies[{i}]"
-            _keys(a, {"coordinate", "theta0", "omega0", "offset"}, {"coordinate"}, wa)
-            ac = _str(a["coordinate"], wa + ".coordinate")
-            if ac not in joint_kinds:
-                raise ModelError(f"coordinate must name a joint, got {ac!r}", wa + ".coordinate")
-            alin = isinstance(joint_kinds[ac], Prismatic)
-            adim, avdim = ("length", "velocity") if alin else ("angle", "angular_velocity")
-            t0 = a.get("theta0", "equilibrium")  # the start value or the word "equilibrium"
-            assemblies.append(AssemblyStart(
-                ac, None if t0 == "equilibrium" else to_si(t0, adim, wa + ".theta0"),
-                omega0=to_si(a.get("omega0", 0.0), avdim, wa + ".omega0"),
-                offset=to_si(a.get("offset", 0.0), adim, wa + ".offset")))
-        free = []
-        for i, a in enumerate(_array(o.get("free_coordinates", []), w + ".free_coordinates",
-                                     "[[operations.free_coordinates]] tables")):
-            wa = f"{w}.free_coordinates[{i}]"
-            _keys(a, {"coordinate", "theta0", "omega0", "offset"}, {"coordinate"}, wa)
-            ac = _str(a["coordinate"], wa + ".coordinate")
-            if not isinstance(joint_kinds.get(ac), Revolute):
-                raise ModelError(f"a further coordinate must name a revolute joint, got {ac!r}",
-                                 wa + ".coordinate")
-            free.append(AssemblyStart(
-                ac, to_si(a["theta0"], "angle", wa + ".theta0") if "theta0" in a else None,
-                omega0=to_si(a.get("omega0", 0.0), "angular_velocity", wa + ".omega0"),
-                offset=to_si(a.get("offset", 0.0), "angle", wa + ".offset")))
+        assemblies = _coordinate_starts(o, "assemblies", w, joint_kinds)
+        free = _coordinate_starts(o, "free_coordinates", w, joint_kinds)
         integ = _integration(o, w)
         t_end = (integ["t_out"][-1] if "t_out" in integ and "t_end" not in o
                  else to_si(o.get("t_end", 0.1), "time", w + ".t_end"))
@@ -447,6 +421,37 @@ def _model_from_dict(data: Mapping[str, Any], default_name: str) -> Mechanism:
                      forces=tuple(forces), operations=tuple(operations), gravity=gravity,  # type: ignore[arg-type]
                      hard_stops=tuple(hard_stops), contacts=tuple(contacts), breaker=breaker,
                      description=description)
+
+
+def _coordinate_starts(o: Mapping[str, Any], key: str, w: str,
+                       joint_kinds: Mapping[str, Any]) -> list[AssemblyStart]:
+    """The ``[[operations.assemblies]]`` (``key`` "assemblies": a further assembly's
+    coordinate joint, any kind, its start ``theta0`` or ``"equilibrium"``, the default)
+    or ``[[operations.free_coordinates]]`` (``key`` "free_coordinates": a further
+    coordinate of the main assembly, a revolute joint, its start or None) of operation
+    table ``o`` (``w``: where it is, for messages), in SI units."""
+    further = key == "free_coordinates"
+    out = []
+    for i, a in enumerate(_array(o.get(key, []), f"{w}.{key}", f"[[operations.{key}]] tables")):
+        wa = f"{w}.{key}[{i}]"
+        _keys(a, {"coordinate", "theta0", "omega0", "offset"}, {"coordinate"}, wa)
+        ac = _str(a["coordinate"], wa + ".coordinate")
+        if further and not isinstance(joint_kinds.get(ac), Revolute):
+            raise ModelError(f"a further coordinate must name a revolute joint, got {ac!r}",
+                             wa + ".coordinate")
+        if ac not in joint_kinds:
+            raise ModelError(f"coordinate must name a joint, got {ac!r}", wa + ".coordinate")
+        lin = isinstance(joint_kinds[ac], Prismatic)
+        adim, avdim = ("length", "velocity") if lin else ("angle", "angular_velocity")
+        # the start value, or (an assembly) the word "equilibrium", or (a further
+        # coordinate) nothing: None, the drawn or given configuration's
+        t0 = a.get("theta0", None if further else "equilibrium")
+        out.append(AssemblyStart(
+            ac, None if t0 is None or (not further and t0 == "equilibrium")
+            else to_si(t0, adim, wa + ".theta0"),
+            omega0=to_si(a.get("omega0", 0.0), avdim, wa + ".omega0"),
+            offset=to_si(a.get("offset", 0.0), adim, wa + ".offset")))
+    return out
 
 
 def _bool(value: Any, where: str) -> bool:
