@@ -590,6 +590,69 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+def _column(MI, MF, coef, ra, k, theta, j):
+    """Column j of assembly k's table at theta: the same spline piece and the same
+    arithmetic as the table rows of :func:`forces` (so the same value, to the bit)."""
+    hk = MF[ra + k, 1]
+    x = (theta - MF[ra + k, 0]) / hk
+    nint = MI[ra + k, 1]
+    i = min(math.floor(x), nint - 1) if x >= 0.0 and x <= nint else 0
+    dx = theta - (MF[ra + k, 0] + i * hk)
+    nck = MI[ra + k, 2]
+    base = MI[ra + k, 0] + i * 4 * nck + j
+    return ((coef[base] * dx + coef[base + nck]) * dx + coef[base + 2 * nck]) * dx \
+        + coef[base + 3 * nck]
+
+
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+def cond_one(m, p, w, y, i, ckind, cidx, casm):
+    """The value of event condition i at y, the same as :func:`cond_all`'s, from only
+    the table columns it reads (the event location evaluates one condition at a time);
+    a release condition, which needs the moments or the friction capacity, refreshes
+    the tables and w.Mg for y."""
+    MI, MF, coef = m.MI, m.MF, m.coef
+    ra = m.ra
+    n = m.n
+    kind, idx, k = ckind[i], cidx[i], casm[i]
+    if kind in (C_IMPACT, C_ARM):
+        return _column(MI, MF, coef, ra, k, y[k], MI[m.rs + idx, 1]) - p.s_par[idx, 3]
+    if kind == C_LOCKUP:
+        return y[k] - MF[m.rl + idx, 0]
+    if kind == C_STALL:
+        return y[n + k]
+    if kind in (C_TOUCH, C_PART):
+        pa, pb = MI[m.rc + idx, 0], MI[m.rc + idx, 1]
+        ka, kb = MI[m.rp + pa, 0], MI[m.rp + pb, 0]
+        if ka < 0:
+            xa, ya = MF[m.rp + pa, 0], MF[m.rp + pa, 1]
+        else:
+            cc = MI[m.rp + pa, 1]
+            xa = _column(MI, MF, coef, ra, ka, y[ka], cc)
+            ya = _column(MI, MF, coef, ra, ka, y[ka], cc + 1)
+        if kb < 0:
+            xb, yb = MF[m.rp + pb, 0], MF[m.rp + pb, 1]
+        else:
+            cc = MI[m.rp + pb, 1]
+            xb = _column(MI, MF, coef, ra, kb, y[kb], cc)
+            yb = _column(MI, MF, coef, ra, kb, y[kb], cc + 1)
+        dx, dy = xb - xa, yb - ya
+        if MI[m.rc + idx, 2]:
+            return MF[m.rc + idx, 0] * dx + MF[m.rc + idx, 1] * dy - p.c_par[idx, 3]
+        return math.sqrt(dx * dx + dy * dy) - p.c_par[idx, 3]
+    if kind == C_MARK:
+        ch = MI[m.rh + idx, 0]
+        kk = MI[m.rk + ch, 0]
+        return _column(MI, MF, coef, ra, kk, y[kk], MI[m.rk + ch, 1]) - w.mk_base[idx] \
+            - MF[m.rh + idx, 0]
+    refresh(m, p, w, y)
+    if idx >= 0:
+        return w.vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
+    _sticks, Mabs, cap = stick_check(m, p, w, y, k)
+    refresh(m, p, w, y)
+    return Mabs - cap
+
+
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def contact_gap_vals(m, p, vals, y, c):
     """(gap m, rate m/s) of contact c at y, the tables in vals current for y."""
     MI, MF = m.MI, m.MF
@@ -824,8 +887,6 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     gs = np.zeros(ncond)
     ge = np.zeros(ncond)
     active = np.zeros(ncond, np.bool_)
-    onehot = np.zeros(ncond, np.bool_)
-    gi = np.zeros(ncond)
     # ---- start on a stop / latch state
     refresh(m, p, w, y)
     for i in range(m.nmk):  # travel marks are measured from the start, stops absolute
@@ -1037,11 +1098,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                                      q7, yq, yi)
                         else:
                             _hermite(y, k1, y1, k7, h, s, yi)
-                        refresh(m, p, w, yi)
-                        onehot[i] = True
-                        cond_all(m, p, w, yi, onehot, ckind, cidx, casm, gi)
-                        onehot[i] = False
-                        fs = gi[i]
+                        fs = cond_one(m, p, w, yi, i, ckind, cidx, casm)
                         # the near end keeps the side before the event (fa ≠ 0); a
                         # value exactly on the level counts as crossed (the detection's
                         # rule), so the search goes on (by bisection once fb is 0) to
