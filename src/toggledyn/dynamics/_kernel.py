@@ -706,6 +706,19 @@ def _hermite(y0, f0, y1, f1, h, s, out):
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+def _grow(err, err_old, rejected):
+    """The factor on the step size after an accepted step of error norm err: the
+    proportional-integral control of Hairer's DOPRI5 (exponents 0.17 on err and 0.04 on
+    err_old, the previous accepted step's), safety 0.9, within [0.2, 5]; no growth right
+    after a rejected trial (Hairer, Nørsett & Wanner, Solving ODEs I, §II.4)."""
+    fac = 0.9 * err ** -0.17 * err_old ** 0.04 if err > 0 else 5.0
+    fac = min(5.0, max(0.2, fac))
+    if rejected and fac > 1.0:
+        fac = 1.0
+    return fac
+
+
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     """One Dormand–Prince 5(4) step of size h from y (k1 = f(y)) into y1 (k7 = f(y1));
     returns (scaled error norm, forces' status at y1)."""
@@ -925,6 +938,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     first_piece = True
     e_imp = 0.0
     integrated = False
+    err_old = 1e-4  # the step-size controller's memory: the last accepted error norm
+    rejected = False  # and whether a trial was rejected since
     for _round in range(p.max_events):
         # ---- held / stalled assemblies at zero speed
         for k in range(n):
@@ -1046,6 +1061,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 if fac < 0.2 or st != 0:  # a trial beyond the tables (or self-locking) shrinks
                     fac = 0.2
                 h *= fac
+                rejected = True
                 if h < 1e-15 * max(1.0, t):
                     return ST_FAILED, nev, t, y, steps
                 continue
@@ -1134,8 +1150,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 if reactions:
                     _track_loads(m, p, w, yi, friction, track)
                 # grow the step guess as after an accepted step
-                fac = 0.9 * err ** -0.2 if err > 0 else 5.0
-                h = h * min(5.0, max(0.2, fac))
+                h = h * _grow(err, err_old, rejected)
+                err_old = max(err, 1e-4)
+                rejected = False
                 break
             # accept
             t += h
@@ -1170,8 +1187,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             if reactions:
                 _track_loads(m, p, w, y, friction, track)
                 _track_loads(m, p, w, yi, friction, track)  # the step's middle (above)
-            fac = 0.9 * err ** -0.2 if err > 0 else 5.0
-            h = h * min(5.0, max(0.2, fac))
+            h = h * _grow(err, err_old, rejected)
+            err_old = max(err, 1e-4)
+            rejected = False
         if ended:
             status = ST_TEND
             if nev < MAX_EV:
