@@ -376,6 +376,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         Lak = rowk[cLa:cLa + nlk]
         Lwk = rowk[cLw:cLw + nlk]
         it = 0
+        dprev = 0.0
         while True:
             it += 1
             Mf = 0.0
@@ -415,6 +416,12 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
                 Flast[j] = Fn
             if dmax <= ftol * (1.0 + fmax):
                 break
+            # the iteration contracts (ratio q of successive changes): the loads just
+            # computed are within q/(1 - q) of their last change of the fixed point
+            if dprev > 0.0 and dmax < 0.5 * dprev \
+                    and dmax * dmax / (dprev - dmax) <= ftol * (1.0 + fmax):
+                break
+            dprev = dmax
             if it > 200 or fmax > 1e12:
                 status = 2
                 break
