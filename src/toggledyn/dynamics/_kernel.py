@@ -1509,9 +1509,11 @@ def settle(m, p, w, eq, update, e_pre, r_pre, scale):
         R = np.zeros(ni)
         J = np.zeros((ni, ni))
         yy = y.copy()
+        # (one evaluation gives every assembly's moment: forces at y, then w.Mg)
         for _it in range(60):
+            refresh(m, p, w, y)
             for a in range(ni):
-                R[a] = moment_nofric(m, p, w, y, idx[a]) * scale[idx[a]]
+                R[a] = w.Mg[idx[a]] * scale[idx[a]]
             res = 0.0
             for a in range(ni):
                 res = max(res, abs(R[a]))
@@ -1523,8 +1525,9 @@ def settle(m, p, w, eq, update, e_pre, r_pre, scale):
                 for i in range(m.ny):
                     yy[i] = y[i]
                 yy[kb] += dth
+                refresh(m, p, w, yy)
                 for a in range(ni):
-                    J[a, b] = (moment_nofric(m, p, w, yy, idx[a]) * scale[idx[a]] - R[a]) / dth
+                    J[a, b] = (w.Mg[idx[a]] * scale[idx[a]] - R[a]) / dth
             step = _solve_small(J, -R)
             lam = 1.0
             for _ls in range(30):
@@ -1533,8 +1536,9 @@ def settle(m, p, w, eq, update, e_pre, r_pre, scale):
                 for b in range(ni):
                     yy[idx[b]] += lam * step[b]
                 r2 = 0.0
+                refresh(m, p, w, yy)
                 for a in range(ni):
-                    r2 = max(r2, abs(moment_nofric(m, p, w, yy, idx[a]) * scale[idx[a]]))
+                    r2 = max(r2, abs(w.Mg[idx[a]] * scale[idx[a]]))
                 if r2 < res:
                     break
                 lam *= 0.5
