@@ -299,7 +299,8 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         if pen > 0:
             rate = ex * (pt[ib, 2] - pt[ia, 2]) + ey * (pt[ib, 3] - pt[ia, 3])
             kk, ne, chi = c_par[c, 0], c_par[c, 1], c_par[c, 2]
-            kd = kk * (pen if ne == 1.0 else pen ** ne)
+            # (the linear and the Hertz law without a power function)
+            kd = kk * (pen if ne == 1.0 else (pen * math.sqrt(pen) if ne == 1.5 else pen ** ne))
             Fc = kd * (1.0 + chi * (-rate) / v_in[c])
             if Fc < 0.0:
                 Fc = 0.0
@@ -713,6 +714,41 @@ def _hermite(y0, f0, y1, f1, h, s, out):
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+def _first_step(m, p, w, friction, y, f0, yt, f1):
+    """The first step size (s) from y with derivative f0: Hairer's starting step (a
+    step h0 = 0.01 ‖y‖/‖f0‖, then the second derivative estimated on an explicit Euler
+    step of that size sets h = (0.01 / max(‖f0‖, ‖f'‖))^(1/5), at most 100 h0;
+    Hairer, Nørsett & Wanner, Solving ODEs I, §II.4), at most 1e-4 of the operation's
+    duration.  yt, f1: scratch."""
+    ny = y.shape[0]
+    tf = p.tf
+    sc = 0.0
+    fn = 0.0
+    for i in range(ny):
+        s_ = p.atol + p.rtol * abs(y[i])
+        sc += (y[i] / s_) ** 2
+        fn += (f0[i] / s_) ** 2
+    sc = math.sqrt(sc / ny)
+    fn = math.sqrt(fn / ny)
+    h0 = 0.01 * sc / fn if fn > 1e-5 and sc > 1e-5 else 1e-6
+    if h0 > 1e-4 * tf:
+        h0 = 1e-4 * tf
+    for i in range(ny):
+        yt[i] = y[i] + h0 * f0[i]
+    st = forces(m, p, w, yt, friction, 1 if friction else 0, f1, np.bool_(True))[1]
+    if st != 0:  # the trial left the tables (or self-locks): keep the cautious guess
+        return h0
+    d2 = 0.0
+    for i in range(ny):
+        s_ = p.atol + p.rtol * abs(y[i])
+        d2 += ((f1[i] - f0[i]) / s_) ** 2
+    d2 = math.sqrt(d2 / ny) / h0
+    d = max(d2, fn)
+    h = (0.01 / d) ** 0.2 if d > 1e-15 else max(1e-6, 1e-3 * h0)
+    return min(100.0 * h0, h, 1e-4 * tf)
+
+
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _grow(err, err_old, rejected):
     """The factor on the step size after an accepted step of error norm err: the
     proportional-integral control of Hairer's DOPRI5 (exponents 0.17 on err and 0.04 on
@@ -978,8 +1014,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             status = (ST_STUCK if not integrated else ST_STALLED) if held_stop[0] == -1 \
                 else ST_REST
             break
-        # ---- active conditions and their start values
-        refresh(m, p, w, y)
+        # ---- active conditions and their start values (on the tables and moments of
+        # the first derivative's evaluation, here)
+        Vs, st = forces(m, p, w, y, friction, 1 if friction else 0, dy0, np.bool_(True))
         for i in range(ncond):
             kd = ckind[i]
             ka = casm[i]
@@ -1012,34 +1049,21 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                         gs[i] = -cdir[i] * 1e-300
         for i in range(ncond):
             side[i] = 0.0
-        # ---- E0 and the first derivative
-        st = forces(m, p, w, y, friction, 1 if friction else 0, dy0, np.bool_(True))[1]
+        # ---- E0 and the first derivative (evaluated above)
         if st == 1:
             return ST_RANGE, nev, t, y, steps
         if st == 2:
             return ST_SELFLOCK, nev, t, y, steps
         _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, np.bool_(True))
         if first_piece:
-            Vs, _ = forces(m, p, w, y, np.bool_(False), np.int64(0), w.scratch, np.bool_(False))
             T0 = 0.0
             for k in range(n):
                 T0 += 0.5 * w.Ivec[k] * y[n + k] ** 2
             E0 = T0 + Vs
             track[2] = E0
-            forces(m, p, w, y, friction, 1 if friction else 0, dy0, np.bool_(True))[1]
             first_piece = False
         if h == 0.0:
-            sc = 0.0
-            fn = 0.0
-            for i in range(ny):
-                s_ = p.atol + p.rtol * abs(y[i])
-                sc += (y[i] / s_) ** 2
-                fn += (dy0[i] / s_) ** 2
-            sc = math.sqrt(sc / ny)
-            fn = math.sqrt(fn / ny)
-            h = 0.01 * sc / fn if fn > 1e-5 and sc > 1e-5 else 1e-6
-            if h > 1e-4 * tf:
-                h = 1e-4 * tf
+            h = _first_step(m, p, w, friction, y, dy0, yt, k2)
         # ---- steps up to the next event
         fired_t = -1.0
         ended = False
