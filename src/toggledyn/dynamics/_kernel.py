@@ -167,7 +167,9 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     lam, F, Flast, alpha, Ivec, Pc, out_power = w.lam, w.F, w.Flast, w.alpha, w.Ivec, w.Pc, w.pw
     w.calls[0] += 1
     fp = w.fp
-    lk = w.lk  # per assembly: are its multipliers wanted (want_lam 1: friction; 2: all)
+    lk = w.lk
+    # per assembly: are its multipliers wanted (want_lam 1: friction, but not for an
+    # assembly held while friction is on, which has no friction loop; 2: all)
     for i in range(fp.shape[0]):
         fp[i] = 0.0
     n = m.n
@@ -175,7 +177,8 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     status = 0
     ra = m.ra
     for k in range(n):  # the tables at each assembly's coordinate (interp, inline)
-        lk[k] = want_lam == 2 or (want_lam == 1 and MI[ra + k, 13] == 1)
+        lk[k] = want_lam == 2 or (want_lam == 1 and MI[ra + k, 13] == 1
+                                  and not (friction and held[k]))
         ncol = MI[ra + k, 3] if lk[k] else MI[ra + k, 14]
         hk = MF[ra + k, 1]
         x = (y[k] - MF[ra + k, 0]) / hk
@@ -591,9 +594,8 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
             out[i] = vals[kk, MI[m.rk + ch, 1]] - w.mk_base[idx] - MF[m.rh + idx, 0]
         elif idx >= 0:
             out[i] = vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
-        else:
+        else:  # (stick_check's evaluation at y leaves the tables and w.Mg current)
             _sticks, Mabs, cap = stick_check(m, p, w, y, k)
-            refresh(m, p, w, y)
             out[i] = Mabs - cap
 
 
@@ -656,7 +658,6 @@ def cond_one(m, p, w, y, i, ckind, cidx, casm):
     if idx >= 0:
         return w.vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
     _sticks, Mabs, cap = stick_check(m, p, w, y, k)
-    refresh(m, p, w, y)
     return Mabs - cap
 
 
