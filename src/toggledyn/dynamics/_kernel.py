@@ -618,8 +618,9 @@ def _column(MI, MF, coef, ra, k, theta, j):
 def cond_one(m, p, w, y, i, ckind, cidx, casm):
     """The value of event condition i at y, the same as :func:`cond_all`'s, from only
     the table columns it reads (the event location evaluates one condition at a time);
-    a release condition, which needs the moments or the friction capacity, refreshes
-    the tables and w.Mg for y."""
+    not for a release condition, which needs the moments or the friction capacity (NaN:
+    the caller refreshes the tables and evaluates it with :func:`cond_all`; calling
+    :func:`forces` here would compile another copy of it)."""
     MI, MF, coef = m.MI, m.MF, m.coef
     ra = m.ra
     n = m.n
@@ -654,11 +655,7 @@ def cond_one(m, p, w, y, i, ckind, cidx, casm):
         kk = MI[m.rk + ch, 0]
         return _column(MI, MF, coef, ra, kk, y[kk], MI[m.rk + ch, 1]) - w.mk_base[idx] \
             - MF[m.rh + idx, 0]
-    refresh(m, p, w, y)
-    if idx >= 0:
-        return w.vals[k, MI[m.rs + idx, 1] + 1] * w.Mg[k]
-    _sticks, Mabs, cap = stick_check(m, p, w, y, k)
-    return Mabs - cap
+    return math.nan
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
@@ -714,7 +711,7 @@ def _hermite(y0, f0, y1, f1, h, s, out):
         out[i] = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i]
 
 
-@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
 def _first_step(m, p, w, friction, y, f0, yt, f1):
     """The first step size (s) from y with derivative f0: Hairer's starting step (a
     step h0 = 0.01 ‖y‖/‖f0‖, then the second derivative estimated on an explicit Euler
@@ -944,6 +941,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     gs = np.zeros(ncond)
     ge = np.zeros(ncond)
     active = np.zeros(ncond, np.bool_)
+    onehot = np.zeros(ncond, np.bool_)
+    gi = np.zeros(ncond)
     # ---- start on a stop / latch state
     refresh(m, p, w, y)
     for i in range(m.nmk):  # travel marks are measured from the start, stops absolute
@@ -1146,7 +1145,14 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                                      q7, yq, yi)
                         else:
                             _hermite(y, k1, y1, k7, h, s, yi)
-                        fs = cond_one(m, p, w, yi, i, ckind, cidx, casm)
+                        if ckind[i] == C_RELEASE:
+                            refresh(m, p, w, yi)
+                            onehot[i] = True
+                            cond_all(m, p, w, yi, onehot, ckind, cidx, casm, gi)
+                            onehot[i] = False
+                            fs = gi[i]
+                        else:
+                            fs = cond_one(m, p, w, yi, i, ckind, cidx, casm)
                         # the near end keeps the side before the event (fa ≠ 0); a
                         # value exactly on the level counts as crossed (the detection's
                         # rule), so the search goes on (by bisection once fb is 0) to
