@@ -421,9 +421,11 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
             if dmax <= ftol * (1.0 + fmax):
                 break
             # the iteration contracts (ratio q of successive changes): the loads just
-            # computed are within q/(1 - q) of their last change of the fixed point
+            # computed lie about q/(1 - q) of their last change from the fixed point;
+            # stop when five times that is within the tolerance (the ratio of the last
+            # two changes can underestimate the contraction by about two)
             if dprev > 0.0 and dmax < 0.5 * dprev \
-                    and dmax * dmax / (dprev - dmax) <= ftol * (1.0 + fmax):
+                    and 5.0 * dmax * dmax / (dprev - dmax) <= ftol * (1.0 + fmax):
                 break
             dprev = dmax
             if it > 200 or fmax > 1e12:
