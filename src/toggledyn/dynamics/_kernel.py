@@ -87,7 +87,10 @@ _REFCOUNT = False
 #: four added four more copies of ``forces`` to compile, about a fifth of the first
 #: compile (cold start 70.0 → 55.9 s and 66.6 → 59.0 s of CPU, loaded machine; the
 #: trajectories are bit-identical).  Inlining the larger ``_dp_step`` and ``cond_all``
-#: too made it slower (81 s): their bodies then are compiled once per call site.
+#: too made it slower (81 s): their bodies then are compiled once per call site.  For the
+#: same reason the starting step (``_first_step``) is inlined and the one-condition
+#: evaluation of the event location (``cond_one``) calls no ``forces`` (as separate
+#: functions calling it they took the cold start from 46 to 50 s; so, 42 s against 42 s).
 
 
 def needs_compile() -> bool:
