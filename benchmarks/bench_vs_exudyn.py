@@ -192,7 +192,7 @@ def main() -> None:
               f"{b['ref_check']:9.1e}")
         rows.append(b)
     print("\ncompiled route (engine.simulate_operation, friction off): comp = one call "
-          "with fresh tables (tables + kernel + exact recording), kern = kernel run alone "
+          "with fresh tables (tables + kernel + recording), kern = kernel run alone "
           "(tables cached)")
     print(f"{'example':<21} {'rtol':>8} {'err':>9} {'comp ms':>8} {'kern ms':>8} "
           f"{'exu ms':>8} {'solver ms':>9} {'exu/comp':>8} {'solv/kern':>9}")

@@ -277,7 +277,7 @@ def main() -> None:
         "engine `exact` = the single-assembly engine (`Adaptive`, scipy DOP853, a position "
         "solve at every evaluation), `tabulated` = the compiled engine `toggledyn run` takes "
         "by default (tables of the exact kinematics, the compiled Dormand–Prince kernel, "
-        "channels recorded by the exact kinematics; sections 1 and 2). Sections 3–5 use "
+        "channels recorded by the kernel from the tables; sections 1 and 2). Sections 3–5 use "
         "the exact engine.",
         "* Exudyn: `DynamicSolverType.TrapezoidalIndex2` (Newmark β = 1/4, γ = 1/2, "
         "constraints reduced to index 2), fixed step ≤ the stated step so that every "

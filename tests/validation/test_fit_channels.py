@@ -29,7 +29,7 @@ def test_table_provider_matches_the_exact_provider_on_the_breaker_closing() -> N
     run = tab.run(p, record=512)
     assert run.status in ("rest", "t_end")
     assert run.t_final > 0.03
-    res = result_of(tab, run, tab.co, n_out=201)
+    res = result_of(tab, run, tab.co, n_out=201, recorder="exact")
     assert res.settings["recorded_by"] == "exact"
     got = channels_at(tab, run, CHANNELS, res.t)
     for i, name in enumerate(CHANNELS):

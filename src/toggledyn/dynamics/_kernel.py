@@ -50,8 +50,11 @@ BLOCKS = {
     "rh": (("mk_ch", "mk_dir", "mk_abs", "mk_term"), ("mk_level",)),
     # the latch load of each locked body (slot) of the first assembly: its weight
     # (kind 2, force in the float columns), the net applied force at each of its points
-    # (kind 0, the point) and each joint's force on it (kind 1, the joint, sign)
-    "rq": (("lq_slot", "lq_kind", "lq_index", "lq_sign"), ("lq_fx", "lq_fy")),
+    # (kind 0, the point; the CG in columns ax, ay), each joint's force on it (kind 1,
+    # the joint, sign; its arm from the CG in ax, ay) and each joint element's torque on
+    # it (kind 3, the element, sign): see :func:`latch_wrench`
+    "rq": (("lq_slot", "lq_kind", "lq_index", "lq_sign"),
+           ("lq_fx", "lq_fy", "lq_ax", "lq_ay")),
 }
 
 #: the parameters of one design (force laws, friction, stops, start, settings)
@@ -153,6 +156,18 @@ def spring_law(mode, k, L0, gap, delta_len):
     if x <= 0.0:
         return 0.0, 0.0
     return -k * x, 0.5 * k * x * x
+
+
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
+def torsion_law(kind, stiffness, free_angle, damping, angle, rate):
+    """A joint element's law: (torque on its joint's body b, N·m; potential, J;
+    dissipated power, W) at the joint's relative ``angle`` (rad) and relative ``rate``
+    (rad/s) — a torsion spring (kind 0) or a rotary damper (kind 1)."""
+    if kind == 0:
+        d = angle - free_angle
+        return -stiffness * d, 0.5 * stiffness * d * d, 0.0
+    tau = -damping * rate
+    return tau, 0.0, -tau * rate
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
@@ -264,14 +279,11 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
             ang, rc = MF[m.rr + r_, 0], 0.0
         else:
             ang, rc = vals[k, MI[m.rr + r_, 2]], vals[k, MI[m.rr + r_, 2] + 1]
-        if MI[m.rr + r_, 0] == 0:
-            d = ang - r_par[r_, 1]
-            tau = -r_par[r_, 0] * d
-            V += 0.5 * r_par[r_, 0] * d * d
-        else:
-            wr = rc * omega[k] if k >= 0 else 0.0
-            tau = -r_par[r_, 2] * wr
-            Pd += -tau * wr
+        wr = rc * omega[k] if k >= 0 else 0.0
+        tau, pot, pw = torsion_law(MI[m.rr + r_, 0], r_par[r_, 0], r_par[r_, 1],
+                                   r_par[r_, 2], ang, wr)
+        V += pot
+        Pd += pw
         if k >= 0:
             Mg[k] += tau * rc
             cl = MI[m.rr + r_, 3]
@@ -674,6 +686,52 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     return math.sqrt(err / ny), st
 
 
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
+def latch_wrench(m, p, w, y, W):
+    """The wrench the latch exerts on each locked body (slot) of the first assembly to
+    hold it — (Fx N, Fy N, Mz N·m about the body's CG) into W (nls, 3): minus the sum of
+    its weight (row kind 2), the net element force at each of its points (kind 0: the
+    point; its arm from the CG is the point's position less the CG's, in the float
+    columns 2-3), each joint's force on it (kind 1: the joint, sign; arm in the float
+    columns) and each joint element's torque on it (kind 3: the element, sign) — at the
+    state y of the last :func:`forces` call with the multipliers (``w.fp``, ``w.lam``,
+    ``w.vals``)."""
+    MI, MF = m.MI, m.MF
+    n = m.n
+    for sl in range(m.nls):
+        W[sl, 0] = W[sl, 1] = W[sl, 2] = 0.0
+    for q in range(m.nlq):
+        rq = m.rq + q
+        sl, kind, idx = MI[rq, 0], MI[rq, 1], MI[rq, 2]
+        if kind == 3:
+            k = MI[m.rr + idx, 1]
+            if k < 0:
+                ang, wr = MF[m.rr + idx, 0], 0.0
+            else:
+                c = MI[m.rr + idx, 2]
+                ang, wr = w.vals[k, c], w.vals[k, c + 1] * y[n + k]
+            tau = torsion_law(MI[m.rr + idx, 0], p.r_par[idx, 0], p.r_par[idx, 1],
+                              p.r_par[idx, 2], ang, wr)[0]
+            W[sl, 2] += MI[rq, 3] * tau
+            continue
+        if kind == 2:
+            fx, fy, ax, ay = MF[rq, 0], MF[rq, 1], 0.0, 0.0
+        elif kind == 0:
+            fx, fy = w.fp[2 * idx], w.fp[2 * idx + 1]
+            ax, ay = w.pt[idx, 0] - MF[rq, 2], w.pt[idx, 1] - MF[rq, 3]
+        else:
+            k = MI[m.rj + idx, 0]
+            row = MI[m.ra + k, 9] + MI[m.rj + idx, 2]
+            sg = MI[rq, 3]
+            fx, fy = sg * w.lam[row], sg * w.lam[row + 1]
+            ax, ay = MF[rq, 2], MF[rq, 3]
+        W[sl, 0] += fx
+        W[sl, 1] += fy
+        W[sl, 2] += ax * fy - ay * fx
+    for sl in range(m.nls):
+        W[sl, 0], W[sl, 1], W[sl, 2] = -W[sl, 0], -W[sl, 1], -W[sl, 2]
+
+
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def _track_loads(m, p, w, y, friction, track):
     """The load of every joint at y (|R| of a revolute joint; the larger of the normal
@@ -689,21 +747,8 @@ def _track_loads(m, p, w, y, friction, track):
         if ld > track[3 + j]:
             track[3 + j] = ld
     if m.nls:
-        W = np.zeros((m.nls, 2))
-        for q in range(m.nlq):
-            sl, kind, idx = MI[m.rq + q, 0], MI[m.rq + q, 1], MI[m.rq + q, 2]
-            if kind == 2:
-                W[sl, 0] += m.MF[m.rq + q, 0]
-                W[sl, 1] += m.MF[m.rq + q, 1]
-            elif kind == 0:
-                W[sl, 0] += w.fp[2 * idx]
-                W[sl, 1] += w.fp[2 * idx + 1]
-            else:
-                k = MI[m.rj + idx, 0]
-                row = MI[m.ra + k, 9] + MI[m.rj + idx, 2]
-                sg = MI[m.rq + q, 3]
-                W[sl, 0] += sg * w.lam[row]
-                W[sl, 1] += sg * w.lam[row + 1]
+        W = np.zeros((m.nls, 3))
+        latch_wrench(m, p, w, y, W)
         for sl in range(m.nls):
             ld = math.sqrt(W[sl, 0] ** 2 + W[sl, 1] ** 2)
             if ld > track[3 + m.nj + sl]:
@@ -1297,11 +1342,8 @@ def report(m, p, w, y, e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, 
     for r_ in range(m.nr):
         k = MI[m.rr + r_, 1]
         ang = MF[m.rr + r_, 0] if k < 0 else w.vals[k, MI[m.rr + r_, 2]]
-        if MI[m.rr + r_, 0] == 0:
-            d = ang - r_par[r_, 1]
-            r_pot[r_] = 0.5 * r_par[r_, 0] * d * d
-        else:
-            r_pot[r_] = 0.0
+        r_pot[r_] = torsion_law(MI[m.rr + r_, 0], r_par[r_, 0], r_par[r_, 1], r_par[r_, 2],
+                                ang, 0.0)[1]
     for c in range(m.nc):
         gap, rate = contact_gap(m, p, w, y, c)
         c_gap[c] = gap
@@ -1327,6 +1369,71 @@ def report(m, p, w, y, e_len, e_force, e_pot, r_pot, c_gap, c_force, c_pot, vg, 
         for j in range(MI[m.ra + k, 18]):
             kin[b] = w.vals[k, MI[m.ra + k, 17] + j] * om * om
             b += 1
+    return 0
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False)
+def record_samples(m, p, w, friction, Y, MODE, A, LAM, FJ, LW, RT, e_len, e_force, e_pot,
+                   r_pot, c_gap, c_force, c_pot, vg, chans, kin):
+    """The recorded channels of a run at its samples, from the tables: sample i has the
+    state Y[i] and the mode MODE[i] (held flags, directions, contact approach speeds, as
+    the trajectory record's mode row).  Per sample and assembly k, A[i, k] = (generalized
+    moment Mg with the couplings N·m or N, θ'' rad/s² or m/s² (0 where held), I, C, the
+    friction moment M_f, the driver's reaction Mg + M_f − I θ'' − C θ'² of the solution);
+    LAM[i] every assembly's multipliers (N or N·m), FJ[i] each joint's kinetic
+    friction load (0 where the assembly is held or frictionless), LW[i] the latch's
+    wrench on each locked body (:func:`latch_wrench`), RT[i] each joint element's
+    (relative angle rad, torque N·m); the rest per sample as :func:`report` gives them.
+    Every quantity is the one :func:`forces` integrates (the multipliers consistent with
+    the friction loads, want_lam 2)."""
+    MI = m.MI
+    n, nc = m.n, m.nc
+    held = np.zeros(n, np.bool_)
+    for i in range(Y.shape[0]):
+        y = Y[i]
+        for k in range(n):
+            held[k] = MODE[i, k] > 0.5
+            # an assembly with friction is evaluated as the exact engines record it even
+            # where it is held: the kinetic friction solution at its state and direction
+            w.held[k] = held[k] and not (friction and MI[m.ra + k, 13] == 1)
+            w.direction[k] = MODE[i, n + k]
+        for c in range(nc):
+            w.v_in[c] = MODE[i, 2 * n + c]
+        forces(m, p, w, y, friction, np.int64(2), w.scratch, np.bool_(False))
+        for k in range(n):
+            om = 0.0 if w.held[k] else y[n + k]
+            C = w.vals[k, MI[m.ra + k, 5]]
+            a = w.alpha[k]
+            Mf = w.Ivec[k] * a - (w.Mg[k] - C * om * om) if friction and MI[m.ra + k, 13] == 1 \
+                else 0.0
+            A[i, k, 0] = w.Mg[k]
+            A[i, k, 1] = 0.0 if held[k] else a
+            A[i, k, 2] = w.Ivec[k]
+            A[i, k, 3] = C
+            A[i, k, 4] = Mf
+            A[i, k, 5] = w.Mg[k] + Mf - w.Ivec[k] * a - C * om * om
+        for r in range(LAM.shape[1]):
+            LAM[i, r] = w.lam[r]
+        for j in range(m.nj):
+            k = MI[m.rj + j, 0]
+            FJ[i, j] = w.F[j] if friction and MI[m.ra + k, 13] == 1 else 0.0
+        for k in range(n):
+            w.held[k] = held[k]
+        if m.nls:
+            latch_wrench(m, p, w, y, LW[i])
+        for r_ in range(m.nr):
+            k = MI[m.rr + r_, 1]
+            if k < 0:
+                ang, wr = m.MF[m.rr + r_, 0], 0.0
+            else:
+                c = MI[m.rr + r_, 2]
+                ang = w.vals[k, c]
+                wr = w.vals[k, c + 1] * (0.0 if w.held[k] else y[n + k])
+            RT[i, r_, 0] = ang
+            RT[i, r_, 1] = torsion_law(MI[m.rr + r_, 0], p.r_par[r_, 0], p.r_par[r_, 1],
+                                       p.r_par[r_, 2], ang, wr)[0]
+        report(m, p, w, y, e_len[i], e_force[i], e_pot[i], r_pot[i], c_gap[i], c_force[i],
+               c_pot[i], vg[i], chans[i], kin[i])
     return 0
 
 

@@ -1662,13 +1662,14 @@ def _settles(co: CoupledOperation, k: int, gap: Callable[[float], tuple[float, f
 
 def _impact(co: CoupledOperation, k: int, hs: HardStop,
             gap: Callable[[float], tuple[float, float]], t: float, y: np.ndarray,
-            restitution: float | None = None) -> Event:
+            restitution: float | None = None, inertia: float | None = None) -> Event:
     """Velocity jump of assembly k on a hard stop, its loss ½ Iₖ(θ'₋² − θ'₊²) and the
-    Rayleigh split (eq. 9) when the stop has a wave speed."""
+    Rayleigh split (eq. 9) when the stop has a wave speed; ``inertia``: Iₖ at the
+    impact (kg·m² or kg) where the caller has it (default: the exact provider's)."""
     n = co.n
     theta, w_in = float(y[k]), float(y[n + k])
     _, gp = gap(theta)
-    I = co.dyn[k].I(theta)
+    I = co.dyn[k].I(theta) if inertia is None else float(inertia)
     e = hs.restitution if restitution is None else restitution
     w_out = -e * w_in
     e_in = 0.5 * I * w_in * w_in
@@ -1727,10 +1728,13 @@ def _record_bodies_and_elements(chan: Callable[[str], np.ndarray], i: int, sysk:
     chan("energy.gravity")[i] += fe.gravity_potential
 
 
-def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
-            events: list[Event], status: str, msg: str, tf: float,
-            friction: str) -> SimulationResult:
-    n = co.n
+def _samples(pieces: list[_Piece], events: list[Event], opt: CoupledSettings
+             ) -> tuple[np.ndarray, np.ndarray, list[_Piece]]:
+    """The recorded samples of a run made of ``pieces``: times (s), states (one column
+    each) and the piece each belongs to — ``opt``'s output grid (``n_out`` even samples
+    or ``t_out``) inside each piece, plus each piece's ends and the events' instants
+    (not with ``t_out``: there only the asked-for ends), a repeated (time, state)
+    dropped."""
     t_final = pieces[-1].t1
     grid = (np.asarray(opt.t_out, float) if opt.t_out is not None
             else np.linspace(0.0, t_final, max(2, opt.n_out)))
@@ -1761,8 +1765,16 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             rows_t.append(float(tt))
             rows_y.append(ys[:, j].copy())
             rows_p.append(pc)
-    ts = np.array(rows_t)
-    Y = np.array(rows_y).T
+    return np.array(rows_t), np.array(rows_y).T, rows_p
+
+
+def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
+            events: list[Event], status: str, msg: str, tf: float,
+            friction: str) -> SimulationResult:
+    """The result of a run of ``co``: every channel at :func:`_samples`' samples by the
+    exact provider (each sample's evaluation of the coupled engine)."""
+    n = co.n
+    ts, Y, rows_p = _samples(pieces, events, opt)
     m = len(ts)
     ch: dict[str, np.ndarray] = {}
 
@@ -1865,6 +1877,17 @@ def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],
             fe = d.forces.evaluate(ks, 0.0) if chn.kind == "spring" else None
             vals[i] = evaluate(chn, d.system, ks, 0.0, fe)
         ch[out] = vals
+    return _result(co, opt, ts, Y, ch, alpha0, events, status, msg, tf, friction)
+
+
+def _result(co: CoupledOperation, opt: CoupledSettings, ts: np.ndarray, Y: np.ndarray,
+            ch: dict[str, np.ndarray], alpha0: np.ndarray, events: list[Event], status: str,
+            msg: str, tf: float, friction: str) -> SimulationResult:
+    """The :class:`SimulationResult` of recorded channels ``ch`` at the samples ``ts``
+    (states ``Y``; ``alpha0`` the first assembly's θ''): the energy closure from the
+    books' channels, the settings of a coupled run (a caller of another engine updates
+    them)."""
+    mech = co.mech
     E = (ch["energy.total"] + ch["energy.dissipated"] + ch["energy.friction"]
          + ch["energy.impact"] + ch["energy.contact"])
     ch["energy.closure"] = E - E[0]

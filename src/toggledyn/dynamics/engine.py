@@ -2,7 +2,7 @@
 
 One rule, declared once: the compiled tabulated engine
 (:mod:`toggledyn.dynamics.tabulated`, integration on per-design tables of the exact
-kinematics; channels recorded by the exact provider, :mod:`toggledyn.dynamics.trajectory`)
+kinematics; channels recorded by the kernel from the tables, :mod:`toggledyn.dynamics.trajectory`)
 runs every operation it declares it can model (:func:`refusal` is None: every element
 and stop condition one the tables model, a friction scheme and method the kernel has);
 otherwise the *exact engine* of the operation runs it: the coupled engine
@@ -155,8 +155,8 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                        guesses: Mapping[str, float] | None = None,
                        limits: Limits | None = None,
                        engine: str = "auto",
-                       exact: Callable[[], SimulationResult] | None = None
-                       ) -> SimulationResult:
+                       exact: Callable[[], SimulationResult] | None = None,
+                       recorder: str = "table") -> SimulationResult:
     """Simulate ``op`` of ``mech`` on the engine the module docstring's rule picks; the
     arguments are those of :func:`toggledyn.dynamics.coupled.simulate_coupled`, plus
     ``guesses``: start guesses (rad or m, by coordinate joint name) of the assemblies
@@ -166,7 +166,10 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
     where :func:`refusal` allows.  ``exact``: the run of the exact engine to take where
     the tables do not (default: the coupled engine for several assemblies or contacts,
     :func:`toggledyn.dynamics.integrate.simulate` at ``settings``' tolerances for one
-    assembly)."""
+    assembly).  ``recorder``: who records a compiled run's channels
+    (:data:`toggledyn.dynamics.trajectory.RECORDERS`: ``table``, the kernel from the
+    tables, or ``exact``, a position solve and exact evaluation at every sample);
+    ``settings["recorded_by"]`` says which did."""
     from toggledyn.dynamics.coupled import CoupledOperation, needs_coupled, simulate_coupled
 
     if engine not in ENGINES:
@@ -213,9 +216,11 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
         if why is not None:
             res.settings["tabulated_refused"] = why
         return res
-    from toggledyn.dynamics.trajectory import result_of
+    from toggledyn.dynamics.trajectory import output_is_geometric, result_of
 
-    tab = tables_for(mech, op.name, friction=friction, stops=stops)
+    out = op.output
+    extra = (out,) if out not in (None, "theta") and output_is_geometric(mech, out) else ()
+    tab = tables_for(mech, op.name, friction=friction, stops=stops, channels=extra)
     p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
                   omega0s=omega0s, guesses=guesses)
     p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
@@ -243,7 +248,7 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
         co = CoupledOperation(mech, op, friction=friction, free_lengths={},
                               theta0s={part.coordinate: float(th) for part, th
                                        in zip(tab.co.parts, p.theta0, strict=True)})
-    res = result_of(tab, run, co, n_out=settings.n_out, friction=friction)
+    res = result_of(tab, run, co, n_out=settings.n_out, friction=friction, recorder=recorder)
     if run.status == "stop":  # the stop condition that ended the run, as the exact engines say
         label = next(name for kind, name, *_ in reversed(run.events) if kind == "stop")
         res = dataclasses.replace(res, message=f"stopped by {label} at t = {run.t_final:.6g} s")

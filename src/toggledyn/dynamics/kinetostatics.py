@@ -196,7 +196,20 @@ class Kinetostatics:
 
     def normal_loads(self, lam: np.ndarray) -> np.ndarray:
         """The load that friction acts on, per joint: |R| (revolute, N) or the sum of
-        the edge loads |F₁| + |F₂| (prismatic, N)."""
+        the edge loads |F₁| + |F₂| (prismatic, N).  ``lam``: one state's multipliers, or
+        a batch of them (shape (..., n_constraints); the result (..., n_joints))."""
+        if np.ndim(lam) > 1:
+            lam = np.asarray(lam, float)
+            outb = np.empty((*lam.shape[:-1], self.nj))
+            for k, jf in enumerate(self.joints):
+                rb = lam[..., jf.rows]
+                if jf.kind == "revolute":
+                    outb[..., k] = np.hypot(rb[..., 0], rb[..., 1])
+                else:
+                    Nb = np.abs(rb[..., 0])
+                    outb[..., k] = (np.maximum(Nb, 2.0 * np.abs(rb[..., 1]) / jf.length)
+                                    if jf.length > 0 else Nb)
+            return outb
         out = np.empty(self.nj)
         for k, jf in enumerate(self.joints):
             r = lam[jf.rows]

@@ -727,6 +727,8 @@ class TabulatedOperation:
         self._specs: list[_AsmSpec] = []
         self._fingerprints: list[str] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
+        self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
+        self._pose_coef: dict[int, np.ndarray] = {}
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
@@ -771,6 +773,7 @@ class TabulatedOperation:
             if same and like is not None and like._fingerprints[k] == fp:
                 # this assembly's geometry is the nearby one's: its table is too
                 self.node_q.append(like.node_q[k])
+                self.node_h.append(like.node_h[k])
                 self.limits += [lim for lim in like.limits if lim[0] == k]
                 self.grids.append(like.grids[k])
                 self.ranges.append(like.ranges[k])
@@ -786,6 +789,7 @@ class TabulatedOperation:
             seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
             gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
             self.node_q.append(gs.q)
+            self.node_h.append(gs.h)
             for direction, lim_theta in lims:
                 self.limits.append((k, lim_theta, direction))
             grid = gs.theta
@@ -917,35 +921,47 @@ class TabulatedOperation:
             "l_theta": np.array([t for _, t, _ in self.limits], float), "mk_level": mk_level}
         # latch loads: the locked bodies of the first assembly's system
         s0 = co.dyn[0].system
-        lq: list[tuple[int, int, int, int, float, float]] = []
+        lq: list[tuple[int, int, int, int, float, float, float, float]] = []
         self.latch_bodies = [b.name for b in s0.fixed]
         self.latch_ok = True
         grav = np.asarray(mech.gravity, float)
         for sl, body in enumerate(s0.fixed):
             ext = s0.nb + 1 + sl
-            lq.append((sl, 2, 0, 0, body.mass * grav[0], body.mass * grav[1]))
+            cg = np.asarray(s0.r_fixed[1 + sl], float)
+            lq.append((sl, 2, 0, 0, body.mass * grav[0], body.mass * grav[1], 0.0, 0.0))
             for i, ref in enumerate(refs):
                 if ref.split(".")[0] == body.name:
-                    lq.append((sl, 0, i, 0, 0.0, 0.0))
+                    lq.append((sl, 0, i, 0, 0.0, 0.0, float(cg[0]), float(cg[1])))
             for ji, (kk, jf) in enumerate(self.j_list):
                 if kk != 0 or ext not in (jf.a, jf.b):
                     continue
                 if jf.kind != "revolute":
                     self.latch_ok = False  # a locked guide's load is not tabulated
                     continue
-                lq.append((sl, 1, ji, 1 if jf.b == ext else -1, 0.0, 0.0))
+                jm = mech.joint(jf.name)
+                ref = jm.b if jf.b == ext else jm.a  # type: ignore[union-attr]
+                arm = fixed_sys.point_state(ref, ks_fixed)[0] - cg
+                lq.append((sl, 1, ji, 1 if jf.b == ext else -1, 0.0, 0.0, float(arm[0]),
+                           float(arm[1])))
+            for ri, f in enumerate(self.r_list):  # joint elements' torques on it
+                j = mech.joint(f.joint)
+                for end, sg in ((j.b, 1), (j.a, -1)):  # type: ignore[union-attr]
+                    if end.split(".")[0] == body.name:
+                        lq.append((sl, 3, ri, sg, 0.0, 0.0, 0.0, 0.0))
         ints.update({"lq_slot": np.array([q[0] for q in lq], np.int64),
                      "lq_kind": np.array([q[1] for q in lq], np.int64),
                      "lq_index": np.array([q[2] for q in lq], np.int64),
                      "lq_sign": np.array([q[3] for q in lq], np.int64)})
         floats.update({"lq_fx": np.array([q[4] for q in lq], float),
-                       "lq_fy": np.array([q[5] for q in lq], float)})
+                       "lq_fy": np.array([q[5] for q in lq], float),
+                       "lq_ax": np.array([q[6] for q in lq], float),
+                       "lq_ay": np.array([q[7] for q in lq], float)})
         sizes = {"ra": n, "rp": len(refs), "re": len(self.e_list), "rr": len(self.r_list),
                  "rc": nc, "rs": len(self.s_list), "rj": nj, "rl": len(self.limits),
                  "rk": len(chans), "rh": len(mk_rows), "rq": len(lq)}
         rows = sum(sizes.values())
         MI = np.zeros((rows, 20), np.int64)
-        MF = np.zeros((rows, 2))
+        MF = np.zeros((rows, max(len(fc) for _, fc in kern.BLOCKS.values())))
         first: dict[str, int] = {}
         r0 = 0
         for blk, (icols, fcols) in kern.BLOCKS.items():
@@ -1276,6 +1292,26 @@ class TabulatedOperation:
                              for i, name in enumerate(self.channels)},
                 "kinetic": dict(zip(self.body_names, kin.tolist(), strict=True)),
                 "held": w.held.copy(), "v_in": w.v_in.copy()}
+
+    def poses(self, k: int, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Assembly k's body coordinates q (x m, y m, angle rad per free body; shape
+        (len(theta), nq)) and their coefficients h = dq/dθ at the coordinates ``theta``,
+        from not-a-knot splines through the exact configurations at the table nodes
+        (built on first use; the same spline and grid as the kernel's columns)."""
+        grid = self.grids[k]
+        nq = self.node_q[k].shape[1]
+        coef = self._pose_coef.get(k)
+        if coef is None:
+            coef = _spline_coefficients(grid, np.hstack([self.node_q[k], self.node_h[k]]))
+            self._pose_coef[k] = coef
+        th = np.asarray(theta, float)
+        nint = len(grid) - 1
+        step = (float(grid[-1]) - float(grid[0])) / nint
+        i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
+        dx = (th - (grid[0] + i * step))[:, None]
+        c = coef[i]  # (len(theta), 4, 2 nq)
+        v = ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
+        return v[:, :nq], v[:, nq:]
 
     def _row(self, k: int, theta: float) -> np.ndarray:
         vals = np.zeros((self.n, self.ncol_max))

@@ -7,11 +7,16 @@ into the pieces the coupled engine produces (stretches of constant mode with a d
 output — here the Dormand–Prince continuous extension of each recorded step), its
 events into the coupled engine's events (same kinds, names and data: impacts with
 their speeds, loss and Rayleigh split, latching, rest and release, stall and stick,
-touch and separation), and records the result's channels with the coupled engine's
-recorder, which evaluates the exact kinematics and reactions at every output sample.
-So the integration runs on the tables (fast) and every reported number comes from the
-exact provider; consumers (the ledger, the breaker results, the plots) see one result
-type whichever engine ran.
+touch and separation), and records the result's channels at the coupled engine's
+samples and in its channel names.  The kernel records them itself
+(:func:`~toggledyn.dynamics._kernel.record_samples`): at every sample the forces,
+contact, friction, reaction and latch quantities it integrates, from the tables —
+about 100× cheaper than the coupled engine's recorder, which solves the exact
+kinematics and reactions at every sample and which stays available as the reference
+(``recorder="exact"``, and where the tables do not carry a channel).  The two agree to
+about 1e-10 of each channel's scale (tests/validation/test_table_recorder.py).
+Consumers (the ledger, the breaker results, the plots) see one result type whichever
+engine ran; ``settings["recorded_by"]`` says which recorder did.
 
 Units: SI (s, rad or m, J).
 """
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -101,27 +107,49 @@ def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
     return pieces
 
 
-def _events(tab: TabulatedOperation, co: CoupledOperation, run: TabRun) -> list[Event]:
-    """The kernel's events as the coupled engine reports them (see the module doc)."""
+def _table_gap(tab: TabulatedOperation, k: int, si: int,
+               hs: Any) -> Callable[[float], tuple[float, float]]:
+    """Hard stop ``hs`` (stop row ``si`` of assembly k)'s gap (towards its allowed side,
+    rad or m) and its coefficient d gap/dθ, from the tables."""
+    sign, limit = (1.0, hs.min) if hs.min is not None else (-1.0, hs.max)
+    col = int(tab._ints["s_col"][si])
+
+    def gap(theta: float) -> tuple[float, float]:
+        row = tab._row(k, theta)
+        return float(row[col]) - sign * float(limit), float(row[col + 1])
+    return gap
+
+
+def _events(tab: TabulatedOperation, co: CoupledOperation, run: TabRun,
+            exact: bool = True) -> list[Event]:
+    """The kernel's events as the coupled engine reports them (see the module doc);
+    an impact's inertia and gap coefficient from the exact provider, or (``exact``
+    False) from the tables the kernel ran on."""
     from toggledyn.dynamics.coupled import _gap_fn, _impact
 
     n = tab.n
     coord = tab.assemblies
     stop_asm = {hs.name: k for k, hs in tab.s_list}
+    stop_row = {hs.name: si for si, (_, hs) in enumerate(tab.s_list)}
     out: list[Event] = []
     for kind, name, t, y, v in run.events:
         if kind == "impact":
             k = stop_asm[name]
             hs = next(h for kk, h in tab.s_list if h.name == name)
             w_in = float(y[n + k])
-            I = co.dyn[k].I(float(y[k]))
+            if exact:
+                I = co.dyn[k].I(float(y[k]))
+                gap = _gap_fn(co, k, hs)
+            else:
+                I = float(tab._row(k, float(y[k]))[int(tab._ints["col_I"][k])])
+                gap = _table_gap(tab, k, stop_row[name], hs)
             e_in = 0.5 * I * w_in * w_in
             e = math.sqrt(max(0.0, 1.0 - v / e_in)) if e_in > 0 else 0.0
             if abs(e - hs.restitution) <= 1e-6 * max(1.0, hs.restitution):
                 e = hs.restitution
             elif e <= 1e-6:
                 e = 0.0
-            out.append(_impact(co, k, hs, _gap_fn(co, k, hs), t, y, restitution=e))
+            out.append(_impact(co, k, hs, gap, t, y, restitution=e, inertia=I))
         elif kind == "latched":
             k = stop_asm[name]
             out.append(Event("latched", name, t, float(y[k]), float(y[n + k]),
@@ -184,17 +212,20 @@ def free_lengths_of(tab: TabulatedOperation, p: Any) -> dict[str, float]:
 
 
 def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
-              n_out: int = 801, friction: str = "coupled") -> SimulationResult:
+              n_out: int = 801, friction: str = "coupled",
+              recorder: str = "table") -> SimulationResult:
     """The :class:`SimulationResult` of a kernel run that kept its trajectory
     (``tab.run(p, record=...)``); ``co`` is the coupled operation of the same design
-    (its force laws and settled free lengths), which records the channels."""
+    (its force laws and settled free lengths: the events' data, and the channels with
+    ``recorder="exact"``); ``recorder``: :data:`RECORDERS`."""
     from toggledyn.dynamics.coupled import CoupledSettings, _record
 
     if run.trajectory is None:
         raise ValueError("the run kept no trajectory: run it with record > 0")
     co.set_free_lengths(free_lengths_of(tab, run.params))  # the kernel's settled start
+    why = recorder_refusal(tab, recorder)
     pieces = _pieces(tab, run)
-    events = _events(tab, co, run)
+    events = _events(tab, co, run, exact=why is not None)
     status = run.status
     t = run.t_final
     if status in ("rest", "stuck", "stalled"):
@@ -212,11 +243,184 @@ def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
         msg = f"reached t_end = {run.params.tf:g} s"
     opt = CoupledSettings(rtol=float(run.params.rtol), atol=float(run.params.atol),
                           n_out=n_out)
-    res = _record(co, opt, pieces, events, status, msg, float(run.params.tf), friction)
+    if why is None:
+        res = _record_tables(tab, run, co, opt, pieces, events, status, msg, friction)
+    else:
+        res = _record(co, opt, pieces, events, status, msg, float(run.params.tf), friction)
     res.settings.update({"engine": "tabulated", "provider": "table",
-                         "recorded_by": "exact", "integrator": "kernel-dopri5",
+                         "recorded_by": "exact" if why is not None else TABLE_PROVIDER,
+                         "integrator": "kernel-dopri5",
                          "table_nodes": len(tab.grids[0]), "steps": run.steps})
+    if why is not None and recorder != "exact":
+        res.settings["recorder_refused"] = why
     return res
+
+
+#: the recorders of a compiled run: ``table`` — the kernel evaluates every channel
+#: from the tables at the samples (the same force, contact, friction and reaction
+#: quantities it integrates); ``exact`` — the coupled engine's recorder, a position
+#: solve and an exact evaluation at every sample (the reference, about 100× dearer)
+RECORDERS = ("table", "exact")
+
+
+def recorder_refusal(tab: TabulatedOperation, recorder: str = "table") -> str | None:
+    """None when ``tab``'s runs are recorded from the tables with ``recorder``
+    (:data:`RECORDERS`), else why they are recorded by the exact provider, as a
+    phrase: asked for, or a load the tables do not carry (the latch load of a body
+    locked by a prismatic joint)."""
+    if recorder not in RECORDERS:
+        raise ValueError(f"recorder must be one of {', '.join(RECORDERS)}; got {recorder!r}")
+    if recorder == "exact":
+        return "the exact recorder was asked for"
+    if not tab.latch_ok:
+        return "a locked body's latch load through a prismatic joint is not tabulated"
+    out = tab.op.output
+    if out is not None and out != "theta" and output_is_geometric(tab.mech, out) \
+            and out not in tab.channels:
+        return f"the output channel {out!r} is not tabulated"
+    return None
+
+
+def _element_channels(ch: dict[str, np.ndarray], name: str,
+                      where: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                      contact: bool) -> None:
+    """A coupling element's channels, as the exact recorder names them: a contact's
+    gap (m), force (N) and potential (J); a spring's or damper's length, force and
+    potential."""
+    length, force, pot = where[name]
+    kind = "contact" if contact else "spring"
+    ch[f"{kind}.{name}.{'gap' if contact else 'length'}"] = length.copy()
+    ch[f"{kind}.{name}.force"] = force.copy()
+    ch[f"energy.element.{name}"] = pot.copy()
+
+
+def output_is_geometric(mech: Any, name: str) -> bool:
+    """Whether channel ``name`` of ``mech`` is geometric (a body's, point's or joint's
+    coordinate: the tables can carry it) rather than a recorded force or energy
+    channel."""
+    from toggledyn.kinematics.channels import parse_output
+
+    return parse_output(mech, name).kind in ("body", "point", "joint")
+
+
+def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, opt: Any,
+                   pieces: list[Any], events: list[Event], status: str, msg: str,
+                   friction: str) -> SimulationResult:
+    """The result of a kernel run with every channel evaluated by the kernel from the
+    tables (:func:`toggledyn.dynamics._kernel.record_samples`) at the samples the
+    coupled engine's recorder takes (:func:`toggledyn.dynamics.coupled._samples`), in
+    its channel names and units; body poses from the tables' node configurations
+    (:meth:`TabulatedOperation.poses`)."""
+    from toggledyn.dynamics.coupled import _result, _samples
+    from toggledyn.model.elements import Contact
+
+    ts, Y, rows_p = _samples(pieces, events, opt)
+    m_ = len(ts)
+    n, nc, nj = tab.n, tab.model.nc, tab.model.nj
+    ne, nr = len(tab.e_list), len(tab.r_list)
+    MODE = np.empty((m_, 2 * n + nc))
+    for i, pc in enumerate(rows_p):
+        MODE[i, :n] = pc.held
+        MODE[i, n:2 * n] = pc.direction
+        MODE[i, 2 * n:] = pc.v_in
+    nlam = int(np.sum(tab._ints["nlam"]))
+    A = np.zeros((m_, n, 6))
+    LAM = np.zeros((m_, max(nlam, 1)))
+    FJ = np.zeros((m_, max(nj, 1)))
+    LW = np.zeros((m_, max(len(tab.latch_bodies), 1), 3))
+    RT = np.zeros((m_, max(nr, 1), 2))
+    E3 = np.zeros((3, m_, ne))
+    R1 = np.zeros((m_, nr))
+    C3 = np.zeros((3, m_, nc))
+    VG = np.zeros((m_, n))
+    CH = np.zeros((m_, len(tab.channels), 2))
+    KIN = np.zeros((m_, len(tab.body_names)))
+    p, w = run.params, tab.work()
+    Yc = np.ascontiguousarray(Y.T)
+    kern.record_samples(tab.model, p, w, np.bool_(friction != "off"), Yc, MODE, A, LAM, FJ,
+                        LW, RT, E3[0], E3[1], E3[2], R1, C3[0], C3[1], C3[2], VG, CH, KIN)
+    held = MODE[:, :n] > 0.5
+    ch: dict[str, np.ndarray] = {}
+    # every element's (length or gap, force, potential) over the samples
+    where = {f.name: (E3[0][:, e], E3[1][:, e], E3[2][:, e]) for e, f in enumerate(tab.e_list)}
+    where.update({f.name: (RT[:, r_, 0], RT[:, r_, 1], R1[:, r_])
+                  for r_, f in enumerate(tab.r_list)})
+    where.update({f.name: (C3[0][:, c], C3[1][:, c], C3[2][:, c])
+                  for c, f in enumerate(tab.c_list)})
+    T_total = KIN.sum(axis=1)
+    b0 = 0
+    for k, part in enumerate(co.parts):
+        coord = part.coordinate
+        om = np.where(held[:, k], 0.0, Y[n + k])
+        ch[f"assembly.{coord}.theta"] = Y[k].copy()
+        ch[f"assembly.{coord}.omega"] = om
+        ch[f"assembly.{coord}.alpha"] = A[:, k, 1].copy()
+        ch[f"assembly.{coord}.I"] = A[:, k, 2].copy()
+        ch[f"assembly.{coord}.M"] = A[:, k, 0].copy()
+        q, h = tab.poses(k, Y[k])
+        bodies = tab.layout[k]["bodies"]
+        for j, b in enumerate(bodies):
+            for col, c_ in enumerate(("x", "y", "angle")):
+                ch[f"body.{b}.{c_}"] = q[:, 3 * j + col].copy()
+            for col, c_ in enumerate(("vx", "vy", "omega")):
+                ch[f"body.{b}.{c_}"] = h[:, 3 * j + col] * om
+            ch[f"body.{b}.kinetic"] = KIN[:, b0 + j].copy()
+        b0 += len(bodies)
+        fs = co.dyn[k].forces
+        for name in fs.spring_names:
+            ch[f"spring.{name}.length"] = where[name][0].copy()
+            ch[f"spring.{name}.force"] = where[name][1].copy()
+        for f, _ in fs.items:
+            ch[f"energy.element.{f.name}"] = where[f.name][2].copy()  # type: ignore[attr-defined]
+        ch.setdefault("energy.gravity", VG.sum(axis=1))
+        kin = co.kin[k]
+        if kin.nj:
+            off = int(tab._ints["lam_off"][k])
+            lam = LAM[:, off:off + int(tab._ints["nlam"][k])]
+            loads = kin.normal_loads(lam)
+            j0 = int(co.joint_offset[k])
+            for jx, jf in enumerate(kin.joints):
+                r = kin.reaction(jf, lam.T).T
+                names = ("x", "y") if jf.kind == "revolute" else ("normal", "moment")
+                for c_, col in zip(names, range(2), strict=True):
+                    ch[f"reaction.{jf.name}.{c_}"] = r[:, col].copy()
+                ch[f"reaction.{jf.name}.magnitude"] = loads[:, jx]
+                ch[f"friction.{jf.name}.load"] = FJ[:, j0 + jx].copy()
+                ch[f"friction.{jf.name}.energy"] = Y[2 * n + 1 + nc + j0 + jx].copy()
+            if k == 0:
+                for sl, bname in enumerate(tab.latch_bodies):
+                    W = LW[:, sl]
+                    ch[f"latch.{bname}.fx"], ch[f"latch.{bname}.fy"] = W[:, 0], W[:, 1]
+                    ch[f"latch.{bname}.moment"] = W[:, 2]
+                    ch[f"latch.{bname}.magnitude"] = np.hypot(W[:, 0], W[:, 1])
+                ch["drive_reaction"] = A[:, 0, 5].copy()
+                ch["M_friction"] = A[:, 0, 4].copy()
+        if k == 0:
+            ch["I"], ch["C"], ch["M"] = A[:, 0, 2].copy(), A[:, 0, 3].copy(), A[:, 0, 0].copy()
+    for c in co.couplings:  # after the assemblies' own, as the exact recorder has them
+        _element_channels(ch, c.element.name, where, isinstance(c.element, Contact))
+    for c, f in enumerate(tab.c_list):
+        ch[f"contact.{f.name}.dissipated"] = Y[2 * n + 1 + c].copy()
+    potential = ch["energy.gravity"] + E3[2].sum(axis=1) + R1.sum(axis=1) + C3[2].sum(axis=1)
+    ch["energy.kinetic"] = T_total
+    ch["energy.potential"] = potential
+    ch["energy.total"] = T_total + potential
+    ch["energy.dissipated"] = Y[2 * n].copy()
+    ch["energy.contact"] = Y[2 * n + 1:2 * n + 1 + nc].sum(axis=0)
+    ch["energy.friction"] = Y[2 * n + 1 + nc:].sum(axis=0)
+    ch["energy.impact"] = np.array([pc.e_impact for pc in rows_p], float)
+    mech = tab.mech
+    wanted = [co.op.output] + ([pl.travel for pl in mech.breaker.poles]
+                               if mech.breaker is not None else [])
+    for out in wanted:
+        if out is None or out in ch:
+            continue
+        if out == "theta":
+            ch[out] = Y[0].copy()
+            continue
+        ch[out] = CH[:, tab.channels.index(out), 0].copy()
+    return _result(co, opt, ts, Y, ch, A[:, 0, 1].copy(), events, status, msg,
+                   float(run.params.tf), friction)
 
 
 #: the provider :func:`channels_at` declares: channel values from the tables' splines

@@ -234,7 +234,7 @@ def compare(mech: Mechanism, operation: Operation | str | None = None, *,
     solver, spectral_radius: Exudyn's integrator (see ExudynSettings).
     engine: toggledyn's side: ``"exact"`` the single-assembly engine (a position solve
         at every evaluation), ``"tabulated"`` the compiled engine (tables of the exact
-        kinematics, the compiled kernel, channels recorded by the exact kinematics),
+        kinematics, the compiled kernel, channels recorded by the kernel from the tables),
         ``"auto"`` the one :func:`toggledyn.dynamics.engine.simulate_operation` picks, as
         ``toggledyn run`` does.  The engine that ran is in ``toggledyn_settings``.
     """
