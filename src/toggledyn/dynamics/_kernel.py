@@ -641,6 +641,15 @@ E1, E3, E4, E5, E6, E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 2
                           -1 / 40)
 
 
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
+def _put_row(a, i, v):
+    """a[i, :] = v, element by element: a slice assignment from an array makes numba
+    compile its shape-mismatch error message (string formatting) into the caller, about
+    3 s of a cold start for nothing (the shapes match by construction)."""
+    for j in range(v.shape[0]):
+        a[i, j] = v[j]
+
+
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _hermite(y0, f0, y1, f1, h, s, out):
     """Cubic Hermite interpolant on a step of length h at fraction s."""
@@ -923,7 +932,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                         ev_kind[nev] = EV_STUCK if t == 0.0 else EV_STALLED
                         ev_idx[nev] = k
                         ev_t[nev] = t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         ev_v[nev] = cap - Mabs
                         nev += 1
                 else:
@@ -1164,7 +1173,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             status = ST_TEND
             if nev < MAX_EV:
                 ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_TEND, 0, t
-                ev_y[nev, :] = y
+                _put_row(ev_y, nev, y)
                 nev += 1
             break
         # ---- handle what fired at fired_t
@@ -1192,7 +1201,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 if kd == C_LOCKUP:
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_LOCKUP, cidx[i], t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         nev += 1
                     stop_run = True
                 elif kd == C_IMPACT and not impacted[k]:
@@ -1218,7 +1227,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     e_imp += loss
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_IMPACT, s, t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         ev_v[nev] = loss
                         nev += 1
                     y[n + k] = w_out
@@ -1231,14 +1240,14 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                             held_stop[k] = s
                             if nev < MAX_EV:
                                 ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_REST, s, t
-                                ev_y[nev, :] = y
+                                _put_row(ev_y, nev, y)
                                 nev += 1
                 elif kd == C_ARM:
                     s = cidx[i]
                     armed[s] = True
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_LATCHED, s, t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         nev += 1
                     for i2 in range(ncond):
                         if ckind[i2] == C_IMPACT and cidx[i2] == s:
@@ -1253,7 +1262,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     if nev < MAX_EV:
                         ev_kind[nev] = EV_RELEASE if hs >= 0 else EV_BREAKAWAY
                         ev_idx[nev], ev_t[nev] = (hs if hs >= 0 else k), t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         nev += 1
                     if hs >= 0:
                         for i2 in range(ncond):
@@ -1263,7 +1272,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     y[n + k] = 0.0
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_STALL, k, t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         nev += 1
                 elif kd == C_TOUCH:
                     c = cidx[i]
@@ -1272,7 +1281,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     side[i] = -1.0
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_TOUCH, c, t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         ev_v[nev] = abs(rate)
                         nev += 1
                 elif kd == C_PART:
@@ -1280,7 +1289,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                     side[i] = 1.0
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_SEPARATION, c, t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         nev += 1
                 elif kd == C_MARK:
                     if MI[m.rh + cidx[i], 3]:  # a terminal stop condition ends the run
@@ -1292,7 +1301,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                         marked[cidx[i]] = True
                     if nev < MAX_EV:
                         ev_kind[nev], ev_idx[nev], ev_t[nev] = EV_MARK, cidx[i], t
-                        ev_y[nev, :] = y
+                        _put_row(ev_y, nev, y)
                         nev += 1
         # conditions that did not fire but sit exactly on zero keep their side
         for i in range(ncond):

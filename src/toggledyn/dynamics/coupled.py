@@ -1739,10 +1739,10 @@ def _samples(pieces: list[_Piece], events: list[Event], opt: CoupledSettings
     grid = (np.asarray(opt.t_out, float) if opt.t_out is not None
             else np.linspace(0.0, t_final, max(2, opt.n_out)))
     ev_t = np.array([e.t for e in events])
-    rows_t: list[float] = []
-    rows_y: list[np.ndarray] = []
-    rows_p: list[_Piece] = []
-    for pc in pieces:
+    t_parts: list[np.ndarray] = []
+    y_parts: list[np.ndarray] = []
+    p_parts: list[np.ndarray] = []
+    for j, pc in enumerate(pieces):
         if pc.sol is None:
             ts = np.array([pc.t0])
             ys = pc.y0[:, None]
@@ -1759,13 +1759,17 @@ def _samples(pieces: list[_Piece], events: list[Event], opt: CoupledSettings
             ys = pc.sol(ts)
             if ts[0] == pc.t0:
                 ys[:, 0] = pc.y0
-        for j, tt in enumerate(ts):
-            if rows_t and tt == rows_t[-1] and np.array_equal(ys[:, j], rows_y[-1]):
-                continue
-            rows_t.append(float(tt))
-            rows_y.append(ys[:, j].copy())
-            rows_p.append(pc)
-    return np.array(rows_t), np.array(rows_y).T, rows_p
+        t_parts.append(ts)
+        y_parts.append(ys)
+        p_parts.append(np.full(len(ts), j))
+    t_all = np.concatenate(t_parts)
+    y_all = np.concatenate(y_parts, axis=1)
+    which = np.concatenate(p_parts)
+    # a sample repeating the one before it (time and state: a piece's end and the next
+    # piece's start when nothing jumped) is dropped
+    same = np.r_[False, (t_all[1:] == t_all[:-1]) & np.all(y_all[:, 1:] == y_all[:, :-1], axis=0)]
+    keep_ = ~same
+    return t_all[keep_], y_all[:, keep_].copy(), [pieces[j] for j in which[keep_]]
 
 
 def _record(co: CoupledOperation, opt: CoupledSettings, pieces: list[_Piece],

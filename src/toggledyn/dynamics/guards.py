@@ -183,3 +183,59 @@ def describe_coordinate(names: list[str], revolute: list[bool], *,
             parts.append(text + rate if rates else text)
         return ", ".join(parts)
     return describe
+
+
+class Watchdog:
+    """One daemon thread that ends compiled runs past their wall-time guard: a run arms
+    it with its deadline and its stop flag (a one-element int array the kernel polls;
+    the kernel releases the GIL), the thread sets the flag to 1 when the deadline
+    passes, and the run disarms it when it ends.  Arming and disarming cost a lock and
+    a notify — a fresh ``threading.Timer`` per run started a thread each time, a
+    millisecond of a run that itself takes a fraction of one."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self._cv = threading.Condition()
+        self._armed: dict[int, tuple[float, np.ndarray]] = {}
+        self._next = 0
+        self._wake = math.inf  # when the thread next looks (monotonic s)
+        self._thread: threading.Thread | None = None
+
+    def arm(self, seconds: float, flag: np.ndarray) -> int:
+        """Set ``flag[0] = 1`` once ``seconds`` (wall) have passed, unless disarmed;
+        returns the token for :meth:`disarm`."""
+        import threading
+
+        with self._cv:
+            self._next += 1
+            token = self._next
+            deadline = time.monotonic() + float(seconds)
+            self._armed[token] = (deadline, flag)
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._watch, name="toggledyn-watchdog",
+                                                daemon=True)
+                self._thread.start()
+            elif deadline < self._wake:  # sooner than the thread looks: wake it
+                self._cv.notify()
+        return token
+
+    def disarm(self, token: int) -> None:
+        """Forget the deadline of ``token`` (a run that ended in time)."""
+        with self._cv:
+            self._armed.pop(token, None)
+
+    def _watch(self) -> None:
+        with self._cv:
+            while True:
+                now = time.monotonic()
+                for token, (deadline, flag) in list(self._armed.items()):
+                    if deadline <= now:
+                        flag[0] = 1
+                        del self._armed[token]
+                self._wake = min((d for d, _ in self._armed.values()), default=now + 3600.0)
+                self._cv.wait(timeout=max(self._wake - now, 1e-3))
+
+
+#: the process's watchdog of compiled runs (:meth:`TabulatedOperation.run`)
+WATCHDOG = Watchdog()

@@ -53,7 +53,6 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
-import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -70,6 +69,7 @@ from toggledyn.dynamics.coupled import (
     partition,
 )
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.guards import WATCHDOG
 from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError
 from toggledyn.kinematics.batch import BatchKinematics, GridStates
@@ -1168,11 +1168,7 @@ class TabulatedOperation:
         w = w if w is not None else self.work()
         cap = int(record)
         w.stop[0] = 0
-        watchdog = None
-        if max_wall_s is not None:
-            watchdog = threading.Timer(float(max_wall_s), w.stop.fill, (1,))
-            watchdog.daemon = True
-            watchdog.start()
+        token = WATCHDOG.arm(float(max_wall_s), w.stop) if max_wall_s is not None else None
         try:
             while True:
                 rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
@@ -1183,8 +1179,8 @@ class TabulatedOperation:
                     break
                 cap *= 4
         finally:
-            if watchdog is not None:
-                watchdog.cancel()
+            if token is not None:
+                WATCHDOG.disarm(token)
             w.stop[0] = 0
         if cap:
             k = int(rec[4][0])
