@@ -138,8 +138,8 @@ def main() -> None:
 def _compiled(mech: td.Mechanism, rtol: float, friction: str, repeat: int
               ) -> tuple[float, float]:
     """Median wall time (s) of the run as ``toggledyn run`` makes it (the compiled
-    engine: fresh tables of the exact kinematics, the kernel, the exact recording) and
-    of building the tables alone."""
+    engine: fresh tables of the exact kinematics, the kernel and its recording from
+    the tables) and of building the tables alone."""
     from toggledyn.dynamics import engine
     from toggledyn.dynamics.coupled import CoupledSettings
 

@@ -15,9 +15,11 @@ For every bundled example (friction off), up to its first stop / impact:
    Exudyn = model build + solve + sensor read-out (toggledyn's assembly of the start
    excluded), and Exudyn's solver alone;
 4. the compiled route (``engine.simulate_operation``, what ``toggledyn run`` takes by
-   default): ``comp`` = one call with the tables built afresh (tables + kernel +
-   recording by the exact provider), ``kern`` = the kernel's run alone on cached
-   tables, both at the loosest kernel rtol whose recorded angles meet the accuracy.
+   default): ``comp`` = one call with the tables built afresh (a new geometry: tables
+   + kernel + the kernel's recording from the tables), ``again`` = one call on the
+   cached tables (another design of the same geometry, e.g. a spring change),
+   ``kern`` = the kernel's run alone, all at the loosest kernel rtol whose recorded
+   angles meet the accuracy.
 
 Prints the ratios Exudyn / toggledyn, Exudyn / compiled route and Exudyn's solver /
 kernel.  Timings are wall-clock on a shared machine:
@@ -64,10 +66,11 @@ def _angle_error(names: list[str], t_ref: np.ndarray, ref: dict[str, np.ndarray]
 
 def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndarray,
               ref: dict[str, np.ndarray], accuracy: float, repeat: int
-              ) -> tuple[float, float, float, float]:
-    """(rtol, angle error rad, median ms of one simulate_operation call with fresh
-    tables, median ms of the kernel's run alone on cached tables) of the compiled
-    route at the loosest kernel rtol that meets ``accuracy``."""
+              ) -> tuple[float, float, float, float, float]:
+    """(rtol, angle error rad, median s of one simulate_operation call with fresh
+    tables, of one call on the cached tables, of the kernel's run alone on cached
+    tables) of the compiled route at the loosest kernel rtol that meets
+    ``accuracy``."""
     from toggledyn.dynamics import engine
     from toggledyn.dynamics.coupled import CoupledSettings
 
@@ -95,10 +98,11 @@ def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndar
         engine._TABLES.clear()  # the tables are part of the call
         return run(r)
     t_comp, _ = _median_time(fresh, repeat)
+    t_again, _ = _median_time(lambda: run(r), max(repeat, 20))
     tab = engine.tables_for(mech, op.name, friction="off")
     p = tab.start(mech, t_end=t_end)._replace(rtol=r, atol=r * 1e-2)
     t_kern, _ = _median_time(lambda: tab.run(p), max(repeat, 20))
-    return r, e, t_comp, t_kern
+    return r, e, t_comp, t_again, t_kern
 
 
 def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
@@ -149,10 +153,10 @@ def bench(name: str, repeat: int, accuracy: float) -> dict[str, float | str]:
     t_setup, _ = _median_time(lambda: td.Dynamics(mech), repeat)
     t_ex, xr = _median_time(lambda: run_exu(step), repeat)
     solver = statistics.median([run_exu(step).wall_time_s for _ in range(repeat)])
-    rtol_c, err_c, t_comp, t_kern = _compiled(mech, t_end, names, t_ref, ref, accuracy,
-                                              repeat)
+    rtol_c, err_c, t_comp, t_again, t_kern = _compiled(mech, t_end, names, t_ref, ref,
+                                                       accuracy, repeat)
     return {"rtol_comp": rtol_c, "err_comp": err_c, "time_comp": t_comp,
-            "time_kern": t_kern,
+            "time_again": t_again, "time_kern": t_kern,
             "model": name, "t_end_ms": t_end * 1e3, "rtol": rtol, "err_td": err_td,
             "step": xr.step, "n_steps": xr.n_steps, "err_ex": err_ex, "time_td": t_td,
             "time_setup": t_setup,
@@ -192,15 +196,18 @@ def main() -> None:
               f"{b['ref_check']:9.1e}")
         rows.append(b)
     print("\ncompiled route (engine.simulate_operation, friction off): comp = one call "
-          "with fresh tables (tables + kernel + recording), kern = kernel run alone "
-          "(tables cached)")
-    print(f"{'example':<21} {'rtol':>8} {'err':>9} {'comp ms':>8} {'kern ms':>8} "
-          f"{'exu ms':>8} {'solver ms':>9} {'exu/comp':>8} {'solv/kern':>9}")
+          "with fresh tables (a new geometry: tables + kernel + recording), again = one "
+          "call on the cached tables (a design of the same geometry, e.g. another spring: "
+          "kernel + recording), kern = the kernel's run alone")
+    print(f"{'example':<21} {'rtol':>8} {'err':>9} {'comp ms':>8} {'again ms':>8} "
+          f"{'kern ms':>8} {'exu ms':>8} {'solver ms':>9} {'exu/comp':>8} {'exu/again':>9} "
+          f"{'solv/kern':>9}")
     for b in rows:
         print(f"{b['model']:<21} {b['rtol_comp']:8.0e} {b['err_comp']:9.2e} "
-              f"{b['time_comp'] * 1e3:8.1f} {b['time_kern'] * 1e3:8.3f} "
+              f"{b['time_comp'] * 1e3:8.1f} {b['time_again'] * 1e3:8.2f} "
+              f"{b['time_kern'] * 1e3:8.3f} "
               f"{b['time_ex'] * 1e3:8.1f} {b['time_ex_solver'] * 1e3:9.1f} "
-              f"{b['time_ex'] / b['time_comp']:8.2f} "
+              f"{b['time_ex'] / b['time_comp']:8.2f} {b['time_ex'] / b['time_again']:9.1f} "
               f"{b['time_ex_solver'] / b['time_kern']:9.1f}")
 
 

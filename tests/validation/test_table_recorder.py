@@ -68,6 +68,52 @@ def test_table_recorder_matches_the_exact_recorder(model: str, operation: str | 
                    for n, v in ref.channels.items())
 
 
+#: joint elements on moving joints and a linear damper, which the bundled examples do
+#: not have (their torsion spring sits on the locked latch)
+EXTRA = """
+[torsion_springs.knee]
+joint = "B"
+stiffness = "0.05 N*m/rad"
+preload = "0.01 N*m"
+
+[rotary_dampers.rocker_damper]
+joint = "C"
+damping = "2e-4 N*m*s/rad"
+
+[dampers.crank_damper]
+a = "ground.S"
+b = "crank.B"
+damping = "0.05 N*s/m"
+"""
+
+
+def test_joint_elements_and_dampers_are_recorded_as_the_exact_recorder_does(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from toggledyn.examples import example_path
+
+    text = example_path("fourbar-toggle").read_text().replace("[[operations]]",
+                                                              EXTRA + "\n[[operations]]", 1)
+    path = tmp_path / "fourbar-elements.toml"
+    path.write_text(text)
+    mech = td.load_model(path)
+    op = mech.operations[0]
+    tab = tables_for(mech, op.name, friction="coupled", channels=(op.output,))
+    run = tab.run(tab.start(mech)._replace(rtol=1e-9, atol=1e-11), record=4096)
+    got = result_of(tab, run, tab.co, n_out=101)
+    ref = result_of(tab, run, tab.co, n_out=101, recorder="exact")
+    assert list(got.channels) == list(ref.channels)
+    for name in ("spring.knee.length", "spring.knee.force", "energy.element.knee",
+                 "spring.rocker_damper.force", "spring.crank_damper.force",
+                 "spring.crank_damper.length", "energy.dissipated", "reaction.B.x",
+                 "friction.C.load", "energy.closure"):
+        v = ref.channels[name]
+        # the books' residual is rounding: on the scale of the energies it closes
+        s = float(np.max(np.abs(ref.channels["energy.total" if name == "energy.closure"
+                                             else name])))
+        assert np.ptp(v) > 0, name
+        np.testing.assert_allclose(got.channels[name], v, rtol=0, atol=1e-7 * s + 1e-13,
+                                   err_msg=name)
+
+
 def test_the_recorder_is_declared_and_a_bad_one_refused() -> None:
     mech = td.load_model("fourbar-toggle")
     tab = tables_for(mech, mech.operations[0].name, friction="off")
