@@ -378,7 +378,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
              theta0: float | None = None, omega0: float | None = None,
              t_end: float | None = None, stops: Sequence[StopCondition] | None = None,
              dynamics: Dynamics | None = None, max_phases: int = 200,
-             limits: Limits | None = None, engine: str = "auto",
+             limits: Limits | None = None, engine: str | None = None,
              rtol: float | None = None, atol: float | None = None,
              max_step: float | None = None,
              t_out: Sequence[float] | str | None = None) -> SimulationResult:
@@ -398,10 +398,12 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
     max_phases: bound on stall/restart phases (ends a slowly decaying oscillation).
     limits: the run's guards (:class:`~toggledyn.dynamics.guards.Limits`: evaluation
         count and wall time); exceeding one ends the run with a ``GuardError``.
-    engine: for an operation with several assemblies or contacts, ``"auto"`` (the
-        compiled tabulated engine where it declares it can model the run, else the
-        coupled engine), ``"tabulated"`` or ``"coupled"``
-        (:mod:`toggledyn.dynamics.engine`); the engine that ran is in
+    engine: which engine runs it (:mod:`toggledyn.dynamics.engine`): ``"auto"`` (what
+        ``toggledyn run`` takes: the compiled tabulated engine where it declares it can
+        model the run, else the exact one), ``"tabulated"`` (a refusal is an error),
+        ``"coupled"`` or ``"exact"``.  Default (None): ``"auto"`` for an operation with
+        several assemblies or contacts, ``"exact"`` for one assembly — this function's
+        own engine, the reference to the tolerance asked.  The engine that ran is in
         ``result.settings["engine"]``.
     rtol, atol, max_step (s), t_out (explicit output times, s, or text such as
         ``"0:1ms:30ms"``): the adaptive integrator's settings.  Precedence: these
@@ -435,7 +437,39 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         from toggledyn.dynamics.engine import simulate_operation
 
         op_ = operation if isinstance(operation, Operation) else mech.operation(operation)
-        if needs_coupled(mech, op_):
+        several = needs_coupled(mech, op_)
+        if engine is not None and engine not in ("auto", "tabulated", "coupled", "exact"):
+            raise ModelError(f"engine must be one of auto, tabulated, coupled, exact; got "
+                             f"{engine!r}", "simulation")
+        if not several and engine not in (None, "exact"):
+            # the rule of `toggledyn run`: the exact run below is this function's own
+            if isinstance(integrator, RK4) or friction == "lagged":
+                why = (f"the {'lagged friction' if friction == 'lagged' else 'RK4'} scheme "
+                       "(the exact engine's)")
+                if engine == "tabulated":
+                    raise ModelError(f"the tabulated engine cannot run this: {why}; use "
+                                     "engine 'auto' or 'exact'", f"operation {op_.name}")
+                res = simulate(mech, op_, integrator=integrator, friction=friction,
+                               theta0=theta0, omega0=omega0, t_end=t_end, stops=stops,
+                               max_phases=max_phases, limits=limits, engine="exact")
+                res.settings["tabulated_refused"] = why
+                return res
+            else:
+                assert isinstance(integrator, Adaptive)
+                cs = CoupledSettings(method=integrator.method, rtol=integrator.rtol,
+                                     atol=integrator.atol, max_step=integrator.max_step,
+                                     n_out=integrator.n_out, t_out=integrator.t_out)
+
+                def exact_run() -> SimulationResult:
+                    return simulate(mech, op_, integrator=integrator, friction=friction,
+                                    theta0=theta0, omega0=omega0, t_end=t_end, stops=stops,
+                                    max_phases=max_phases, limits=limits, engine="exact")
+                th = {op_.coordinate: float(theta0)} if theta0 is not None else None
+                om = {op_.coordinate: float(omega0)} if omega0 is not None else None
+                return simulate_operation(mech, op_, settings=cs, friction=friction,
+                                          t_end=t_end, stops=stops, theta0s=th, omega0s=om,
+                                          limits=limits, engine=engine, exact=exact_run)
+        if several:
             if not isinstance(integrator, Adaptive):
                 raise ModelError("an operation with contacts or several assemblies runs with "
                                  "the adaptive integrator only; use integrator=Adaptive()",
@@ -459,7 +493,7 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
             om = {op_.coordinate: float(omega0)} if omega0 is not None else None
             return simulate_operation(mech, op_, settings=cs, friction=friction,
                                       t_end=t_end, stops=stops, theta0s=th, omega0s=om,
-                                      limits=limits, engine=engine)
+                                      limits=limits, engine=engine or "auto")
     dyn = dynamics or Dynamics(mech, operation, theta0=theta0)
     op = dyn.op
     # the loop closure tightened with the integrator, so that its digits are the run's
