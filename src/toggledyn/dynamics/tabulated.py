@@ -62,6 +62,7 @@ from numba import njit
 from scipy.interpolate import CubicSpline
 
 from toggledyn.dynamics import _kernel as kern
+from toggledyn.dynamics import warm
 from toggledyn.dynamics.coupled import (
     CONTACT_LAWS,
     CoupledOperation,
@@ -542,6 +543,12 @@ def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
     return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg)
 
 
+def _compile_recorder(tab: TabulatedOperation, p: Any) -> None:
+    from toggledyn.dynamics.trajectory import compile_recorder
+
+    compile_recorder(tab, p)
+
+
 def table_errors(tab: TabulatedOperation, *, every: int = 1,
                  assemblies: tuple[int, ...] | None = None,
                  near_lockup: float = 0.0) -> list[dict[str, float]]:
@@ -637,6 +644,7 @@ class TabulatedOperation:
         if kern.needs_compile():
             _log.info("compiling the simulation kernel (once after an install, about 30-60 s; "
                       "later runs load it from numba's cache)")
+            warm.start()  # its integrator in a second process meanwhile
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
@@ -1166,6 +1174,10 @@ class TabulatedOperation:
         ``p.max_steps``)."""
         m = self.model
         w = w if w is not None else self.work()
+        if record:  # a first run after an install: the recorder compiles meanwhile
+            warm.wait(before=lambda: _compile_recorder(self, p))
+        else:
+            warm.wait()
         cap = int(record)
         w.stop[0] = 0
         token = WATCHDOG.arm(float(max_wall_s), w.stop) if max_wall_s is not None else None
@@ -1300,14 +1312,29 @@ class TabulatedOperation:
         if coef is None:
             coef = _spline_coefficients(grid, np.hstack([self.node_q[k], self.node_h[k]]))
             self._pose_coef[k] = coef
-        th = np.asarray(theta, float)
+        v = self._at(k, coef, theta)
+        return v[:, :nq], v[:, nq:]
+
+    def column(self, k: int, col: int, theta: np.ndarray) -> np.ndarray:
+        """Column ``col`` of assembly k's table (the kernel's splines) at the
+        coordinates ``theta`` (rad or m), vectorized."""
+        nc = int(self._ints["tab_ncol"][k])
+        off = int(self._ints["tab_off"][k])
+        c = self.model.coef[off:off + 4 * (len(self.grids[k]) - 1) * nc]
+        return self._at(k, c.reshape(-1, 4, nc)[:, :, col:col + 1], theta)[:, 0]
+
+    def _at(self, k: int, coef: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Piecewise cubics ``coef`` (nint, 4, ncol) on assembly k's grid at ``theta``:
+        (len(theta), ncol); a coordinate beyond the grid takes its end interval's
+        cubic, as the kernel's interpolation does."""
+        grid = self.grids[k]
+        th = np.atleast_1d(np.asarray(theta, float))
         nint = len(grid) - 1
         step = (float(grid[-1]) - float(grid[0])) / nint
         i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
         dx = (th - (grid[0] + i * step))[:, None]
-        c = coef[i]  # (len(theta), 4, 2 nq)
-        v = ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
-        return v[:, :nq], v[:, nq:]
+        c = coef[i]  # (len(theta), 4, ncol)
+        return ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
 
     def _row(self, k: int, theta: float) -> np.ndarray:
         vals = np.zeros((self.n, self.ncol_max))

@@ -303,6 +303,42 @@ def output_is_geometric(mech: Any, name: str) -> bool:
     return parse_output(mech, name).kind in ("body", "point", "joint")
 
 
+def record_arrays(tab: TabulatedOperation, m: int
+                  ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The output arrays of :func:`toggledyn.dynamics._kernel.record_samples` for
+    ``m`` samples of ``tab``'s runs: (A, LAM, FJ, LW, RT, E3, R1, C3, VG, CH, KIN) and
+    the argument list the kernel takes after the samples' states and modes (E3 and C3
+    hold three per-sample arrays each: lengths or gaps, forces, potentials)."""
+    n, nc, nj = tab.n, tab.model.nc, tab.model.nj
+    ne, nr = len(tab.e_list), len(tab.r_list)
+    nlam = int(np.sum(tab._ints["nlam"]))
+    A = np.zeros((m, n, 6))
+    LAM = np.zeros((m, max(nlam, 1)))
+    FJ = np.zeros((m, max(nj, 1)))
+    LW = np.zeros((m, max(len(tab.latch_bodies), 1), 3))
+    RT = np.zeros((m, max(nr, 1), 2))
+    E3 = np.zeros((3, m, ne))
+    R1 = np.zeros((m, nr))
+    C3 = np.zeros((3, m, nc))
+    VG = np.zeros((m, n))
+    CH = np.zeros((m, len(tab.channels), 2))
+    KIN = np.zeros((m, len(tab.body_names)))
+    return ((A, LAM, FJ, LW, RT, E3, R1, C3, VG, CH, KIN),
+            (A, LAM, FJ, LW, RT, E3[0], E3[1], E3[2], R1, C3[0], C3[1], C3[2], VG, CH, KIN))
+
+
+def compile_recorder(tab: TabulatedOperation, p: Any) -> None:
+    """Compile (or load) the kernel's recorder for ``tab``'s runs with parameters ``p``
+    without recording anything: a call on no samples (see
+    :mod:`toggledyn.dynamics.warm`)."""
+    w = tab.work()
+    ny = tab.model.ny
+    args = record_arrays(tab, 0)[1]
+    kern.record_samples(tab.model, p, w, np.bool_(True), np.zeros((0, ny)),
+                        np.zeros((0, 2 * tab.n + tab.model.nc)), *args)
+    tab._report(p, w, np.zeros(ny))
+
+
 def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, opt: Any,
                    pieces: list[Any], events: list[Event], status: str, msg: str,
                    friction: str) -> SimulationResult:
@@ -316,29 +352,16 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
 
     ts, Y, rows_p = _samples(pieces, events, opt)
     m_ = len(ts)
-    n, nc, nj = tab.n, tab.model.nc, tab.model.nj
-    ne, nr = len(tab.e_list), len(tab.r_list)
+    n, nc = tab.n, tab.model.nc
     MODE = np.empty((m_, 2 * n + nc))
     for i, pc in enumerate(rows_p):
         MODE[i, :n] = pc.held
         MODE[i, n:2 * n] = pc.direction
         MODE[i, 2 * n:] = pc.v_in
-    nlam = int(np.sum(tab._ints["nlam"]))
-    A = np.zeros((m_, n, 6))
-    LAM = np.zeros((m_, max(nlam, 1)))
-    FJ = np.zeros((m_, max(nj, 1)))
-    LW = np.zeros((m_, max(len(tab.latch_bodies), 1), 3))
-    RT = np.zeros((m_, max(nr, 1), 2))
-    E3 = np.zeros((3, m_, ne))
-    R1 = np.zeros((m_, nr))
-    C3 = np.zeros((3, m_, nc))
-    VG = np.zeros((m_, n))
-    CH = np.zeros((m_, len(tab.channels), 2))
-    KIN = np.zeros((m_, len(tab.body_names)))
     p, w = run.params, tab.work()
-    Yc = np.ascontiguousarray(Y.T)
-    kern.record_samples(tab.model, p, w, np.bool_(friction != "off"), Yc, MODE, A, LAM, FJ,
-                        LW, RT, E3[0], E3[1], E3[2], R1, C3[0], C3[1], C3[2], VG, CH, KIN)
+    (A, LAM, FJ, LW, RT, E3, R1, C3, VG, CH, KIN), args = record_arrays(tab, m_)
+    kern.record_samples(tab.model, p, w, np.bool_(friction != "off"),
+                        np.ascontiguousarray(Y.T), MODE, *args)
     held = MODE[:, :n] > 0.5
     ch: dict[str, np.ndarray] = {}
     # every element's (length or gap, force, potential) over the samples
@@ -470,7 +493,6 @@ def channels_at(tab: TabulatedOperation, run: TabRun, names: list[str] | tuple[s
     y = states_at(tab, run, t)
     out = np.empty((len(names), y.shape[1]))
     ints = tab._ints
-    coef = tab.model.coef
     for r, name in enumerate(names):
         if name == "theta":
             out[r] = y[0]
@@ -480,15 +502,5 @@ def channels_at(tab: TabulatedOperation, run: TabRun, names: list[str] | tuple[s
                            f"{', '.join(tab.channels) or 'none'}")
         ci = tab.channels.index(name)
         k = int(ints["ch_asm"][ci])
-        col = int(ints["ch_col"][ci])
-        nc = int(ints["tab_ncol"][k])
-        nint = int(ints["tab_nint"][k])
-        lo = float(tab.grids[k][0])
-        h = (float(tab.grids[k][-1]) - lo) / nint
-        th = y[k]
-        i = np.clip(np.floor((th - lo) / h).astype(np.int64), 0, nint - 1)
-        dx = th - (lo + i * h)
-        base = int(ints["tab_off"][k]) + i * 4 * nc + col
-        out[r] = ((coef[base] * dx + coef[base + nc]) * dx + coef[base + 2 * nc]) * dx \
-            + coef[base + 3 * nc]
+        out[r] = tab.column(k, int(ints["ch_col"][ci]), y[k])
     return out
