@@ -289,35 +289,44 @@ def _not_a_knot(h: float, y: np.ndarray, c: np.ndarray) -> None:  # pragma: no c
     """Fill ``c`` (see :func:`_spline_coefficients`) for node spacing ``h``.  The node
     slopes s solve  s₀ + 2 s₁ = (5 Δ₀ + Δ₁)/2,  sᵢ₋₁ + 4 sᵢ + sᵢ₊₁ = 3 (Δᵢ₋₁ + Δᵢ),
     2 sₙ₋₂ + sₙ₋₁ = (Δₙ₋₃ + 5 Δₙ₋₂)/2 (not-a-knot ends; Δᵢ the chord slopes), by
-    Gaussian elimination of the tridiagonal system (Thomas)."""
+    Gaussian elimination of the tridiagonal system (Thomas).  The matrix is the same
+    for every column: its elimination factors are computed once, and each row of the
+    sweeps runs over all columns at once."""
     n, m = y.shape
-    cp = np.empty(n)
-    s = np.empty((n, m))
+    rh = 1.0 / h
+    cp = np.empty(n)  # the eliminated super-diagonal
+    rd = np.empty(n)  # 1 / the eliminated diagonal
     cp[0] = 2.0
-    for j in range(m):
-        d0 = (y[1, j] - y[0, j]) / h
-        d1 = (y[2, j] - y[1, j]) / h
-        s[0, j] = 0.5 * (5.0 * d0 + d1)
-    for i in range(1, n):
-        a = 2.0 if i == n - 1 else 1.0
-        b = 1.0 if i == n - 1 else 4.0
-        den = b - a * cp[i - 1]
-        cp[i] = (0.0 if i == n - 1 else 1.0) / den
-        for j in range(m):
-            if i == n - 1:
-                d = 0.5 * ((y[n - 2, j] - y[n - 3, j]) + 5.0 * (y[n - 1, j] - y[n - 2, j])) / h
-            else:
-                d = 3.0 * (y[i + 1, j] - y[i - 1, j]) / h
-            s[i, j] = (d - a * s[i - 1, j]) / den
-    for i in range(n - 2, -1, -1):
-        for j in range(m):
-            s[i, j] -= cp[i] * s[i + 1, j]
+    rd[0] = 1.0
+    for i in range(1, n - 1):
+        rd[i] = 1.0 / (4.0 - cp[i - 1])
+        cp[i] = rd[i]
+    rd[n - 1] = 1.0 / (1.0 - 2.0 * cp[n - 2])
+    cp[n - 1] = 0.0
+    dl = np.empty((n - 1, m))  # chord slopes
     for i in range(n - 1):
         for j in range(m):
-            dl = (y[i + 1, j] - y[i, j]) / h
-            t = (s[i, j] + s[i + 1, j] - 2.0 * dl) / h
-            c[i, 0, j] = t / h
-            c[i, 1, j] = (dl - s[i, j]) / h - t
+            dl[i, j] = (y[i + 1, j] - y[i, j]) * rh
+    s = np.empty((n, m))
+    for j in range(m):
+        s[0, j] = 0.5 * (5.0 * dl[0, j] + dl[1, j])
+    for i in range(1, n - 1):
+        r = rd[i]
+        for j in range(m):
+            s[i, j] = (3.0 * (dl[i - 1, j] + dl[i, j]) - s[i - 1, j]) * r
+    r = rd[n - 1]
+    for j in range(m):
+        s[n - 1, j] = (0.5 * (dl[n - 3, j] + 5.0 * dl[n - 2, j]) - 2.0 * s[n - 2, j]) * r
+    for i in range(n - 2, -1, -1):
+        f = cp[i]
+        for j in range(m):
+            s[i, j] -= f * s[i + 1, j]
+    for i in range(n - 1):
+        for j in range(m):
+            d = dl[i, j]
+            t = (s[i, j] + s[i + 1, j] - 2.0 * d) * rh
+            c[i, 0, j] = t * rh
+            c[i, 1, j] = (d - s[i, j]) * rh - t
             c[i, 2, j] = s[i, j]
             c[i, 3, j] = y[i, j]
 
@@ -484,30 +493,30 @@ class _AsmSpec:
             for pos, ji in enumerate(self.joints):
                 out[f"j{ji}"] = rates[:, pos:pos + 1]
         if self.kin.nj:
-            # the multipliers per unit load: J⁻ᵀ applied to every load vector at once,
-            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints
-            n = len(kp.theta)
+            # the multipliers per unit load: λ = J⁻ᵀ v for every load vector v,
+            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints; a unit
+            # force at a point loads three coordinates of its body, so its multipliers
+            # are three rows of J⁻¹ combined (no product with the sparse vector)
             mb = s.mass_diag
-            loads: list[tuple[str, np.ndarray]] = [
-                ("Lg", np.broadcast_to(self.Qg, (n, s.nq))), ("La", -mb * kp.h),
-                ("Lw", -mb * kp.hp)]
+            Jc = kp.Jinv[:, :, :s.n_constraints]  # (N, nq, n_constraints)
+
+            def lam(v: np.ndarray) -> np.ndarray:  # v (N, nq) → λ (N, n_constraints)
+                return (v[:, None, :] @ Jc)[:, 0]
+            out["Lg"] = self.Qg @ Jc
+            out["La"] = lam(-mb * kp.h)
+            out["Lw"] = lam(-mb * kp.hp)
             for i, ip, bi in self.points:
                 if bi >= s.nb:
                     continue
-                ux = np.zeros((n, s.nq))
-                uy = np.zeros((n, s.nq))
-                ux[:, 3 * bi] = 1.0
-                ux[:, 3 * bi + 2] = -kp.rel[:, ip, 1]
-                uy[:, 3 * bi + 1] = 1.0
-                uy[:, 3 * bi + 2] = kp.rel[:, ip, 0]
-                loads += [(f"L{i}", ux), (f"L{i}", uy)]
-            loads += [(f"Lr{ri}", np.broadcast_to(u, (n, s.nq))) for ri, _, _, u in self.rotary]
-            G = kp.wrenches()
-            loads += [(f"LG{ji}", G[:, :, pos]) for pos, ji in enumerate(self.joints)]
-            V = np.stack([v for _, v in loads], axis=1)  # (N, loads, nq)
-            lam = V @ kp.Jinv[:, :, :s.n_constraints]  # (N, loads, n_constraints)
-            for m, (name, _) in enumerate(loads):
-                out[name] = lam[:, m] if name not in out else np.hstack([out[name], lam[:, m]])
+                jx, jy, jr = Jc[:, 3 * bi], Jc[:, 3 * bi + 1], Jc[:, 3 * bi + 2]
+                out[f"L{i}"] = np.hstack([jx - kp.rel[:, ip, 1:2] * jr,
+                                          jy + kp.rel[:, ip, 0:1] * jr])
+            for ri, _, _, u in self.rotary:
+                out[f"Lr{ri}"] = u @ Jc
+            if self.joints:
+                LG = np.swapaxes(kp.wrenches(), 1, 2) @ Jc  # (N, joints, n_constraints)
+                for pos, ji in enumerate(self.joints):
+                    out[f"LG{ji}"] = LG[:, pos]
         for ci, ch in self.chans:
             out[f"c{ci}"] = np.column_stack(kp.channel(ch))
         out["kin"] = kp.kinetic()

@@ -129,19 +129,21 @@ def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover -
 
 @njit(cache=True, error_model="numpy")
 def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - jit
-    """Inverses and determinants of a stack of small square matrices (N, n, n):
-    Gauss–Jordan elimination with partial pivoting (det 0 and a NaN inverse for a
-    singular matrix)."""
+    """Inverses and determinants of a stack of small square matrices (N, n, n): LU
+    factorization with partial pivoting (P A = L U), the determinant from the pivots,
+    the inverse from U X = L⁻¹ P (forward and back substitution on the rows of the
+    permuted identity, skipping zero multipliers: the Jacobians are sparse); det 0 and
+    a NaN inverse for a singular matrix."""
     N, n, _ = A.shape
     inv = np.empty((N, n, n))
     det = np.empty(N)
     M = np.empty((n, n))
-    R = np.empty((n, n))
+    perm = np.empty(n, np.int64)
     for k in range(N):
         for i in range(n):  # element loops (see _lu_solve)
+            perm[i] = i
             for j in range(n):
                 M[i, j] = A[k, i, j]
-                R[i, j] = 1.0 if i == j else 0.0
         d = 1.0
         for c in range(n):
             p = c
@@ -157,24 +159,78 @@ def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cove
                 d = -d
                 for j in range(n):
                     M[c, j], M[p, j] = M[p, j], M[c, j]
-                    R[c, j], R[p, j] = R[p, j], R[c, j]
+                perm[c], perm[p] = perm[p], perm[c]
             piv = M[c, c]
             d *= piv
-            for j in range(n):
-                M[c, j] /= piv
-                R[c, j] /= piv
-            for r in range(n):
-                if r != c:
-                    f = M[r, c]
-                    if f != 0.0:
-                        for j in range(n):
-                            M[r, j] -= f * M[c, j]
-                            R[r, j] -= f * R[c, j]
+            for r in range(c + 1, n):
+                f = M[r, c] / piv
+                M[r, c] = f  # the multiplier: L below the diagonal
+                if f != 0.0:
+                    for j in range(c + 1, n):
+                        M[r, j] -= f * M[c, j]
         det[k] = d
+        if d == 0.0:
+            for i in range(n):
+                for j in range(n):
+                    inv[k, i, j] = np.nan
+            continue
+        X = inv[k]
+        # forward: Y = L⁻¹ P (row i of P is the unit row e_perm[i])
         for i in range(n):
             for j in range(n):
-                inv[k, i, j] = np.nan if d == 0.0 else R[i, j]
+                X[i, j] = 0.0
+            X[i, perm[i]] = 1.0
+            for c in range(i):
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(n):
+                        X[i, j] -= f * X[c, j]
+        # back: X = U⁻¹ Y
+        for i in range(n - 1, -1, -1):
+            for c in range(i + 1, n):
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(n):
+                        X[i, j] -= f * X[c, j]
+            r = 1.0 / M[i, i]
+            for j in range(n):
+                X[i, j] *= r
     return inv, det
+
+
+def _hermite5(t: np.ndarray, ta: np.ndarray, qa: np.ndarray, ha: np.ndarray,
+              hpa: np.ndarray, tb: np.ndarray, qb: np.ndarray, hb: np.ndarray,
+              hpb: np.ndarray) -> np.ndarray:
+    """The quintic Hermite curve through (q, dq/dθ, d²q/dθ²) at θ = ``ta`` and at
+    ``tb``, at θ = ``t`` (inside [ta, tb]: interpolation; beyond: extrapolation).
+    ``t``, ``ta``, ``tb`` (N,); the end values (N, nq) or (nq,).  Returns (N, nq)."""
+    L = (tb - ta)[:, None]
+    s = (t - ta)[:, None] / L
+    s2 = s * s
+    s3 = s2 * s
+    e0 = s3 * (10.0 + s * (-15.0 + 6.0 * s))  # 1 - H0 = H5: the end values' weight
+    return (qa + (qb - qa) * e0
+            + L * (ha * (s - s3 * (6.0 + s * (-8.0 + 3.0 * s)))
+                   + hb * (s3 * (-4.0 + s * (7.0 - 3.0 * s))))
+            + (L * L) * (hpa * (0.5 * s2 - s3 * (1.5 + s * (-1.5 + 0.5 * s)))
+                         + hpb * (s3 * (0.5 + s * (-1.0 + 0.5 * s)))))
+
+
+def _predict(thetas: np.ndarray, idx: np.ndarray, f: int, b: int, Q: np.ndarray,
+             H: np.ndarray, HP: np.ndarray) -> np.ndarray:
+    """Predicted configurations (len(idx), nq) at the nodes ``thetas[idx]`` beyond the
+    solved node ``f``: the Taylor step q + h δ + ½ h' δ² of node f (δ = θ − θ_f), or,
+    when another solved node ``b`` lies behind it, the quintic Hermite curve through
+    both (q, h = dq/dθ and h' of each, :func:`_hermite5`), whose error grows as
+    δ³(δ + L)³ (L = |θ_f − θ_b|) against the Taylor step's δ³: a round's far nodes
+    start orders of magnitude closer to the branch."""
+    t = thetas[idx]
+    if b == f:
+        dt = (t - thetas[f])[:, None]
+        return Q[f] + H[f] * dt + 0.5 * HP[f] * (dt * dt)
+    one = np.ones(len(idx))
+    return _hermite5(t, thetas[b] * one, Q[b], H[b], HP[b], thetas[f] * one, Q[f], H[f],
+                     HP[f])
 
 
 class BatchKinematics:
@@ -189,29 +245,39 @@ class BatchKinematics:
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """CG positions (N, nb_ext, 2) and angles (N, nb_ext) of all bodies."""
         s = self.s
-        n = q.shape[0]
-        qb = q.reshape(n, s.nb, 3)
+        n, nb = q.shape[0], s.nb
+        qb = q.reshape(n, nb, 3)
         nf = len(s.r_fixed)
-        r = np.concatenate((qb[:, :, :2], np.broadcast_to(s.r_fixed, (n, nf, 2))), axis=1)
-        phi = np.concatenate((qb[:, :, 2], np.broadcast_to(s.phi_fixed, (n, nf))), axis=1)
+        r = np.empty((n, nb + nf, 2))
+        phi = np.empty((n, nb + nf))
+        r[:, :nb] = qb[:, :, :2]
+        phi[:, :nb] = qb[:, :, 2]
+        if nf:
+            r[:, nb:] = s.r_fixed
+            phi[:, nb:] = s.phi_fixed
         return r, phi
 
     def coeffs(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Coefficients of CG positions (N, nb_ext, 2) and angles, zero for fixed bodies."""
         s = self.s
-        n = h.shape[0]
-        hb = h.reshape(n, s.nb, 3)
+        n, nb = h.shape[0], s.nb
+        hb = h.reshape(n, nb, 3)
         nf = len(s.r_fixed)
-        hr = np.concatenate((hb[:, :, :2], np.zeros((n, nf, 2))), axis=1)
-        hphi = np.concatenate((hb[:, :, 2], np.zeros((n, nf))), axis=1)
+        hr = np.zeros((n, nb + nf, 2))
+        hphi = np.zeros((n, nb + nf))
+        hr[:, :nb] = hb[:, :, :2]
+        hphi[:, :nb] = hb[:, :, 2]
         return hr, hphi
 
     def points(self, r: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Global positions and CG-relative vectors of the indexed points (N, np, 2)."""
         s = self.s
         pb, ps = s._pb, s._ps
-        c, sn = np.cos(phi[:, pb]), np.sin(phi[:, pb])
-        rel = np.stack([c * ps[:, 0] - sn * ps[:, 1], sn * ps[:, 0] + c * ps[:, 1]], -1)
+        c, sn = np.cos(phi), np.sin(phi)  # per body, then per point
+        c, sn = c[:, pb], sn[:, pb]
+        rel = np.empty((*c.shape, 2))
+        rel[..., 0] = c * ps[:, 0] - sn * ps[:, 1]
+        rel[..., 1] = sn * ps[:, 0] + c * ps[:, 1]
         return r[:, pb] + rel, rel
 
     def residual(self, q: np.ndarray, theta: np.ndarray):  # type: ignore[no-untyped-def]
@@ -317,30 +383,42 @@ class BatchKinematics:
         """
         q = q.copy()
         tight = tol if tight is None else min(tight, tol)
-        ok = np.zeros(len(theta), dtype=bool)
-        for it in range(maxit + 1):
-            F, _r, phi, P, rel = self.residual(q, theta)
-            J = self.jacobian(phi, P, rel)
-            res = np.max(np.abs(F), axis=1)
-            ok = res < tol
-            done = res < tight
-            if done.all() or it == maxit:
+        F, _r, phi, P, rel = self.residual(q, theta)
+        J = self.jacobian(phi, P, rel)
+        res = np.max(np.abs(F), axis=1)
+        # the rows still iterating: only they are re-evaluated (a row's residual,
+        # Jacobian and points do not depend on the other rows)
+        act = ~(res < tight) & np.all(np.isfinite(F), axis=1)
+        for _ in range(maxit):
+            if not act.any():
                 break
-            todo = ~done & np.all(np.isfinite(F), axis=1)
-            if not todo.any():
-                break
+            rows = np.nonzero(act)[0]
             if compiled:
-                rows = np.nonzero(todo)[0]
                 dq = _lu_solve(np.ascontiguousarray(J[rows]), np.ascontiguousarray(F[rows]))
                 fin = np.all(np.isfinite(dq), axis=1)  # singular: the row stays unsolved
                 if not fin.any():
                     break
-                q[rows[fin]] -= dq[fin]
+                rows, dq = rows[fin], dq[fin]
+            else:
+                try:
+                    dq = np.linalg.solve(J[rows], F[rows][..., None])[..., 0]
+                except np.linalg.LinAlgError:
+                    break
+            if len(rows) == len(q):  # every row: no gather and scatter
+                q -= dq
+                F, _r, phi, P, rel = self.residual(q, theta)
+                J = self.jacobian(phi, P, rel)
+                res = np.max(np.abs(F), axis=1)
+                act = ~(res < tight) & np.all(np.isfinite(F), axis=1)
                 continue
-            try:
-                q[todo] -= np.linalg.solve(J[todo], F[todo][..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                break
+            q[rows] -= dq
+            Fr, _r, phr, Pr, relr = self.residual(q[rows], theta[rows])
+            F[rows], phi[rows], P[rows], rel[rows] = Fr, phr, Pr, relr
+            J[rows] = self.jacobian(phr, Pr, relr)
+            res[rows] = np.max(np.abs(Fr), axis=1)
+            act[:] = False
+            act[rows] = ~(res[rows] < tight) & np.all(np.isfinite(Fr), axis=1)
+        ok = res < tol
         if compiled:
             Jinv, det = _inv_det(np.ascontiguousarray(J))
             good = ok & (np.abs(det) > 0)
@@ -351,26 +429,40 @@ class BatchKinematics:
             if good.any():
                 Jinv[good] = np.linalg.inv(J[good])
         h = Jinv[:, :, -1].copy()
-        hp = -np.einsum("nij,nj->ni", Jinv, self.gamma(phi, P, rel, h))
+        hp = -(Jinv @ self.gamma(phi, P, rel, h)[..., None])[..., 0]
         return good, q, h, hp, P, rel, det, Jinv
 
     # ------------------------------------------------------------ continuation
     def march(self, thetas: np.ndarray, i0: int, q0: np.ndarray, tol: float, scale: float,
-              width: int = 24, max_width: int = 200,
-              guess: np.ndarray | None = None) -> tuple[GridStates | None, bool]:
+              width: int = 24, max_width: int = 1200, grow: int = 4,
+              guess: np.ndarray | None = None,
+              coarse: int = 8) -> tuple[GridStates | None, bool]:
         """The branch through the configuration ``q0`` (solved at ``thetas[i0]``) at every
         node of the sorted grid ``thetas``, by batched continuation outwards from node
-        ``i0``: each round predicts the next ``width`` nodes on each side by a Taylor step
-        from the last accepted node and solves them in one batched Newton solve.  A node
-        is accepted when it converged, keeps the sign of det J and lies within the
+        ``i0``: each round predicts the next ``width`` nodes on each side from the last
+        accepted node (the quintic Hermite curve through it and the front before it, by
+        q, h and h', or the Taylor step of its q, h, h' in the first round; see
+        :func:`_predict`) and solves them in one batched Newton solve.  A node is
+        accepted when it converged, keeps the sign of det J and lies within the
         branch-jump bound of :class:`~toggledyn.kinematics.path.Path` (0.05 rad,
-        0.05 ``scale``) of the Taylor step from its neighbour; the width doubles after a
-        fully accepted round and shrinks after a partial one.
+        0.05 ``scale``) of the Taylor step from its neighbour; the width grows ``grow``
+        times (up to ``max_width``) after a fully accepted round and shrinks to the
+        accepted part after a partial one.
+
+        ``coarse`` (k > 1, for a grid of more than 16 k nodes): the march runs first on
+        every k-th node (those of i0's residue and both ends); the quintic Hermite
+        curves through its states (q, h, h') predict every node, and all nodes are
+        solved at once from them and kept when they pass the guess's tests below —
+        most nodes then take no Newton iteration.  Otherwise (the coarse march stopped,
+        or a test failed) the march runs on every node.  The predictors only decide how
+        many Newton iterations a node takes; the branch is what the node-to-node tests
+        accept.
 
         ``guess`` (N, nq): configurations near the solution at every node (a nearby
         geometry's, or the exact Taylor line of a body translating on a fixed guide):
         all nodes are first solved at once from it, and kept when every node passes the
-        same tests against its neighbour; otherwise the march runs.
+        same tests against its neighbour (and node i0 lies within the bound of
+        ``q0``); otherwise the march runs.
 
         Returns (states, complete): ``complete`` is False when some node could not be
         reached on the branch (a lock-up or a turning point inside the grid); the
@@ -381,6 +473,17 @@ class BatchKinematics:
         ang = np.zeros(self.s.nq, bool)
         ang[2::3] = True
         bound = np.where(ang, 0.05, 0.05 * scale)
+        if guess is None and coarse > 1 and n > 16 * coarse:
+            ci = np.unique(np.concatenate([np.arange(i0 % coarse, n, coarse), [0, n - 1]]))
+            j0 = int(np.searchsorted(ci, i0))
+            cs, done = self.march(thetas[ci], j0, q0, tol, scale, width, max_width, grow,
+                                  coarse=1)
+            if done and cs is not None:
+                pos = np.clip(np.searchsorted(ci, np.arange(n), side="right") - 1, 0,
+                              len(ci) - 2)
+                guess = _hermite5(thetas, thetas[ci[pos]], cs.q[pos], cs.h[pos], cs.hp[pos],
+                                  thetas[ci[pos + 1]], cs.q[pos + 1], cs.h[pos + 1],
+                                  cs.hp[pos + 1])
         if guess is not None:
             res = self.solve(thetas, np.asarray(guess, float), tol, **fine)
             good, q, h, hp, P, rel, det, Ji = res
@@ -405,6 +508,7 @@ class BatchKinematics:
             return None, False
         keep(np.array([i0]), res0, np.array([0]))
         front = {+1: i0, -1: i0}
+        back = {+1: i0, -1: i0}  # the front before the last round's (its Hermite base)
         w = {+1: width, -1: width}
         open_ = {d for d in (+1, -1) if (i0 < n - 1 if d > 0 else i0 > 0)}
         while open_:
@@ -414,8 +518,7 @@ class BatchKinematics:
                 f = front[d]
                 end = min(n - 1, f + w[d]) if d > 0 else max(0, f - w[d])
                 idx = np.arange(f + d, end + d, d)
-                dt = thetas[idx] - thetas[f]
-                preds.append(Q[f] + H[f] * dt[:, None] + 0.5 * HP[f] * (dt * dt)[:, None])
+                preds.append(_predict(thetas, idx, f, back[d], Q, H, HP))
                 segs.append((d, idx))
             all_idx = np.concatenate([idx for _, idx in segs])
             res = self.solve(thetas[all_idx], np.concatenate(preds), tol, **fine)
@@ -437,9 +540,10 @@ class BatchKinematics:
                 a = len(idx) if ok.all() else int(np.argmin(ok))
                 if a:
                     keep(idx[:a], res, np.arange(sl.start, sl.start + a))
+                    back[d] = f
                     front[d] = int(idx[a - 1])
                 if a == len(idx):
-                    w[d] = min(2 * w[d], max_width)
+                    w[d] = min(grow * w[d], max_width)
                 elif a == 0 and w[d] == 1:
                     return None, False
                 else:
