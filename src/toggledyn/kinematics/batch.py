@@ -25,6 +25,7 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
+from toggledyn.kinematics.path import _H5
 from toggledyn.kinematics.system import System
 from toggledyn.model.channels import Channel
 from toggledyn.model.elements import Prismatic
@@ -78,7 +79,16 @@ def _perp(v: np.ndarray) -> np.ndarray:
 def _turn(u: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Vectors u (2,) turned by angles phi (N,): shape (N, 2)."""
     c, s = np.cos(phi), np.sin(phi)
-    return np.stack([c * u[0] - s * u[1], s * u[0] + c * u[1]], -1)
+    out = np.empty((*np.shape(phi), 2))
+    out[..., 0] = c * u[0] - s * u[1]
+    out[..., 1] = s * u[0] + c * u[1]
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products of planar vectors along the last axis (a reduction over an axis of
+    two costs more than the two products)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
 @njit(cache=True, error_model="numpy")
@@ -202,18 +212,15 @@ def _hermite5(t: np.ndarray, ta: np.ndarray, qa: np.ndarray, ha: np.ndarray,
               hpa: np.ndarray, tb: np.ndarray, qb: np.ndarray, hb: np.ndarray,
               hpb: np.ndarray) -> np.ndarray:
     """The quintic Hermite curve through (q, dq/dθ, d²q/dθ²) at θ = ``ta`` and at
-    ``tb``, at θ = ``t`` (inside [ta, tb]: interpolation; beyond: extrapolation).
-    ``t``, ``ta``, ``tb`` (N,); the end values (N, nq) or (nq,).  Returns (N, nq)."""
+    ``tb``, at θ = ``t`` (inside [ta, tb]: interpolation; beyond: extrapolation), by
+    the basis of :mod:`toggledyn.kinematics.path` (``_H5``, the one the exact path
+    interpolates its anchors with).  ``t``, ``ta``, ``tb`` (N,); the end values
+    (N, nq) or (nq,).  Returns (N, nq)."""
     L = (tb - ta)[:, None]
-    s = (t - ta)[:, None] / L
-    s2 = s * s
-    s3 = s2 * s
-    e0 = s3 * (10.0 + s * (-15.0 + 6.0 * s))  # 1 - H0 = H5: the end values' weight
-    return (qa + (qb - qa) * e0
-            + L * (ha * (s - s3 * (6.0 + s * (-8.0 + 3.0 * s)))
-                   + hb * (s3 * (-4.0 + s * (7.0 - 3.0 * s))))
-            + (L * L) * (hpa * (0.5 * s2 - s3 * (1.5 + s * (-1.5 + 0.5 * s)))
-                         + hpb * (s3 * (0.5 + s * (-1.0 + 0.5 * s)))))
+    s = (t - ta) / (tb - ta)
+    w = np.vander(s, 6, increasing=True) @ _H5.T  # (N, 6): each end value's weight
+    return (w[:, 0:1] * qa + w[:, 3:4] * qb + L * (w[:, 1:2] * ha + w[:, 4:5] * hb)
+            + (L * L) * (w[:, 2:3] * hpa + w[:, 5:6] * hpb))
 
 
 def _predict(thetas: np.ndarray, idx: np.ndarray, f: int, b: int, Q: np.ndarray,
@@ -292,7 +299,7 @@ class BatchKinematics:
             F[:, : 2 * nr] = (P[:, s.rev_a] - P[:, s.rev_b]).reshape(n, -1)
         for k, (pg, ps, gb, sb, u, phi0) in enumerate(self.pri):
             nG = _perp(_turn(u, phi[:, gb]))
-            F[:, 2 * nr + 2 * k] = np.sum(nG * (P[:, ps] - P[:, pg]), -1)
+            F[:, 2 * nr + 2 * k] = _dot(nG, P[:, ps] - P[:, pg])
             F[:, 2 * nr + 2 * k + 1] = phi[:, sb] - phi[:, gb] - phi0
         if s.drive_kind == "revolute":
             ba, bb = s.drive_bodies
@@ -300,7 +307,7 @@ class BatchKinematics:
         else:
             pg, ps, gb, _sb, u, _ = s.drive_prismatic
             uG = _turn(np.asarray(u, float), phi[:, gb])
-            F[:, -1] = np.sum(uG * (P[:, ps] - P[:, pg]), -1) + s.op.offset - theta
+            F[:, -1] = _dot(uG, P[:, ps] - P[:, pg]) + s.op.offset - theta
         return F, r, phi, P, rel
 
     def _projection_rows(self, J: np.ndarray, row: int, aG: np.ndarray, pg: int, ps: int,
@@ -310,10 +317,10 @@ class BatchKinematics:
         cg, cs = s._cols(gb), s._cols(sb)
         if cg is not None:
             J[:, row, cg: cg + 2] -= aG
-            J[:, row, cg + 2] += np.sum(_perp(aG) * d, -1) - np.sum(aG * prel[:, pg], -1)
+            J[:, row, cg + 2] += _dot(_perp(aG), d) - _dot(aG, prel[:, pg])
         if cs is not None:
             J[:, row, cs: cs + 2] += aG
-            J[:, row, cs + 2] += np.sum(aG * prel[:, ps], -1)
+            J[:, row, cs + 2] += _dot(aG, prel[:, ps])
 
     def jacobian(self, phi: np.ndarray, P: np.ndarray, rel: np.ndarray) -> np.ndarray:
         """Driven Jacobians, shape (N, nq, nq)."""
@@ -343,8 +350,8 @@ class BatchKinematics:
         dprime = (hr[:, sb] + _perp(rel[:, ps]) * ws[:, None] - hr[:, gb]
                   - _perp(rel[:, pg]) * wg[:, None])
         dcent = -rel[:, ps] * (ws**2)[:, None] + rel[:, pg] * (wg**2)[:, None]
-        return (-np.sum(aG * d, -1) * wg**2 + 2.0 * wg * np.sum(_perp(aG) * dprime, -1)
-                + np.sum(aG * dcent, -1))
+        return (-_dot(aG, d) * wg**2 + 2.0 * wg * _dot(_perp(aG), dprime)
+                + _dot(aG, dcent))
 
     def gamma(self, phi: np.ndarray, P: np.ndarray, rel: np.ndarray,
               h: np.ndarray) -> np.ndarray:
@@ -447,14 +454,18 @@ class BatchKinematics:
         branch-jump bound of :class:`~toggledyn.kinematics.path.Path` (0.05 rad,
         0.05 ``scale``) of the Taylor step from its neighbour; the width grows ``grow``
         times (up to ``max_width``) after a fully accepted round and shrinks to the
-        accepted part after a partial one.
+        accepted part after a partial one (to the next node alone when no node was
+        accepted; the march stops when that node is not).
 
         ``coarse`` (k > 1, for a grid of more than 16 k nodes): the march runs first on
         every k-th node (those of i0's residue and both ends); the quintic Hermite
         curves through its states (q, h, h') predict every node, and all nodes are
         solved at once from them and kept when they pass the guess's tests below —
-        most nodes then take no Newton iteration.  Otherwise (the coarse march stopped,
-        or a test failed) the march runs on every node.  The predictors only decide how
+        most nodes then take no Newton iteration; when a test fails, the march runs on
+        every node.  A branch the coarse march cannot follow to both ends (a lock-up or
+        a turning point inside the grid, where the nodes stop converging or det J
+        changes sign) is reported incomplete at once, without the fine march: the
+        caller locates the lock-up on the exact path.  The predictors only decide how
         many Newton iterations a node takes; the branch is what the node-to-node tests
         accept.
 
@@ -478,12 +489,12 @@ class BatchKinematics:
             j0 = int(np.searchsorted(ci, i0))
             cs, done = self.march(thetas[ci], j0, q0, tol, scale, width, max_width, grow,
                                   coarse=1)
-            if done and cs is not None:
-                pos = np.clip(np.searchsorted(ci, np.arange(n), side="right") - 1, 0,
-                              len(ci) - 2)
-                guess = _hermite5(thetas, thetas[ci[pos]], cs.q[pos], cs.h[pos], cs.hp[pos],
-                                  thetas[ci[pos + 1]], cs.q[pos + 1], cs.h[pos + 1],
-                                  cs.hp[pos + 1])
+            if not done or cs is None:
+                return None, False
+            pos = np.clip(np.searchsorted(ci, np.arange(n), side="right") - 1, 0, len(ci) - 2)
+            guess = _hermite5(thetas, thetas[ci[pos]], cs.q[pos], cs.h[pos], cs.hp[pos],
+                              thetas[ci[pos + 1]], cs.q[pos + 1], cs.h[pos + 1],
+                              cs.hp[pos + 1])
         if guess is not None:
             res = self.solve(thetas, np.asarray(guess, float), tol, **fine)
             good, q, h, hp, P, rel, det, Ji = res
@@ -546,8 +557,8 @@ class BatchKinematics:
                     w[d] = min(grow * w[d], max_width)
                 elif a == 0 and w[d] == 1:
                     return None, False
-                else:
-                    w[d] = max(1, a if a else w[d] // 2)
+                else:  # the accepted part, or the next node alone when none was
+                    w[d] = max(1, a)
                 if front[d] == (n - 1 if d > 0 else 0):
                     open_.discard(d)
         return GridStates(np.asarray(thetas, float), Q, H, HP, PP, RR, DET, JI), True
@@ -585,8 +596,8 @@ class BatchKinematics:
             u = np.array(j.axis, float) / np.hypot(*j.axis)
             uG = _turn(u, phi[:, gb])
             d = Ps - Pg
-            return (np.sum(uG * d, -1),
-                    np.sum(_perp(uG) * d, -1) * hphi[:, gb] + np.sum(uG * (vs - vg), -1))
+            return (_dot(uG, d),
+                    _dot(_perp(uG), d) * hphi[:, gb] + _dot(uG, vs - vg))
         ba = s.ext_index[j.a.split(".")[0]]
         bb = s.ext_index[j.b.split(".")[0]]
         return phi[:, bb] - phi[:, ba], hphi[:, bb] - hphi[:, ba]
@@ -633,7 +644,7 @@ class BatchKinematics:
                 vs = hr[:, bs] + _perp(rel[:, ip]) * hphi[:, bs, None]
                 dg = P[:, ip] - r[:, jf.a]
                 vg = hr[:, jf.a] + _perp(dg) * hphi[:, jf.a, None]
-                out[:, k] = np.sum(uG * (vs - vg), -1)
+                out[:, k] = _dot(uG, vs - vg)
         return out
 
     def unit_wrenches(self, joints: list[JointSpec], q: np.ndarray, P: np.ndarray,
