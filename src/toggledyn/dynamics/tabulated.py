@@ -233,9 +233,9 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     (:meth:`BatchKinematics.march`, a few milliseconds).  When it cannot reach every
     node — a lock-up or turning point inside [lo, hi] — the exact path locates the
     lock-up as it always has (:meth:`Path.scan`), the grid stops ``2e-7 scale`` short
-    of it and its nodes are marched again (the same tests, now to an end short of the
-    lock-up), or, when that march cannot reach every node either, solved by
-    :meth:`Path.states`.
+    of it and its nodes are solved by :meth:`Path.states` (near a lock-up the exact
+    provider's own solve: there the node values are sensitive to how the solve
+    converges).
 
     ``like``: (grid, configurations (N, nq)) of a nearby geometry: on the same grid
     they seed the solve (one batched Newton solve of every node instead of the
@@ -266,18 +266,7 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
         else:
             lo = max(lo, lim.theta + 2 * margin)
         lims.append((direction, lim.theta - direction * margin))
-    grid = np.linspace(lo, hi, nodes)
-    if lims:  # the grid now ends short of the lock-ups: the march may follow it
-        i0 = int(np.argmin(np.abs(grid - path.theta0)))
-        try:
-            gs, complete = BatchKinematics(d.system).march(grid, i0,
-                                                           path.state(float(grid[i0])).q,
-                                                           path.tol, path.scale)
-        except LockupError:
-            gs, complete = None, False
-        if complete and gs is not None:
-            return gs, lims
-    return GridStates.stack(path.states(grid)), lims
+    return GridStates.stack(path.states(np.linspace(lo, hi, nodes))), lims
 
 
 def _spline_coefficients(x: np.ndarray, y: np.ndarray,
