@@ -246,13 +246,15 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     try:
         ks = path.state(float(grid[i0]))
         guess = None
+        coarse = 8  # the march's coarse pass (see BatchKinematics.march)
         if like is not None and np.array_equal(like[0], grid) \
                 and like[1].shape[1] == ks.q.shape[0]:
             guess = like[1]
         elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
             guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
+            coarse = 1
         gs, complete = BatchKinematics(d.system).march(grid, i0, ks.q, path.tol, path.scale,
-                                                       guess=guess)
+                                                       guess=guess, coarse=coarse)
     except LockupError:
         gs, complete = None, False
     if complete and gs is not None:
@@ -354,8 +356,9 @@ class _BatchRows:
     def coeffs(self) -> tuple[np.ndarray, np.ndarray]:
         return self.bk.coeffs(self.h)
 
-    def point_coeffs(self) -> np.ndarray:
-        return self.bk.point_coeffs(self.rel, self.h)
+    def point_coeffs(self, idx: np.ndarray) -> np.ndarray:
+        """dP/dθ (N, len(idx), 2) of the indexed points ``idx``."""
+        return self.bk.point_coeffs(self.rel, self.h, idx)
 
     def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
         return self.bk.channel(ch, self.theta, self.q, self.h)
@@ -395,8 +398,9 @@ class _ExactRows(_BatchRows):
         pr = [self.s.ext_coeff(ks.h) for ks in self.states]
         return np.array([r for r, _ in pr]), np.array([p for _, p in pr])
 
-    def point_coeffs(self) -> np.ndarray:
-        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h) for ks in self.states])
+    def point_coeffs(self, idx: np.ndarray) -> np.ndarray:
+        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h, idx)
+                         for ks in self.states])
 
     def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
         return (np.array([evaluate(ch, self.s, ks, 0.0, None) for ks in self.states]),
@@ -483,9 +487,11 @@ class _AsmSpec:
         grav = np.asarray(s.mech.gravity, float)
         out["Vg"] = (-((r[:, :s.nb] @ grav) @ s.mass))[:, None]
         out["Mg"] = (kp.h @ self.Qg)[:, None]
-        vco = kp.point_coeffs()
-        for i, ip, _ in self.points:
-            out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, ip]])
+        if self.points:
+            ips = np.array([ip for _, ip, _ in self.points])
+            vco = kp.point_coeffs(ips)
+            for m, (i, ip, _) in enumerate(self.points):
+                out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, m]])
         for ri, ia, ib, _ in self.rotary:
             out[f"r{ri}"] = np.column_stack([phi[:, ib] - phi[:, ia], hphi[:, ib] - hphi[:, ia]])
         for si, ch, sign in self.stops:

@@ -458,14 +458,16 @@ class BatchKinematics:
         accepted; the march stops when that node is not).
 
         ``coarse`` (k > 1, for a grid of more than 16 k nodes): the march runs first on
-        every k-th node (those of i0's residue and both ends); the quintic Hermite
-        curves through its states (q, h, h') predict every node, and all nodes are
-        solved at once from them and kept when they pass the guess's tests below —
-        most nodes then take no Newton iteration; when a test fails, the march runs on
-        every node.  A branch the coarse march cannot follow to both ends (a lock-up or
-        a turning point inside the grid, where the nodes stop converging or det J
-        changes sign) is reported incomplete at once, without the fine march: the
-        caller locates the lock-up on the exact path.  The predictors only decide how
+        every k-th node (those of i0's residue and both ends; from ``guess`` there when
+        one is given); the quintic Hermite curves through its states (q, h, h') predict
+        every node, and all nodes are solved at once from them and kept when they pass
+        the guess's tests below — most nodes then take no Newton iteration; when a test
+        fails, the march runs on every node.  Without a ``guess``, a branch the coarse
+        march cannot follow to both ends (a lock-up or a turning point inside the grid,
+        where the nodes stop converging or det J changes sign) is reported incomplete
+        at once, without the fine march: the caller locates the lock-up on the exact
+        path; with one, the guess is tried on every node and then the march, as
+        below.  The predictors only decide how
         many Newton iterations a node takes; the branch is what the node-to-node tests
         accept.
 
@@ -484,17 +486,20 @@ class BatchKinematics:
         ang = np.zeros(self.s.nq, bool)
         ang[2::3] = True
         bound = np.where(ang, 0.05, 0.05 * scale)
-        if guess is None and coarse > 1 and n > 16 * coarse:
+        if coarse > 1 and n > 16 * coarse:
             ci = np.unique(np.concatenate([np.arange(i0 % coarse, n, coarse), [0, n - 1]]))
             j0 = int(np.searchsorted(ci, i0))
             cs, done = self.march(thetas[ci], j0, q0, tol, scale, width, max_width, grow,
+                                  guess=None if guess is None else np.asarray(guess)[ci],
                                   coarse=1)
-            if not done or cs is None:
+            if done and cs is not None:
+                pos = np.clip(np.searchsorted(ci, np.arange(n), side="right") - 1, 0,
+                              len(ci) - 2)
+                guess = _hermite5(thetas, thetas[ci[pos]], cs.q[pos], cs.h[pos], cs.hp[pos],
+                                  thetas[ci[pos + 1]], cs.q[pos + 1], cs.h[pos + 1],
+                                  cs.hp[pos + 1])
+            elif guess is None:
                 return None, False
-            pos = np.clip(np.searchsorted(ci, np.arange(n), side="right") - 1, 0, len(ci) - 2)
-            guess = _hermite5(thetas, thetas[ci[pos]], cs.q[pos], cs.h[pos], cs.hp[pos],
-                              thetas[ci[pos + 1]], cs.q[pos + 1], cs.h[pos + 1],
-                              cs.hp[pos + 1])
         if guess is not None:
             res = self.solve(thetas, np.asarray(guess, float), tol, **fine)
             good, q, h, hp, P, rel, det, Ji = res
@@ -564,12 +569,14 @@ class BatchKinematics:
         return GridStates(np.asarray(thetas, float), Q, H, HP, PP, RR, DET, JI), True
 
     # ------------------------------------------------------------ coefficients
-    def point_coeffs(self, rel: np.ndarray, h: np.ndarray) -> np.ndarray:
-        """dP/dθ of every indexed point (N, np, 2), m/rad — as
+    def point_coeffs(self, rel: np.ndarray, h: np.ndarray,
+                     idx: np.ndarray | None = None) -> np.ndarray:
+        """dP/dθ of the indexed points (all, or those in ``idx``), (N, np, 2), m/rad — as
         :meth:`System.point_velocity_coeff`."""
         hr, hphi = self.coeffs(h)
-        pb = self.s._pb
-        return hr[:, pb] + _perp(rel) * hphi[:, pb][..., None]
+        pb = self.s._pb if idx is None else self.s._pb[idx]
+        rl = rel if idx is None else rel[:, idx]
+        return hr[:, pb] + _perp(rl) * hphi[:, pb][..., None]
 
     def point_states(self, ref: str, q: np.ndarray,
                      h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -676,4 +683,5 @@ class BatchKinematics:
         """Each free body's kinetic energy per unit θ'² (N, nb), J/(rad/s)² — as
         :meth:`Dynamics.kinetic_energy` at θ' = 1."""
         m = self.s.mass_diag
-        return 0.5 * np.sum((m * h * h).reshape(h.shape[0], self.s.nb, 3), axis=2)
+        e = (m * h * h).reshape(h.shape[0], self.s.nb, 3)
+        return 0.5 * (e[..., 0] + e[..., 1] + e[..., 2])
