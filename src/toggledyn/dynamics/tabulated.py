@@ -437,6 +437,10 @@ class _AsmSpec:
     chans: list[tuple[int, Channel]]  # (ci, channel)
     fric: bool
     Qg: np.ndarray  # gravity's generalized forces (N)
+    #: whether the tables carry the multipliers per unit friction action (``LG{ji}``):
+    #: tables built with friction ``"off"`` do not (no design run on them has a
+    #: friction load; their kernel never reads those columns)
+    unit_friction: bool = True
 
     def fingerprint(self, lo: float, hi: float, nodes: int) -> str:
         """A digest equal for two assemblies exactly when their tables on ``nodes`` nodes
@@ -472,6 +476,7 @@ class _AsmSpec:
                        self.points, [(ri, ia, ib) for ri, ia, ib, _ in self.rotary],
                        [(si, ch.name, sg) for si, ch, sg in self.stops], self.joints,
                        [(ci, ch.name) for ci, ch in self.chans], self.fric,
+                       self.unit_friction,
                        [(jf.name, jf.kind, jf.a, jf.b, jf.p_slider, jf.axis)
                         for jf in self.kin.joints], locals_)).encode())
         return h.hexdigest()
@@ -521,7 +526,7 @@ class _AsmSpec:
                                           jy + kp.rel[:, ip, 0:1] * jr])
             for ri, _, _, u in self.rotary:
                 out[f"Lr{ri}"] = u @ Jc
-            if self.joints:
+            if self.joints and self.unit_friction:
                 LG = np.swapaxes(kp.wrenches(), 1, 2) @ Jc  # (N, joints, n_constraints)
                 for pos, ji in enumerate(self.joints):
                     out[f"LG{ji}"] = LG[:, pos]
@@ -533,8 +538,10 @@ class _AsmSpec:
 
 def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
               mine: list[int], my_r: list[tuple[int, str]], my_s: list[tuple[int, HardStop]],
-              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool) -> _AsmSpec:
-    """Compile the column blocks of assembly ``d`` (indices are the operation's)."""
+              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool,
+              unit_friction: bool = True) -> _AsmSpec:
+    """Compile the column blocks of assembly ``d`` (indices are the operation's);
+    ``unit_friction``: with the multipliers per unit friction action."""
     s = d.system
     points = []
     for i in mine:
@@ -556,7 +563,7 @@ def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
     Qg = np.zeros(s.nq)
     Qg[0::3] = s.mass * grav[0]
     Qg[1::3] = s.mass * grav[1]
-    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg)
+    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg, unit_friction)
 
 
 def table_errors(tab: TabulatedOperation, *, every: int = 1,
@@ -780,7 +787,8 @@ class TabulatedOperation:
             spec = _asm_spec(d, kin, mech, refs, mine,
                              [(ri, self.r_list[ri].joint) for ri in my_r],
                              [(si, self.s_list[si][1]) for si in my_s], my_j,
-                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr)
+                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr,
+                             unit_friction=friction != "off")
             self._specs.append(spec)
             fp = spec.fingerprint(lo, hi, nodes_k)
             self._fingerprints.append(fp)
@@ -815,7 +823,7 @@ class TabulatedOperation:
                 [f"j{ji}" for ji in my_j if f"j{ji}" in rows] + [f"c{ci}" for ci in my_ch]
             if lamt:
                 order_rhs += ["Lg", "La", "Lw"] + [f"L{i}" for i in mine if f"L{i}" in rows] + \
-                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j]
+                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j if f"LG{ji}" in rows]
             order_post = ["kin"]
             col: dict[str, int] = {}
             blocks_r, blocks_p = [], []
