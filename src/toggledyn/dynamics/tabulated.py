@@ -295,7 +295,10 @@ def _not_a_knot(h: float, y: np.ndarray, c: np.ndarray) -> None:  # pragma: no c
     2 sₙ₋₂ + sₙ₋₁ = (Δₙ₋₃ + 5 Δₙ₋₂)/2 (not-a-knot ends; Δᵢ the chord slopes), by
     Gaussian elimination of the tridiagonal system (Thomas).  The matrix is the same
     for every column: its elimination factors are computed once, and each row of the
-    sweeps runs over all columns at once."""
+    sweeps runs over all columns at once.  The slopes are kept where the coefficients
+    want them (``c[i, 2]``; the last node's in a row of its own) and the chord slopes
+    are recomputed where they are needed: no table-sized scratch memory, whose first
+    touch would cost as much as the arithmetic."""
     n, m = y.shape
     rh = 1.0 / h
     cp = np.empty(n)  # the eliminated super-diagonal
@@ -307,31 +310,37 @@ def _not_a_knot(h: float, y: np.ndarray, c: np.ndarray) -> None:  # pragma: no c
         cp[i] = rd[i]
     rd[n - 1] = 1.0 / (1.0 - 2.0 * cp[n - 2])
     cp[n - 1] = 0.0
-    dl = np.empty((n - 1, m))  # chord slopes
-    for i in range(n - 1):
-        for j in range(m):
-            dl[i, j] = (y[i + 1, j] - y[i, j]) * rh
-    s = np.empty((n, m))
+    last = np.empty(m)  # the slopes at the last node
     for j in range(m):
-        s[0, j] = 0.5 * (5.0 * dl[0, j] + dl[1, j])
+        d0 = (y[1, j] - y[0, j]) * rh
+        d1 = (y[2, j] - y[1, j]) * rh
+        c[0, 2, j] = 0.5 * (5.0 * d0 + d1)
     for i in range(1, n - 1):
         r = rd[i]
         for j in range(m):
-            s[i, j] = (3.0 * (dl[i - 1, j] + dl[i, j]) - s[i - 1, j]) * r
+            dm = (y[i, j] - y[i - 1, j]) * rh
+            dp = (y[i + 1, j] - y[i, j]) * rh
+            c[i, 2, j] = (3.0 * (dm + dp) - c[i - 1, 2, j]) * r
     r = rd[n - 1]
     for j in range(m):
-        s[n - 1, j] = (0.5 * (dl[n - 3, j] + 5.0 * dl[n - 2, j]) - 2.0 * s[n - 2, j]) * r
-    for i in range(n - 2, -1, -1):
+        dm = (y[n - 2, j] - y[n - 3, j]) * rh
+        dp = (y[n - 1, j] - y[n - 2, j]) * rh
+        last[j] = (0.5 * (dm + 5.0 * dp) - 2.0 * c[n - 2, 2, j]) * r
+    f = cp[n - 2]
+    for j in range(m):
+        c[n - 2, 2, j] -= f * last[j]
+    for i in range(n - 3, -1, -1):
         f = cp[i]
         for j in range(m):
-            s[i, j] -= f * s[i + 1, j]
+            c[i, 2, j] -= f * c[i + 1, 2, j]
     for i in range(n - 1):
         for j in range(m):
-            d = dl[i, j]
-            t = (s[i, j] + s[i + 1, j] - 2.0 * d) * rh
+            d = (y[i + 1, j] - y[i, j]) * rh
+            s0 = c[i, 2, j]
+            s1 = c[i + 1, 2, j] if i < n - 2 else last[j]
+            t = (s0 + s1 - 2.0 * d) * rh
             c[i, 0, j] = t * rh
-            c[i, 1, j] = (d - s[i, j]) * rh - t
-            c[i, 2, j] = s[i, j]
+            c[i, 1, j] = (d - s0) * rh - t
             c[i, 3, j] = y[i, j]
 
 
