@@ -22,13 +22,16 @@ solved by fixed-point iteration at every evaluation, as the coupled engine does)
 every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
 
 The tables are built for all nodes at once: each assembly is assembled at its drawing,
-its branch is followed over the grid by batched continuation and every column is
-computed for all nodes in a few array operations (:mod:`toggledyn.kinematics.batch`),
-the splines by one compiled tridiagonal solve — a few tens of milliseconds for the
-reference breaker, so a design that changes the geometry gets tables of its own
-(:func:`toggledyn.design.fast.tables_for_design`).  :func:`table_errors` is their error
-control: every column against the exact provider (a position solve and the per-state
-coefficients at each point) between the nodes.
+its branch is followed by batched continuation over every 8th node and then solved at
+every node from the quintic Hermite curves through those states (most nodes take no
+Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`), every
+column is computed for all nodes in a few array operations
+(:mod:`toggledyn.kinematics.batch`), the splines by one compiled tridiagonal solve —
+about 7 ms of CPU for a bundled single-assembly example and 25 ms for the reference
+breaker's closing (``benchmarks/bench_tables.py``), so a design that changes the
+geometry gets tables of its own (:func:`toggledyn.design.fast.tables_for_design`).
+:func:`table_errors` is their error control: every column against the exact provider
+(a position solve and the per-state coefficients at each point) between the nodes.
 
 Stop conditions on position-level channels (the coordinate, body and point
 coordinates, joint coordinates) are kernel conditions on their tabulated channel at an
@@ -652,7 +655,7 @@ class TabulatedOperation:
     sliding one (stopped short of a lock-up), widened on the first assembly to reach a
     ``theta`` stop condition beyond it (with as many more nodes: the same spacing).
 
-    Building the tables takes a few tens of milliseconds: the assemblies are
+    Building the tables takes a few to a few tens of milliseconds: the assemblies are
     assembled at their drawing, each branch is solved on its grid by batched
     continuation and every column is computed for all nodes at once
     (:mod:`toggledyn.kinematics.batch`); :func:`table_errors` checks them against the

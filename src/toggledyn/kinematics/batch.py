@@ -7,7 +7,9 @@ of a Python loop.  Used to record the samples of a simulation and to tabulate a 
 
 Besides the position solve: :meth:`BatchKinematics.march` follows the assembly branch
 over a whole grid of coordinates by batched continuation (a few Newton solves of many
-nodes each instead of one per node), and the coefficients a table needs at every node
+nodes each instead of one per node: first over every 8th node, then every node at once
+from the quintic Hermite curves through those, :func:`_hermite5`), and the
+coefficients a table needs at every node
 (point positions and dP/dθ of any point, joint coordinates and channels with their
 coefficients, joint relative rates, the generalized forces of unit joint friction
 actions, the bodies' kinetic coefficients) are the per-state definitions of
