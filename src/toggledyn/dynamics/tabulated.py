@@ -761,7 +761,10 @@ class TabulatedOperation:
         self.lam_rows = []
         self.limits: list[tuple[int, float, int]] = []
         self._specs: list[_AsmSpec] = []
-        self._fingerprints: list[str] = []
+        #: each assembly's table digest (:meth:`_AsmSpec.fingerprint`), computed when a
+        #: table is compared with another's (:meth:`fingerprint`)
+        self._fingerprints: list[str | None] = []
+        self._fingerprint_args: list[tuple[float, float, int]] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
@@ -802,10 +805,10 @@ class TabulatedOperation:
                              [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr,
                              unit_friction=friction != "off")
             self._specs.append(spec)
-            fp = spec.fingerprint(lo, hi, nodes_k)
-            self._fingerprints.append(fp)
+            self._fingerprints.append(None)
+            self._fingerprint_args.append((lo, hi, nodes_k))
             same = like is not None and like.assemblies == [p.coordinate for p in co.parts]
-            if same and like is not None and like._fingerprints[k] == fp:
+            if same and like is not None and like.fingerprint(k) == self.fingerprint(k):
                 # this assembly's geometry is the nearby one's: its table is too
                 self.node_q.append(like.node_q[k])
                 self.limits += [lim for lim in like.limits if lim[0] == k]
@@ -1005,6 +1008,14 @@ class TabulatedOperation:
         self.scale = np.array(co.scale, float)
         self.theta_start_guess = centre.copy()  # declared starts; equilibrium guesses
         self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
+
+    def fingerprint(self, k: int) -> str:
+        """The digest of assembly k's table (:meth:`_AsmSpec.fingerprint`): equal for two
+        tabulated operations exactly when that assembly's tables are equal."""
+        fp = self._fingerprints[k]
+        if fp is None:
+            fp = self._fingerprints[k] = self._specs[k].fingerprint(*self._fingerprint_args[k])
+        return fp
 
     def _table_columns(self, k: int, col: dict[str, int], mine: list[int], my_r: list[int],
                        my_s: list[int], my_j: list[int], my_ch: list[int],
