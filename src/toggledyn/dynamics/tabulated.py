@@ -437,8 +437,8 @@ class _AsmSpec:
     tabulated channel; ``j{ji}`` a joint's relative rate; and the reaction maps
     (multipliers, N or N·m, per unit load): ``Lg`` gravity, ``La`` θ'', ``Lw`` θ'²,
     ``L{i}`` unit x and y forces at force point i, ``Lr{ri}`` a unit torque on a
-    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji; ``kin`` each
-    body's kinetic energy per unit θ'² (J·s²)."""
+    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji (only with
+    ``unit_friction``); ``kin`` each body's kinetic energy per unit θ'² (J·s²)."""
 
     dyn: Dynamics
     kin: Kinetostatics
