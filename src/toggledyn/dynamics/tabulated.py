@@ -22,13 +22,16 @@ solved by fixed-point iteration at every evaluation, as the coupled engine does)
 every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
 
 The tables are built for all nodes at once: each assembly is assembled at its drawing,
-its branch is followed over the grid by batched continuation and every column is
-computed for all nodes in a few array operations (:mod:`toggledyn.kinematics.batch`),
-the splines by one compiled tridiagonal solve — a few tens of milliseconds for the
-reference breaker, so a design that changes the geometry gets tables of its own
-(:func:`toggledyn.design.fast.tables_for_design`).  :func:`table_errors` is their error
-control: every column against the exact provider (a position solve and the per-state
-coefficients at each point) between the nodes.
+its branch is followed by batched continuation over every 8th node and then solved at
+every node from the quintic Hermite curves through those states (most nodes take no
+Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`), every
+column is computed for all nodes in a few array operations
+(:mod:`toggledyn.kinematics.batch`), the splines by one compiled tridiagonal solve —
+about 7 ms of CPU for a bundled single-assembly example and 25 ms for the reference
+breaker's closing (``benchmarks/bench_tables.py``), so a design that changes the
+geometry gets tables of its own (:func:`toggledyn.design.fast.tables_for_design`).
+:func:`table_errors` is their error control: every column against the exact provider
+(a position solve and the per-state coefficients at each point) between the nodes.
 
 Stop conditions on position-level channels (the coordinate, body and point
 coordinates, joint coordinates) are kernel conditions on their tabulated channel at an
@@ -234,7 +237,9 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     (:meth:`BatchKinematics.march`, a few milliseconds).  When it cannot reach every
     node — a lock-up or turning point inside [lo, hi] — the exact path locates the
     lock-up as it always has (:meth:`Path.scan`), the grid stops ``2e-7 scale`` short
-    of it and its nodes are solved by :meth:`Path.states`.
+    of it and its nodes are solved by :meth:`Path.states` (near a lock-up the exact
+    provider's own solve: there the node values are sensitive to how the solve
+    converges).
 
     ``like``: (grid, configurations (N, nq)) of a nearby geometry: on the same grid
     they seed the solve (one batched Newton solve of every node instead of the
@@ -245,13 +250,15 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     try:
         ks = path.state(float(grid[i0]))
         guess = None
+        coarse = 8  # the march's coarse pass (see BatchKinematics.march)
         if like is not None and np.array_equal(like[0], grid) \
                 and like[1].shape[1] == ks.q.shape[0]:
             guess = like[1]
         elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
             guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
+            coarse = 1
         gs, complete = BatchKinematics(d.system).march(grid, i0, ks.q, path.tol, path.scale,
-                                                       guess=guess)
+                                                       guess=guess, coarse=coarse)
     except LockupError:
         gs, complete = None, False
     if complete and gs is not None:
@@ -290,36 +297,54 @@ def _not_a_knot(h: float, y: np.ndarray, c: np.ndarray) -> None:  # pragma: no c
     """Fill ``c`` (see :func:`_spline_coefficients`) for node spacing ``h``.  The node
     slopes s solve  s₀ + 2 s₁ = (5 Δ₀ + Δ₁)/2,  sᵢ₋₁ + 4 sᵢ + sᵢ₊₁ = 3 (Δᵢ₋₁ + Δᵢ),
     2 sₙ₋₂ + sₙ₋₁ = (Δₙ₋₃ + 5 Δₙ₋₂)/2 (not-a-knot ends; Δᵢ the chord slopes), by
-    Gaussian elimination of the tridiagonal system (Thomas)."""
+    Gaussian elimination of the tridiagonal system (Thomas).  The matrix is the same
+    for every column: its elimination factors are computed once, and each row of the
+    sweeps runs over all columns at once.  The slopes are kept where the coefficients
+    want them (``c[i, 2]``; the last node's in a row of its own) and the chord slopes
+    are recomputed where they are needed: no table-sized scratch memory, whose first
+    touch would cost as much as the arithmetic."""
     n, m = y.shape
-    cp = np.empty(n)
-    s = np.empty((n, m))
+    rh = 1.0 / h
+    cp = np.empty(n)  # the eliminated super-diagonal
+    rd = np.empty(n)  # 1 / the eliminated diagonal
     cp[0] = 2.0
+    rd[0] = 1.0
+    for i in range(1, n - 1):
+        rd[i] = 1.0 / (4.0 - cp[i - 1])
+        cp[i] = rd[i]
+    rd[n - 1] = 1.0 / (1.0 - 2.0 * cp[n - 2])
+    cp[n - 1] = 0.0
+    last = np.empty(m)  # the slopes at the last node
     for j in range(m):
-        d0 = (y[1, j] - y[0, j]) / h
-        d1 = (y[2, j] - y[1, j]) / h
-        s[0, j] = 0.5 * (5.0 * d0 + d1)
-    for i in range(1, n):
-        a = 2.0 if i == n - 1 else 1.0
-        b = 1.0 if i == n - 1 else 4.0
-        den = b - a * cp[i - 1]
-        cp[i] = (0.0 if i == n - 1 else 1.0) / den
+        d0 = (y[1, j] - y[0, j]) * rh
+        d1 = (y[2, j] - y[1, j]) * rh
+        c[0, 2, j] = 0.5 * (5.0 * d0 + d1)
+    for i in range(1, n - 1):
+        r = rd[i]
         for j in range(m):
-            if i == n - 1:
-                d = 0.5 * ((y[n - 2, j] - y[n - 3, j]) + 5.0 * (y[n - 1, j] - y[n - 2, j])) / h
-            else:
-                d = 3.0 * (y[i + 1, j] - y[i - 1, j]) / h
-            s[i, j] = (d - a * s[i - 1, j]) / den
-    for i in range(n - 2, -1, -1):
+            dm = (y[i, j] - y[i - 1, j]) * rh
+            dp = (y[i + 1, j] - y[i, j]) * rh
+            c[i, 2, j] = (3.0 * (dm + dp) - c[i - 1, 2, j]) * r
+    r = rd[n - 1]
+    for j in range(m):
+        dm = (y[n - 2, j] - y[n - 3, j]) * rh
+        dp = (y[n - 1, j] - y[n - 2, j]) * rh
+        last[j] = (0.5 * (dm + 5.0 * dp) - 2.0 * c[n - 2, 2, j]) * r
+    f = cp[n - 2]
+    for j in range(m):
+        c[n - 2, 2, j] -= f * last[j]
+    for i in range(n - 3, -1, -1):
+        f = cp[i]
         for j in range(m):
-            s[i, j] -= cp[i] * s[i + 1, j]
+            c[i, 2, j] -= f * c[i + 1, 2, j]
     for i in range(n - 1):
         for j in range(m):
-            dl = (y[i + 1, j] - y[i, j]) / h
-            t = (s[i, j] + s[i + 1, j] - 2.0 * dl) / h
-            c[i, 0, j] = t / h
-            c[i, 1, j] = (dl - s[i, j]) / h - t
-            c[i, 2, j] = s[i, j]
+            d = (y[i + 1, j] - y[i, j]) * rh
+            s0 = c[i, 2, j]
+            s1 = c[i + 1, 2, j] if i < n - 2 else last[j]
+            t = (s0 + s1 - 2.0 * d) * rh
+            c[i, 0, j] = t * rh
+            c[i, 1, j] = (d - s0) * rh - t
             c[i, 3, j] = y[i, j]
 
 
@@ -344,8 +369,9 @@ class _BatchRows:
     def coeffs(self) -> tuple[np.ndarray, np.ndarray]:
         return self.bk.coeffs(self.h)
 
-    def point_coeffs(self) -> np.ndarray:
-        return self.bk.point_coeffs(self.rel, self.h)
+    def point_coeffs(self, idx: np.ndarray) -> np.ndarray:
+        """dP/dθ (N, len(idx), 2) of the indexed points ``idx``."""
+        return self.bk.point_coeffs(self.rel, self.h, idx)
 
     def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
         return self.bk.channel(ch, self.theta, self.q, self.h)
@@ -385,8 +411,9 @@ class _ExactRows(_BatchRows):
         pr = [self.s.ext_coeff(ks.h) for ks in self.states]
         return np.array([r for r, _ in pr]), np.array([p for _, p in pr])
 
-    def point_coeffs(self) -> np.ndarray:
-        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h) for ks in self.states])
+    def point_coeffs(self, idx: np.ndarray) -> np.ndarray:
+        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h, idx)
+                         for ks in self.states])
 
     def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
         return (np.array([evaluate(ch, self.s, ks, 0.0, None) for ks in self.states]),
@@ -411,8 +438,8 @@ class _AsmSpec:
     tabulated channel; ``j{ji}`` a joint's relative rate; and the reaction maps
     (multipliers, N or N·m, per unit load): ``Lg`` gravity, ``La`` θ'', ``Lw`` θ'²,
     ``L{i}`` unit x and y forces at force point i, ``Lr{ri}`` a unit torque on a
-    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji; ``kin`` each
-    body's kinetic energy per unit θ'² (J·s²)."""
+    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji (only with
+    ``unit_friction``); ``kin`` each body's kinetic energy per unit θ'² (J·s²)."""
 
     dyn: Dynamics
     kin: Kinetostatics
@@ -423,6 +450,10 @@ class _AsmSpec:
     chans: list[tuple[int, Channel]]  # (ci, channel)
     fric: bool
     Qg: np.ndarray  # gravity's generalized forces (N)
+    #: whether the tables carry the multipliers per unit friction action (``LG{ji}``):
+    #: tables built with friction ``"off"`` do not (no design run on them has a
+    #: friction load; their kernel never reads those columns)
+    unit_friction: bool = True
 
     def fingerprint(self, lo: float, hi: float, nodes: int) -> str:
         """A digest equal for two assemblies exactly when their tables on ``nodes`` nodes
@@ -458,6 +489,7 @@ class _AsmSpec:
                        self.points, [(ri, ia, ib) for ri, ia, ib, _ in self.rotary],
                        [(si, ch.name, sg) for si, ch, sg in self.stops], self.joints,
                        [(ci, ch.name) for ci, ch in self.chans], self.fric,
+                       self.unit_friction,
                        [(jf.name, jf.kind, jf.a, jf.b, jf.p_slider, jf.axis)
                         for jf in self.kin.joints], locals_)).encode())
         return h.hexdigest()
@@ -473,9 +505,11 @@ class _AsmSpec:
         grav = np.asarray(s.mech.gravity, float)
         out["Vg"] = (-((r[:, :s.nb] @ grav) @ s.mass))[:, None]
         out["Mg"] = (kp.h @ self.Qg)[:, None]
-        vco = kp.point_coeffs()
-        for i, ip, _ in self.points:
-            out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, ip]])
+        if self.points:
+            ips = np.array([ip for _, ip, _ in self.points])
+            vco = kp.point_coeffs(ips)
+            for m, (i, ip, _) in enumerate(self.points):
+                out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, m]])
         for ri, ia, ib, _ in self.rotary:
             out[f"r{ri}"] = np.column_stack([phi[:, ib] - phi[:, ia], hphi[:, ib] - hphi[:, ia]])
         for si, ch, sign in self.stops:
@@ -485,30 +519,30 @@ class _AsmSpec:
             for pos, ji in enumerate(self.joints):
                 out[f"j{ji}"] = rates[:, pos:pos + 1]
         if self.kin.nj:
-            # the multipliers per unit load: J⁻ᵀ applied to every load vector at once,
-            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints
-            n = len(kp.theta)
+            # the multipliers per unit load: λ = J⁻ᵀ v for every load vector v,
+            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints; a unit
+            # force at a point loads three coordinates of its body, so its multipliers
+            # are three rows of J⁻¹ combined (no product with the sparse vector)
             mb = s.mass_diag
-            loads: list[tuple[str, np.ndarray]] = [
-                ("Lg", np.broadcast_to(self.Qg, (n, s.nq))), ("La", -mb * kp.h),
-                ("Lw", -mb * kp.hp)]
+            Jc = kp.Jinv[:, :, :s.n_constraints]  # (N, nq, n_constraints)
+
+            def lam(v: np.ndarray) -> np.ndarray:  # v (N, nq) → λ (N, n_constraints)
+                return (v[:, None, :] @ Jc)[:, 0]
+            out["Lg"] = self.Qg @ Jc
+            out["La"] = lam(-mb * kp.h)
+            out["Lw"] = lam(-mb * kp.hp)
             for i, ip, bi in self.points:
                 if bi >= s.nb:
                     continue
-                ux = np.zeros((n, s.nq))
-                uy = np.zeros((n, s.nq))
-                ux[:, 3 * bi] = 1.0
-                ux[:, 3 * bi + 2] = -kp.rel[:, ip, 1]
-                uy[:, 3 * bi + 1] = 1.0
-                uy[:, 3 * bi + 2] = kp.rel[:, ip, 0]
-                loads += [(f"L{i}", ux), (f"L{i}", uy)]
-            loads += [(f"Lr{ri}", np.broadcast_to(u, (n, s.nq))) for ri, _, _, u in self.rotary]
-            G = kp.wrenches()
-            loads += [(f"LG{ji}", G[:, :, pos]) for pos, ji in enumerate(self.joints)]
-            V = np.stack([v for _, v in loads], axis=1)  # (N, loads, nq)
-            lam = V @ kp.Jinv[:, :, :s.n_constraints]  # (N, loads, n_constraints)
-            for m, (name, _) in enumerate(loads):
-                out[name] = lam[:, m] if name not in out else np.hstack([out[name], lam[:, m]])
+                jx, jy, jr = Jc[:, 3 * bi], Jc[:, 3 * bi + 1], Jc[:, 3 * bi + 2]
+                out[f"L{i}"] = np.hstack([jx - kp.rel[:, ip, 1:2] * jr,
+                                          jy + kp.rel[:, ip, 0:1] * jr])
+            for ri, _, _, u in self.rotary:
+                out[f"Lr{ri}"] = u @ Jc
+            if self.joints and self.unit_friction:
+                LG = np.swapaxes(kp.wrenches(), 1, 2) @ Jc  # (N, joints, n_constraints)
+                for pos, ji in enumerate(self.joints):
+                    out[f"LG{ji}"] = LG[:, pos]
         for ci, ch in self.chans:
             out[f"c{ci}"] = np.column_stack(kp.channel(ch))
         out["kin"] = kp.kinetic()
@@ -517,8 +551,10 @@ class _AsmSpec:
 
 def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
               mine: list[int], my_r: list[tuple[int, str]], my_s: list[tuple[int, HardStop]],
-              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool) -> _AsmSpec:
-    """Compile the column blocks of assembly ``d`` (indices are the operation's)."""
+              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool,
+              unit_friction: bool = True) -> _AsmSpec:
+    """Compile the column blocks of assembly ``d`` (indices are the operation's);
+    ``unit_friction``: with the multipliers per unit friction action."""
     s = d.system
     points = []
     for i in mine:
@@ -540,7 +576,7 @@ def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
     Qg = np.zeros(s.nq)
     Qg[0::3] = s.mass * grav[0]
     Qg[1::3] = s.mass * grav[1]
-    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg)
+    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg, unit_friction)
 
 
 def _compile_recorder(tab: TabulatedOperation, p: Any) -> None:
@@ -626,7 +662,7 @@ class TabulatedOperation:
     sliding one (stopped short of a lock-up), widened on the first assembly to reach a
     ``theta`` stop condition beyond it (with as many more nodes: the same spacing).
 
-    Building the tables takes a few tens of milliseconds: the assemblies are
+    Building the tables takes a few to a few tens of milliseconds: the assemblies are
     assembled at their drawing, each branch is solved on its grid by batched
     continuation and every column is computed for all nodes at once
     (:mod:`toggledyn.kinematics.batch`); :func:`table_errors` checks them against the
@@ -733,7 +769,10 @@ class TabulatedOperation:
         self.lam_rows = []
         self.limits: list[tuple[int, float, int]] = []
         self._specs: list[_AsmSpec] = []
-        self._fingerprints: list[str] = []
+        #: each assembly's table digest (:meth:`_AsmSpec.fingerprint`), computed when a
+        #: table is compared with another's (:meth:`fingerprint`)
+        self._fingerprints: list[str | None] = []
+        self._fingerprint_args: list[tuple[float, float, int]] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
         self._pose_coef: dict[int, np.ndarray] = {}
@@ -773,12 +812,13 @@ class TabulatedOperation:
             spec = _asm_spec(d, kin, mech, refs, mine,
                              [(ri, self.r_list[ri].joint) for ri in my_r],
                              [(si, self.s_list[si][1]) for si in my_s], my_j,
-                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr)
+                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr,
+                             unit_friction=friction != "off")
             self._specs.append(spec)
-            fp = spec.fingerprint(lo, hi, nodes_k)
-            self._fingerprints.append(fp)
+            self._fingerprints.append(None)
+            self._fingerprint_args.append((lo, hi, nodes_k))
             same = like is not None and like.assemblies == [p.coordinate for p in co.parts]
-            if same and like is not None and like._fingerprints[k] == fp:
+            if same and like is not None and like.fingerprint(k) == self.fingerprint(k):
                 # this assembly's geometry is the nearby one's: its table is too
                 self.node_q.append(like.node_q[k])
                 self.node_h.append(like.node_h[k])
@@ -810,7 +850,7 @@ class TabulatedOperation:
                 [f"j{ji}" for ji in my_j if f"j{ji}" in rows] + [f"c{ci}" for ci in my_ch]
             if lamt:
                 order_rhs += ["Lg", "La", "Lw"] + [f"L{i}" for i in mine if f"L{i}" in rows] + \
-                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j]
+                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j if f"LG{ji}" in rows]
             order_post = ["kin"]
             col: dict[str, int] = {}
             blocks_r, blocks_p = [], []
@@ -992,6 +1032,14 @@ class TabulatedOperation:
         self.scale = np.array(co.scale, float)
         self.theta_start_guess = centre.copy()  # declared starts; equilibrium guesses
         self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
+
+    def fingerprint(self, k: int) -> str:
+        """The digest of assembly k's table (:meth:`_AsmSpec.fingerprint`): equal for two
+        tabulated operations exactly when that assembly's tables are equal."""
+        fp = self._fingerprints[k]
+        if fp is None:
+            fp = self._fingerprints[k] = self._specs[k].fingerprint(*self._fingerprint_args[k])
+        return fp
 
     def _table_columns(self, k: int, col: dict[str, int], mine: list[int], my_r: list[int],
                        my_s: list[int], my_j: list[int], my_ch: list[int],
