@@ -22,13 +22,16 @@ solved by fixed-point iteration at every evaluation, as the coupled engine does)
 every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
 
 The tables are built for all nodes at once: each assembly is assembled at its drawing,
-its branch is followed over the grid by batched continuation and every column is
-computed for all nodes in a few array operations (:mod:`toggledyn.kinematics.batch`),
-the splines by one compiled tridiagonal solve — a few tens of milliseconds for the
-reference breaker, so a design that changes the geometry gets tables of its own
-(:func:`toggledyn.design.fast.tables_for_design`).  :func:`table_errors` is their error
-control: every column against the exact provider (a position solve and the per-state
-coefficients at each point) between the nodes.
+its branch is followed by batched continuation over every 8th node and then solved at
+every node from the quintic Hermite curves through those states (most nodes take no
+Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`), every
+column is computed for all nodes in a few array operations
+(:mod:`toggledyn.kinematics.batch`), the splines by one compiled tridiagonal solve —
+about 7 ms of CPU for a bundled single-assembly example and 25 ms for the reference
+breaker's closing (``benchmarks/bench_tables.py``), so a design that changes the
+geometry gets tables of its own (:func:`toggledyn.design.fast.tables_for_design`).
+:func:`table_errors` is their error control: every column against the exact provider
+(a position solve and the per-state coefficients at each point) between the nodes.
 
 Stop conditions on position-level channels (the coordinate, body and point
 coordinates, joint coordinates) are kernel conditions on their tabulated channel at an
@@ -53,7 +56,6 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
-import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -63,6 +65,7 @@ from numba import njit
 from scipy.interpolate import CubicSpline
 
 from toggledyn.dynamics import _kernel as kern
+from toggledyn.dynamics import warm
 from toggledyn.dynamics.coupled import (
     CONTACT_LAWS,
     CoupledOperation,
@@ -70,6 +73,7 @@ from toggledyn.dynamics.coupled import (
     partition,
 )
 from toggledyn.dynamics.generalized import Dynamics
+from toggledyn.dynamics.guards import WATCHDOG
 from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError
 from toggledyn.kinematics.batch import BatchKinematics, GridStates
@@ -233,7 +237,9 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     (:meth:`BatchKinematics.march`, a few milliseconds).  When it cannot reach every
     node — a lock-up or turning point inside [lo, hi] — the exact path locates the
     lock-up as it always has (:meth:`Path.scan`), the grid stops ``2e-7 scale`` short
-    of it and its nodes are solved by :meth:`Path.states`.
+    of it and its nodes are solved by :meth:`Path.states` (near a lock-up the exact
+    provider's own solve: there the node values are sensitive to how the solve
+    converges).
 
     ``like``: (grid, configurations (N, nq)) of a nearby geometry: on the same grid
     they seed the solve (one batched Newton solve of every node instead of the
@@ -244,13 +250,15 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     try:
         ks = path.state(float(grid[i0]))
         guess = None
+        coarse = 8  # the march's coarse pass (see BatchKinematics.march)
         if like is not None and np.array_equal(like[0], grid) \
                 and like[1].shape[1] == ks.q.shape[0]:
             guess = like[1]
         elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
             guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
+            coarse = 1
         gs, complete = BatchKinematics(d.system).march(grid, i0, ks.q, path.tol, path.scale,
-                                                       guess=guess)
+                                                       guess=guess, coarse=coarse)
     except LockupError:
         gs, complete = None, False
     if complete and gs is not None:
@@ -289,36 +297,54 @@ def _not_a_knot(h: float, y: np.ndarray, c: np.ndarray) -> None:  # pragma: no c
     """Fill ``c`` (see :func:`_spline_coefficients`) for node spacing ``h``.  The node
     slopes s solve  s₀ + 2 s₁ = (5 Δ₀ + Δ₁)/2,  sᵢ₋₁ + 4 sᵢ + sᵢ₊₁ = 3 (Δᵢ₋₁ + Δᵢ),
     2 sₙ₋₂ + sₙ₋₁ = (Δₙ₋₃ + 5 Δₙ₋₂)/2 (not-a-knot ends; Δᵢ the chord slopes), by
-    Gaussian elimination of the tridiagonal system (Thomas)."""
+    Gaussian elimination of the tridiagonal system (Thomas).  The matrix is the same
+    for every column: its elimination factors are computed once, and each row of the
+    sweeps runs over all columns at once.  The slopes are kept where the coefficients
+    want them (``c[i, 2]``; the last node's in a row of its own) and the chord slopes
+    are recomputed where they are needed: no table-sized scratch memory, whose first
+    touch would cost as much as the arithmetic."""
     n, m = y.shape
-    cp = np.empty(n)
-    s = np.empty((n, m))
+    rh = 1.0 / h
+    cp = np.empty(n)  # the eliminated super-diagonal
+    rd = np.empty(n)  # 1 / the eliminated diagonal
     cp[0] = 2.0
+    rd[0] = 1.0
+    for i in range(1, n - 1):
+        rd[i] = 1.0 / (4.0 - cp[i - 1])
+        cp[i] = rd[i]
+    rd[n - 1] = 1.0 / (1.0 - 2.0 * cp[n - 2])
+    cp[n - 1] = 0.0
+    last = np.empty(m)  # the slopes at the last node
     for j in range(m):
-        d0 = (y[1, j] - y[0, j]) / h
-        d1 = (y[2, j] - y[1, j]) / h
-        s[0, j] = 0.5 * (5.0 * d0 + d1)
-    for i in range(1, n):
-        a = 2.0 if i == n - 1 else 1.0
-        b = 1.0 if i == n - 1 else 4.0
-        den = b - a * cp[i - 1]
-        cp[i] = (0.0 if i == n - 1 else 1.0) / den
+        d0 = (y[1, j] - y[0, j]) * rh
+        d1 = (y[2, j] - y[1, j]) * rh
+        c[0, 2, j] = 0.5 * (5.0 * d0 + d1)
+    for i in range(1, n - 1):
+        r = rd[i]
         for j in range(m):
-            if i == n - 1:
-                d = 0.5 * ((y[n - 2, j] - y[n - 3, j]) + 5.0 * (y[n - 1, j] - y[n - 2, j])) / h
-            else:
-                d = 3.0 * (y[i + 1, j] - y[i - 1, j]) / h
-            s[i, j] = (d - a * s[i - 1, j]) / den
-    for i in range(n - 2, -1, -1):
+            dm = (y[i, j] - y[i - 1, j]) * rh
+            dp = (y[i + 1, j] - y[i, j]) * rh
+            c[i, 2, j] = (3.0 * (dm + dp) - c[i - 1, 2, j]) * r
+    r = rd[n - 1]
+    for j in range(m):
+        dm = (y[n - 2, j] - y[n - 3, j]) * rh
+        dp = (y[n - 1, j] - y[n - 2, j]) * rh
+        last[j] = (0.5 * (dm + 5.0 * dp) - 2.0 * c[n - 2, 2, j]) * r
+    f = cp[n - 2]
+    for j in range(m):
+        c[n - 2, 2, j] -= f * last[j]
+    for i in range(n - 3, -1, -1):
+        f = cp[i]
         for j in range(m):
-            s[i, j] -= cp[i] * s[i + 1, j]
+            c[i, 2, j] -= f * c[i + 1, 2, j]
     for i in range(n - 1):
         for j in range(m):
-            dl = (y[i + 1, j] - y[i, j]) / h
-            t = (s[i, j] + s[i + 1, j] - 2.0 * dl) / h
-            c[i, 0, j] = t / h
-            c[i, 1, j] = (dl - s[i, j]) / h - t
-            c[i, 2, j] = s[i, j]
+            d = (y[i + 1, j] - y[i, j]) * rh
+            s0 = c[i, 2, j]
+            s1 = c[i + 1, 2, j] if i < n - 2 else last[j]
+            t = (s0 + s1 - 2.0 * d) * rh
+            c[i, 0, j] = t * rh
+            c[i, 1, j] = (d - s0) * rh - t
             c[i, 3, j] = y[i, j]
 
 
@@ -343,8 +369,9 @@ class _BatchRows:
     def coeffs(self) -> tuple[np.ndarray, np.ndarray]:
         return self.bk.coeffs(self.h)
 
-    def point_coeffs(self) -> np.ndarray:
-        return self.bk.point_coeffs(self.rel, self.h)
+    def point_coeffs(self, idx: np.ndarray) -> np.ndarray:
+        """dP/dθ (N, len(idx), 2) of the indexed points ``idx``."""
+        return self.bk.point_coeffs(self.rel, self.h, idx)
 
     def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
         return self.bk.channel(ch, self.theta, self.q, self.h)
@@ -384,8 +411,9 @@ class _ExactRows(_BatchRows):
         pr = [self.s.ext_coeff(ks.h) for ks in self.states]
         return np.array([r for r, _ in pr]), np.array([p for _, p in pr])
 
-    def point_coeffs(self) -> np.ndarray:
-        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h) for ks in self.states])
+    def point_coeffs(self, idx: np.ndarray) -> np.ndarray:
+        return np.array([self.s.point_velocity_coeff(ks.rel, ks.h, idx)
+                         for ks in self.states])
 
     def channel(self, ch: Channel) -> tuple[np.ndarray, np.ndarray]:
         return (np.array([evaluate(ch, self.s, ks, 0.0, None) for ks in self.states]),
@@ -410,8 +438,8 @@ class _AsmSpec:
     tabulated channel; ``j{ji}`` a joint's relative rate; and the reaction maps
     (multipliers, N or N·m, per unit load): ``Lg`` gravity, ``La`` θ'', ``Lw`` θ'²,
     ``L{i}`` unit x and y forces at force point i, ``Lr{ri}`` a unit torque on a
-    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji; ``kin`` each
-    body's kinetic energy per unit θ'² (J·s²)."""
+    torsion element's joint, ``LG{ji}`` a unit friction action at joint ji (only with
+    ``unit_friction``); ``kin`` each body's kinetic energy per unit θ'² (J·s²)."""
 
     dyn: Dynamics
     kin: Kinetostatics
@@ -422,6 +450,10 @@ class _AsmSpec:
     chans: list[tuple[int, Channel]]  # (ci, channel)
     fric: bool
     Qg: np.ndarray  # gravity's generalized forces (N)
+    #: whether the tables carry the multipliers per unit friction action (``LG{ji}``):
+    #: tables built with friction ``"off"`` do not (no design run on them has a
+    #: friction load; their kernel never reads those columns)
+    unit_friction: bool = True
 
     def fingerprint(self, lo: float, hi: float, nodes: int) -> str:
         """A digest equal for two assemblies exactly when their tables on ``nodes`` nodes
@@ -457,6 +489,7 @@ class _AsmSpec:
                        self.points, [(ri, ia, ib) for ri, ia, ib, _ in self.rotary],
                        [(si, ch.name, sg) for si, ch, sg in self.stops], self.joints,
                        [(ci, ch.name) for ci, ch in self.chans], self.fric,
+                       self.unit_friction,
                        [(jf.name, jf.kind, jf.a, jf.b, jf.p_slider, jf.axis)
                         for jf in self.kin.joints], locals_)).encode())
         return h.hexdigest()
@@ -472,9 +505,11 @@ class _AsmSpec:
         grav = np.asarray(s.mech.gravity, float)
         out["Vg"] = (-((r[:, :s.nb] @ grav) @ s.mass))[:, None]
         out["Mg"] = (kp.h @ self.Qg)[:, None]
-        vco = kp.point_coeffs()
-        for i, ip, _ in self.points:
-            out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, ip]])
+        if self.points:
+            ips = np.array([ip for _, ip, _ in self.points])
+            vco = kp.point_coeffs(ips)
+            for m, (i, ip, _) in enumerate(self.points):
+                out[f"p{i}"] = np.column_stack([kp.P[:, ip], vco[:, m]])
         for ri, ia, ib, _ in self.rotary:
             out[f"r{ri}"] = np.column_stack([phi[:, ib] - phi[:, ia], hphi[:, ib] - hphi[:, ia]])
         for si, ch, sign in self.stops:
@@ -484,30 +519,30 @@ class _AsmSpec:
             for pos, ji in enumerate(self.joints):
                 out[f"j{ji}"] = rates[:, pos:pos + 1]
         if self.kin.nj:
-            # the multipliers per unit load: J⁻ᵀ applied to every load vector at once,
-            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints
-            n = len(kp.theta)
+            # the multipliers per unit load: λ = J⁻ᵀ v for every load vector v,
+            # (J⁻ᵀ v)ᵢ = Σⱼ J⁻¹ⱼᵢ vⱼ for the constraint rows i < n_constraints; a unit
+            # force at a point loads three coordinates of its body, so its multipliers
+            # are three rows of J⁻¹ combined (no product with the sparse vector)
             mb = s.mass_diag
-            loads: list[tuple[str, np.ndarray]] = [
-                ("Lg", np.broadcast_to(self.Qg, (n, s.nq))), ("La", -mb * kp.h),
-                ("Lw", -mb * kp.hp)]
+            Jc = kp.Jinv[:, :, :s.n_constraints]  # (N, nq, n_constraints)
+
+            def lam(v: np.ndarray) -> np.ndarray:  # v (N, nq) → λ (N, n_constraints)
+                return (v[:, None, :] @ Jc)[:, 0]
+            out["Lg"] = self.Qg @ Jc
+            out["La"] = lam(-mb * kp.h)
+            out["Lw"] = lam(-mb * kp.hp)
             for i, ip, bi in self.points:
                 if bi >= s.nb:
                     continue
-                ux = np.zeros((n, s.nq))
-                uy = np.zeros((n, s.nq))
-                ux[:, 3 * bi] = 1.0
-                ux[:, 3 * bi + 2] = -kp.rel[:, ip, 1]
-                uy[:, 3 * bi + 1] = 1.0
-                uy[:, 3 * bi + 2] = kp.rel[:, ip, 0]
-                loads += [(f"L{i}", ux), (f"L{i}", uy)]
-            loads += [(f"Lr{ri}", np.broadcast_to(u, (n, s.nq))) for ri, _, _, u in self.rotary]
-            G = kp.wrenches()
-            loads += [(f"LG{ji}", G[:, :, pos]) for pos, ji in enumerate(self.joints)]
-            V = np.stack([v for _, v in loads], axis=1)  # (N, loads, nq)
-            lam = V @ kp.Jinv[:, :, :s.n_constraints]  # (N, loads, n_constraints)
-            for m, (name, _) in enumerate(loads):
-                out[name] = lam[:, m] if name not in out else np.hstack([out[name], lam[:, m]])
+                jx, jy, jr = Jc[:, 3 * bi], Jc[:, 3 * bi + 1], Jc[:, 3 * bi + 2]
+                out[f"L{i}"] = np.hstack([jx - kp.rel[:, ip, 1:2] * jr,
+                                          jy + kp.rel[:, ip, 0:1] * jr])
+            for ri, _, _, u in self.rotary:
+                out[f"Lr{ri}"] = u @ Jc
+            if self.joints and self.unit_friction:
+                LG = np.swapaxes(kp.wrenches(), 1, 2) @ Jc  # (N, joints, n_constraints)
+                for pos, ji in enumerate(self.joints):
+                    out[f"LG{ji}"] = LG[:, pos]
         for ci, ch in self.chans:
             out[f"c{ci}"] = np.column_stack(kp.channel(ch))
         out["kin"] = kp.kinetic()
@@ -516,8 +551,10 @@ class _AsmSpec:
 
 def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
               mine: list[int], my_r: list[tuple[int, str]], my_s: list[tuple[int, HardStop]],
-              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool) -> _AsmSpec:
-    """Compile the column blocks of assembly ``d`` (indices are the operation's)."""
+              my_j: list[int], my_ch: list[tuple[int, Channel]], fric: bool,
+              unit_friction: bool = True) -> _AsmSpec:
+    """Compile the column blocks of assembly ``d`` (indices are the operation's);
+    ``unit_friction``: with the multipliers per unit friction action."""
     s = d.system
     points = []
     for i in mine:
@@ -539,7 +576,13 @@ def _asm_spec(d: Dynamics, kin: Kinetostatics, mech: Mechanism, refs: list[str],
     Qg = np.zeros(s.nq)
     Qg[0::3] = s.mass * grav[0]
     Qg[1::3] = s.mass * grav[1]
-    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg)
+    return _AsmSpec(d, kin, points, rotary, stops, my_j, my_ch, fric, Qg, unit_friction)
+
+
+def _compile_recorder(tab: TabulatedOperation, p: Any) -> None:
+    from toggledyn.dynamics.trajectory import compile_recorder
+
+    compile_recorder(tab, p)
 
 
 def table_errors(tab: TabulatedOperation, *, every: int = 1,
@@ -619,7 +662,7 @@ class TabulatedOperation:
     sliding one (stopped short of a lock-up), widened on the first assembly to reach a
     ``theta`` stop condition beyond it (with as many more nodes: the same spacing).
 
-    Building the tables takes a few tens of milliseconds: the assemblies are
+    Building the tables takes a few to a few tens of milliseconds: the assemblies are
     assembled at their drawing, each branch is solved on its grid by batched
     continuation and every column is computed for all nodes at once
     (:mod:`toggledyn.kinematics.batch`); :func:`table_errors` checks them against the
@@ -637,6 +680,7 @@ class TabulatedOperation:
         if kern.needs_compile():
             _log.info("compiling the simulation kernel (once after an install, about 30-60 s; "
                       "later runs load it from numba's cache)")
+            warm.start()  # its integrator in a second process meanwhile
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
@@ -725,8 +769,13 @@ class TabulatedOperation:
         self.lam_rows = []
         self.limits: list[tuple[int, float, int]] = []
         self._specs: list[_AsmSpec] = []
-        self._fingerprints: list[str] = []
+        #: each assembly's table digest (:meth:`_AsmSpec.fingerprint`), computed when a
+        #: table is compared with another's (:meth:`fingerprint`)
+        self._fingerprints: list[str | None] = []
+        self._fingerprint_args: list[tuple[float, float, int]] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
+        self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
+        self._pose_coef: dict[int, np.ndarray] = {}
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
@@ -763,14 +812,16 @@ class TabulatedOperation:
             spec = _asm_spec(d, kin, mech, refs, mine,
                              [(ri, self.r_list[ri].joint) for ri in my_r],
                              [(si, self.s_list[si][1]) for si in my_s], my_j,
-                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr)
+                             [(ci, parse_output(mech, chans[ci])) for ci in my_ch], fr,
+                             unit_friction=friction != "off")
             self._specs.append(spec)
-            fp = spec.fingerprint(lo, hi, nodes_k)
-            self._fingerprints.append(fp)
+            self._fingerprints.append(None)
+            self._fingerprint_args.append((lo, hi, nodes_k))
             same = like is not None and like.assemblies == [p.coordinate for p in co.parts]
-            if same and like is not None and like._fingerprints[k] == fp:
+            if same and like is not None and like.fingerprint(k) == self.fingerprint(k):
                 # this assembly's geometry is the nearby one's: its table is too
                 self.node_q.append(like.node_q[k])
+                self.node_h.append(like.node_h[k])
                 self.limits += [lim for lim in like.limits if lim[0] == k]
                 self.grids.append(like.grids[k])
                 self.ranges.append(like.ranges[k])
@@ -786,6 +837,7 @@ class TabulatedOperation:
             seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
             gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
             self.node_q.append(gs.q)
+            self.node_h.append(gs.h)
             for direction, lim_theta in lims:
                 self.limits.append((k, lim_theta, direction))
             grid = gs.theta
@@ -798,7 +850,7 @@ class TabulatedOperation:
                 [f"j{ji}" for ji in my_j if f"j{ji}" in rows] + [f"c{ci}" for ci in my_ch]
             if lamt:
                 order_rhs += ["Lg", "La", "Lw"] + [f"L{i}" for i in mine if f"L{i}" in rows] + \
-                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j]
+                    [f"Lr{ri}" for ri in my_r] + [f"LG{ji}" for ji in my_j if f"LG{ji}" in rows]
             order_post = ["kin"]
             col: dict[str, int] = {}
             blocks_r, blocks_p = [], []
@@ -917,35 +969,47 @@ class TabulatedOperation:
             "l_theta": np.array([t for _, t, _ in self.limits], float), "mk_level": mk_level}
         # latch loads: the locked bodies of the first assembly's system
         s0 = co.dyn[0].system
-        lq: list[tuple[int, int, int, int, float, float]] = []
+        lq: list[tuple[int, int, int, int, float, float, float, float]] = []
         self.latch_bodies = [b.name for b in s0.fixed]
         self.latch_ok = True
         grav = np.asarray(mech.gravity, float)
         for sl, body in enumerate(s0.fixed):
             ext = s0.nb + 1 + sl
-            lq.append((sl, 2, 0, 0, body.mass * grav[0], body.mass * grav[1]))
+            cg = np.asarray(s0.r_fixed[1 + sl], float)
+            lq.append((sl, 2, 0, 0, body.mass * grav[0], body.mass * grav[1], 0.0, 0.0))
             for i, ref in enumerate(refs):
                 if ref.split(".")[0] == body.name:
-                    lq.append((sl, 0, i, 0, 0.0, 0.0))
+                    lq.append((sl, 0, i, 0, 0.0, 0.0, float(cg[0]), float(cg[1])))
             for ji, (kk, jf) in enumerate(self.j_list):
                 if kk != 0 or ext not in (jf.a, jf.b):
                     continue
                 if jf.kind != "revolute":
                     self.latch_ok = False  # a locked guide's load is not tabulated
                     continue
-                lq.append((sl, 1, ji, 1 if jf.b == ext else -1, 0.0, 0.0))
+                jm = mech.joint(jf.name)
+                ref = jm.b if jf.b == ext else jm.a  # type: ignore[union-attr]
+                arm = fixed_sys.point_state(ref, ks_fixed)[0] - cg
+                lq.append((sl, 1, ji, 1 if jf.b == ext else -1, 0.0, 0.0, float(arm[0]),
+                           float(arm[1])))
+            for ri, f in enumerate(self.r_list):  # joint elements' torques on it
+                j = mech.joint(f.joint)
+                for end, sg in ((j.b, 1), (j.a, -1)):  # type: ignore[union-attr]
+                    if end.split(".")[0] == body.name:
+                        lq.append((sl, 3, ri, sg, 0.0, 0.0, 0.0, 0.0))
         ints.update({"lq_slot": np.array([q[0] for q in lq], np.int64),
                      "lq_kind": np.array([q[1] for q in lq], np.int64),
                      "lq_index": np.array([q[2] for q in lq], np.int64),
                      "lq_sign": np.array([q[3] for q in lq], np.int64)})
         floats.update({"lq_fx": np.array([q[4] for q in lq], float),
-                       "lq_fy": np.array([q[5] for q in lq], float)})
+                       "lq_fy": np.array([q[5] for q in lq], float),
+                       "lq_ax": np.array([q[6] for q in lq], float),
+                       "lq_ay": np.array([q[7] for q in lq], float)})
         sizes = {"ra": n, "rp": len(refs), "re": len(self.e_list), "rr": len(self.r_list),
                  "rc": nc, "rs": len(self.s_list), "rj": nj, "rl": len(self.limits),
                  "rk": len(chans), "rh": len(mk_rows), "rq": len(lq)}
         rows = sum(sizes.values())
         MI = np.zeros((rows, 20), np.int64)
-        MF = np.zeros((rows, 2))
+        MF = np.zeros((rows, max(len(fc) for _, fc in kern.BLOCKS.values())))
         first: dict[str, int] = {}
         r0 = 0
         for blk, (icols, fcols) in kern.BLOCKS.items():
@@ -968,6 +1032,14 @@ class TabulatedOperation:
         self.scale = np.array(co.scale, float)
         self.theta_start_guess = centre.copy()  # declared starts; equilibrium guesses
         self._drawn = np.array([co.dyn[k].path.theta0 for k in range(n)], float)
+
+    def fingerprint(self, k: int) -> str:
+        """The digest of assembly k's table (:meth:`_AsmSpec.fingerprint`): equal for two
+        tabulated operations exactly when that assembly's tables are equal."""
+        fp = self._fingerprints[k]
+        if fp is None:
+            fp = self._fingerprints[k] = self._specs[k].fingerprint(*self._fingerprint_args[k])
+        return fp
 
     def _table_columns(self, k: int, col: dict[str, int], mine: list[int], my_r: list[int],
                        my_s: list[int], my_j: list[int], my_ch: list[int],
@@ -1150,13 +1222,13 @@ class TabulatedOperation:
         ``p.max_steps``)."""
         m = self.model
         w = w if w is not None else self.work()
+        if record:  # a first run after an install: the recorder compiles meanwhile
+            warm.wait(before=lambda: _compile_recorder(self, p))
+        else:
+            warm.wait()
         cap = int(record)
         w.stop[0] = 0
-        watchdog = None
-        if max_wall_s is not None:
-            watchdog = threading.Timer(float(max_wall_s), w.stop.fill, (1,))
-            watchdog.daemon = True
-            watchdog.start()
+        token = WATCHDOG.arm(float(max_wall_s), w.stop) if max_wall_s is not None else None
         try:
             while True:
                 rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
@@ -1167,8 +1239,8 @@ class TabulatedOperation:
                     break
                 cap *= 4
         finally:
-            if watchdog is not None:
-                watchdog.cancel()
+            if token is not None:
+                WATCHDOG.disarm(token)
             w.stop[0] = 0
         if cap:
             k = int(rec[4][0])
@@ -1276,6 +1348,41 @@ class TabulatedOperation:
                              for i, name in enumerate(self.channels)},
                 "kinetic": dict(zip(self.body_names, kin.tolist(), strict=True)),
                 "held": w.held.copy(), "v_in": w.v_in.copy()}
+
+    def poses(self, k: int, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Assembly k's body coordinates q (x m, y m, angle rad per free body; shape
+        (len(theta), nq)) and their coefficients h = dq/dθ at the coordinates ``theta``,
+        from not-a-knot splines through the exact configurations at the table nodes
+        (built on first use; the same spline and grid as the kernel's columns)."""
+        grid = self.grids[k]
+        nq = self.node_q[k].shape[1]
+        coef = self._pose_coef.get(k)
+        if coef is None:
+            coef = _spline_coefficients(grid, np.hstack([self.node_q[k], self.node_h[k]]))
+            self._pose_coef[k] = coef
+        v = self._at(k, coef, theta)
+        return v[:, :nq], v[:, nq:]
+
+    def column(self, k: int, col: int, theta: np.ndarray) -> np.ndarray:
+        """Column ``col`` of assembly k's table (the kernel's splines) at the
+        coordinates ``theta`` (rad or m), vectorized."""
+        nc = int(self._ints["tab_ncol"][k])
+        off = int(self._ints["tab_off"][k])
+        c = self.model.coef[off:off + 4 * (len(self.grids[k]) - 1) * nc]
+        return self._at(k, c.reshape(-1, 4, nc)[:, :, col:col + 1], theta)[:, 0]
+
+    def _at(self, k: int, coef: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Piecewise cubics ``coef`` (nint, 4, ncol) on assembly k's grid at ``theta``:
+        (len(theta), ncol); a coordinate beyond the grid takes its end interval's
+        cubic, as the kernel's interpolation does."""
+        grid = self.grids[k]
+        th = np.atleast_1d(np.asarray(theta, float))
+        nint = len(grid) - 1
+        step = (float(grid[-1]) - float(grid[0])) / nint
+        i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
+        dx = (th - (grid[0] + i * step))[:, None]
+        c = coef[i]  # (len(theta), 4, ncol)
+        return ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
 
     def _row(self, k: int, theta: float) -> np.ndarray:
         vals = np.zeros((self.n, self.ncol_max))
