@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from toggledyn.design.search import Bracket, bracket_boundary
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism, Spring
 from toggledyn.result import SimulationResult
+
+if TYPE_CHECKING:
+    from toggledyn.dynamics.tabulated import TabulatedOperation
 
 
 @dataclass(frozen=True)
@@ -53,15 +57,32 @@ class DynamicMargin:
                                 for s, ok in self.bracket.evaluations]}
 
 
-def available_energy(mech: Mechanism, operation: str, theta_latched: float) -> float:
+def available_energy(mech: Mechanism, operation: str, theta_latched: float,
+                     tab: TabulatedOperation | None = None) -> float:
     """Energy (J) the closing-role springs release from the start of ``operation`` to the
-    primary coordinate ``theta_latched`` (the other assemblies settled at the start)."""
-    from toggledyn.dynamics.coupled import CoupledOperation
-
-    co = CoupledOperation(mech, operation, friction="off")
+    primary coordinate ``theta_latched`` (the other assemblies settled at the start):
+    by the exact provider (the coupled engine's settled start and evaluation), or from
+    the tables ``tab`` of the operation's geometry (their settled start and the
+    kernel's spring potentials, as the runs on them have them)."""
     names = [f.name for f in mech.forces if isinstance(f, Spring) and f.role == "closing"]
     if not names:
         raise ModelError("the model has no spring with role 'closing'", mech.name)
+    if tab is not None:
+        p = tab.start(mech)
+        w = tab.work()
+        if tab.model.nc:
+            w.v_in[:] = p.c_par[:, 4]
+        mine = [i for i, f in enumerate(tab.e_list) if f.name in names]
+        y = np.zeros(tab.ny)
+        y[:tab.n] = p.theta0
+
+        def pot_tab(first: float) -> float:
+            y[0] = first
+            return float(np.sum(tab._report(p, w, y)[2][mine]))
+        return pot_tab(float(p.theta0[0])) - pot_tab(float(theta_latched))
+    from toggledyn.dynamics.coupled import CoupledOperation
+
+    co = CoupledOperation(mech, operation, friction="off")
 
     def pot(th: np.ndarray) -> float:
         ev = co.evaluate(th, np.zeros(co.n), friction=False)
@@ -95,7 +116,7 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
     ``x_open`` the poles' open positions.
     """
     import toggledyn as td
-    from toggledyn.design.fast import tabulated_capability, tabulated_responses
+    from toggledyn.design.fast import tabulated_capability, tabulated_for, tabulated_responses
 
     if engine not in ("auto", "tabulated", "coupled"):
         raise ModelError(f"engine must be 'auto', 'tabulated' or 'coupled', got {engine!r}",
@@ -144,7 +165,9 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
     b = bracket_boundary(closes, lower, 1.0, tol)
     if not latched_theta:
         raise ModelError("the nominal design did not latch", mech.name)
-    e1 = available_energy(mech, op, latched_theta[0])
+    # the energies on the provider the factors ran on: the tables where they decided
+    tab = tabulated_for(mech, op, friction=friction) if use_tab else None
+    e1 = available_energy(mech, op, latched_theta[0], tab)
     m_ok = scale_closing_energy(mech, b.hi_ok, mode)
-    e_ok = available_energy(m_ok, op, latched_theta[0])
+    e_ok = available_energy(m_ok, op, latched_theta[0], tab)
     return DynamicMargin(b, mode, e1, e_ok, 100.0 * (1.0 - e_ok / e1), tuple(engines))
