@@ -48,6 +48,10 @@ if TYPE_CHECKING:
 MEASURED_KEYS = {"file", "channel", "operation", "align", "event_time", "weight", "t_min",
                  "t_max", "set", "offset", "time_unit", "value_unit", "quantity", "name"}
 #: keys of the ``[fit]`` table
+#: how close (in each parameter's range, 0–1) to a bound the optimizer's last iterate
+#: may stop and still be the bound, when the gradient pushes it outwards
+BOUND_SNAP = 1e-6
+
 FIT_KEYS = {"global", "maxiter", "popsize", "seed", "max_nfev", "ftol", "xtol", "gtol",
             "fd_step", "fd_scheme", "corr_limit", "rse_limit", "profile_points",
             "profile_span", "model_out", "confidence"}
@@ -725,6 +729,12 @@ def run_fit(sess: _Session) -> tuple[list[Record], dict[str, Any]]:
                            method="trf", x_scale=1.0, ftol=cfg["ftol"], xtol=cfg["xtol"],
                            gtol=cfg["gtol"], max_nfev=cfg["max_nfev"])
     u_opt = np.clip(np.asarray(res.x, float), 0.0, 1.0)
+    # the trust-region iterates stay strictly inside the bounds: a parameter within
+    # 1e-6 of its range from a bound, with the cost's gradient pushing it outwards (the
+    # bound's Karush–Kuhn–Tucker sign), is at that bound and is reported there
+    grad = np.asarray(res.jac, float).T @ np.asarray(res.fun, float)
+    u_opt = np.where((u_opt > 1.0 - BOUND_SNAP) & (grad < 0.0), 1.0, u_opt)
+    u_opt = np.where((u_opt < BOUND_SNAP) & (grad > 0.0), 0.0, u_opt)
     best = records([u_opt])[0]
     r_opt = resid(best)
     # the best design evaluated (the optimizer's final point unless a failed one)
