@@ -20,6 +20,17 @@ def test_no_second_process_where_the_environment_says_so(monkeypatch: pytest.Mon
     assert warm._proc is None
 
 
+def test_no_second_process_when_the_cache_cannot_be_written(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(warm, "_proc", None)
+    monkeypatch.delenv(warm.CHILD, raising=False)
+    monkeypatch.setenv("TOGGLEDYN_PARALLEL_COMPILE", "1")
+    monkeypatch.setattr(warm.os, "access", lambda path, mode: False)
+    assert warm._cache_writable() is False
+    assert warm.start() is False
+    assert warm._proc is None
+
+
 def test_waiting_with_nothing_running_returns_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(warm, "_proc", None)
     called: list[int] = []

@@ -41,7 +41,8 @@ def start() -> bool:
     if _proc is not None:
         return _proc.poll() is None
     if (os.environ.get(CHILD) or os.environ.get("TOGGLEDYN_PARALLEL_COMPILE", "1") == "0"
-            or (os.cpu_count() or 1) < 2 or multiprocessing.parent_process() is not None):
+            or (os.cpu_count() or 1) < 2 or multiprocessing.parent_process() is not None
+            or not _cache_writable()):
         return False
     env = dict(os.environ, **{CHILD: "1"})
     try:
@@ -52,6 +53,21 @@ def start() -> bool:
         _log.debug("kernel compile in a second process not started: %s", exc)
         return False
     return True
+
+
+def _cache_writable() -> bool:
+    """Whether numba can write the kernel's cache (else the second process's work would
+    be lost and this process would compile after waiting for it)."""
+    from toggledyn.dynamics import _kernel as kern
+
+    path = getattr(getattr(kern.simulate, "_cache", None), "cache_path", None)
+    if not path:
+        return False
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(path, os.W_OK)
 
 
 def wait(before: Callable[[], None] | None = None, timeout: float = 900.0) -> None:
