@@ -65,12 +65,12 @@ def _angle_error(names: list[str], t_ref: np.ndarray, ref: dict[str, np.ndarray]
 
 
 def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndarray,
-              ref: dict[str, np.ndarray], accuracy: float, repeat: int
-              ) -> tuple[float, float, float, float, float]:
+              ref: dict[str, np.ndarray], accuracy: float, repeat: int,
+              friction: str = "off") -> tuple[float, float, float, float, float]:
     """(rtol, angle error rad, median s of one simulate_operation call with fresh
     tables, of one call on the cached tables, of the kernel's run alone on cached
-    tables) of the compiled route at the loosest kernel rtol that meets
-    ``accuracy``."""
+    tables) of the compiled route with ``friction`` at the loosest kernel rtol that
+    meets ``accuracy``."""
     from toggledyn.dynamics import engine
     from toggledyn.dynamics.coupled import CoupledSettings
 
@@ -79,7 +79,7 @@ def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndar
     def run(rtol: float) -> td.SimulationResult:
         res = engine.simulate_operation(
             mech, op, settings=CoupledSettings(rtol=rtol, atol=rtol * 1e-2, n_out=N_OUT),
-            friction="off", t_end=t_end, engine="tabulated")  # the operation's stops
+            friction=friction, t_end=t_end, engine="tabulated")  # the operation's stops
     # (their tables reach the stop: past ±90° of the start for fourbar-toggle), ending
     # at t_end just short of the first stop as the other columns do
         if "fallback" in res.settings:
@@ -99,7 +99,7 @@ def _compiled(mech: td.Mechanism, t_end: float, names: list[str], t_ref: np.ndar
         return run(r)
     t_comp, _ = _median_time(fresh, repeat)
     t_again, _ = _median_time(lambda: run(r), max(repeat, 20))
-    tab = engine.tables_for(mech, op.name, friction="off")
+    tab = engine.tables_for(mech, op.name, friction=friction)
     p = tab.start(mech, t_end=t_end)._replace(rtol=r, atol=r * 1e-2)
     t_kern, _ = _median_time(lambda: tab.run(p), max(repeat, 20))
     return r, e, t_comp, t_again, t_kern

@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_vs_exudyn import N_OUT, RTOLS, _angle_error, _median_time
+from bench_vs_exudyn import N_OUT, _angle_error, _compiled
 
 import toggledyn as td
 from toggledyn.validate import exudyn_version
@@ -48,11 +48,7 @@ PROBE_STEPS = (2e-5, 1e-5, 5e-6)
 
 def bench(name: str, repeat: int, accuracy: float, budget: float) -> dict[str, object]:
     """One example's row (see the module docstring)."""
-    from toggledyn.dynamics import engine
-    from toggledyn.dynamics.coupled import CoupledSettings
-
     mech = td.load_model(name)
-    op = mech.operations[0]
     t_end, reason = _first_end(td.simulate(mech))
     if reason != "t_end":
         t_end *= 1 - 1e-9
@@ -89,27 +85,8 @@ def bench(name: str, repeat: int, accuracy: float, budget: float) -> dict[str, o
     else:
         t_exu, err_exu, exu_steps, how = projected, math.nan, round(t_end / h_star), "proj"
 
-    def run(rtol: float) -> td.SimulationResult:
-        res = engine.simulate_operation(
-            mech, op, settings=CoupledSettings(rtol=rtol, atol=rtol * 1e-2, n_out=N_OUT),
-            friction="coupled", t_end=t_end, engine="tabulated")
-        if "fallback" in res.settings:
-            raise RuntimeError(f"{name}: {res.settings['fallback']}")
-        return res
-
-    for r in RTOLS:
-        res = run(r)
-        err_td = _angle_error(names, t_ref, ref, res.t, res.__getitem__)
-        if err_td <= accuracy:
-            break
-    else:
-        raise RuntimeError(f"{name}: the compiled route does not reach {accuracy:g} rad")
-
-    def fresh() -> td.SimulationResult:
-        engine._TABLES.clear()
-        return run(r)
-    t_fresh, _ = _median_time(fresh, repeat)
-    t_again, _ = _median_time(lambda: run(r), max(repeat, 20))
+    r, err_td, t_fresh, t_again, _ = _compiled(mech, t_end, names, t_ref, ref, accuracy,
+                                               repeat, friction="coupled")
     return {"model": name, "t_end_ms": t_end * 1e3, "probes": probes, "order": order,
             "h_star": h_star, "exu_steps": exu_steps, "t_exu": t_exu, "err_exu": err_exu,
             "how": how, "rtol": r, "err_td": err_td, "t_fresh": t_fresh,

@@ -518,10 +518,7 @@ class CoupledOperation:
         gaps, rates, forces, potentials and dissipated powers."""
         key = None
         if states is None:
-            key = (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
-                   friction, clamp, self.direction.tobytes(), self.v_in.tobytes(),
-                   tuple(tuple(h.name for h in r) for r in self.resting),
-                   tuple(tuple(j) for j in self.stuck))
+            key = self._memo_key(thetas, omegas, friction, clamp)
             hit = self._memo.get(key)
             if hit is not None:
                 return hit
@@ -532,17 +529,22 @@ class CoupledOperation:
             self._memo[key] = ev
         return ev
 
+    def _memo_key(self, thetas: np.ndarray, omegas: np.ndarray, friction: bool,
+                  clamp: bool) -> tuple:
+        """What an evaluation depends on besides the model: the state, the options and
+        the discrete mode (directions, approach speeds, resting stops, stuck joints)."""
+        return (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
+                friction, clamp, self.direction.tobytes(), self.v_in.tobytes(),
+                tuple(tuple(h.name for h in r) for r in self.resting),
+                tuple(tuple(j) for j in self.stuck))
+
     def couplings_at(self, thetas: np.ndarray,
                      omegas: np.ndarray) -> dict[str, tuple[float, float, float, float, float]]:
         """The coupling elements' gaps (lengths), rates, forces, potentials and
         dissipated powers at a state (as :meth:`evaluate` gives them): taken from the
         evaluation already made there with friction when there is one (they do not
         depend on the joint friction), else evaluated without friction."""
-        key = (np.asarray(thetas, float).tobytes(), np.asarray(omegas, float).tobytes(),
-               True, True, self.direction.tobytes(), self.v_in.tobytes(),
-               tuple(tuple(h.name for h in r) for r in self.resting),
-               tuple(tuple(j) for j in self.stuck))
-        hit = self._memo.get(key)
+        hit = self._memo.get(self._memo_key(thetas, omegas, True, True))
         if hit is not None:
             return hit.couplings
         return self.evaluate(thetas, omegas, friction=False).couplings

@@ -21,6 +21,7 @@ change point, inside a region where Coulomb friction has no consistent solution.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -194,8 +195,6 @@ class Watchdog:
     millisecond of a run that itself takes a fraction of one."""
 
     def __init__(self) -> None:
-        import threading
-
         self._cv = threading.Condition()
         self._armed: dict[int, tuple[float, np.ndarray]] = {}
         self._next = 0
@@ -205,8 +204,6 @@ class Watchdog:
     def arm(self, seconds: float, flag: np.ndarray) -> int:
         """Set ``flag[0] = 1`` once ``seconds`` (wall) have passed, unless disarmed;
         returns the token for :meth:`disarm`."""
-        import threading
-
         with self._cv:
             self._next += 1
             token = self._next

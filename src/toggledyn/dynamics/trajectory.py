@@ -395,7 +395,8 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
             ch[f"spring.{name}.force"] = where[name][1].copy()
         for f, _ in fs.items:
             ch[f"energy.element.{f.name}"] = where[f.name][2].copy()  # type: ignore[attr-defined]
-        ch.setdefault("energy.gravity", VG.sum(axis=1))
+        if "energy.gravity" not in ch:  # every assembly's, where the exact recorder has it
+            ch["energy.gravity"] = VG.sum(axis=1)
         kin = co.kin[k]
         if kin.nj:
             off = int(tab._ints["lam_off"][k])
