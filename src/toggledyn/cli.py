@@ -143,6 +143,19 @@ def cmd_examples(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """Build the simulation kernel's machine code now (numba's cache; once per install)."""
+    from toggledyn.dynamics import _kernel
+    from toggledyn.precompile import precompile
+
+    if not _kernel.needs_compile():
+        print("the kernel's machine code for this processor is in numba's cache already")
+        return 0
+    wall = precompile()
+    print(f"compiled the kernel into numba's cache in {wall:.0f} s")
+    return 0
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one operation and print a summary.
 
@@ -734,6 +747,7 @@ def _report_command() -> Command:
 
 COMMANDS: dict[str, Command] = {
     "examples": (cmd_examples, _add_examples),
+    "compile": (cmd_compile, lambda p: None),
     "run": (cmd_run, _add_run),
     "torque": (cmd_torque, _add_torque),
     "draw": (cmd_draw, _add_draw),

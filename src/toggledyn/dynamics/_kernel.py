@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 from collections import namedtuple
 
 import numpy as np
@@ -97,14 +98,25 @@ _REFCOUNT = False
 
 
 def needs_compile() -> bool:
-    """Whether the integrator's machine code is neither loaded in this process nor in
-    numba's on-disk cache: the next kernel call compiles it (about 30–45 s, once per
-    install).  False when the cache cannot be inspected."""
+    """Whether the integrator's machine code for this processor is neither loaded in
+    this process nor in numba's on-disk cache: the next kernel call compiles it (about
+    30–60 s, once per install; a cache built on another processor, by another numba or
+    for another source does not count).  False when the cache cannot be inspected."""
     if simulate.signatures:
         return False
     cache = getattr(simulate, "_cache", None)
-    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-    return index is not None and not os.path.exists(index)
+    cfile = getattr(cache, "_cache_file", None)
+    index = getattr(cfile, "_index_path", None)
+    if index is None:
+        return False
+    if not os.path.exists(index):
+        return True
+    try:  # numba's index: {(signature, processor, code hashes): data file}
+        magic = simulate.targetctx.codegen().magic_tuple()
+        return not any(key[1] == magic for key in cfile._load_index())
+    except (AttributeError, OSError, EOFError, TypeError, ValueError,
+            pickle.UnpicklingError):  # another numba's layout, an unreadable index
+        return False
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, fastmath=True)

@@ -678,8 +678,9 @@ class TabulatedOperation:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.stops: tuple[StopCondition, ...] = tuple(op.stops if stops is None else stops)
         if kern.needs_compile():
-            _log.info("compiling the simulation kernel (once after an install, about 30-60 s; "
-                      "later runs load it from numba's cache)")
+            _log.info("compiling the simulation kernel for this processor (about 30-60 s, "
+                      "once: later runs load it from numba's cache; `pip install .` builds "
+                      "it into the package)")
             warm.start()  # its integrator in a second process meanwhile
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "

@@ -1,8 +1,10 @@
 """The kernel's first compile on two cores.
 
 numba compiles each kernel function at its first call into its on-disk cache, on one
-core (it holds the GIL).  After an install nothing is cached, and the integrator
-``simulate`` alone is about two thirds of that first compile.  :func:`start` — called
+core (it holds the GIL).  ``pip install .`` builds that cache into the package
+(:mod:`toggledyn.precompile`); where it is missing or was built for another processor
+(an editable install, a wheel from elsewhere, a changed kernel) nothing is cached, and
+the integrator ``simulate`` alone is about two thirds of the first compile.  :func:`start` — called
 where the tables find the kernel uncompiled — launches a second Python process that
 compiles ``simulate`` into the cache on a small bundled model while this process goes
 on (its tables, the start's settle, the recorder: :func:`wait` compiles the recorder
