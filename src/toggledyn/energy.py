@@ -21,6 +21,7 @@ body at the end (eq. 6), the friction loss of every joint (eq. 7), every impact'
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -147,27 +148,51 @@ class Ledger:
         return out
 
 
-def ledger(result: SimulationResult, mech: Mechanism) -> Ledger:
-    """The energy ledger of ``result`` (a simulation of ``mech``)."""
+def books_ledger(mech: Mechanism, potential_start: Mapping[str, float],
+                 potential_end: Mapping[str, float], kinetic_start: float,
+                 kinetic_end: Mapping[str, float], friction: Mapping[str, float],
+                 impacts: Iterable[tuple[str, float]], dampers: float,
+                 contacts: Mapping[str, float]) -> Ledger:
+    """The energy ledger of one run from its books, whichever engine kept them (the one
+    construction of a :class:`Ledger`): the potential energy of each force element and
+    compliant contact, and of ``"gravity"``, at the start and at the end (J; each
+    releases start − end; gravity is listed only when it changed), the kinetic energy at
+    the start (J) and of each body at the end (J), the friction loss of each joint (J),
+    the loss of every impact as (name, J) pairs (summed by name), the dampers'
+    dissipation (J) and each contact's dissipation (J).  The books' scale ``held`` is the
+    energy held at the start, |potential| + kinetic (J)."""
     from toggledyn.model.elements import Spring
 
+    released = {k: float(v) - float(potential_end[k]) for k, v in potential_start.items()
+                if k != "gravity" or v != potential_end[k]}
+    lost: dict[str, float] = {}
+    for name, loss in impacts:
+        lost[name] = lost.get(name, 0.0) + float(loss)
+    roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
+    held = abs(float(sum(potential_start.values()))) + float(kinetic_start)
+    return Ledger(released, float(kinetic_start),
+                  {k: float(v) for k, v in kinetic_end.items()},
+                  {k: float(v) for k, v in friction.items()}, lost, float(dampers), roles,
+                  {k: float(v) for k, v in contacts.items()}, held=held)
+
+
+def ledger(result: SimulationResult, mech: Mechanism) -> Ledger:
+    """The energy ledger of ``result`` (a simulation of ``mech``) from its recorded
+    channels (:func:`books_ledger`)."""
     ch = result.channels
-    released = {k.split(".", 2)[2]: float(v[0] - v[-1]) for k, v in ch.items()
-                if k.startswith("energy.element.")}
+    start = {k.split(".", 2)[2]: float(v[0]) for k, v in ch.items()
+             if k.startswith("energy.element.")}
+    end = {k.split(".", 2)[2]: float(v[-1]) for k, v in ch.items()
+           if k.startswith("energy.element.")}
     if "energy.gravity" in ch:
-        g = ch["energy.gravity"]
-        if g.any():
-            released["gravity"] = float(g[0] - g[-1])
+        start["gravity"] = float(ch["energy.gravity"][0])
+        end["gravity"] = float(ch["energy.gravity"][-1])
     kin_end = {k.split(".")[1]: float(v[-1]) for k, v in ch.items()
                if k.startswith("body.") and k.endswith(".kinetic")}
-    impacts: dict[str, float] = {}
-    for e in result.impacts:
-        impacts[e.name] = impacts.get(e.name, 0.0) + float(e.data.get("loss_J", 0.0))
-    friction = {k: v for k, v in result.friction_loss.items() if k != "total"}
-    roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
     contacts = {k.split(".")[1]: float(v[-1] - v[0]) for k, v in ch.items()
                 if k.startswith("contact.") and k.endswith(".dissipated")}
-    return Ledger(released, float(ch["energy.kinetic"][0]), kin_end, friction, impacts,
-                  float(ch["energy.dissipated"][-1] - ch["energy.dissipated"][0]), roles,
-                  contacts, held=float(abs(ch["energy.potential"][0])
-                                       + ch["energy.kinetic"][0]))
+    return books_ledger(
+        mech, start, end, float(ch["energy.kinetic"][0]), kin_end,
+        {k: v for k, v in result.friction_loss.items() if k != "total"},
+        ((e.name, float(e.data.get("loss_J", 0.0))) for e in result.impacts),
+        float(ch["energy.dissipated"][-1] - ch["energy.dissipated"][0]), contacts)

@@ -42,8 +42,8 @@ from toggledyn.dynamics.tabulated import (
     geometry_digest,
     geometry_key,
 )
-from toggledyn.energy import Ledger
-from toggledyn.model.elements import Mechanism, Pole, Spring
+from toggledyn.energy import Ledger, books_ledger
+from toggledyn.model.elements import Mechanism, Pole
 
 #: responses the tabulated engine computes
 SUPPORTED: frozenset[str] = frozenset({
@@ -130,33 +130,25 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
 
 
 def ledger_of(tab: TabulatedOperation, run: TabRun, mech: Mechanism) -> Ledger:
-    """The energy ledger of a tabulated run (the same books as
-    :func:`toggledyn.energy.ledger`)."""
+    """The energy ledger of a tabulated run, from the kernel's books
+    (:func:`toggledyn.energy.books_ledger`)."""
     s, e = run.start, run.end
-    released: dict[str, float] = {}
-    for i, f in enumerate(tab.e_list):
-        released[f.name] = float(s["e_pot"][i] - e["e_pot"][i])
-    for i, f in enumerate(tab.r_list):
-        released[f.name] = float(s["r_pot"][i] - e["r_pot"][i])
-    for i, c in enumerate(tab.c_list):
-        released[c.name] = float(s["c_pot"][i] - e["c_pot"][i])
-    g = float(s["vg"].sum() - e["vg"].sum())  # ndarray.sum: np.sum without its dispatch
-    if g != 0.0:
-        released["gravity"] = g
+    names = ([f.name for f in tab.e_list], [f.name for f in tab.r_list],
+             [c.name for c in tab.c_list])
+    start: dict[str, float] = {}
+    end: dict[str, float] = {}
+    for key, group in zip(("e_pot", "r_pot", "c_pot"), names, strict=True):
+        for i, name in enumerate(group):
+            start[name], end[name] = float(s[key][i]), float(e[key][i])
+    start["gravity"] = float(s["vg"].sum())  # ndarray.sum: np.sum without its dispatch
+    end["gravity"] = float(e["vg"].sum())
     n, nc = tab.n, len(tab.c_list)
     y = run.y_final
-    friction = {jf.name: float(y[2 * n + 1 + nc + j]) for j, (_, jf) in enumerate(tab.j_list)}
-    impacts: dict[str, float] = {}
-    for kind, name, _t, _y, v in run.events:
-        if kind == "impact":
-            impacts[name] = impacts.get(name, 0.0) + v
-    contacts = {c.name: float(y[2 * n + 1 + i]) for i, c in enumerate(tab.c_list)}
-    roles = {f.name: f.role for f in mech.forces if isinstance(f, Spring) and f.role}
-    potential = float(s["e_pot"].sum() + s["r_pot"].sum() + s["c_pot"].sum()
-                      + s["vg"].sum())
-    kinetic = float(sum(s["kinetic"].values()))
-    return Ledger(released, kinetic, dict(e["kinetic"]), friction, impacts, float(y[2 * n]),
-                  roles, contacts, held=abs(potential) + kinetic)
+    return books_ledger(
+        mech, start, end, float(sum(s["kinetic"].values())), e["kinetic"],
+        {jf.name: float(y[2 * n + 1 + nc + j]) for j, (_, jf) in enumerate(tab.j_list)},
+        ((name, v) for kind, name, _t, _y, v in run.events if kind == "impact"),
+        float(y[2 * n]), {c.name: float(y[2 * n + 1 + i]) for i, c in enumerate(tab.c_list)})
 
 
 class KernelView:
