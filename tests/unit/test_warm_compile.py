@@ -41,4 +41,8 @@ def test_waiting_with_nothing_running_returns_at_once(monkeypatch: pytest.Monkey
 def test_the_second_process_program_leaves_the_integrator_compiled() -> None:
     warm._compile()  # in this process: compiles, or loads what an earlier run cached
     assert kern.simulate.signatures
-    assert not kern.needs_compile()
+    # what the parent process then loads: numba's on-disk index holds this processor's
+    # machine code of the integrator (a kernel numba cannot cache would fail here)
+    cfile = kern.simulate._cache._cache_file
+    magic = kern.simulate.targetctx.codegen().magic_tuple()
+    assert any(key[1] == magic for key in cfile._load_index())
