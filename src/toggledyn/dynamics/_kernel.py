@@ -185,6 +185,22 @@ def torsion_law(kind, stiffness, free_angle, damping, angle, rate):
     return tau, 0.0, -tau * rate
 
 
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
+def contact_gap_law(MI, MF, rc, c_par, c, dx, dy):
+    """The gap of compliant contact c (m) and its normal (ex, ey) from the position
+    (dx, dy) (m) of its point b relative to its point a: along the contact's axis when it
+    has one (gap = e·d − clearance), else the distance less the clearance (the normal
+    along d).  The one definition of a contact's gap: forces, the touch and separation
+    conditions and the gap rate all take it."""
+    if MI[rc + c, 2]:
+        ex, ey = MF[rc + c, 0], MF[rc + c, 1]
+        return ex * dx + ey * dy - c_par[c, 3], ex, ey
+    L = math.sqrt(dx * dx + dy * dy)
+    if L > 0:
+        return L - c_par[c, 3], dx / L, dy / L
+    return L - c_par[c, 3], 1.0, 0.0
+
+
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def forces(m, p, w, y, friction, want_lam, dydt, fill):
     """Everything at state y: generalized moments Mg (with the coupling forces), θ''
@@ -312,17 +328,8 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
     # compliant contacts
     for c in range(m.nc):
         ia, ib = MI[m.rc + c, 0], MI[m.rc + c, 1]
-        dx, dy = pt[ib, 0] - pt[ia, 0], pt[ib, 1] - pt[ia, 1]
-        if MI[m.rc + c, 2]:
-            ex, ey = MF[m.rc + c, 0], MF[m.rc + c, 1]
-            gap = ex * dx + ey * dy - c_par[c, 3]
-        else:
-            L = math.sqrt(dx * dx + dy * dy)
-            if L > 0:
-                ex, ey = dx / L, dy / L
-            else:
-                ex, ey = 1.0, 0.0
-            gap = L - c_par[c, 3]
+        gap, ex, ey = contact_gap_law(MI, MF, m.rc, c_par, c, pt[ib, 0] - pt[ia, 0],
+                                      pt[ib, 1] - pt[ia, 1])
         pen = -gap
         Fc = 0.0
         pw = 0.0
@@ -612,11 +619,7 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
             else:
                 cc = MI[m.rp + pb, 1]
                 xb, yb = vals[kb, cc], vals[kb, cc + 1]
-            dx, dy = xb - xa, yb - ya
-            if MI[m.rc + idx, 2]:
-                out[i] = MF[m.rc + idx, 0] * dx + MF[m.rc + idx, 1] * dy - c_par[idx, 3]
-            else:
-                out[i] = math.sqrt(dx * dx + dy * dy) - c_par[idx, 3]
+            out[i] = contact_gap_law(MI, MF, m.rc, c_par, idx, xb - xa, yb - ya)[0]
         elif kind == C_MARK:
             ch = MI[m.rh + idx, 0]
             kk = MI[m.rk + ch, 0]
@@ -675,10 +678,7 @@ def cond_one(m, p, w, y, i, ckind, cidx, casm):
             cc = MI[m.rp + pb, 1]
             xb = _column(MI, MF, coef, ra, kb, y[kb], cc)
             yb = _column(MI, MF, coef, ra, kb, y[kb], cc + 1)
-        dx, dy = xb - xa, yb - ya
-        if MI[m.rc + idx, 2]:
-            return MF[m.rc + idx, 0] * dx + MF[m.rc + idx, 1] * dy - p.c_par[idx, 3]
-        return math.sqrt(dx * dx + dy * dy) - p.c_par[idx, 3]
+        return contact_gap_law(MI, MF, m.rc, p.c_par, idx, xb - xa, yb - ya)[0]
     if kind == C_MARK:
         ch = MI[m.rh + idx, 0]
         kk = MI[m.rk + ch, 0]
@@ -696,14 +696,7 @@ def contact_gap_vals(m, p, vals, y, c):
     omega = y[n:2 * n]
     xa, ya, vxa, vya, _, _ = _point(MI, MF, m.rp, vals, MI[m.rc + c, 0], omega)
     xb, yb, vxb, vyb, _, _ = _point(MI, MF, m.rp, vals, MI[m.rc + c, 1], omega)
-    dx, dy = xb - xa, yb - ya
-    if MI[m.rc + c, 2]:
-        ex, ey = MF[m.rc + c, 0], MF[m.rc + c, 1]
-        gap = ex * dx + ey * dy - c_par[c, 3]
-    else:
-        L = math.sqrt(dx * dx + dy * dy)
-        ex, ey = (dx / L, dy / L) if L > 0 else (1.0, 0.0)
-        gap = L - c_par[c, 3]
+    gap, ex, ey = contact_gap_law(MI, MF, m.rc, c_par, c, xb - xa, yb - ya)
     return gap, ex * (vxb - vxa) + ey * (vyb - vya)
 
 
