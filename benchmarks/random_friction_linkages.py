@@ -109,7 +109,7 @@ def _revolute(rng: np.random.Generator, a: str, b: str, mu: float) -> dict[str, 
 
 def _rad(angle: float) -> str:
     """An angle (rad) written with its unit: a plain number beyond a full turn is refused
-    as degrees without their unit."""
+    as degrees without their unit (a drive's free angle may lie beyond one)."""
     return f"{angle!r} rad"
 
 
@@ -173,7 +173,7 @@ def _fourbar(rng: np.random.Generator, crank_rocker: bool) -> tuple[dict[str, An
                    "B": _revolute(rng, "crank.B", "coupler.B", mu),
                    "C": _revolute(rng, "coupler.C", "rocker.C", mu),
                    "D": _revolute(rng, "ground.D", "rocker.D", mu)},
-        "operations": [{"name": "release", "coordinate": "A", "theta0": _rad(theta0),
+        "operations": [{"name": "release", "coordinate": "A", "theta0": theta0,
                         "t_end": 0.1, "output": "body.rocker.angle"}],
     }
     if rng.random() < 0.5:
@@ -221,7 +221,7 @@ def _slider_crank(rng: np.random.Generator) -> tuple[dict[str, Any], str]:
             "guide": {"type": "prismatic", "guide": "ground.G", "slider": "slider.C",
                       "axis": [1, 0], "length": float(rng.uniform(0.01, 0.04)), "mu": mu},
         },
-        "operations": [{"name": "release", "coordinate": "O", "theta0": _rad(theta0),
+        "operations": [{"name": "release", "coordinate": "O", "theta0": theta0,
                         "t_end": 0.1, "output": "point.slider.C.x"}],
     }
     if rng.random() < 0.5:
@@ -289,10 +289,10 @@ def knee_lever_model(*, length: float = 0.1, theta0_deg: float = -50.0,
                       "axis": [0, 1], "length": guide_length, "mu": mu},
         },
         "torsion_springs": {"drive": {"joint": "O", "stiffness": drive_stiffness,
-                                      "free_angle": _rad(math.radians(drive_free_deg))}},
+                                      "free_angle": math.radians(drive_free_deg)}},
         "springs": {"workpiece": {"a": "ground.W", "b": "ram.C", "stiffness": work_stiffness,
                                   "free_length": work_free, "mode": "compression"}},
-        "operations": [{"name": "press", "coordinate": "O", "theta0": _rad(phi), "t_end": t_end,
+        "operations": [{"name": "press", "coordinate": "O", "theta0": phi, "t_end": t_end,
                         "output": "point.ram.C.y"}],
         "hard_stops": {"over_centre": {"output": "joint.O.coordinate",
                                        "min": math.radians(stop_deg),
