@@ -31,3 +31,17 @@ def test_a_cache_for_another_processor_does_not_count(tmp_path: Path,
     assert kern.needs_compile()  # built elsewhere: numba compiles, the command says so
     monkeypatch.setattr(kern, "simulate", _fake_simulate(index, {}))
     assert kern.needs_compile()  # a stale index (another source or numba version)
+
+
+def test_the_compile_command_leaves_the_kernel_cached(capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    from toggledyn.cli import main
+
+    assert main(["compile"]) == 0
+    out = capsys.readouterr().out
+    assert "numba's cache" in out
+    assert not kern.needs_compile()
+    # this processor's integrator is in the on-disk index (what a later process loads)
+    cfile = kern.simulate._cache._cache_file
+    magic = kern.simulate.targetctx.codegen().magic_tuple()
+    assert any(key[1] == magic for key in cfile._load_index())
