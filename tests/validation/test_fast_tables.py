@@ -134,7 +134,9 @@ def test_a_motion_that_leaves_the_tables_gets_wider_ones(
         mech: td.Mechanism, monkeypatch: pytest.MonkeyPatch) -> None:
     """Model tables over ±4.5° of the crank only: the closing leaves them, and the design
     is run again on tables twice the default range (same node spacing) instead of
-    falling back — with the answer of the default tables."""
+    falling back — with the answer of the default tables.  The breaker's main linkage
+    assembles over the whole turn of its crank (the hard stops are no kinematics), so
+    those tables are the periodic ones of that turn (``"tabulated:periodic"``)."""
     names = ["latched", "closing_time_s", "contact_speed_at_touch_m_s"]
     ref, engine = tabulated_run(mech, "close", names, {"friction": "coupled"})
     assert engine == "tabulated"
@@ -147,9 +149,14 @@ def test_a_motion_that_leaves_the_tables_gets_wider_ones(
     assert run.status == "range"
     monkeypatch.setattr(fast, "tabulated_for", lambda *a, **k: narrow)
     out, engine = tabulated_run(mech, "close", names, {"friction": "coupled"})
-    assert engine == "tabulated:wide"
+    assert engine == "tabulated:periodic"
     assert out is not None
+    periodic = fast.tables_for_design(mech, narrow, span=fast.WIDER, periodic=True)
+    assert periodic.periodic[0]
+    assert periodic.ranges[0] == pytest.approx((narrow.theta_start_guess[0] - math.pi,
+                                                narrow.theta_start_guess[0] + math.pi))
     wide = fast.tables_for_design(mech, narrow, span=fast.WIDER)
+    assert not any(wide.periodic)
     lo, hi = wide.ranges[0]
     assert hi - lo == pytest.approx(2 * math.pi)
     step = math.pi / 1200  # the default spacing: 1201 nodes over ±90°

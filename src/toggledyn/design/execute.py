@@ -205,6 +205,7 @@ class ModelEvaluator:
                              ) -> tuple[dict[str, float], str]:
         """The responses of ``design`` and the engine that computed them (the labels of
         :mod:`toggledyn.design.fast`: ``"tabulated"``, ``"tabulated:geometry"``,
+        ``"tabulated:wide"``, ``"tabulated:periodic"``,
         ``"exact"``, ``"exact:fallback(reason)"``)."""
         from toggledyn.design.responses import compute_responses
 

@@ -20,7 +20,9 @@ cached on disk by numba.
 Engine labels (:func:`tabulated_run`, and each study design's
 :class:`~toggledyn.design.execute.Outcome`): ``"tabulated"`` (the model's tables),
 ``"tabulated:geometry"`` (tables built for the design's geometry),
-``"tabulated:wide"`` (tables over a :data:`WIDER` range, for a design whose motion left
+``"tabulated:periodic"`` (periodic tables of one full turn, for a design whose motion
+left the model's tables and whose assembly turns fully), ``"tabulated:wide"`` (tables
+over a :data:`WIDER` range, for a design whose motion left
 the default one), ``"exact"`` (the
 coupled or single-assembly engine), ``"exact:fallback(…)"`` (the tabulated engine was
 chosen but could not run the design, with the reason).
@@ -98,25 +100,28 @@ def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "co
 
 
 def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
-                      span: float | None = None) -> TabulatedOperation:
+                      span: float | None = None, periodic: bool = False
+                      ) -> TabulatedOperation:
     """Tables for design ``mech``: ``tab`` itself when the design has its geometry, else
     tables built for the design's geometry (seeded by ``tab``; kept in an LRU cache of
     :data:`GEOMETRY_CACHE` geometries).  ``span``: the range factor of the tables
-    (default ``tab``'s; :data:`WIDER` for a design whose motion leaves them).  Raises
+    (default ``tab``'s; :data:`WIDER` for a design whose motion leaves them);
+    ``periodic``: one periodic turn for every fully rotatable assembly (see
+    :class:`~toggledyn.dynamics.tabulated.TabulatedOperation`).  Raises
     :class:`TabulationError` when the design's geometry cannot be tabulated."""
     gk = geometry_key(mech, tab.op.name)
     span = tab.span if span is None else float(span)
-    if gk == tab.key and span == tab.span:
+    if gk == tab.key and span == tab.span and not periodic:
         return tab
     key = (id(tab), tab.op.name, tab.friction, tab.rtol, tuple(tab.marks),
-           span, geometry_digest(mech, tab.op.name))
+           span, bool(periodic), geometry_digest(mech, tab.op.name))
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
         from toggledyn.dynamics.engine import build_tables
 
         try:
             hit = build_tables(mech, tab.op.name, friction=tab.friction, like=tab, span=span,
-                               channels=tuple(tab.channels))
+                               channels=tuple(tab.channels), periodic=periodic)
         except TabulationError as exc:
             hit = exc
         _GEOMETRIES[key] = hit
@@ -317,14 +322,15 @@ def tabulated_motion(mech: Mechanism, operation: str | None, options: Mapping[st
         return None, None, str(exc)
     engine = "tabulated" if tab is model_tab else "tabulated:geometry"
     run = tab.run(p, reactions=reactions, record=record)
-    if run.status == "range":  # the motion leaves the tables: once more on wider ones
+    if run.status == "range":  # the motion leaves the tables: once more on wider ones,
+        # one periodic turn for a fully rotatable assembly
         try:
-            tab = tables_for_design(mech, model_tab, span=WIDER)
+            tab = tables_for_design(mech, model_tab, span=WIDER, periodic=True)
             p = tab.start(mech, t_end=None if t_end is None else float(t_end))
             p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
         except TabulationError as exc:
             return None, None, f"the motion leaves the tabulated range ({exc})"
-        engine = "tabulated:wide"
+        engine = "tabulated:periodic" if any(tab.periodic) else "tabulated:wide"
         run = tab.run(p, reactions=reactions, record=record)
     if run.status in ("range", "max_steps", "failed", "max_events"):
         return None, None, f"run status {run.status!r}" + (

@@ -431,8 +431,8 @@ class FitEvaluator:
     def evaluate_with_engine(self, design: Mapping[str, float]
                              ) -> tuple[dict[str, float], str]:
         """The residuals of ``design`` and the engine label (``"tabulated"``,
-        ``"tabulated:geometry"``, ``"tabulated:wide"``, ``"exact"`` or
-        ``"exact:fallback(reason)"``)."""
+        ``"tabulated:geometry"``, ``"tabulated:wide"``, ``"tabulated:periodic"``,
+        ``"exact"`` or ``"exact:fallback(reason)"``)."""
         sims, meas, label = self.simulate(design)
         out: dict[str, float] = {}
         for i, c in enumerate(self.curves):

@@ -36,7 +36,7 @@ Model = namedtuple("Model", [
 BLOCKS = {
     "ra": (("tab_off", "tab_nint", "tab_ncol", "ncol_rhs", "col_I", "col_C", "col_Vg",
             "col_Mg", "nlam", "lam_off", "col_Lg", "col_La", "col_Lw", "fric", "ncol_nofric",
-            "j_first", "j_end", "col_kin", "nbody"),
+            "j_first", "j_end", "col_kin", "nbody", "tab_periodic"),
            ("tab_lo", "tab_h")),
     "rp": (("p_asm", "p_col", "p_lam"), ("p_fix_x", "p_fix_y")),
     "re": (("e_kind", "e_mode", "e_pa", "e_pb"), ()),
@@ -119,15 +119,51 @@ def needs_compile() -> bool:
         return False
 
 
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+def _periodic_row(MI, MF, coef, ra, k, theta, ncol, out):
+    """Columns 0..ncol-1 of assembly k's periodic table (flag ``tab_periodic``: one
+    full turn of the crank, see :meth:`TabulatedOperation` ``periodic``) at an
+    accumulated theta outside the period into out[k, :]: theta wrapped into the
+    period [lo, lo + nint h), plus each column's jump per turn (stored after the
+    table's coefficients) times the whole turns wrapped off — a body's angle keeps
+    turning with the crank, everything else repeats.  Only read off the period: in
+    it, :func:`interp` and :func:`forces` read the table as any other."""
+    h = MF[ra + k, 1]
+    lo = MF[ra + k, 0]
+    nint = MI[ra + k, 1]
+    period = nint * h
+    turns = math.floor((theta - lo) / period)
+    th = theta - turns * period
+    i = math.floor((th - lo) / h)
+    if i >= nint:
+        i = nint - 1
+    if i < 0:
+        i = 0
+    dx = th - (lo + i * h)
+    nc = MI[ra + k, 2]
+    base = MI[ra + k, 0] + i * 4 * nc
+    jb = MI[ra + k, 0] + nint * 4 * nc
+    c0, c1 = coef[base:base + ncol], coef[base + nc:base + nc + ncol]
+    c2, c3 = coef[base + 2 * nc:base + 2 * nc + ncol], coef[base + 3 * nc:base + 3 * nc + ncol]
+    jump = coef[jb:jb + ncol]
+    row = out[k]
+    for j in range(ncol):
+        row[j] = (((c0[j] * dx + c1[j]) * dx + c2[j]) * dx + c3[j]) + turns * jump[j]
+
+
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, fastmath=True)
 def interp(MI, MF, coef, ra, k, theta, ncol, out):
     """Columns 0..ncol-1 of assembly k's table at theta into out[k, :]; False when
-    theta lies outside the tabulated range."""
+    theta lies outside the tabulated range (a periodic table has none:
+    :func:`_periodic_row`)."""
     h = MF[ra + k, 1]
     x = (theta - MF[ra + k, 0]) / h
     nint = MI[ra + k, 1]
     ok = True
     if not (x >= 0.0 and x <= nint):
+        if MI[ra + k, 19]:
+            _periodic_row(MI, MF, coef, ra, k, theta, ncol, out)
+            return True
         ok = False
     i = math.floor(x) if ok else 0
     if i >= nint:
@@ -230,6 +266,11 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
         x = (y[k] - MF[ra + k, 0]) / hk
         nint = MI[ra + k, 1]
         if not (x >= 0.0 and x <= nint):
+            if MI[ra + k, 19]:  # a periodic table, off its period: wrapped
+                _periodic_row(MI, MF, coef, ra, k, y[k], ncol, vals)
+                Mg[k] = vals[k, MI[m.ra + k, 7]]
+                Ivec[k] = vals[k, MI[m.ra + k, 4]]
+                continue
             status = 1
             i = 0
         else:
@@ -634,10 +675,21 @@ def cond_all(m, p, w, y, active, ckind, cidx, casm, out):
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _column(MI, MF, coef, ra, k, theta, j):
     """Column j of assembly k's table at theta: the same spline piece and the same
-    arithmetic as the table rows of :func:`forces` (so the same value, to the bit)."""
+    arithmetic as the table rows of :func:`forces` (so the same value, to the bit; off
+    a periodic table's period, :func:`_periodic_row`'s)."""
     hk = MF[ra + k, 1]
     x = (theta - MF[ra + k, 0]) / hk
     nint = MI[ra + k, 1]
+    if not (x >= 0.0 and x <= nint) and MI[ra + k, 19]:
+        period = nint * hk
+        turns = math.floor((theta - MF[ra + k, 0]) / period)
+        th = theta - turns * period
+        i = min(max(math.floor((th - MF[ra + k, 0]) / hk), 0), nint - 1)
+        dx = th - (MF[ra + k, 0] + i * hk)
+        nck = MI[ra + k, 2]
+        base = MI[ra + k, 0] + i * 4 * nck + j
+        return (((coef[base] * dx + coef[base + nck]) * dx + coef[base + 2 * nck]) * dx
+                + coef[base + 3 * nck]) + turns * coef[MI[ra + k, 0] + nint * 4 * nck + j]
     i = min(math.floor(x), nint - 1) if x >= 0.0 and x <= nint else 0
     dx = theta - (MF[ra + k, 0] + i * hk)
     nck = MI[ra + k, 2]

@@ -12,8 +12,14 @@ limit-position coordinate switching and change points) for one assembly — both
 the exact provider at every evaluation.  ``engine="exact"`` forces the exact engine,
 ``engine="coupled"`` the coupled engine, ``engine="tabulated"`` refuses a run the
 tables cannot take.  The engine that ran, the provider and the tolerances are in the
-result's ``settings``; a tabulated run that leaves its tables' range (a limit position:
-status ``"range"``) is re-run on the exact engine at the same tolerances and says so
+result's ``settings``; a tabulated run that leaves its tables' range (status
+``"range"``) runs once more on tables of one full turn (:data:`PERIODIC_SPAN`,
+``periodic=True``) when an assembly declares itself fully rotatable — its branch
+assembles over the whole circle and closes up, so its tables are periodic
+(``TabulatedOperation.periodic``; a Grashof crank, a double crank, a slider-crank's
+crank turning through full revolutions) — and ``settings["tables"]`` says
+``"periodic"``; otherwise (a limit position, or the periodic run fails too) it is
+re-run on the exact engine at the same tolerances and says so
 (``settings["fallback"]``).
 
 The tables of a model's operation are built once per process (a small cache keyed by
@@ -40,6 +46,11 @@ if TYPE_CHECKING:
 
 ENGINES = ("auto", "tabulated", "coupled", "exact")
 
+#: the range factor of the tables a run gets when its motion leaves the ordinary ones:
+#: ±180° about the start for a revolute drive — for a fully rotatable assembly exactly
+#: one period of its periodic tables (at the ordinary spacing)
+PERIODIC_SPAN = 2.0
+
 _TABLES: dict[tuple, TabulatedOperation | Exception] = {}
 
 
@@ -63,56 +74,65 @@ def window_marks(mech: Mechanism, operation: str) -> tuple[tuple[str, float, int
 def build_tables(mech: Mechanism, operation: str, *, friction: str = "coupled",
                  like: TabulatedOperation | None = None, span: float = 1.0,
                  channels: tuple[str, ...] = (),
-                 stops: Sequence[StopCondition] | None = None) -> TabulatedOperation:
+                 stops: Sequence[StopCondition] | None = None,
+                 periodic: bool = False) -> TabulatedOperation:
     """New tables of ``operation`` of ``mech`` with the breaker's window marks; ``like``
     a nearby geometry's tables to seed the branch (and to take unchanged assemblies'
     tables from), ``span`` a factor on the tabulated range (with as many more nodes:
     the same spacing), ``channels`` further channels to tabulate (besides the poles'
     travels), ``stops`` the stop conditions the kernel watches (default: the
-    operation's).  Raises ``TabulationError`` for a model the tables do not take."""
+    operation's), ``periodic``: one periodic turn for every fully rotatable assembly
+    (see :class:`~toggledyn.dynamics.tabulated.TabulatedOperation`).  Raises
+    ``TabulationError`` for a model the tables do not take."""
     from toggledyn.dynamics.tabulated import TabulatedOperation
 
     nodes = 1 + round(1200 * span)
-    seed = like if like is not None and span == like.span else None
+    seed = like if like is not None and span == like.span \
+        and bool(periodic) == any(like.periodic) else None
     return TabulatedOperation(mech, operation, friction=friction,
                               marks=window_marks(mech, operation), like=seed, span=span,
-                              nodes=nodes, channels=tuple(channels), stops=stops)
+                              nodes=nodes, channels=tuple(channels), stops=stops,
+                              periodic=periodic)
 
 
 def tables_key(mech: Mechanism, operation: str, friction: str,
                text: str | None = None, channels: tuple[str, ...] = (),
-               stops: Sequence[StopCondition] | None = None) -> tuple:
+               stops: Sequence[StopCondition] | None = None, span: float = 1.0,
+               periodic: bool = False) -> tuple:
     """What a model's tables depend on: its geometry and element topology
     (:func:`~toggledyn.dynamics.tabulated.geometry_key`), the operation, the friction
     scheme and the timed window marks — not the force laws, which each run sets.
     ``text`` (a model file's text) adds the file to the key; ``channels`` the further
     tabulated channels; ``stops`` explicit stop conditions (None: the operation's,
-    which the geometry key holds)."""
+    which the geometry key holds); ``span`` and ``periodic`` those of
+    :func:`build_tables`."""
     from toggledyn.dynamics.tabulated import geometry_digest
 
     g = geometry_digest(mech, operation)  # sha256 of repr(geometry_key(mech, operation))
     t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
-    return (g, t, operation, friction, window_marks(mech, operation), tuple(channels),
-            None if stops is None else tuple(stops))
+    key = (g, t, operation, friction, window_marks(mech, operation), tuple(channels),
+           None if stops is None else tuple(stops))
+    return key if span == 1.0 and not periodic else (*key, float(span), bool(periodic))
 
 
 def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
                text: str | None = None, channels: tuple[str, ...] = (),
-               stops: Sequence[StopCondition] | None = None) -> TabulatedOperation:
+               stops: Sequence[StopCondition] | None = None, span: float = 1.0,
+               periodic: bool = False) -> TabulatedOperation:
     """The tabulated operation of ``mech`` (built once per process for each
     :func:`tables_key`: designs that differ only in force laws share them), with the
     further ``channels`` tabulated and the stop conditions ``stops`` watched (default:
-    the operation's).  Raises
+    the operation's); ``span`` / ``periodic`` as :func:`build_tables` takes them.  Raises
     ``TabulationError`` for a model the tables do not take (check
     :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
     from toggledyn.dynamics.tabulated import TabulationError
 
-    key = tables_key(mech, operation, friction, text, tuple(channels), stops)
+    key = tables_key(mech, operation, friction, text, tuple(channels), stops, span, periodic)
     tab = _TABLES.get(key)
     if tab is None:
         try:
             tab = build_tables(mech, operation, friction=friction, channels=tuple(channels),
-                               stops=stops)
+                               stops=stops, span=span, periodic=periodic)
         except TabulationError as exc:  # remembered: a model refused once is refused fast
             tab = exc
         if len(_TABLES) >= 8:
@@ -229,6 +249,18 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
 
     wall = (limits or Limits()).max_wall_s
     run = tab.run(p, record=4096, max_wall_s=wall)
+    left = None
+    if run.status == "range":  # once more on one periodic turn, if an assembly has one
+        wide = tables_for(mech, op.name, friction=friction, stops=stops, channels=extra,
+                          span=PERIODIC_SPAN, periodic=True)
+        if any(wide.periodic):
+            left = run.t_final
+            tab = wide
+            p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
+                          omega0s=omega0s, guesses=guesses)
+            p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
+                           max_events=int(settings.max_events))
+            run = tab.run(p, record=4096, max_wall_s=wall)
     if run.status == "wall":
         where = describe_coordinate(tab.assemblies, [d.system.drive_kind == "revolute"
                                                      for d in tab.co.dyn])(run.y_final)
@@ -249,6 +281,9 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                               theta0s={part.coordinate: float(th) for part, th
                                        in zip(tab.co.parts, p.theta0, strict=True)})
     res = result_of(tab, run, co, n_out=settings.n_out, friction=friction, recorder=recorder)
+    if left is not None:
+        res.settings["retry"] = (f"the run on the ordinary tables left their range at "
+                                 f"t = {left:.6g} s; periodic tables of one turn ran it")
     if run.status == "stop":  # the stop condition that ended the run, as the exact engines say
         label = next(name for kind, name, *_ in reversed(run.events) if kind == "stop")
         res = dataclasses.replace(res, message=f"stopped by {label} at t = {run.t_final:.6g} s")

@@ -161,10 +161,10 @@ _MEMO = 32
 def geometry_key(mech: Mechanism, operation: str) -> tuple:
     """A value that is equal for two mechanisms exactly when the tabulated engine may
     share its tables between them: bodies (mass, inertia, points), joints without their
-    friction data, ground, gravity, the operations, and the topology of the force
-    elements, contacts and hard stops (not their laws).  Memoized by the identity of
-    the (immutable) mechanism: a design's tables_for, tables_for_design and params
-    ask for the key of the same object."""
+    friction data (but whether each has any friction), ground, gravity, the operations,
+    and the topology of the force elements, contacts and hard stops (not their laws).
+    Memoized by the identity of the (immutable) mechanism: a design's tables_for,
+    tables_for_design and params ask for the key of the same object."""
     return _key_entry(mech, operation)[1]
 
 
@@ -198,9 +198,14 @@ def _key_entry(mech: Mechanism, operation: str) -> tuple[Mechanism, tuple, list[
 
 def _geometry_key(mech: Mechanism, operation: str) -> tuple:
     """:func:`geometry_key`, computed."""
+    # whether a joint rubs at all is topology: an assembly without any friction gets
+    # tables without the friction loop (``fric``), which a design with friction on one
+    # of its joints must not share (the kernel would run it frictionless)
     joints = tuple((type(j).__name__, j.name, getattr(j, "a", None), getattr(j, "b", None),
                     getattr(j, "guide", None), getattr(j, "slider", None),
-                    getattr(j, "axis", None)) for j in mech.joints)
+                    getattr(j, "axis", None),
+                    bool(j.mu > 0 or (j.mu_static or 0.0) > 0 or j.viscous > 0))
+                   for j in mech.joints)
     forces = []
     for f in mech.forces:
         if isinstance(f, Spring | Damper):
@@ -290,6 +295,56 @@ def _spline_coefficients(x: np.ndarray, y: np.ndarray,
         return c
     _not_a_knot(float((x[-1] - x[0]) / (n - 1)), np.ascontiguousarray(y, dtype=float), c)
     return c
+
+
+def _periodic_coefficients(x: np.ndarray, y: np.ndarray,
+                           out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The periodic cubic spline through the columns of ``y`` (N, ncol) on the uniform
+    grid ``x`` (N,) that spans one period P = x[-1] − x[0] (rad) of a fully rotatable
+    assembly: (coefficients (N − 1, 4, ncol) as :func:`_spline_coefficients` lays them
+    out, jumps (ncol,)).  A column returns to its value after a period up to a *jump*
+    J, a whole number of turns (2π k: a body's or joint's angle that turns with the
+    crank; 0 for every position, coefficient, inertia, potential or reaction map):
+    the spline is y(θ) = y_p(θ) + J (θ − x₀)/P with y_p periodic, so its value, slope
+    and curvature are continuous across the period's end once the jump is added
+    (value at θ + P = value at θ + J).  The node slopes solve the cyclic system
+    sᵢ₋₁ + 4 sᵢ + sᵢ₊₁ = 3 (Δᵢ₋₁ + Δᵢ) (Δᵢ the chord slopes, indices modulo N − 1),
+    whose matrix is circulant: it is diagonal in the discrete Fourier basis
+    (eigenvalues 4 + 2 cos 2πk/(N − 1)), so the solve is two real FFTs per column.
+    ``out``: a flat array of (N − 1)·4·ncol to fill (returned reshaped)."""
+    n = len(x) - 1  # intervals = distinct nodes of the period
+    h = float((x[-1] - x[0]) / n)
+    y = np.array(y, dtype=float)
+    turns = 2.0 * math.pi
+    jump = turns * np.round((y[-1] - y[0]) / turns)
+    y[-1] = y[0] + jump  # the period's end node, closed exactly
+    d = np.diff(y, axis=0) / h  # (n, ncol) chord slopes
+    rhs = 3.0 * (d + np.roll(d, 1, axis=0))
+    lam = 4.0 + 2.0 * np.cos(2.0 * math.pi * np.arange(n // 2 + 1) / n)
+    s = np.fft.irfft(np.fft.rfft(rhs, axis=0) / lam[:, None], n=n, axis=0)
+    s1 = np.roll(s, -1, axis=0)
+    c = np.empty((n, 4, y.shape[1])) if out is None else out.reshape(n, 4, y.shape[1])
+    t = (s + s1 - 2.0 * d) / h
+    c[:, 0] = t / h
+    c[:, 1] = (d - s) / h - t
+    c[:, 2] = s
+    c[:, 3] = y[:-1]
+    return c, jump
+
+
+def _closes(s: System, gs: GridStates) -> bool:
+    """Whether the branch states ``gs`` on a grid of one full turn of a revolute drive
+    close up: every body back at its position (to 1e-9 of the mechanism's size) and
+    angle (to 1e-9 rad, up to whole turns), with the same velocity coefficients (the
+    same branch, assembled at every node of the turn)."""
+    q0, q1 = gs.q[0], gs.q[-1]
+    scale = max(float(s.length_scale()), 1e-12)
+    dq = q1 - q0
+    dq[2::3] -= 2.0 * math.pi * np.round(dq[2::3] / (2.0 * math.pi))
+    dh = gs.h[-1] - gs.h[0]
+    hs = max(float(np.max(np.abs(gs.h))), 1.0)
+    tol = np.where(np.arange(len(dq)) % 3 == 2, 1e-9, 1e-9 * scale)
+    return bool(np.all(np.abs(dq) <= tol) and np.all(np.abs(dh) <= 1e-7 * hs))
 
 
 @njit(cache=True, error_model="numpy")
@@ -455,9 +510,10 @@ class _AsmSpec:
     #: friction load; their kernel never reads those columns)
     unit_friction: bool = True
 
-    def fingerprint(self, lo: float, hi: float, nodes: int) -> str:
+    def fingerprint(self, lo: float, hi: float, nodes: int, periodic: bool = False) -> str:
         """A digest equal for two assemblies exactly when their tables on ``nodes`` nodes
-        of [lo, hi] are equal: every number the assembly's position solve, its branch
+        of [lo, hi] (``periodic``: asked for one periodic turn where the branch closes
+        up) are equal: every number the assembly's position solve, its branch
         and its columns read (masses and inertias, body-frame points, the fixed bodies'
         poses, joints, the driver, the drawing the branch starts from, gravity) and the
         column blocks."""
@@ -465,7 +521,7 @@ class _AsmSpec:
         h = hashlib.sha256()
         arrays = [s.mass_diag, s._pb, s._ps, s.r_fixed, s.phi_fixed, s.rev_a, s.rev_b,
                   s.drawn_q(), np.asarray(s.mech.gravity, float), self.Qg,
-                  np.array([lo, hi, nodes, s.op.offset], float)]
+                  np.array([lo, hi, nodes, s.op.offset, float(periodic)], float)]
         arrays += [np.array([pg, ps, gb, sb, *u, phi0], float)
                    for pg, ps, gb, sb, u, phi0 in s.pri]
         arrays += [u for _, _, _, u in self.rotary]
@@ -660,7 +716,14 @@ class TabulatedOperation:
     the time to build them; ``span``: a factor on the tabulated range, by default
     ±90° about the start for a revolute coordinate and ± the mechanism's size for a
     sliding one (stopped short of a lock-up), widened on the first assembly to reach a
-    ``theta`` stop condition beyond it (with as many more nodes: the same spacing).
+    ``theta`` stop condition beyond it (with as many more nodes: the same spacing);
+    ``periodic``: tables of one full turn for every assembly whose drive is revolute
+    and whose branch assembles over the whole circle and closes up (the configuration
+    at θ₀ + π is the one at θ₀ − π, up to whole turns of the bodies' angles): one
+    period [θ₀ − π, θ₀ + π] at the spacing of the ordinary tables, periodic splines
+    (:func:`_periodic_coefficients`) in every column, read at any θ by wrapping it into
+    the period (the state keeps the accumulated θ); the other assemblies get the
+    ordinary tables.  ``self.periodic`` says which assemblies got periodic ones.
 
     Building the tables takes a few to a few tens of milliseconds: the assemblies are
     assembled at their drawing, each branch is solved on its grid by batched
@@ -674,7 +737,8 @@ class TabulatedOperation:
                  atol: float = 1e-11, channels: tuple[str, ...] = (),
                  marks: tuple[tuple[str, float, int], ...] = (),
                  like: TabulatedOperation | None = None, span: float = 1.0,
-                 stops: Sequence[StopCondition] | None = None) -> None:
+                 stops: Sequence[StopCondition] | None = None,
+                 periodic: bool = False) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.stops: tuple[StopCondition, ...] = tuple(op.stops if stops is None else stops)
         if kern.needs_compile():
@@ -773,10 +837,12 @@ class TabulatedOperation:
         #: each assembly's table digest (:meth:`_AsmSpec.fingerprint`), computed when a
         #: table is compared with another's (:meth:`fingerprint`)
         self._fingerprints: list[str | None] = []
-        self._fingerprint_args: list[tuple[float, float, int]] = []
+        self._fingerprint_args: list[tuple[float, float, int, bool]] = []
+        #: per assembly: whether its table is one periodic turn (see ``periodic``)
+        self.periodic: list[bool] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
-        self._pose_coef: dict[int, np.ndarray] = {}
+        self._pose_coef: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
@@ -817,7 +883,8 @@ class TabulatedOperation:
                              unit_friction=friction != "off")
             self._specs.append(spec)
             self._fingerprints.append(None)
-            self._fingerprint_args.append((lo, hi, nodes_k))
+            want_periodic = bool(periodic) and s.drive_kind == "revolute"
+            self._fingerprint_args.append((lo, hi, nodes_k, want_periodic))
             same = like is not None and like.assemblies == [p.coordinate for p in co.parts]
             if same and like is not None and like.fingerprint(k) == self.fingerprint(k):
                 # this assembly's geometry is the nearby one's: its table is too
@@ -826,6 +893,7 @@ class TabulatedOperation:
                 self.limits += [lim for lim in like.limits if lim[0] == k]
                 self.grids.append(like.grids[k])
                 self.ranges.append(like.ranges[k])
+                self.periodic.append(like.periodic[k])
                 lay = like.layout[k]
                 layout.append(lay)
                 cols_rhs.append([])
@@ -836,7 +904,22 @@ class TabulatedOperation:
                                     r_asm, r_col, r_lam, s_col, j_col, j_row, j_G, ch_col)
                 continue
             seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
-            gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
+            gs: GridStates | None = None
+            per_k = False
+            if want_periodic:  # one full turn about the start, at the ordinary spacing
+                lo_p, hi_p = th0 - math.pi, th0 + math.pi
+                nodes_p = 1 + math.ceil((nodes - 1) * math.pi / span - 1e-9)
+                gs_p, lims_p = _branch_on_grid(d, lo_p, hi_p, nodes_p, float(co.scale[k]),
+                                               seed)
+                if not lims_p and len(gs_p.theta) == nodes_p \
+                        and gs_p.theta[0] == lo_p and gs_p.theta[-1] == hi_p \
+                        and _closes(s, gs_p):
+                    gs, lims, per_k = gs_p, [], True
+                elif (lo_p, hi_p, nodes_p) == (lo, hi, nodes_k):
+                    gs, lims = gs_p, lims_p
+            if gs is None:
+                gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
+            self.periodic.append(per_k)
             self.node_q.append(gs.q)
             self.node_h.append(gs.h)
             for direction, lim_theta in lims:
@@ -890,13 +973,22 @@ class TabulatedOperation:
         tab_ncol = np.array([lay["ncol"] for lay in layout], dtype=np.int64)
         tab_lo = np.zeros(n)
         tab_h = np.zeros(n)
-        tab_off[1:] = np.cumsum(4 * tab_nint * tab_ncol)[:-1]
-        coef = np.empty(int(np.sum(4 * tab_nint * tab_ncol)))
+        tab_per = np.array(self.periodic, dtype=np.int64)
+        # a periodic table's coefficients are followed by its columns' jumps per turn
+        tab_size = 4 * tab_nint * tab_ncol + tab_per * tab_ncol
+        tab_off[1:] = np.cumsum(tab_size)[:-1]
+        coef = np.empty(int(np.sum(tab_size)))
         for k in range(n):
-            size = int(4 * tab_nint[k] * tab_ncol[k])
+            size = int(tab_size[k])
             if k in reused and like is not None:
                 o = int(like._ints["tab_off"][k])
                 coef[tab_off[k]:tab_off[k] + size] = like.model.coef[o:o + size]
+            elif self.periodic[k]:
+                data = np.concatenate(cols_rhs[k] + cols_post[k], axis=1)
+                ns = int(4 * tab_nint[k] * tab_ncol[k])
+                _, jump = _periodic_coefficients(self.grids[k], data,
+                                                 out=coef[tab_off[k]:tab_off[k] + ns])
+                coef[tab_off[k] + ns:tab_off[k] + size] = jump
             else:
                 data = np.concatenate(cols_rhs[k] + cols_post[k], axis=1)
                 _spline_coefficients(self.grids[k], data,
@@ -949,6 +1041,7 @@ class TabulatedOperation:
                                    default=0) for k in range(n)], np.int64),
             "col_kin": colk("kin"),
             "nbody": np.array([lay["nbody"] for lay in layout], np.int64),
+            "tab_periodic": tab_per,
             "p_asm": p_asm, "p_col": p_col, "p_lam": p_lam,
             "e_kind": e_kind, "e_mode": e_mode, "e_pa": e_pa, "e_pb": e_pb,
             "r_kind": np.array([0 if isinstance(f, TorsionSpring) else 1
@@ -1354,14 +1447,17 @@ class TabulatedOperation:
         """Assembly k's body coordinates q (x m, y m, angle rad per free body; shape
         (len(theta), nq)) and their coefficients h = dq/dθ at the coordinates ``theta``,
         from not-a-knot splines through the exact configurations at the table nodes
-        (built on first use; the same spline and grid as the kernel's columns)."""
+        (built on first use; the same spline and grid as the kernel's columns; periodic
+        ones for a periodic table, the angles accumulated over whole turns)."""
         grid = self.grids[k]
         nq = self.node_q[k].shape[1]
-        coef = self._pose_coef.get(k)
-        if coef is None:
-            coef = _spline_coefficients(grid, np.hstack([self.node_q[k], self.node_h[k]]))
-            self._pose_coef[k] = coef
-        v = self._at(k, coef, theta)
+        hit = self._pose_coef.get(k)
+        if hit is None:
+            data = np.hstack([self.node_q[k], self.node_h[k]])
+            hit = _periodic_coefficients(grid, data) if self.periodic[k] else \
+                (_spline_coefficients(grid, data), None)
+            self._pose_coef[k] = hit
+        v = self._at(k, hit[0], theta, hit[1])
         return v[:, :nq], v[:, nq:]
 
     def column(self, k: int, col: int, theta: np.ndarray) -> np.ndarray:
@@ -1369,21 +1465,36 @@ class TabulatedOperation:
         coordinates ``theta`` (rad or m), vectorized."""
         nc = int(self._ints["tab_ncol"][k])
         off = int(self._ints["tab_off"][k])
-        c = self.model.coef[off:off + 4 * (len(self.grids[k]) - 1) * nc]
-        return self._at(k, c.reshape(-1, 4, nc)[:, :, col:col + 1], theta)[:, 0]
+        ns = 4 * (len(self.grids[k]) - 1) * nc
+        c = self.model.coef[off:off + ns]
+        jump = self.model.coef[off + ns + col:off + ns + col + 1] if self.periodic[k] \
+            else None
+        return self._at(k, c.reshape(-1, 4, nc)[:, :, col:col + 1], theta, jump)[:, 0]
 
-    def _at(self, k: int, coef: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    def _at(self, k: int, coef: np.ndarray, theta: np.ndarray,
+            jump: np.ndarray | None = None) -> np.ndarray:
         """Piecewise cubics ``coef`` (nint, 4, ncol) on assembly k's grid at ``theta``:
         (len(theta), ncol); a coordinate beyond the grid takes its end interval's
-        cubic, as the kernel's interpolation does."""
+        cubic, as the kernel's interpolation does — or, with the columns' ``jump`` per
+        turn (ncol,) of a periodic table, is wrapped into the period and the jumps of
+        the whole turns wrapped off added (the kernel's :func:`_kernel._periodic_row`)."""
         grid = self.grids[k]
         th = np.atleast_1d(np.asarray(theta, float))
         nint = len(grid) - 1
         step = (float(grid[-1]) - float(grid[0])) / nint
+        turns = None
+        if jump is not None:
+            x = (th - grid[0]) / step
+            off = ~((x >= 0.0) & (x <= nint))
+            turns = np.where(off, np.floor((th - grid[0]) / (nint * step)), 0.0)
+            th = th - turns * (nint * step)
         i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
         dx = (th - (grid[0] + i * step))[:, None]
         c = coef[i]  # (len(theta), 4, ncol)
-        return ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
+        v = ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
+        if turns is not None:
+            v = v + turns[:, None] * jump[None, :]
+        return v
 
     def _row(self, k: int, theta: float) -> np.ndarray:
         vals = np.zeros((self.n, self.ncol_max))

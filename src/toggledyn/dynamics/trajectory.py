@@ -250,7 +250,11 @@ def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
     res.settings.update({"engine": "tabulated", "provider": "table",
                          "recorded_by": "exact" if why is not None else TABLE_PROVIDER,
                          "integrator": "kernel-dopri5",
-                         "table_nodes": len(tab.grids[0]), "steps": run.steps})
+                         "table_nodes": len(tab.grids[0]), "steps": run.steps,
+                         "tables": "periodic" if any(tab.periodic) else "range"})
+    if any(tab.periodic):  # which assemblies' tables were one periodic turn
+        res.settings["periodic_tables"] = [c for c, per in zip(tab.assemblies, tab.periodic,
+                                                               strict=True) if per]
     if why is not None and recorder != "exact":
         res.settings["recorder_refused"] = why
     return res

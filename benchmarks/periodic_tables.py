@@ -1,0 +1,137 @@
+"""Full-revolution (periodic) tables: which random linkages run compiled, and how fast.
+
+Run:  python benchmarks/periodic_tables.py [--n 24] [--seed 5] [--repeats 5]
+
+1. Over the seeded random linkages of ``random_friction_linkages.make_case(seed, i)``
+   (pin friction, torsion or linear spring drives), each case runs
+   ``toggledyn.simulate(mech, engine="auto")`` once and its ``settings`` say what ran:
+   a run whose ordinary tables (±90° about the start) were left ends either on the
+   periodic tables of one turn (``settings["retry"]``, ``settings["tables"] ==
+   "periodic"``) or on the exact engine (``settings["fallback"]``).  Printed: how many
+   left the ordinary tables ("range" before this change: each of them took the exact
+   engine), and how many of those still take the exact engine after it.
+2. For every case that now runs on periodic tables: the wall time of one compiled
+   run (``engine="auto"``, the tables cached as a command's are; median of
+   ``--repeats``) against the exact engine's (``engine="exact"``; median of
+   ``max(1, repeats // 2)``), and the largest difference of θ between the two relative
+   to θ's range.
+3. The cost of building periodic tables up front: the table build of each bundled
+   example's operations, ordinary and periodic (``periodic=True``, one full turn
+   tried for every revolute drive), median of ``--repeats`` (ms CPU).  The engine
+   builds periodic ones only when a run leaves the ordinary tables.
+
+Timings are on a shared machine: wall time for the runs, CPU time for the builds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import toggledyn as td  # noqa: E402
+from random_friction_linkages import make_case  # noqa: E402
+from toggledyn.dynamics.engine import PERIODIC_SPAN, build_tables  # noqa: E402
+from toggledyn.errors import ToggledynError  # noqa: E402
+from toggledyn.examples import example_path  # noqa: E402
+from toggledyn.model.loader import load_model  # noqa: E402
+
+EXAMPLES = ("fourbar-toggle", "slider-crank-toggle", "toggle-clamp", "vacuum-breaker")
+
+
+def _median_wall(fn, repeats: int) -> float:  # noqa: ANN001 - a callable of nothing
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def campaign(seed: int, n: int, repeats: int) -> None:
+    """Parts 1 and 2 of the module docstring."""
+    left = still_exact = 0
+    rows = []
+    for i in range(n):
+        case = make_case(seed, i)
+        mech = td.model_from_dict(case.model)
+        try:
+            res = td.simulate(mech, engine="auto")
+        except ToggledynError as exc:
+            print(f"{i:3d} {case.family:14s} error: {exc}")
+            continue
+        s = res.settings
+        retried = "retry" in s
+        fell = "range" in s.get("fallback", "")
+        left += retried or fell
+        still_exact += fell
+        label = ("periodic" if retried else
+                 "exact (fallback: " + s["fallback"].split(";")[0] + ")" if "fallback" in s
+                 else s.get("engine", "?"))
+        print(f"{i:3d} {case.family:14s} {label}", flush=True)
+        if retried:
+            rows.append((i, case, mech, res))
+    print(f"\nseed {seed}, {n} cases: {left} left the ordinary tables (all took the exact "
+          f"engine before); after: {left - still_exact} ran on periodic tables, "
+          f"{still_exact} still took the exact engine")
+    if not rows:
+        return
+    print(f"\n{'case':>4s} {'family':14s} {'turns':>6s} {'compiled ms':>12s} "
+          f"{'exact ms':>10s} {'ratio':>7s} {'max|dθ|/range':>14s}")
+    for i, case, mech, res in rows:
+        t_fast = _median_wall(lambda m=mech: td.simulate(m, engine="auto"), repeats)
+        ex = td.simulate(mech, engine="exact")
+        t_ex = _median_wall(lambda m=mech: td.simulate(m, engine="exact"),
+                            max(1, repeats // 2))
+        span = float(np.ptp(ex.theta)) or 1.0
+        d = float(np.max(np.abs(res.theta - ex.theta))) / span
+        turns = span / (2 * np.pi)
+        print(f"{i:4d} {case.family:14s} {turns:6.2f} {1e3 * t_fast:12.2f} "
+              f"{1e3 * t_ex:10.1f} {t_ex / t_fast:7.0f} {d:14.2e}", flush=True)
+
+
+def build_costs(repeats: int) -> None:
+    """Part 3 of the module docstring."""
+    print(f"\n{'example / operation':34s} {'ordinary ms':>12s} {'periodic ms':>12s} "
+          "periodic assemblies")
+    for name in EXAMPLES:
+        mech = load_model(example_path(name))
+        for op in mech.operations:
+            def cpu(**kw: object) -> float:
+                times = []
+                for _ in range(repeats):
+                    t0 = time.process_time()
+                    tab = build_tables(mech, op.name, **kw)  # type: ignore[arg-type]
+                    times.append(time.process_time() - t0)
+                cpu.tab = tab  # type: ignore[attr-defined]
+                return 1e3 * statistics.median(times)
+            try:
+                t_ord = cpu()
+                t_per = cpu(span=PERIODIC_SPAN, periodic=True)
+            except ToggledynError as exc:
+                print(f"{name + ' / ' + op.name:34s} not tabulated: {exc}")
+                continue
+            tab = cpu.tab  # type: ignore[attr-defined]
+            per = [c for c, p in zip(tab.assemblies, tab.periodic, strict=True) if p]
+            print(f"{name + ' / ' + op.name:34s} {t_ord:12.1f} {t_per:12.1f} "
+                  f"{', '.join(per) or '-'}", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=24)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5)
+    a = ap.parse_args()
+    campaign(a.seed, a.n, a.repeats)
+    build_costs(a.repeats)
+
+
+if __name__ == "__main__":
+    main()

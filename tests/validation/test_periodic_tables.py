@@ -1,0 +1,182 @@
+"""Periodic tables: a crank that turns through full revolutions runs on the compiled
+engine (issue 11, the full-revolution tables of :class:`TabulatedOperation`).
+
+A Grashof crank-rocker driven by a torsion spring with a large preload turns its crank
+through several revolutions: the ordinary tables (±90° about the start) are left, the
+engine takes periodic tables of one turn (``settings["tables"] == "periodic"``), and
+the compiled run agrees with the exact single-assembly engine (a position solve at
+every evaluation) — with and without pin friction.  A frictionless run is checked
+against energy conservation in closed form: the torsion spring's work equals
+½ I(θ) ω² at every full revolution, I(θ₀) from the four-bar's velocity loop solved
+here with numpy.  Linkages that cannot turn fully (the rocker of the same four-bar, a
+double-rocker) never get periodic tables.  The spline itself is checked against
+scipy's periodic cubic spline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+import toggledyn as td
+from toggledyn.dynamics.tabulated import TabulatedOperation, _periodic_coefficients
+from toggledyn.model.elements import StopCondition
+
+TH0 = 1.0  # the crank's start angle (rad)
+STIFFNESS, PRELOAD = 0.005, 1.0  # the torsion spring at A: N·m/rad, N·m at the start
+
+
+def _link(length: float, a: str, b: str, origin: np.ndarray, angle: float,
+          density: float) -> dict:
+    mass = density * length
+    return {"mass": mass, "inertia": mass * length * length / 12.0,
+            "cg": [0.5 * length, 0.0], "points": {a: [0.0, 0.0], b: [length, 0.0]},
+            "pose": [float(origin[0]), float(origin[1]), float(angle)]}
+
+
+def fourbar(lengths: tuple[float, float, float, float] = (0.03, 0.10, 0.08, 0.10), *,
+            mu: float = 0.0, coordinate: str = "A", t_end: float = 0.075,
+            theta0: float = TH0) -> td.Mechanism:
+    """A four-bar A-B-C-D (crank AB, coupler BC, rocker DC, ground AD along x; lengths
+    in m, the crank twice as dense as the others), a torsion spring at the joint
+    ``coordinate`` preloaded to PRELOAD, pin friction ``mu`` on every joint; drawn with
+    the crank at ``theta0`` (rad) on the upper branch."""
+    a, b, c, d = lengths
+    A, D = np.zeros(2), np.array([d, 0.0])
+    B = a * np.array([math.cos(theta0), math.sin(theta0)])
+    v = D - B
+    r = float(np.hypot(*v))
+    along = (b * b - c * c + r * r) / (2.0 * r)
+    C = B + along * v / r + math.sqrt(b * b - along * along) * np.array([-v[1], v[0]]) / r
+
+    def ang(u: np.ndarray) -> float:
+        return math.atan2(u[1], u[0])
+
+    def rev(x: str, y: str) -> dict:
+        return {"type": "revolute", "a": x, "b": y, "pin_radius": 0.004, "mu": mu}
+
+    driven = {"A": (ang(B - A)), "D": ang(C - D)}[coordinate]
+    return td.model_from_dict({
+        "schema_version": 1, "name": "turning-fourbar",
+        "ground": {"A": [0.0, 0.0], "D": [d, 0.0]},
+        "bodies": {"crank": _link(a, "A", "B", A, ang(B - A), 2.0),
+                   "coupler": _link(b, "B", "C", B, ang(C - B), 1.0),
+                   "rocker": _link(c, "D", "C", D, ang(C - D), 1.0)},
+        "joints": {"A": rev("ground.A", "crank.A"), "B": rev("crank.B", "coupler.B"),
+                   "C": rev("coupler.C", "rocker.C"), "D": rev("ground.D", "rocker.D")},
+        "torsion_springs": {"drive": {"joint": coordinate, "stiffness": STIFFNESS,
+                                      "preload": PRELOAD}},
+        "operations": [{"name": "run", "coordinate": coordinate, "theta0": driven,
+                        "t_end": t_end, "output": "point.coupler.C.y"}]})
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.05])
+def test_turning_crank_runs_on_periodic_tables_as_the_exact_engine(mu: float) -> None:
+    mech = fourbar(mu=mu)
+    fast = td.simulate(mech, engine="auto")
+    exact = td.simulate(mech, engine="exact")
+    assert fast.settings["engine"] == "tabulated"
+    assert fast.settings["tables"] == "periodic"
+    assert fast.settings["periodic_tables"] == ["A"]
+    assert "left their range" in fast.settings["retry"]
+    assert exact.settings["engine"] == "single-assembly"
+    np.testing.assert_array_equal(fast.t, exact.t)
+    theta = exact.theta
+    assert theta[-1] - theta[0] > 3 * 2 * math.pi  # three turns and more
+    assert _rel(fast.theta, exact.theta) < 1e-6
+    assert _rel(fast.omega, exact.omega) < 1e-6
+    for name in ("point.coupler.C.y", "body.coupler.x", "body.crank.angle",
+                 "body.coupler.angle", "body.rocker.angle", "spring.drive.force",
+                 "reaction.B.magnitude", "energy.kinetic"):
+        assert _rel(fast.channels[name], exact.channels[name]) < 1e-6, name
+    # the crank's angle is reported accumulated on both engines, not wrapped
+    crank = fast.channels["body.crank.angle"]
+    assert crank[-1] - crank[0] == pytest.approx(theta[-1] - theta[0], rel=1e-9)
+    assert fast.closure_residual_rel < 1e-6
+    assert exact.closure_residual_rel < 1e-6
+
+
+def _inertia(lengths: tuple[float, float, float, float], theta: float) -> float:
+    """The generalized inertia (kg·m²) of the four-bar of :func:`fourbar` about its
+    crank angle theta: the coupler and rocker rates per unit crank rate from the
+    velocity loop a ω₁ e(θ)⊥ + b ω₂ e(φ)⊥ = c ω₃ e(ψ)⊥ (angles from the loop closure),
+    then Σ m |v_cg|² + J ω² of the three uniform bars."""
+    a, b, c, d = lengths
+    B = a * np.array([math.cos(theta), math.sin(theta)])
+    v = np.array([d, 0.0]) - B
+    r = float(np.hypot(*v))
+    along = (b * b - c * c + r * r) / (2.0 * r)
+    C = B + along * v / r + math.sqrt(b * b - along * along) * np.array([-v[1], v[0]]) / r
+    phi = math.atan2(*(C - B)[::-1])
+    psi = math.atan2(*(C - np.array([d, 0.0]))[::-1])
+
+    def perp(x: float) -> np.ndarray:
+        return np.array([-math.sin(x), math.cos(x)])
+    w2, w3 = np.linalg.solve(np.column_stack([b * perp(phi), -c * perp(psi)]),
+                             -a * perp(theta))
+    vB = a * perp(theta)
+    bars = [(2.0 * a, a, 0.5 * a * perp(theta), 1.0),
+            (b, b, vB + 0.5 * b * w2 * perp(phi), w2),
+            (c, c, 0.5 * c * w3 * perp(psi), w3)]
+    return sum(m * float(vc @ vc) + m * L * L / 12.0 * w * w for m, L, vc, w in bars)
+
+
+def test_frictionless_turns_close_the_energy_books_in_closed_form() -> None:
+    """At the end of each of three full turns the crank is back at θ₀, where I(θ₀) is
+    known: ½ I(θ₀) ω² equals the spring's work k[(θf − θ₀)² − (θf − θ)²]/2."""
+    lengths = (0.03, 0.10, 0.08, 0.10)
+    mech = fourbar(lengths, t_end=0.5)
+    i0 = _inertia(lengths, TH0)
+    free = TH0 + PRELOAD / STIFFNESS
+    for turns in (1, 2, 3):
+        th = TH0 + 2 * math.pi * turns
+        res = td.simulate(mech, engine="auto",
+                          stops=[StopCondition("joint.A.coordinate", th, direction=1)])
+        assert res.settings["tables"] == "periodic"
+        assert res.t[-1] < 0.5  # the stop ended it
+        assert res.theta[-1] == pytest.approx(th, abs=1e-9)
+        assert res.channels["I"][-1] == pytest.approx(i0, rel=1e-8)
+        work = 0.5 * STIFFNESS * ((free - TH0) ** 2 - (free - th) ** 2)
+        omega = res.omega[-1]
+        assert 0.5 * i0 * omega ** 2 == pytest.approx(work, rel=1e-7)
+
+
+@pytest.mark.parametrize(("lengths", "coordinate"), [
+    ((0.03, 0.10, 0.08, 0.10), "D"),  # the rocker of the crank-rocker: swings only
+    ((0.08, 0.03, 0.09, 0.10), "A"),  # a double-rocker (the coupler is the shortest)
+])
+def test_linkages_that_cannot_turn_get_no_periodic_tables(
+        lengths: tuple[float, float, float, float], coordinate: str) -> None:
+    mech = fourbar(lengths, coordinate=coordinate,
+                   theta0=TH0 if coordinate == "A" else 1.6)
+    tab = TabulatedOperation(mech, "run", periodic=True, span=2.0, nodes=2401)
+    assert tab.periodic == [False]
+    assert tab.limits  # the branch ends at a limit position inside the turn
+    assert tab.model.MI[tab.model.ra, 19] == 0
+
+
+def test_periodic_spline_is_scipys_with_the_jump_added() -> None:
+    """The FFT-solved periodic spline equals scipy's periodic CubicSpline through the
+    periodic part, with the column's whole-turn jump added back as a linear term."""
+    x = np.linspace(-1.0, -1.0 + 2 * math.pi, 97)
+    per = np.column_stack([np.sin(x) + 0.3 * np.cos(3 * x), np.exp(np.sin(2 * x))])
+    per[-1] = per[0]
+    jumps = np.array([2 * math.pi, 0.0])
+    y = per + jumps * (x[:, None] - x[0]) / (2 * math.pi)
+    coef, jump = _periodic_coefficients(x, y)
+    np.testing.assert_allclose(jump, jumps, atol=1e-15)
+    ref = CubicSpline(x, per, bc_type="periodic", axis=0)
+    t = np.linspace(x[0], x[-1], 1001)[:-1]
+    i = np.minimum(np.floor((t - x[0]) / (x[1] - x[0])).astype(int), len(x) - 2)
+    dx = (t - x[i])[:, None]
+    c = coef[i]
+    got = ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
+    want = ref(t) + jumps * (t[:, None] - x[0]) / (2 * math.pi)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
