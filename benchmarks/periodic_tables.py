@@ -14,7 +14,9 @@ Run:  python benchmarks/periodic_tables.py [--n 24] [--seed 5] [--repeats 5]
    run (``engine="auto"``, the tables cached as a command's are; median of
    ``--repeats``) against the exact engine's (``engine="exact"``; median of
    ``max(1, repeats // 2)``), and the largest difference of θ between the two relative
-   to θ's range.
+   to θ's range at the runs' events (friction stalls and reversals, the end: both
+   engines land on them; their samples lie at different times), and the largest
+   difference of the event times.
 3. The cost of building periodic tables up front: the table build of each bundled
    example's operations, ordinary and periodic (``periodic=True``, one full turn
    tried for every revolute drive), median of ``--repeats`` (ms CPU).  The engine
@@ -29,23 +31,28 @@ import argparse
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import toggledyn as td  # noqa: E402
-from random_friction_linkages import make_case  # noqa: E402
-from toggledyn.dynamics.engine import PERIODIC_SPAN, build_tables  # noqa: E402
-from toggledyn.errors import ToggledynError  # noqa: E402
-from toggledyn.examples import example_path  # noqa: E402
-from toggledyn.model.loader import load_model  # noqa: E402
+from random_friction_linkages import make_case
+
+import toggledyn as td
+from toggledyn.dynamics.engine import PERIODIC_SPAN, build_tables
+from toggledyn.dynamics.tabulated import TabulatedOperation
+from toggledyn.errors import ToggledynError
+from toggledyn.examples import example_path
+from toggledyn.model.elements import Mechanism
+from toggledyn.model.loader import load_model
 
 EXAMPLES = ("fourbar-toggle", "slider-crank-toggle", "toggle-clamp", "vacuum-breaker")
 
 
-def _median_wall(fn, repeats: int) -> float:  # noqa: ANN001 - a callable of nothing
+def _median_wall(fn: Callable[[], object], repeats: int) -> float:
+    """The median wall time (s) of ``repeats`` calls of ``fn``."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -83,17 +90,34 @@ def campaign(seed: int, n: int, repeats: int) -> None:
     if not rows:
         return
     print(f"\n{'case':>4s} {'family':14s} {'turns':>6s} {'compiled ms':>12s} "
-          f"{'exact ms':>10s} {'ratio':>7s} {'max|dθ|/range':>14s}")
+          f"{'exact ms':>10s} {'ratio':>7s} {'max|dθ|/range':>14s} {'max|dt| s':>10s}")
     for i, case, mech, res in rows:
         t_fast = _median_wall(lambda m=mech: td.simulate(m, engine="auto"), repeats)
         ex = td.simulate(mech, engine="exact")
         t_ex = _median_wall(lambda m=mech: td.simulate(m, engine="exact"),
                             max(1, repeats // 2))
         span = float(np.ptp(ex.theta)) or 1.0
-        d = float(np.max(np.abs(res.theta - ex.theta))) / span
+        # the two runs sample at different times (their events'); both land their events
+        # (stalls, reversals, the end) exactly: θ compared there, event by event
+        pairs = list(zip(res.events, ex.events, strict=False))
+        d = max(abs(x.theta - y.theta) for x, y in pairs) / span
+        dt = max(abs(x.t - y.t) for x, y in pairs)
         turns = span / (2 * np.pi)
         print(f"{i:4d} {case.family:14s} {turns:6.2f} {1e3 * t_fast:12.2f} "
-              f"{1e3 * t_ex:10.1f} {t_ex / t_fast:7.0f} {d:14.2e}", flush=True)
+              f"{1e3 * t_ex:10.1f} {t_ex / t_fast:7.0f} {d:14.2e} {dt:10.1e}", flush=True)
+
+
+def _build_cpu(mech: Mechanism, op: str, repeats: int,
+               periodic: bool) -> tuple[float, TabulatedOperation]:
+    """The median CPU time (ms) of building the tables of ``op`` (ordinary, or with
+    ``periodic`` one turn tried for every revolute drive) and the last tables."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        tab = build_tables(mech, op, span=PERIODIC_SPAN if periodic else 1.0,
+                           periodic=periodic)
+        times.append(time.process_time() - t0)
+    return 1e3 * statistics.median(times), tab
 
 
 def build_costs(repeats: int) -> None:
@@ -103,21 +127,12 @@ def build_costs(repeats: int) -> None:
     for name in EXAMPLES:
         mech = load_model(example_path(name))
         for op in mech.operations:
-            def cpu(**kw: object) -> float:
-                times = []
-                for _ in range(repeats):
-                    t0 = time.process_time()
-                    tab = build_tables(mech, op.name, **kw)  # type: ignore[arg-type]
-                    times.append(time.process_time() - t0)
-                cpu.tab = tab  # type: ignore[attr-defined]
-                return 1e3 * statistics.median(times)
             try:
-                t_ord = cpu()
-                t_per = cpu(span=PERIODIC_SPAN, periodic=True)
+                t_ord, _ = _build_cpu(mech, op.name, repeats, False)
+                t_per, tab = _build_cpu(mech, op.name, repeats, True)
             except ToggledynError as exc:
                 print(f"{name + ' / ' + op.name:34s} not tabulated: {exc}")
                 continue
-            tab = cpu.tab  # type: ignore[attr-defined]
             per = [c for c, p in zip(tab.assemblies, tab.periodic, strict=True) if p]
             print(f"{name + ' / ' + op.name:34s} {t_ord:12.1f} {t_per:12.1f} "
                   f"{', '.join(per) or '-'}", flush=True)

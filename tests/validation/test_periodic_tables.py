@@ -180,3 +180,62 @@ def test_periodic_spline_is_scipys_with_the_jump_added() -> None:
     got = ((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
     want = ref(t) + jumps * (t[:, None] - x[0]) / (2 * math.pi)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+def test_a_study_design_that_turns_runs_on_periodic_tables() -> None:
+    """The studies' retry (:func:`toggledyn.design.fast.tabulated_motion`): the motion
+    leaves the model's tables, the design runs on periodic ones
+    ("tabulated:periodic"), and its end state keeps the energy of the closed form
+    ½ I(θ) ω² = k[(θf − θ₀)² − (θf − θ)²]/2, I(θ) of the four-bar at the final θ."""
+    from toggledyn.design.fast import tabulated_motion
+
+    lengths = (0.03, 0.10, 0.08, 0.10)
+    mech = fourbar(lengths)
+    tab, run, engine = tabulated_motion(mech, None, {"friction": "coupled", "rtol": 1e-9})
+    assert engine == "tabulated:periodic"
+    assert run is not None and run.status == "t_end"
+    th, om = float(run.y_final[0]), float(run.y_final[1])
+    assert th - TH0 > 3 * 2 * math.pi
+    free = TH0 + PRELOAD / STIFFNESS
+    work = 0.5 * STIFFNESS * ((free - TH0) ** 2 - (free - th) ** 2)
+    assert 0.5 * _inertia(lengths, th) * om ** 2 == pytest.approx(work, rel=1e-7)
+
+
+def test_frictionless_tables_are_not_shared_with_a_design_with_friction() -> None:
+    """Tables built for the frictionless model have no friction loop; the same
+    geometry with pin friction gets tables of its own (before: it ran frictionless
+    on the cached ones)."""
+    td.simulate(fourbar(mu=0.0, t_end=0.01), engine="auto")
+    rubbing = fourbar(mu=0.05, t_end=0.01)
+    fast = td.simulate(rubbing, engine="auto")
+    exact = td.simulate(rubbing, engine="exact")
+    assert fast.settings["engine"] == "tabulated"
+    assert _rel(fast.theta, exact.theta) < 1e-8
+    assert fast.channels["energy.friction"][-1] > 0
+
+
+def test_periodic_tables_off_their_period_are_the_exact_providers() -> None:
+    """The error control of :func:`table_errors`, off the period: every column as the
+    kernel reads it at θ two turns on and one turn back (wrapped into the period, the
+    whole-turn jumps of the angle columns added) against the exact provider's
+    position solve and per-state columns at that accumulated θ."""
+    from toggledyn.dynamics.tabulated import _ExactRows
+
+    tab = TabulatedOperation(fourbar(mu=0.05), "run", periodic=True, span=2.0, nodes=2401)
+    assert tab.periodic == [True]
+    assert tab.limits == []
+    grid = tab.grids[0]
+    assert grid[-1] - grid[0] == pytest.approx(2 * math.pi, rel=1e-15)
+    mids = (0.5 * (grid[:-1] + grid[1:]))[::97]
+    for turns in (2, -1):
+        th = mids + 2 * math.pi * turns
+        exact = tab._specs[0].rows(_ExactRows(tab.co.dyn[0], tab.co.kin[0], th))
+        got = np.array([tab._row(0, float(t)) for t in th])
+        for name, c0 in tab.layout[0]["col"].items():
+            ref = exact[name]
+            err = np.max(np.abs(got[:, c0:c0 + ref.shape[1]] - ref))
+            assert err <= 1e-8 * max(float(np.max(np.abs(ref))), 1e-12), (name, turns)
+    # the torsion spring's joint angle turns with the crank: r0 jumps by 2π a turn
+    r0 = tab.layout[0]["col"]["r0"]
+    assert tab._row(0, mids[3] + 4 * math.pi)[r0] - tab._row(0, mids[3])[r0] == \
+        pytest.approx(4 * math.pi, rel=1e-12)

@@ -103,18 +103,20 @@ def tables_for_design(mech: Mechanism, tab: TabulatedOperation, *,
                       span: float | None = None, periodic: bool = False
                       ) -> TabulatedOperation:
     """Tables for design ``mech``: ``tab`` itself when the design has its geometry, else
-    tables built for the design's geometry (seeded by ``tab``; kept in an LRU cache of
-    :data:`GEOMETRY_CACHE` geometries).  ``span``: the range factor of the tables
-    (default ``tab``'s; :data:`WIDER` for a design whose motion leaves them);
+    tables built for the design's geometry — or for its friction, where ``tab`` has
+    an assembly without friction and the design has some there — (seeded by ``tab``;
+    kept in an LRU cache of :data:`GEOMETRY_CACHE` geometries).  ``span``: the range
+    factor of the tables (default ``tab``'s; :data:`WIDER` for a design whose motion leaves them);
     ``periodic``: one periodic turn for every fully rotatable assembly (see
     :class:`~toggledyn.dynamics.tabulated.TabulatedOperation`).  Raises
     :class:`TabulationError` when the design's geometry cannot be tabulated."""
     gk = geometry_key(mech, tab.op.name)
     span = tab.span if span is None else float(span)
-    if gk == tab.key and span == tab.span and not periodic:
+    fits = gk != tab.key or tab.friction_fits(mech)
+    if gk == tab.key and span == tab.span and not periodic and fits:
         return tab
     key = (id(tab), tab.op.name, tab.friction, tab.rtol, tuple(tab.marks),
-           span, bool(periodic), geometry_digest(mech, tab.op.name))
+           span, bool(periodic), fits, geometry_digest(mech, tab.op.name))
     hit = _GEOMETRIES.get(key)
     if hit is None or (not isinstance(hit, TabulationError) and hit.key != gk):
         from toggledyn.dynamics.engine import build_tables

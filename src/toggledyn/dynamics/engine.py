@@ -101,7 +101,8 @@ def tables_key(mech: Mechanism, operation: str, friction: str,
                periodic: bool = False) -> tuple:
     """What a model's tables depend on: its geometry and element topology
     (:func:`~toggledyn.dynamics.tabulated.geometry_key`), the operation, the friction
-    scheme and the timed window marks — not the force laws, which each run sets.
+    scheme, the timed window marks and which joints have friction — not the force
+    laws, which each run sets.
     ``text`` (a model file's text) adds the file to the key; ``channels`` the further
     tabulated channels; ``stops`` explicit stop conditions (None: the operation's,
     which the geometry key holds); ``span`` and ``periodic`` those of
@@ -110,8 +111,12 @@ def tables_key(mech: Mechanism, operation: str, friction: str,
 
     g = geometry_digest(mech, operation)  # sha256 of repr(geometry_key(mech, operation))
     t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
+    # the joints with friction: tables of a model without friction on an assembly have
+    # no friction loop there (TabulatedOperation.friction_fits)
+    rubs = tuple(j.name for j in mech.joints
+                 if j.mu > 0 or (j.mu_static or 0.0) > 0 or j.viscous > 0)
     key = (g, t, operation, friction, window_marks(mech, operation), tuple(channels),
-           None if stops is None else tuple(stops))
+           None if stops is None else tuple(stops), rubs)
     return key if span == 1.0 and not periodic else (*key, float(span), bool(periodic))
 
 

@@ -161,10 +161,12 @@ _MEMO = 32
 def geometry_key(mech: Mechanism, operation: str) -> tuple:
     """A value that is equal for two mechanisms exactly when the tabulated engine may
     share its tables between them: bodies (mass, inertia, points), joints without their
-    friction data (but whether each has any friction), ground, gravity, the operations,
-    and the topology of the force elements, contacts and hard stops (not their laws).
-    Memoized by the identity of the (immutable) mechanism: a design's tables_for,
-    tables_for_design and params ask for the key of the same object."""
+    friction data, ground, gravity, the operations, and the topology of the force
+    elements, contacts and hard stops (not their laws) — but tables of an assembly
+    without friction take no design with friction on it
+    (:meth:`TabulatedOperation.friction_fits`).  Memoized by the identity of the
+    (immutable) mechanism: a design's tables_for, tables_for_design and params ask for
+    the key of the same object."""
     return _key_entry(mech, operation)[1]
 
 
@@ -198,14 +200,9 @@ def _key_entry(mech: Mechanism, operation: str) -> tuple[Mechanism, tuple, list[
 
 def _geometry_key(mech: Mechanism, operation: str) -> tuple:
     """:func:`geometry_key`, computed."""
-    # whether a joint rubs at all is topology: an assembly without any friction gets
-    # tables without the friction loop (``fric``), which a design with friction on one
-    # of its joints must not share (the kernel would run it frictionless)
     joints = tuple((type(j).__name__, j.name, getattr(j, "a", None), getattr(j, "b", None),
                     getattr(j, "guide", None), getattr(j, "slider", None),
-                    getattr(j, "axis", None),
-                    bool(j.mu > 0 or (j.mu_static or 0.0) > 0 or j.viscous > 0))
-                   for j in mech.joints)
+                    getattr(j, "axis", None)) for j in mech.joints)
     forces = []
     for f in mech.forces:
         if isinstance(f, Spring | Damper):
@@ -1161,6 +1158,22 @@ class TabulatedOperation:
             ch_col[ci] = col[f"c{ci}"]
 
     # ------------------------------------------------------------------ checks
+    def friction_fits(self, mech: Mechanism) -> bool:
+        """Whether design ``mech`` (of these tables' geometry) has no joint friction
+        (Coulomb, static or viscous) on an assembly whose tables have no friction loop —
+        tables built from a model without friction there (the kernel would run such a
+        design frictionless).  With friction ``"off"`` every design fits."""
+        if self.friction == "off":
+            return True
+        for k in range(self.n):
+            if self.co.fric[k]:
+                continue
+            for jf in self.co.kin[k].joints:
+                j = mech.joint(jf.name)
+                if j.mu > 0 or (j.mu_static or 0.0) > 0 or j.viscous > 0:
+                    return False
+        return True
+
     @staticmethod
     def _check(mech: Mechanism, op: Operation, stops: Sequence[StopCondition]) -> None:
         why = unsupported(mech, op, stops)
@@ -1177,6 +1190,10 @@ class TabulatedOperation:
             raise TabulationError("the design changes the geometry (bodies, points, "
                                         "joints or element topology) of the tabulated model",
                                         "tabulated engine")
+        if not self.friction_fits(mech):
+            raise TabulationError("the design has joint friction on an assembly tabulated "
+                                  "without friction (tables of a frictionless model); "
+                                  "tabulate the design itself", "tabulated engine")
         forces = {f.name: f for f in mech.forces}
         ne, nr = len(self.e_list), len(self.r_list)
         e_par = np.zeros((ne, 4))
