@@ -15,8 +15,10 @@ Run:  python benchmarks/periodic_tables.py [--n 24] [--seed 5] [--repeats 5]
    ``--repeats``) against the exact engine's (``engine="exact"``; median of
    ``max(1, repeats // 2)``), and the largest difference of θ between the two relative
    to θ's range at the runs' events (friction stalls and reversals, the end: both
-   engines land on them; their samples lie at different times), and the largest
-   difference of the event times.
+   engines land on them; their samples lie at different times; every sample where
+   they share them), and the largest
+   difference of the event times.  Also the crank-rocker of :func:`turning_fourbar`
+   (3.5 turns), frictionless and with pin friction.
 3. The cost of building periodic tables up front: the table build of each bundled
    example's operations, ordinary and periodic (``periodic=True``, one full turn
    tried for every revolute drive), median of ``--repeats`` (ms CPU).  The engine
@@ -28,6 +30,7 @@ Timings are on a shared machine: wall time for the runs, CPU time for the builds
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import time
@@ -47,6 +50,58 @@ from toggledyn.errors import ToggledynError
 from toggledyn.examples import example_path
 from toggledyn.model.elements import Mechanism
 from toggledyn.model.loader import load_model
+
+TH0 = 1.0  # the crank's start angle (rad)
+STIFFNESS, PRELOAD = 0.005, 1.0  # the torsion spring at A: N·m/rad, N·m at the start
+
+
+def _link(length: float, a: str, b: str, origin: np.ndarray, angle: float,
+          density: float) -> dict:
+    """A uniform bar of ``length`` m and line density ``density`` kg/m from point ``a``
+    (frame origin) to ``b``, drawn at ``origin`` (m) and ``angle`` (rad)."""
+    mass = density * length
+    return {"mass": mass, "inertia": mass * length * length / 12.0,
+            "cg": [0.5 * length, 0.0], "points": {a: [0.0, 0.0], b: [length, 0.0]},
+            "pose": [float(origin[0]), float(origin[1]), float(angle)]}
+
+
+def turning_fourbar(lengths: tuple[float, float, float, float] = (0.03, 0.10, 0.08, 0.10),
+                    *, mu: float = 0.0, coordinate: str = "A", t_end: float = 0.075,
+                    theta0: float = TH0) -> Mechanism:
+    """A four-bar A-B-C-D (crank AB, coupler BC, rocker DC, ground AD along x; lengths
+    in m, the crank twice as dense as the others), a torsion spring at the joint
+    ``coordinate`` preloaded to PRELOAD, pin friction ``mu`` on every joint; drawn with
+    the crank at ``theta0`` (rad) on the upper branch.  By default a Grashof
+    crank-rocker whose crank turns about 3.5 times in ``t_end`` (s) (shared with
+    ``tests/validation/test_periodic_tables.py``)."""
+    a, b, c, d = lengths
+    A, D = np.zeros(2), np.array([d, 0.0])
+    B = a * np.array([math.cos(theta0), math.sin(theta0)])
+    v = D - B
+    r = float(np.hypot(*v))
+    along = (b * b - c * c + r * r) / (2.0 * r)
+    C = B + along * v / r + math.sqrt(b * b - along * along) * np.array([-v[1], v[0]]) / r
+
+    def ang(u: np.ndarray) -> float:
+        return math.atan2(u[1], u[0])
+
+    def rev(x: str, y: str) -> dict:
+        return {"type": "revolute", "a": x, "b": y, "pin_radius": 0.004, "mu": mu}
+
+    driven = {"A": (ang(B - A)), "D": ang(C - D)}[coordinate]
+    return td.model_from_dict({
+        "schema_version": 1, "name": "turning-fourbar",
+        "ground": {"A": [0.0, 0.0], "D": [d, 0.0]},
+        "bodies": {"crank": _link(a, "A", "B", A, ang(B - A), 2.0),
+                   "coupler": _link(b, "B", "C", B, ang(C - B), 1.0),
+                   "rocker": _link(c, "D", "C", D, ang(C - D), 1.0)},
+        "joints": {"A": rev("ground.A", "crank.A"), "B": rev("crank.B", "coupler.B"),
+                   "C": rev("coupler.C", "rocker.C"), "D": rev("ground.D", "rocker.D")},
+        "torsion_springs": {"drive": {"joint": coordinate, "stiffness": STIFFNESS,
+                                      "preload": PRELOAD}},
+        "operations": [{"name": "run", "coordinate": coordinate, "theta0": driven,
+                        "t_end": t_end, "output": "point.coupler.C.y"}]})
+
 
 EXAMPLES = ("fourbar-toggle", "slider-crank-toggle", "toggle-clamp", "vacuum-breaker")
 
@@ -83,15 +138,17 @@ def campaign(seed: int, n: int, repeats: int) -> None:
                  else s.get("engine", "?"))
         print(f"{i:3d} {case.family:14s} {label}", flush=True)
         if retried:
-            rows.append((i, case, mech, res))
+            rows.append((f"{i:4d} {case.family:14s}", mech, res))
+    for mu in (0.0, 0.05):  # the tests' crank-rocker: 3.5 turns
+        mech = turning_fourbar(mu=mu)
+        rows.append((f"{'':4s} {'turning mu=' + str(mu):14s}", mech,
+                     td.simulate(mech, engine="auto")))
     print(f"\nseed {seed}, {n} cases: {left} left the ordinary tables (all took the exact "
           f"engine before); after: {left - still_exact} ran on periodic tables, "
           f"{still_exact} still took the exact engine")
-    if not rows:
-        return
     print(f"\n{'case':>4s} {'family':14s} {'turns':>6s} {'compiled ms':>12s} "
           f"{'exact ms':>10s} {'ratio':>7s} {'max|dθ|/range':>14s} {'max|dt| s':>10s}")
-    for i, case, mech, res in rows:
+    for label, mech, res in rows:
         t_fast = _median_wall(lambda m=mech: td.simulate(m, engine="auto"), repeats)
         ex = td.simulate(mech, engine="exact")
         t_ex = _median_wall(lambda m=mech: td.simulate(m, engine="exact"),
@@ -102,8 +159,10 @@ def campaign(seed: int, n: int, repeats: int) -> None:
         pairs = list(zip(res.events, ex.events, strict=False))
         d = max(abs(x.theta - y.theta) for x, y in pairs) / span
         dt = max(abs(x.t - y.t) for x, y in pairs)
+        if np.array_equal(res.t, ex.t):  # no events: the same samples, compared all
+            d = max(d, float(np.max(np.abs(res.theta - ex.theta))) / span)
         turns = span / (2 * np.pi)
-        print(f"{i:4d} {case.family:14s} {turns:6.2f} {1e3 * t_fast:12.2f} "
+        print(f"{label} {turns:6.2f} {1e3 * t_fast:12.2f} "
               f"{1e3 * t_ex:10.1f} {t_ex / t_fast:7.0f} {d:14.2e} {dt:10.1e}", flush=True)
 
 

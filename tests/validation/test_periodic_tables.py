@@ -10,7 +10,8 @@ against energy conservation in closed form: the torsion spring's work equals
 ½ I(θ) ω² at every full revolution, I(θ₀) from the four-bar's velocity loop solved
 here with numpy.  Linkages that cannot turn fully (the rocker of the same four-bar, a
 double-rocker) never get periodic tables.  The spline itself is checked against
-scipy's periodic cubic spline.
+scipy's periodic cubic spline.  The four-bar is ``benchmarks/periodic_tables.py``'s
+(:func:`turning_fourbar`), whose campaign times it against the exact engine.
 """
 
 from __future__ import annotations
@@ -19,58 +20,16 @@ import math
 
 import numpy as np
 import pytest
+from benchmark_module import benchmark_module
 from scipy.interpolate import CubicSpline
 
 import toggledyn as td
 from toggledyn.dynamics.tabulated import TabulatedOperation, _periodic_coefficients
 from toggledyn.model.elements import StopCondition
 
-TH0 = 1.0  # the crank's start angle (rad)
-STIFFNESS, PRELOAD = 0.005, 1.0  # the torsion spring at A: N·m/rad, N·m at the start
-
-
-def _link(length: float, a: str, b: str, origin: np.ndarray, angle: float,
-          density: float) -> dict:
-    mass = density * length
-    return {"mass": mass, "inertia": mass * length * length / 12.0,
-            "cg": [0.5 * length, 0.0], "points": {a: [0.0, 0.0], b: [length, 0.0]},
-            "pose": [float(origin[0]), float(origin[1]), float(angle)]}
-
-
-def fourbar(lengths: tuple[float, float, float, float] = (0.03, 0.10, 0.08, 0.10), *,
-            mu: float = 0.0, coordinate: str = "A", t_end: float = 0.075,
-            theta0: float = TH0) -> td.Mechanism:
-    """A four-bar A-B-C-D (crank AB, coupler BC, rocker DC, ground AD along x; lengths
-    in m, the crank twice as dense as the others), a torsion spring at the joint
-    ``coordinate`` preloaded to PRELOAD, pin friction ``mu`` on every joint; drawn with
-    the crank at ``theta0`` (rad) on the upper branch."""
-    a, b, c, d = lengths
-    A, D = np.zeros(2), np.array([d, 0.0])
-    B = a * np.array([math.cos(theta0), math.sin(theta0)])
-    v = D - B
-    r = float(np.hypot(*v))
-    along = (b * b - c * c + r * r) / (2.0 * r)
-    C = B + along * v / r + math.sqrt(b * b - along * along) * np.array([-v[1], v[0]]) / r
-
-    def ang(u: np.ndarray) -> float:
-        return math.atan2(u[1], u[0])
-
-    def rev(x: str, y: str) -> dict:
-        return {"type": "revolute", "a": x, "b": y, "pin_radius": 0.004, "mu": mu}
-
-    driven = {"A": (ang(B - A)), "D": ang(C - D)}[coordinate]
-    return td.model_from_dict({
-        "schema_version": 1, "name": "turning-fourbar",
-        "ground": {"A": [0.0, 0.0], "D": [d, 0.0]},
-        "bodies": {"crank": _link(a, "A", "B", A, ang(B - A), 2.0),
-                   "coupler": _link(b, "B", "C", B, ang(C - B), 1.0),
-                   "rocker": _link(c, "D", "C", D, ang(C - D), 1.0)},
-        "joints": {"A": rev("ground.A", "crank.A"), "B": rev("crank.B", "coupler.B"),
-                   "C": rev("coupler.C", "rocker.C"), "D": rev("ground.D", "rocker.D")},
-        "torsion_springs": {"drive": {"joint": coordinate, "stiffness": STIFFNESS,
-                                      "preload": PRELOAD}},
-        "operations": [{"name": "run", "coordinate": coordinate, "theta0": driven,
-                        "t_end": t_end, "output": "point.coupler.C.y"}]})
+PT = benchmark_module("periodic_tables")
+fourbar = PT.turning_fourbar
+TH0, STIFFNESS, PRELOAD = PT.TH0, PT.STIFFNESS, PT.PRELOAD
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -191,9 +150,10 @@ def test_a_study_design_that_turns_runs_on_periodic_tables() -> None:
 
     lengths = (0.03, 0.10, 0.08, 0.10)
     mech = fourbar(lengths)
-    tab, run, engine = tabulated_motion(mech, None, {"friction": "coupled", "rtol": 1e-9})
+    _, run, engine = tabulated_motion(mech, None, {"friction": "coupled", "rtol": 1e-9})
     assert engine == "tabulated:periodic"
-    assert run is not None and run.status == "t_end"
+    assert run is not None
+    assert run.status == "t_end"
     th, om = float(run.y_final[0]), float(run.y_final[1])
     assert th - TH0 > 3 * 2 * math.pi
     free = TH0 + PRELOAD / STIFFNESS
