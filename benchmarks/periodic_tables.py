@@ -18,7 +18,7 @@ Run:  python benchmarks/periodic_tables.py [--n 24] [--seed 5] [--repeats 5]
    engines land on them; their samples lie at different times; every sample where
    they share them), and the largest
    difference of the event times.  Also the crank-rocker of :func:`turning_fourbar`
-   (3.5 turns), frictionless and with pin friction.
+   (4–4.6 turns), frictionless and with pin friction.
 3. The cost of building periodic tables up front: the table build of each bundled
    example's operations, ordinary and periodic (``periodic=True``, one full turn
    tried for every revolute drive), median of ``--repeats`` (ms CPU).  The engine
@@ -72,7 +72,7 @@ def turning_fourbar(lengths: tuple[float, float, float, float] = (0.03, 0.10, 0.
     in m, the crank twice as dense as the others), a torsion spring at the joint
     ``coordinate`` preloaded to PRELOAD, pin friction ``mu`` on every joint; drawn with
     the crank at ``theta0`` (rad) on the upper branch.  By default a Grashof
-    crank-rocker whose crank turns about 3.5 times in ``t_end`` (s) (shared with
+    crank-rocker whose crank turns 4–4.6 times in ``t_end`` (s) (shared with
     ``tests/validation/test_periodic_tables.py``)."""
     a, b, c, d = lengths
     A, D = np.zeros(2), np.array([d, 0.0])
@@ -139,7 +139,7 @@ def campaign(seed: int, n: int, repeats: int) -> None:
         print(f"{i:3d} {case.family:14s} {label}", flush=True)
         if retried:
             rows.append((f"{i:4d} {case.family:14s}", mech, res))
-    for mu in (0.0, 0.05):  # the tests' crank-rocker: 3.5 turns
+    for mu in (0.0, 0.05):  # the tests' crank-rocker: 4–4.6 turns
         mech = turning_fourbar(mu=mu)
         rows.append((f"{'':4s} {'turning mu=' + str(mu):14s}", mech,
                      td.simulate(mech, engine="auto")))
