@@ -159,20 +159,26 @@ def test_run_declares_the_engine(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_a_run_leaving_the_tables_falls_back_to_the_exact_engine() -> None:
     """Reference: the single-assembly engine's own run of the same operation and
-    settings.  Without its stop condition the four-bar crank swings past the tables'
-    ±90° about its start (120°): the kernel ends with status ``range`` at the table's
-    edge (30°; a trial beyond it shrinks the step, it never loops), the exact engine
-    runs it instead and the result says so."""
-    mech = td.load_model("fourbar-toggle")
+    settings.  A non-Grashof four-bar (a triple rocker: its crank swings ±98° between
+    two limit positions) driven by a torsion spring from θ = 0 swings past the
+    tables' ±90°: the kernel ends with status ``range`` at the table's edge (a trial
+    beyond it shrinks the step, it never loops), the crank cannot turn fully (no
+    periodic tables: the branch ends at a limit inside the turn), so the exact engine
+    runs it instead and the result says so.  (The bundled four-bar's crank turns
+    fully: leaving its tables it runs on periodic ones,
+    ``tests/validation/test_periodic_tables.py``.)"""
+    from benchmark_module import benchmark_module
+
+    mech = benchmark_module("periodic_tables").turning_fourbar((0.07, 0.07, 0.06, 0.10),
+                                                               theta0=0.0, t_end=0.06)
     op = mech.operations[0]
     settings = CoupledSettings(rtol=1e-9, atol=1e-11, n_out=101)
-    res = simulate_operation(mech, op, settings=settings, friction="off", stops=(),
-                             t_end=0.04)
+    res = simulate_operation(mech, op, settings=settings, friction="off", t_end=0.06)
     assert res.settings["engine"] == "single-assembly"
     assert "status 'range'" in res.settings["fallback"]
     assert "single-assembly engine ran it" in res.settings["fallback"]
-    ref = td.simulate(mech, op, friction="off", stops=(), t_end=0.04,
+    ref = td.simulate(mech, op, friction="off", t_end=0.06,
                       integrator=td.Adaptive(rtol=1e-9, atol=1e-11, n_out=101))
     assert res.status == ref.status
     np.testing.assert_array_equal(res.theta, ref.theta)
-    assert min(res.theta) < math.radians(30.0)  # the motion does leave the tables
+    assert max(res.theta) > math.radians(90.0)  # the motion does leave the tables

@@ -199,3 +199,33 @@ def test_periodic_tables_off_their_period_are_the_exact_providers() -> None:
     r0 = tab.layout[0]["col"]["r0"]
     assert tab._row(0, mids[3] + 4 * math.pi)[r0] - tab._row(0, mids[3])[r0] == \
         pytest.approx(4 * math.pi, rel=1e-12)
+
+
+def test_the_bundled_fourbar_leaving_its_tables_runs_on_periodic_ones() -> None:
+    """The fourbar-toggle example without its stop condition swings past the ±90°
+    tabulated about its start; its crank turns fully, so periodic tables run it —
+    against the single-assembly engine at the same tolerances (the reference)."""
+    from toggledyn.dynamics.coupled import CoupledSettings
+    from toggledyn.dynamics.engine import simulate_operation
+
+    mech = td.load_model("fourbar-toggle")
+    op = mech.operations[0]
+    settings = CoupledSettings(rtol=1e-9, atol=1e-11, n_out=101)
+    res = simulate_operation(mech, op, settings=settings, friction="off", stops=(),
+                             t_end=0.04)
+    assert res.settings["engine"] == "tabulated"
+    assert res.settings["tables"] == "periodic"
+    ref = td.simulate(mech, op, friction="off", stops=(), t_end=0.04,
+                      integrator=td.Adaptive(rtol=1e-9, atol=1e-11, n_out=101))
+    assert res.status == ref.status
+    assert min(res.theta) < math.radians(30.0)  # the motion does leave the tables
+    assert _rel(res.theta, ref.theta) < 1e-6
+    assert _rel(res.omega, ref.omega) < 1e-6
+
+
+def test_a_double_crank_gets_periodic_tables() -> None:
+    """Grashof with the ground link the shortest: both cranks turn fully."""
+    mech = fourbar((0.09, 0.10, 0.08, 0.04))
+    tab = TabulatedOperation(mech, "run", periodic=True, span=2.0, nodes=2401)
+    assert tab.periodic == [True]
+    assert tab.limits == []
