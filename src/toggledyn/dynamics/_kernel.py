@@ -119,6 +119,24 @@ def needs_compile() -> bool:
         return False
 
 
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
+def _wrapped(MI, MF, ra, k, theta):
+    """(spline piece, offset from its start (rad), whole turns) of assembly k's
+    periodic table at the accumulated angle theta (rad): theta wrapped into the period
+    [lo, lo + nint h) — the one wrap every reader of a periodic table takes."""
+    h = MF[ra + k, 1]
+    lo = MF[ra + k, 0]
+    nint = MI[ra + k, 1]
+    turns = math.floor((theta - lo) / (nint * h))
+    th = theta - turns * (nint * h)
+    i = math.floor((th - lo) / h)
+    if i >= nint:
+        i = nint - 1
+    if i < 0:
+        i = 0
+    return i, th - (lo + i * h), turns
+
+
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
 def _periodic_row(MI, MF, coef, ra, k, theta, ncol, out):
     """Columns 0..ncol-1 of assembly k's periodic table (flag ``tab_periodic``: one
@@ -128,18 +146,8 @@ def _periodic_row(MI, MF, coef, ra, k, theta, ncol, out):
     table's coefficients) times the whole turns wrapped off — a body's angle keeps
     turning with the crank, everything else repeats.  Only read off the period: in
     it, :func:`interp` and :func:`forces` read the table as any other."""
-    h = MF[ra + k, 1]
-    lo = MF[ra + k, 0]
+    i, dx, turns = _wrapped(MI, MF, ra, k, theta)
     nint = MI[ra + k, 1]
-    period = nint * h
-    turns = math.floor((theta - lo) / period)
-    th = theta - turns * period
-    i = math.floor((th - lo) / h)
-    if i >= nint:
-        i = nint - 1
-    if i < 0:
-        i = 0
-    dx = th - (lo + i * h)
     nc = MI[ra + k, 2]
     base = MI[ra + k, 0] + i * 4 * nc
     jb = MI[ra + k, 0] + nint * 4 * nc
@@ -681,11 +689,7 @@ def _column(MI, MF, coef, ra, k, theta, j):
     x = (theta - MF[ra + k, 0]) / hk
     nint = MI[ra + k, 1]
     if not (x >= 0.0 and x <= nint) and MI[ra + k, 19]:
-        period = nint * hk
-        turns = math.floor((theta - MF[ra + k, 0]) / period)
-        th = theta - turns * period
-        i = min(max(math.floor((th - MF[ra + k, 0]) / hk), 0), nint - 1)
-        dx = th - (MF[ra + k, 0] + i * hk)
+        i, dx, turns = _wrapped(MI, MF, ra, k, theta)
         nck = MI[ra + k, 2]
         base = MI[ra + k, 0] + i * 4 * nck + j
         return (((coef[base] * dx + coef[base + nck]) * dx + coef[base + 2 * nck]) * dx
