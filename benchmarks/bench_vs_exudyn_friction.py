@@ -14,7 +14,8 @@ single-assembly example with its joint friction, up to its first stop or impact:
    (× 0.9) that meets ``--accuracy`` (default 1e-6 rad).  Exudyn is then run at h* and
    its error checked, unless its projected wall time (time per step at the smallest
    step tried × steps) exceeds ``--budget`` seconds: then the projected time is
-   reported and marked ``proj``;
+   reported and marked ``proj`` (``fail`` when Exudyn's solver gives up at h*: the
+   projection is reported);
 3. toggledyn's compiled route (``engine.simulate_operation``, coupled friction) at the
    loosest kernel rtol whose recorded angles meet the accuracy: one call with fresh
    tables (a new geometry) and one on cached tables (another design of the same
@@ -76,14 +77,19 @@ def bench(name: str, repeat: int, accuracy: float, budget: float) -> dict[str, o
     h_star = 0.9 * h2 * (accuracy / e2) ** (1.0 / order)
     per_step = w2 / n2
     projected = per_step * t_end / h_star
+    t_exu, err_exu, exu_steps, how = projected, math.nan, round(t_end / h_star), "proj"
     if projected <= budget:
+        import exudyn
+
         t0 = time.perf_counter()
-        x = run_exu(h_star)
-        t_exu = time.perf_counter() - t0
-        err_exu = _angle_error(names, t_ref, ref, x.t, x.__getitem__)
-        exu_steps, how = x.n_steps, "run"
-    else:
-        t_exu, err_exu, exu_steps, how = projected, math.nan, round(t_end / h_star), "proj"
+        try:
+            x = run_exu(h_star)
+        except exudyn.SolverError:  # its solver gave up at h*: the projection stands
+            how = "fail"
+        else:
+            t_exu = time.perf_counter() - t0
+            err_exu = _angle_error(names, t_ref, ref, x.t, x.__getitem__)
+            exu_steps, how = x.n_steps, "run"
 
     r, err_td, t_fresh, t_again, _ = _compiled(mech, t_end, names, t_ref, ref, accuracy,
                                                repeat, friction="coupled")
