@@ -208,6 +208,27 @@ def test_release_next_to_a_limit_position_moves_through_it() -> None:
     assert ledger(res, mech).residual_rel < 1e-6
 
 
+def test_the_compiled_engine_leaves_a_fold_of_its_coordinate_to_the_exact_engine() -> None:
+    """A double-rocker (μ = 0.0022) whose driven rocker swings into the limit position
+    of its joint (−40.03°) and on through it in another joint's coordinate.  On the
+    compiled engine (``engine="auto"``, what ``toggledyn run`` takes) the kernel used to
+    integrate the tables' I(θ) → ∞ towards the fold, turn back 0.4° short of it and end
+    at t_end with books open by 317 % of the energy held; the tables now stop where the
+    exact engine changes chart, the run leaves them and the exact engine takes it,
+    declared in the settings."""
+    case = _generator().make_case(11, 25)
+    mech = td.model_from_dict(case.model)
+    res = td.simulate(mech, engine="auto")
+    assert "status 'range'" in res.settings["fallback"]
+    assert res.settings["engine"] == "single-assembly"
+    assert res.status == "t_end", res.message
+    assert any(e.kind == "switch" for e in res.events)
+    limit = math.radians(-40.0290552)  # the limit position of the driven joint
+    assert limit - 1e-6 <= res.theta.max() < limit + 1e-4  # reached, not passed
+    assert res.closure_residual_rel < 1e-8
+    assert ledger(res, mech).residual_rel < 1e-8
+
+
 # ----------------------------------------------------------------- guards
 _W, _Z = 10.0, 0.1  # rad/s, damping ratio of the test oscillator
 

@@ -512,7 +512,8 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
                 break
             dprev = dmax
             if it > 200 or fmax > 1e12:
-                status = 2
+                if status == 0:  # a state beyond the tables stays "range": its loads
+                    status = 2   # are no evidence of self-locking
                 break
         # final consistent acceleration with the converged loads
         Mf = 0.0

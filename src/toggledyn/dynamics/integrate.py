@@ -237,7 +237,7 @@ def _switch_conditions(dyn: Dynamics) -> list[_Condition]:
     coordinate) and, in another chart, where the operation's own coordinate is well
     conditioned again."""
     path = dyn.path
-    away, back = _thresholds(path)
+    away, back = switch_thresholds(path)
     out = [_Condition(f"switch away from {path.coordinate}", "switch",
                       lambda th, om, p=path: p.conditioning(p.state(th))[0] - away,
                       -1, True)]
@@ -278,7 +278,7 @@ def _blocked_condition(dyn: Dynamics, model: _Model) -> _Condition:
                       "blocked", fn, 0, True)
 
 
-def _thresholds(path: Path) -> tuple[float, float]:
+def switch_thresholds(path: Path) -> tuple[float, float]:
     """(away, back): :data:`SWITCH_AWAY` and :data:`SWITCH_BACK` scaled by the best
     conditioning the operation's own coordinate reaches (a chart other than the own
     is left for it only where the own coordinate is well conditioned; a chart in use
@@ -594,7 +594,7 @@ def _run(model: _Model, integ: Integrator, th0: float, om0: float, tf: float,
         # (before the direction of motion and friction are read in it)
         ks_now = dyn.path.state(float(y[0]))
         r_self, _, best = dyn.path.conditioning(ks_now)
-        if r_self < _thresholds(dyn.path)[0] and best != dyn.path.coordinate:
+        if r_self < switch_thresholds(dyn.path)[0] and best != dyn.path.coordinate:
             y[0], y[1] = _switch(dyn, best, ks_now, t, y, events, "start")
         if y[1] == 0.0:
             g = dyn.at(float(y[0]), 0.0)

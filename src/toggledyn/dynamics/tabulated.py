@@ -63,6 +63,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 from scipy.interpolate import CubicSpline
+from scipy.optimize import brentq
 
 from toggledyn.dynamics import _kernel as kern
 from toggledyn.dynamics import warm
@@ -70,6 +71,7 @@ from toggledyn.dynamics.coupled import (
     CONTACT_LAWS,
     CoupledOperation,
     _channel_bodies,
+    needs_coupled,
     partition,
 )
 from toggledyn.dynamics.generalized import Dynamics
@@ -275,6 +277,41 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
             lo = max(lo, lim.theta + 2 * margin)
         lims.append((direction, lim.theta - direction * margin))
     return GridStates.stack(path.states(np.linspace(lo, hi, nodes))), lims
+
+
+def _fold_cuts(d: Dynamics, lims: Sequence[tuple[int, float]]) -> dict[int, float]:
+    """Which limit positions ``lims`` of the coordinate (from :func:`_branch_on_grid`)
+    are folds of its chart rather than lock-ups, and where the tables stop short of
+    them: at a limit position whose best-conditioned chart is another joint's, the exact
+    single-assembly engine (:func:`toggledyn.dynamics.integrate.simulate`) changes chart
+    where the coordinate's conditioning falls to its switch threshold
+    (:func:`~toggledyn.dynamics.integrate.switch_thresholds`) and follows the motion
+    through the fold; the tables end at that coordinate, so that a run reaching it
+    leaves them (status ``"range"``) and the exact engine takes it, instead of the
+    kernel integrating I(θ) → ∞ from splines.  Returns direction (+1 / −1) → that
+    coordinate (rad or m); a limit where no other chart does better (a lock-up for every
+    engine) is not cut."""
+    from toggledyn.dynamics.integrate import switch_thresholds
+
+    path = d.path
+    away = switch_thresholds(path)[0]
+    cuts: dict[int, float] = {}
+    for direction, inside in lims:
+        lim = path.limits.get(direction)
+        if lim is None or lim.state is None or path.conditioning(lim.state)[2] == \
+                path.coordinate:
+            continue
+
+        def excess(th: float) -> float:
+            return path.conditioning(path.state(th))[0] - away
+
+        start = float(path.theta0)
+        if not (inside - start) * direction > 0 or excess(start) <= 0.0:
+            cuts[direction] = start  # the start is in the fold's zone already
+            continue
+        a, b = sorted((start, float(inside)))
+        cuts[direction] = float(brentq(excess, a, b, xtol=1e-9 * path.scale))
+    return cuts
 
 
 def _spline_coefficients(x: np.ndarray, y: np.ndarray,
@@ -760,6 +797,9 @@ class TabulatedOperation:
         drawn = drawn_coordinates(mech, op)
         co = CoupledOperation(mech, op, friction=friction, free_lengths={}, theta0s=drawn)
         self.co = co
+        # one assembly without contacts: its exact engine is the single-assembly one,
+        # which follows a fold of the coordinate by changing chart (_fold_cuts)
+        single = not needs_coupled(mech, op)
         n = co.n
         # the tables are centred on the declared starts, and on the drawing for the
         # assemblies that start in static equilibrium
@@ -916,6 +956,13 @@ class TabulatedOperation:
                     gs, lims = gs_p, lims_p
             if gs is None:
                 gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
+                cuts = _fold_cuts(d, lims) if lims and single else {}
+                if cuts:  # the exact engine changes chart there: the tables stop short
+                    lo_c, hi_c = max(lo, cuts.get(-1, lo)), min(hi, cuts.get(1, hi))
+                    nodes_c = max(8, 1 + math.ceil((nodes_k - 1) * (hi_c - lo_c) / (hi - lo)))
+                    gs, lims = _branch_on_grid(d, lo_c, hi_c, nodes_c, float(co.scale[k]),
+                                               None)
+                    lims = [lim for lim in lims if lim[0] not in cuts]
             self.periodic.append(per_k)
             self.node_q.append(gs.q)
             self.node_h.append(gs.h)
