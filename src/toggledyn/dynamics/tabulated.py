@@ -63,7 +63,6 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 from scipy.interpolate import CubicSpline
-from scipy.optimize import brentq
 
 from toggledyn.dynamics import _kernel as kern
 from toggledyn.dynamics import warm
@@ -279,38 +278,50 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
     return GridStates.stack(path.states(np.linspace(lo, hi, nodes))), lims
 
 
-def _fold_cuts(d: Dynamics, lims: Sequence[tuple[int, float]]) -> dict[int, float]:
-    """Which limit positions ``lims`` of the coordinate (from :func:`_branch_on_grid`)
-    are folds of its chart rather than lock-ups, and where the tables stop short of
-    them: at a limit position whose best-conditioned chart is another joint's, the exact
-    single-assembly engine (:func:`toggledyn.dynamics.integrate.simulate`) changes chart
-    where the coordinate's conditioning falls to its switch threshold
+def _fold_cuts(d: Dynamics, lims: Sequence[tuple[int, float]], lo: float,
+               hi: float) -> dict[int, float]:
+    """Which limit positions ``lims`` of the coordinate (from :func:`_branch_on_grid`,
+    whose grid spans [lo, hi] up to them) are folds of its chart rather than lock-ups,
+    and where the tables stop short of them: at a limit position whose best-conditioned
+    chart is another joint's, the exact single-assembly engine
+    (:func:`toggledyn.dynamics.integrate.simulate`) changes chart where the coordinate's
+    conditioning falls to its switch threshold
     (:func:`~toggledyn.dynamics.integrate.switch_thresholds`) and follows the motion
-    through the fold; the tables end at that coordinate, so that a run reaching it
-    leaves them (status ``"range"``) and the exact engine takes it, instead of the
-    kernel integrating I(θ) → ∞ from splines.  Returns direction (+1 / −1) → that
-    coordinate (rad or m); a limit where no other chart does better (a lock-up for every
-    engine) is not cut."""
+    through the fold; the tables end there, so that a run reaching it leaves them
+    (status ``"range"``) and the exact engine takes it, instead of the kernel
+    integrating I(θ) → ∞ from splines.  The conditioning is sampled at 65 points from
+    the start to the grid's end (linear between the two samples around the threshold);
+    where the branch cannot be solved there, the tables stop at the start on that side.
+    Returns direction (+1 / −1) → that coordinate (rad or m); a limit where no other
+    chart does better (a lock-up for every engine) is not cut."""
     from toggledyn.dynamics.integrate import switch_thresholds
+    from toggledyn.errors import AssemblyError
 
     path = d.path
     away = switch_thresholds(path)[0]
+    start = float(path.theta0)
     cuts: dict[int, float] = {}
-    for direction, inside in lims:
+    for direction, _inside in lims:
         lim = path.limits.get(direction)
         if lim is None or lim.state is None or path.conditioning(lim.state)[2] == \
                 path.coordinate:
             continue
-
-        def excess(th: float) -> float:
-            return path.conditioning(path.state(th))[0] - away
-
-        start = float(path.theta0)
-        if not (inside - start) * direction > 0 or excess(start) <= 0.0:
-            cuts[direction] = start  # the start is in the fold's zone already
+        end = hi if direction > 0 else lo
+        if not (end - start) * direction > 0:
+            cuts[direction] = start  # the start is at the grid's end already
             continue
-        a, b = sorted((start, float(inside)))
-        cuts[direction] = float(brentq(excess, a, b, xtol=1e-9 * path.scale))
+        ths = np.linspace(start, end, 65)
+        try:
+            excess = np.array([path.conditioning(ks)[0] for ks in path.states(ths)]) - away
+        except (LockupError, AssemblyError):
+            cuts[direction] = start
+            continue
+        below = np.flatnonzero(excess <= 0.0)
+        if not below.size:
+            continue  # well conditioned up to the grid's end: nothing to leave to the other
+        i = int(below[0])
+        cuts[direction] = start if i == 0 else float(
+            ths[i - 1] + (ths[i] - ths[i - 1]) * excess[i - 1] / (excess[i - 1] - excess[i]))
     return cuts
 
 
@@ -956,9 +967,12 @@ class TabulatedOperation:
                     gs, lims = gs_p, lims_p
             if gs is None:
                 gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
-                cuts = _fold_cuts(d, lims) if lims and single else {}
+                cuts = _fold_cuts(d, lims, float(gs.theta[0]), float(gs.theta[-1])) \
+                    if lims and single else {}
                 if cuts:  # the exact engine changes chart there: the tables stop short
                     lo_c, hi_c = max(lo, cuts.get(-1, lo)), min(hi, cuts.get(1, hi))
+                    if hi_c - lo_c < 1e-6 * (hi - lo):  # folds on both sides of the start:
+                        lo_c, hi_c = lo_c - 1e-6 * (hi - lo), hi_c + 1e-6 * (hi - lo)
                     nodes_c = max(8, 1 + math.ceil((nodes_k - 1) * (hi_c - lo_c) / (hi - lo)))
                     gs, lims = _branch_on_grid(d, lo_c, hi_c, nodes_c, float(co.scale[k]),
                                                None)
