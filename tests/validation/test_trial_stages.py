@@ -229,6 +229,28 @@ def test_the_compiled_engine_leaves_a_fold_of_its_coordinate_to_the_exact_engine
     assert ledger(res, mech).residual_rel < 1e-8
 
 
+def test_a_solve_next_to_a_limit_position_records_no_false_lock_up() -> None:
+    """The double-rocker of case (11, 117) has limit positions of its driving joint at
+    −1.2482863 and −0.7187609 rad.  A position solve 1e-7 rad inside the lower one used
+    to start from the lock-up's own state (singular Jacobian), fail to step away and
+    record a lock-up in the *other* direction there, after which every θ above it was
+    refused ("lies beyond the lock-up").  Both solves must assemble, the limits stay the
+    two of the branch, and the states there satisfy the loop closure."""
+    case = _generator().make_case(11, 117)
+    mech = td.model_from_dict(case.model)
+    path = td.Dynamics(mech).path
+    path.scan(path.theta0 - math.pi / 2, path.theta0 + math.pi / 2)
+    lower, upper = path.limits[-1].theta, path.limits[1].theta
+    assert lower == pytest.approx(-1.2482863, abs=1e-6)
+    assert upper == pytest.approx(-0.7187609, abs=1e-6)
+    for th in (lower + 1e-7, -0.94, upper - 1e-7):
+        ks = path.state(th)
+        assert ks.theta == th
+        assert float(np.max(np.abs(path._residual(ks.q, th)[0]))) < 1e-9 * path.scale
+    assert sorted(path.limits) == [-1, 1]
+    assert (path.limits[-1].theta, path.limits[1].theta) == (lower, upper)
+
+
 # ----------------------------------------------------------------- guards
 _W, _Z = 10.0, 0.1  # rad/s, damping ratio of the test oscillator
 

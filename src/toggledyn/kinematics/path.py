@@ -622,8 +622,14 @@ class Path:
             keys, side = self._down_t, self._down
             x = -theta
         i = bisect.bisect_left(keys, x)
-        cands = [k for k in (i - 1, i) if 0 <= k < len(side)]
-        return min((side[k] for k in cands), key=lambda a: abs(a.theta - theta))
+        cands = [side[k] for k in (i - 1, i) if 0 <= k < len(side)]
+        if len(cands) == 2 and self.limits:
+            # not a lock-up's own state when another anchor brackets theta: the Jacobian
+            # is singular there, so no step leaves it (a walk from it would record a
+            # lock-up in the other direction, refusing the branch's every θ beyond)
+            ends = {id(lim.state) for lim in self.limits.values()}
+            cands = [a for a in cands if id(a) not in ends] or cands
+        return min(cands, key=lambda a: abs(a.theta - theta))
 
     # -------------------------------------------------------------- public
     def state(self, theta: float, clamp: bool = False) -> KinState:
