@@ -36,7 +36,6 @@ class BuildWithKernel(build_py):
                if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
         env["PYTHONPATH"] = lib + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
                                    else "")
-        env["MPLBACKEND"] = "Agg"
         print("toggledyn: compiling the simulation kernel into the package (about a minute;"
               " TOGGLEDYN_PRECOMPILE=0 skips it)", file=sys.stderr, flush=True)
         try:

@@ -36,7 +36,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from toggledyn.errors import ModelError
-from toggledyn.model.elements import Mechanism, Operation, StopCondition
+from toggledyn.model.elements import Mechanism, Operation, StopCondition, joint_rubs
 
 if TYPE_CHECKING:
     from toggledyn.dynamics.coupled import CoupledSettings
@@ -113,8 +113,7 @@ def tables_key(mech: Mechanism, operation: str, friction: str,
     t = hashlib.sha256(text.encode()).hexdigest() if text is not None else ""
     # the joints with friction: tables of a model without friction on an assembly have
     # no friction loop there (TabulatedOperation.friction_fits)
-    rubs = tuple(j.name for j in mech.joints
-                 if j.mu > 0 or (j.mu_static or 0.0) > 0 or j.viscous > 0)
+    rubs = tuple(j.name for j in mech.joints if joint_rubs(j))
     key = (g, t, operation, friction, window_marks(mech, operation), tuple(channels),
            None if stops is None else tuple(stops), rubs)
     return key if span == 1.0 and not periodic else (*key, float(span), bool(periodic))

@@ -93,6 +93,7 @@ from toggledyn.model.elements import (
     StopCondition,
     Torque,
     TorsionSpring,
+    joint_rubs,
 )
 
 STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
@@ -1229,10 +1230,8 @@ class TabulatedOperation:
         for k in range(self.n):
             if self.co.fric[k]:
                 continue
-            for jf in self.co.kin[k].joints:
-                j = mech.joint(jf.name)
-                if j.mu > 0 or (j.mu_static or 0.0) > 0 or j.viscous > 0:
-                    return False
+            if any(joint_rubs(mech.joint(jf.name)) for jf in self.co.kin[k].joints):
+                return False
         return True
 
     @staticmethod

@@ -110,6 +110,12 @@ class Prismatic:
 
 Joint = Revolute | Prismatic
 
+
+def joint_rubs(joint: Joint) -> bool:
+    """Whether ``joint`` has any friction: a kinetic or static Coulomb coefficient or a
+    viscous term above zero."""
+    return joint.mu > 0 or (joint.mu_static or 0.0) > 0 or joint.viscous > 0
+
 SpringMode = Literal["both", "tension", "compression"]
 
 
