@@ -162,11 +162,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     The engine (``--engine``): ``auto`` runs the compiled tabulated engine whenever
     :func:`toggledyn.dynamics.engine.refusal` has no objection (as ``close`` does),
     else the exact engine — the single-assembly engine (``td.simulate``: coordinate
-    switching at limit positions, change points, RK4, lagged friction) for one assembly,
-    the coupled engine for several assemblies or contacts; ``exact`` always the exact
-    engine, ``coupled`` the coupled engine, ``tabulated`` refuses what the tables do
-    not take.  A tabulated run that leaves its tables' range re-runs on the exact engine
-    and says so (``settings["fallback"]``)."""
+    switching at limit positions, change points) for one assembly, the coupled engine
+    for several assemblies or contacts; ``exact`` always the exact engine, ``coupled``
+    the coupled engine, ``tabulated`` refuses what the tables do not take.  The
+    fixed-step RK4 method (``--method rk4``, with the paper's ``--friction lagged``)
+    is the compiled engine's for every operation and the single-assembly engine's
+    for one assembly (``--engine exact``).  A tabulated run that leaves its tables'
+    range re-runs on the exact engine and says so (``settings["fallback"]``)."""
     import toggledyn as td
 
     _check_run_options(args)
@@ -179,21 +181,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     engine = args.engine
     for what, given in (("--method rk4", args.method == "rk4"),
                         ("--friction lagged", args.friction == "lagged")):
-        if given and engine == "tabulated":
-            raise OptionError(f"{what} runs on the exact single-assembly engine; the "
-                              "compiled tabulated engine is Dormand–Prince with coupled "
-                              "friction: use --engine auto or exact")
-        if given and engine == "coupled" and not coupled:
-            raise OptionError(f"{what} runs on the single-assembly engine; the coupled "
-                              "engine is adaptive with coupled friction: use --engine auto "
-                              "or exact")
-    if coupled and args.method == "rk4":
-        raise OptionError(f"--method rk4: operation {shorten(op.name)!r} has contacts or "
-                          "several assemblies, which run with the adaptive integrator only; "
-                          "leave out --method rk4")
-    if coupled and args.friction == "lagged":
-        raise OptionError(f"--friction lagged: operation {shorten(op.name)!r} has contacts "
-                          "or several assemblies; use --friction coupled or off")
+        if given and engine == "coupled":
+            raise OptionError(f"{what} is a scheme of the compiled engine (and of the "
+                              "single-assembly engine); the coupled engine is adaptive "
+                              "with coupled friction: use --engine auto"
+                              + ("" if coupled else " or exact"))
+        if given and engine == "exact" and coupled:
+            raise OptionError(f"{what}: operation {shorten(op.name)!r} has contacts or "
+                              "several assemblies, whose exact engine (the coupled one) is "
+                              "adaptive with coupled friction; use --engine auto (the "
+                              "compiled engine steps RK4)")
     t_end = op.t_end if args.t_end is None else args.t_end
     dt = None
     if args.method == "rk4":
@@ -206,7 +203,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         given = tolerances(args, op.rtol or CoupledSettings.rtol, 1e-2, declared=True)
         if t_end_run is None and "t_out" in given:
             t_end_run = given["t_out"][-1]
-        settings = CoupledSettings.of_operation(op, **given)
+        if dt is not None:  # the compiled engine's RK4, one sample per step
+            from toggledyn.dynamics.integrate import RK4, rk4_settings
+
+            settings = rk4_settings(RK4(dt=dt), t_end)
+        else:
+            settings = CoupledSettings.of_operation(op, **given)
     else:
         dyn = td.Dynamics(mech, args.operation)
         given = tolerances(args, op.rtol or td.Adaptive.rtol, 1e-2, declared=True)
@@ -217,9 +219,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                                              for k in ("rtol", "atol", "max_step", "t_out")})
         if t_end_run is None and integ.t_out is not None:
             t_end_run = integ.t_out[-1]
-        settings = CoupledSettings(method="RK4" if args.method == "rk4" else integ.method,
-                                   rtol=integ.rtol, atol=integ.atol, max_step=integ.max_step,
-                                   n_out=integ.n_out, t_out=integ.t_out)
+        if dt is not None:  # the compiled engine's RK4, one sample per step
+            from toggledyn.dynamics.integrate import RK4, rk4_settings
+
+            settings = rk4_settings(RK4(dt=dt), t_end)
+        else:
+            settings = CoupledSettings(method=integ.method, rtol=integ.rtol,
+                                       atol=integ.atol, max_step=integ.max_step,
+                                       n_out=integ.n_out, t_out=integ.t_out)
 
         def exact() -> td.SimulationResult:
             return td.simulate(mech, op, integrator=td.RK4(dt=dt) if args.method == "rk4"
@@ -417,7 +424,10 @@ def _add_model(p: argparse.ArgumentParser) -> None:
 def _add_run(p: argparse.ArgumentParser) -> None:
     _add_model(p)
     p.add_argument("--method", choices=("adaptive", "rk4"), default="adaptive",
-                   help="integrator: adaptive DOP853 with events (default) or fixed-step RK4")
+                   help="integrator: adaptive with events (default: Dormand–Prince on the "
+                   "compiled engine, DOP853 on the exact ones) or fixed-step classical RK4 "
+                   "(the paper's; the compiled engine's for every operation, the "
+                   "single-assembly engine's too)")
     p.add_argument("--dt", type=opt.quantity("time", 0.0, 1.0, lo_open=True), default=None,
                    help="RK4 step, s or with a unit ('10 us', 1e-5; default: run time / "
                    f"2000; at most {opt.MAX_RK4_STEPS:,} steps)")

@@ -57,9 +57,11 @@ def test_an_assembly_without_a_coordinate_is_named() -> None:
     assert "operations.assemblies" in str(exc.value)
 
 
-def test_lagged_friction_is_refused_for_coupled_operations() -> None:
+def test_lagged_friction_needs_rk4_and_rk4_the_compiled_engine() -> None:
+    """Lagged friction needs the fixed step; the coupled engine (the breaker's exact
+    one) has no fixed step: RK4 there is refused with the engine to use."""
     mech = td.load_model("vacuum-breaker")
     with pytest.raises(ModelError, match="lagged"):
         td.simulate(mech, "close", friction="lagged")
-    with pytest.raises(ModelError, match="adaptive"):
-        td.simulate(mech, "close", integrator=td.RK4())
+    with pytest.raises(ModelError, match="runs on the compiled engine"):
+        td.simulate(mech, "close", integrator=td.RK4(), engine="coupled")

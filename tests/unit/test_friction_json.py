@@ -61,10 +61,10 @@ def test_run_json_reports_friction_loss_per_joint(capsys: pytest.CaptureFixture[
     assert isinstance(s["closure_residual_rel"], float)
     assert 0 <= s["closure_residual_rel"] <= (1e-4 if friction == "lagged" else 1e-6)
     assert s["settings"]["friction"] == friction
-    # the engine rule of ``run``: lagged friction and RK4 on the exact single-assembly
-    # engine, coupled friction on the compiled tabulated engine (its Dormand–Prince kernel)
+    # the engine rule of ``run``: the compiled tabulated engine, stepping RK4 with the
+    # lagged friction, Dormand–Prince with the coupled one
     assert (s["settings"]["engine"], s["settings"]["integrator"]) == (
-        ("single-assembly", "rk4") if friction == "lagged" else ("tabulated", "kernel-dopri5"))
+        ("tabulated", "kernel-rk4") if friction == "lagged" else ("tabulated", "kernel-dopri5"))
     assert s["status"] == "stop"
 
 

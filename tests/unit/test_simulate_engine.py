@@ -28,13 +28,21 @@ def test_default_is_exact_and_auto_takes_the_compiled_engine() -> None:
     assert abs(float(x_a[-1]) - float(x_e[-1])) < 1e-8
 
 
-def test_rk4_and_lagged_friction_are_declared_refusals() -> None:
+def test_rk4_and_lagged_friction_run_on_the_compiled_engine() -> None:
+    """RK4 (with the paper's lagged friction) is a stepper of the compiled engine; the
+    exact engine keeps its own; adaptive steps with lagged friction stay refused."""
     mech = td.load_model("fourbar-toggle")
     res = td.simulate(mech, engine="auto", integrator=td.RK4(dt=2e-5), friction="lagged",
                       t_end=0.01)
-    assert res.settings["engine"] == "single-assembly"
-    assert "lagged friction" in res.settings["tabulated_refused"]
-    with pytest.raises(ModelError, match="tabulated engine cannot run this: the RK4"):
-        td.simulate(mech, engine="tabulated", integrator=td.RK4(dt=2e-5), t_end=0.01)
+    assert (res.settings["engine"], res.settings["integrator"]) == ("tabulated", "kernel-rk4")
+    assert (res.settings["friction"], res.settings["dt"]) == ("lagged", 2e-5)
+    assert "tabulated_refused" not in res.settings
+    assert "fallback" not in res.settings
+    exact = td.simulate(mech, engine="exact", integrator=td.RK4(dt=2e-5), friction="lagged",
+                        t_end=0.01)
+    assert (exact.settings["engine"], exact.settings["integrator"]) == ("single-assembly",
+                                                                        "rk4")
+    with pytest.raises(ModelError, match="needs the fixed-step RK4"):
+        td.simulate(mech, engine="auto", friction="lagged", t_end=0.01)
     with pytest.raises(ModelError, match="engine must be one of"):
         td.simulate(mech, engine="fast")

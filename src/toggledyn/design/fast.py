@@ -286,9 +286,11 @@ def _latch_ok(mech: Mechanism, operation: str | None, options: Mapping[str, Any]
               text: str | None, base: Mechanism | None) -> bool:
     """Whether the model's tables track the latch load (a locked guide's is not)."""
     src = base if base is not None else mech
+    friction = options.get("friction", "coupled")
     try:
         tab = tabulated_for(src, operation or src.operations[0].name,
-                            friction=options.get("friction", "coupled"), text=text)
+                            friction="coupled" if friction == "lagged" else friction,
+                            text=text)
     except TabulationError:
         return True  # the motion's own refusal says why
     return bool(tab.latch_ok)
@@ -305,12 +307,21 @@ def tabulated_motion(mech: Mechanism, operation: str | None, options: Mapping[st
     (see :func:`tabulated_run`).  ``record``: keep the trajectory (records to start
     with); ``channels``: further channels the tables must carry.  Raises the errors a
     self-locking mechanism or a start beyond a hard stop raise on every engine."""
-    if options.get("method", "adaptive") != "adaptive" or (options.get("t_end") is not None \
-            and not float(options["t_end"]) > 0):
-        return None, None, "a fixed-step method or no t_end"
+    method = options.get("method", "adaptive")
+    if method not in ("adaptive", "rk4") or (options.get("t_end") is not None
+                                             and not float(options["t_end"]) > 0):
+        return None, None, f"method {method!r} or no t_end"
     friction = options.get("friction", "coupled")
-    if friction not in ("coupled", "off"):
-        return None, None, f"friction {friction!r}"
+    if friction not in ("coupled", "off", "lagged") or (friction == "lagged"
+                                                        and method != "rk4"):
+        return None, None, f"friction {friction!r} with method {method!r}"
+    from toggledyn.design.responses import RK4_DT
+
+    # the kernel's fixed-step RK4 (with the paper's lagged friction on the coupled
+    # scheme's tables), or its adaptive Dormand–Prince
+    step = ({"h_fixed": float(options.get("dt", RK4_DT)), "lagged": friction == "lagged"}
+            if method == "rk4" else {})
+    friction = "coupled" if friction == "lagged" else friction
     rtol = float(options.get("rtol") or RTOL)
     src = base if base is not None else mech
     op = operation or src.operations[0].name
@@ -319,7 +330,7 @@ def tabulated_motion(mech: Mechanism, operation: str | None, options: Mapping[st
         model_tab = tabulated_for(src, op, friction=friction, text=text, channels=channels)
         tab = tables_for_design(mech, model_tab)
         p = tab.start(mech, t_end=None if t_end is None else float(t_end))
-        p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
+        p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL, **step)
     except TabulationError as exc:
         return None, None, str(exc)
     engine = "tabulated" if tab is model_tab else "tabulated:geometry"
@@ -329,7 +340,7 @@ def tabulated_motion(mech: Mechanism, operation: str | None, options: Mapping[st
         try:
             tab = tables_for_design(mech, model_tab, span=WIDER, periodic=True)
             p = tab.start(mech, t_end=None if t_end is None else float(t_end))
-            p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL)
+            p = p._replace(rtol=rtol, atol=rtol * ATOL / RTOL, **step)
         except TabulationError as exc:
             return None, None, f"the motion leaves the tabulated range ({exc})"
         engine = "tabulated:periodic" if any(tab.periodic) else "tabulated:wide"

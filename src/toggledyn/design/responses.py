@@ -100,13 +100,16 @@ INTERNAL_OPTIONS: dict[str, str] = {
 
 _MODES = ("preload", "stiffness", "force")
 
+#: a study's RK4 step (s) when ``[simulation]`` sets ``method = "rk4"`` without ``dt``
+RK4_DT = 1e-5
+
 
 def _integrator(options: Mapping[str, Any]) -> Any:
     import toggledyn as td
 
     method = options.get("method", "adaptive")
     if method == "rk4":
-        return td.RK4(dt=float(options.get("dt", 1e-5)))
+        return td.RK4(dt=float(options.get("dt", RK4_DT)))
     if method != "adaptive":
         raise ModelError(f"method must be 'adaptive' or 'rk4', got {method!r}", "simulation")
     kw: dict[str, float] = {}

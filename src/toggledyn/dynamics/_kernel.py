@@ -61,7 +61,7 @@ BLOCKS = {
 #: the parameters of one design (force laws, friction, stops, start, settings)
 Params = namedtuple("Params", [
     "e_par", "r_par", "c_par", "j_par", "s_par", "theta0", "omega0", "tf",
-    "rtol", "atol", "max_events", "max_steps",
+    "rtol", "atol", "max_events", "max_steps", "h_fixed", "lagged",
 ])
 
 # event kinds recorded by the kernel
@@ -456,6 +456,7 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
             cfj[j] = j_par[j, 0] * j_par[j, 2]
             vsj[j] = j_par[j, 3] * abs(rt * om) if j_par[j, 3] != 0.0 else 0.0
         om2 = om * om
+        lag = p.lagged  # the paper's scheme: the loads held at Flast, no iteration
         ftol = 1e-3 * p.rtol  # the loads' consistency, well below the integrator's
         # one-dimensional views (the loops over the multipliers vectorize)
         lamk = lam[off:off + nlk]
@@ -495,13 +496,16 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
                 Fn = cfj[j] * load
                 if j_par[j, 3] != 0.0:
                     Fn += vsj[j]
+                if lag:  # the next step's loads; this step keeps Flast
+                    w.Fnext[j] = Fn
+                    continue
                 dd = abs(Fn - Flast[j])
                 if dd > dmax:
                     dmax = dd
                 if Fn > fmax:
                     fmax = Fn
                 Flast[j] = Fn
-            if dmax <= ftol * (1.0 + fmax):
+            if lag or dmax <= ftol * (1.0 + fmax):
                 break
             # the iteration contracts (ratio q of successive changes): the loads just
             # computed lie about q/(1 - q) of their last change from the fixed point;
@@ -548,14 +552,17 @@ def forces(m, p, w, y, friction, want_lam, dydt, fill):
 
 Work = namedtuple("Work", ["vals", "Mg", "lamQ", "lam", "F", "Flast", "alpha", "Ivec", "Pc",
                            "pw", "held", "direction", "v_in", "mk_base", "fp", "sg", "pt",
-                           "scratch", "lk", "stop", "fs", "calls", "rt", "jc", "jv"])
+                           "scratch", "lk", "stop", "fs", "calls", "rt", "jc", "jv",
+                           "Fnext"])
 # ``stop``: a one-element int array; a nonzero value set from outside (the wall-time
 # watchdog of :meth:`TabulatedOperation.run`, another thread: the integrator releases the
 # GIL) ends the run with status ST_WALL at the next check (every 64 attempted steps)
 # ``fs``: scratch of the static friction loads (one per joint, :func:`stick_check`);
 # ``calls``: two counters, the right-hand-side evaluations (:func:`forces` calls) and the
 # friction fixed-point iterations in them (benchmarks/bench_kernel.py reads them);
-# ``rt``, ``jc``, ``jv``: per joint, scratch of the friction loop of :func:`forces`
+# ``rt``, ``jc``, ``jv``: per joint, scratch of the friction loop of :func:`forces`;
+# ``Fnext``: per joint, the kinetic friction load at the last state evaluated with the
+# lagged scheme (the loads from the reactions under the lagged loads: the next step's)
 
 
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
@@ -879,6 +886,35 @@ def _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1):
     return math.sqrt(err / ny), st
 
 
+@njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False)
+def _rk4_step(m, p, w, friction, y, h, k1, k2, k3, k4, k7, yt, y1):
+    """One classical fourth-order Runge–Kutta step of size h from y (k1 = f(y)) into y1
+    (k7 = f(y1), the end's slope for the cubic Hermite interpolant); returns (0, the
+    first nonzero forces' status of its stages: a stage beyond the tables or without a
+    friction solution, which halves the step)."""
+    ny = y.shape[0]
+    wl = 1 if friction else 0
+    for i in range(ny):
+        yt[i] = y[i] + 0.5 * h * k1[i]
+    st = forces(m, p, w, yt, friction, wl, k2, np.bool_(True))[1]
+    for i in range(ny):
+        yt[i] = y[i] + 0.5 * h * k2[i]
+    s_ = forces(m, p, w, yt, friction, wl, k3, np.bool_(True))[1]
+    if st == 0:
+        st = s_
+    for i in range(ny):
+        yt[i] = y[i] + h * k3[i]
+    s_ = forces(m, p, w, yt, friction, wl, k4, np.bool_(True))[1]
+    if st == 0:
+        st = s_
+    for i in range(ny):
+        y1[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    s_ = forces(m, p, w, y1, friction, wl, k7, np.bool_(True))[1]
+    if st == 0:
+        st = s_
+    return 0.0, st
+
+
 @njit(cache=True, _nrt=_REFCOUNT, error_model="numpy", boundscheck=False, inline="always")
 def latch_wrench(m, p, w, y, W):
     """The wrench the latch exerts on each locked body (slot) of the first assembly to
@@ -957,7 +993,8 @@ REC_EIMP, REC_NEW = 0, 1
 def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
     """Append the state (t, y, y') and the mode to the trajectory record (when one is
     kept: ``rec_t`` has room); ``new`` marks the first record of a piece (after a jump
-    of the state or of the mode)."""
+    of the state or of the mode).  Columns of ``rec_m`` past the mode take each joint's
+    held friction load (the lagged scheme's loads of the step that ended here)."""
     i = rec_n[0]
     if i >= rec_t.shape[0]:
         if rec_t.shape[0] > 0:
@@ -974,6 +1011,9 @@ def _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy, w, n, nc, e_imp, new):
         rec_m[i, 2 * n + c] = w.v_in[c]
     rec_m[i, 2 * n + nc + REC_EIMP] = e_imp
     rec_m[i, 2 * n + nc + REC_NEW] = 1.0 if new else 0.0
+    base = 2 * n + nc + 2
+    for j in range(rec_m.shape[1] - base):  # the friction loads the step held (lagged)
+        rec_m[i, base + j] = w.Flast[j]
     rec_n[0] = i + 1
 
 
@@ -1104,6 +1144,8 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
     integrated = False
     err_old = 1e-4  # the step-size controller's memory: the last accepted error norm
     rejected = False  # and whether a trial was rejected since
+    fixed = p.h_fixed > 0.0  # the fixed-step RK4 stepper (else adaptive Dormand–Prince)
+    halved = False  # a fixed step halved after a stage left the tables
     for _round in range(p.max_events):
         # ---- held / stalled assemblies at zero speed
         for k in range(n):
@@ -1183,7 +1225,7 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             E0 = T0 + Vs
             track[2] = E0
             first_piece = False
-        if h == 0.0:
+        if h == 0.0 and not fixed:
             h = _first_step(m, p, w, friction, y, dy0, yt, k2)
         # ---- steps up to the next event
         fired_t = -1.0
@@ -1192,9 +1234,11 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
             if t >= tf:
                 ended = True
                 break
+            if fixed and not halved:
+                h = p.h_fixed
             if h > tf - t:
                 h = tf - t
-            if h > 0.02 * tf:
+            if h > 0.02 * tf and not fixed:
                 h = 0.02 * tf
             if steps > p.max_steps:
                 return ST_MAXSTEP, nev, t, y, steps
@@ -1202,7 +1246,11 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 return ST_WALL, nev, t, y, steps
             for i in range(ny):
                 k1[i] = dy0[i]
-            err, st = _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt, y1)
+            if fixed:
+                err, st = _rk4_step(m, p, w, friction, y, h, k1, k2, k3, k4, k7, yt, y1)
+            else:
+                err, st = _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt,
+                                   y1)
             steps += 1
             if st == 2 or not (err <= 1.0) or st == 1:
                 if st == 1 and h < 1e-14 * max(1.0, t):
@@ -1212,6 +1260,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 fac = 0.9 * err ** -0.2 if err > 0 and math.isfinite(err) else 0.2
                 if fac < 0.2 or st != 0:  # a trial beyond the tables (or self-locking) shrinks
                     fac = 0.2
+                if fixed:  # RK4 halves its step (and takes the full step again after)
+                    fac = 0.5
+                    halved = True
                 h *= fac
                 rejected = True
                 if h < 1e-15 * max(1.0, t):
@@ -1258,7 +1309,9 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                         s = 0.5 * (a_ + b_) if fb == fa else b_ - fb * (b_ - a_) / (fb - fa)
                         if not (s > a_ and s < b_):
                             s = 0.5 * (a_ + b_)
-                        if stopc:
+                        if stopc and fixed:
+                            _rk4_step(m, p, w, friction, y, s * h, k1, q2, q3, q4, q7, yq, yi)
+                        elif stopc:
                             # a stop condition: on the state a step of length s h lands
                             # on, so that the event's state (landed on by such a step,
                             # below) lies on the condition's level, not O(h⁴) off it
@@ -1297,7 +1350,12 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 fired_t = tmin
                 # land on the event with a Runge–Kutta step of its own (the interpolant
                 # located it; the state there gets the step's accuracy)
-                _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt, yi)
+                if fixed:
+                    _rk4_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k7, yt, yi)
+                    halved = False
+                else:
+                    _dp_step(m, p, w, friction, y, tmin - t, k1, k2, k3, k4, k5, k6, k7, yt,
+                             yi)
                 _record(rec_t, rec_y, rec_dy, rec_m, rec_n, tmin, yi, k7, w, n, nc, e_imp,
                         np.bool_(False))
                 _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7)
@@ -1321,6 +1379,14 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 dy0[i] = k7[i]
             _record(rec_t, rec_y, rec_dy, rec_m, rec_n, t, y, dy0, w, n, nc, e_imp, np.bool_(False))
             _stages(rec_k, rec_n, k1, k2, k3, k4, k5, k6, k7)
+            halved = False
+            if p.lagged and friction:
+                # the paper's scheme: the next step's friction loads are the ones the
+                # reactions at this step's end give under this step's loads (the last
+                # stage's, at y); a held assembly's joints carry none
+                for j in range(m.nj):
+                    w.Flast[j] = 0.0 if w.held[MI[m.rj + j, 0]] else w.Fnext[j]
+                forces(m, p, w, y, friction, np.int64(1), dy0, np.bool_(True))
             for i in range(ncond):
                 gs[i] = ge[i]
             # tracking at the step end (the last stage evaluated here)
@@ -1570,7 +1636,8 @@ def record_samples(m, p, w, friction, Y, MODE, A, LAM, FJ, LW, RT, e_len, e_forc
     moment Mg with the couplings N·m or N, θ'' rad/s² or m/s² (0 where held), I, C, the
     friction moment M_f, the driver's reaction Mg + M_f − I θ'' − C θ'² of the solution);
     LAM[i] every assembly's multipliers (N or N·m), FJ[i] each joint's kinetic
-    friction load (0 where the assembly is held or frictionless), LW[i] the latch's
+    friction load (0 where the assembly is held or frictionless; with the lagged scheme
+    the loads the step held, MODE[i]'s columns past the contacts' speeds), LW[i] the latch's
     wrench on each locked body (:func:`latch_wrench`), RT[i] each joint element's
     (relative angle rad, torque N·m); the rest per sample as :func:`report` gives them.
     Every quantity is the one :func:`forces` integrates (the multipliers consistent with
@@ -1588,6 +1655,8 @@ def record_samples(m, p, w, friction, Y, MODE, A, LAM, FJ, LW, RT, e_len, e_forc
             w.direction[k] = MODE[i, n + k]
         for c in range(nc):
             w.v_in[c] = MODE[i, 2 * n + c]
+        for j in range(MODE.shape[1] - 2 * n - nc):  # the lagged scheme's held loads
+            w.Flast[j] = MODE[i, 2 * n + nc + j]
         forces(m, p, w, y, friction, np.int64(2), w.scratch, np.bool_(False))
         for k in range(n):
             om = 0.0 if w.held[k] else y[n + k]

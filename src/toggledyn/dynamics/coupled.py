@@ -790,11 +790,18 @@ class CoupledSettings:
     #: explicit output times (s) instead of ``n_out`` even samples; the start, the end
     #: and the two sides of every impact are kept as well
     t_out: tuple[float, ...] | None = None
+    #: the step (s) of ``method="RK4"``, the fixed-step classical Runge–Kutta method
+    #: (the compiled engine's; None: the run time / 2000)
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         from toggledyn.model.integration import check_t_out, check_tolerances, parse_times
 
         check_tolerances(self.rtol, self.atol, self.max_step, "coupled settings")
+        if self.dt is not None and not (isinstance(self.dt, int | float)
+                                        and math.isfinite(self.dt) and self.dt > 0):
+            raise ModelError(f"the RK4 step dt must be a time > 0 s, got {self.dt!r}",
+                             "coupled settings")
         if self.t_out is not None:
             t = (parse_times(self.t_out, "coupled settings t_out") if isinstance(self.t_out, str)
                  else check_t_out(self.t_out, "coupled settings t_out"))

@@ -153,16 +153,22 @@ def refusal(mech: Mechanism, op: Operation, *, friction: str = "coupled",
             ) -> str | None:
     """The rule, declared once: None when the tabulated engine runs ``op`` of ``mech``
     with the stop conditions ``stops`` (default: the operation's) — every element and
-    stop condition one the tables model, a friction scheme and method the kernel has,
-    no explicit output times ``t_out`` (s) nor step bound ``max_step`` (s), which the
-    kernel does not take — else why not, as a phrase."""
+    stop condition one the tables model, a friction scheme and method the kernel has
+    (``DOP853`` — its adaptive Dormand–Prince 5(4) — with coupled friction or none;
+    ``RK4`` — fixed-step classical Runge–Kutta — with those or the paper's lagged
+    friction), no explicit output times ``t_out`` (s) nor step bound ``max_step`` (s),
+    which the kernel does not take — else why not, as a phrase."""
     from toggledyn.dynamics.tabulated import unsupported
 
     why = unsupported(mech, op, stops)
-    if why is None and friction not in ("coupled", "off"):
-        why = f"friction {friction!r} (the tabulated engine takes 'coupled' or 'off')"
-    if why is None and method != "DOP853":
-        why = f"integration method {method!r} (the kernel is Dormand–Prince)"
+    if why is None and friction not in ("coupled", "off", "lagged"):
+        why = (f"friction {friction!r} (the tabulated engine takes 'coupled', 'off' or, "
+               "with RK4, 'lagged')")
+    if why is None and method not in ("DOP853", "RK4"):
+        why = (f"integration method {method!r} (the kernel steps adaptive Dormand–Prince "
+               "or fixed-step RK4)")
+    if why is None and friction == "lagged" and method != "RK4":
+        why = "lagged friction without the fixed-step RK4 method (the paper's scheme is both)"
     if why is None and t_out is not None:
         why = "explicit output times t_out (the compiled run records even samples)"
     if why is None and math.isfinite(max_step):
@@ -202,7 +208,19 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
     started = bool(theta0s or omega0s or free_lengths is not None or guesses)
     several = needs_coupled(mech, op)
 
+    fixed = settings.method == "RK4"
+    if fixed:
+        dt = settings.dt if settings.dt is not None else (
+            op.t_end if t_end is None else float(t_end)) / 2000.0
+    table_friction = "coupled" if friction == "lagged" else friction
+
     def coupled() -> SimulationResult:
+        if fixed or friction == "lagged":
+            raise ModelError("the coupled engine steps adaptively with coupled friction: "
+                             "for several assemblies or contacts the fixed-step RK4 method "
+                             "and the lagged friction scheme run on the compiled engine "
+                             "(engine 'auto' or 'tabulated'); or use the adaptive method",
+                             f"operation {op.name}")
         co = None
         if started:
             co = CoupledOperation(mech, op, free_lengths=free_lengths, theta0s=theta0s,
@@ -212,7 +230,7 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
                                 limits=limits)
 
     def single() -> SimulationResult:  # the single-assembly engine at these settings
-        from toggledyn.dynamics.integrate import Adaptive, simulate
+        from toggledyn.dynamics.integrate import RK4, Adaptive, simulate
 
         if free_lengths is not None or guesses:
             raise ModelError("free lengths and start guesses are for several assemblies; "
@@ -220,10 +238,11 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
         return simulate(mech, op, friction=friction,  # type: ignore[arg-type]
                         theta0=(theta0s or {}).get(op.coordinate),
                         omega0=(omega0s or {}).get(op.coordinate), t_end=t_end, stops=stops,
-                        limits=limits,
-                        integrator=Adaptive(method=settings.method, rtol=settings.rtol,
-                                            atol=settings.atol, max_step=settings.max_step,
-                                            n_out=settings.n_out, t_out=settings.t_out))
+                        limits=limits, engine="exact",
+                        integrator=RK4(dt=dt) if fixed else
+                        Adaptive(method=settings.method, rtol=settings.rtol,
+                                 atol=settings.atol, max_step=settings.max_step,
+                                 n_out=settings.n_out, t_out=settings.t_out))
 
     run_exact = exact if exact is not None else coupled if several else single
     why = None
@@ -244,26 +263,27 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
 
     out = op.output
     extra = (out,) if out not in (None, "theta") and output_is_geometric(mech, out) else ()
-    tab = tables_for(mech, op.name, friction=friction, stops=stops, channels=extra)
+    tab = tables_for(mech, op.name, friction=table_friction, stops=stops, channels=extra)
+    step = {"h_fixed": float(dt), "lagged": friction == "lagged"} if fixed else {}
     p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
                   omega0s=omega0s, guesses=guesses)
     p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
-                   max_events=int(settings.max_events))
+                   max_events=int(settings.max_events), **step)
     from toggledyn.dynamics.guards import GuardError, Limits, describe_coordinate
 
     wall = (limits or Limits()).max_wall_s
     run = tab.run(p, record=4096, max_wall_s=wall)
     left = None
     if run.status == "range":  # once more on one periodic turn, if an assembly has one
-        wide = tables_for(mech, op.name, friction=friction, stops=stops, channels=extra,
-                          span=PERIODIC_SPAN, periodic=True)
+        wide = tables_for(mech, op.name, friction=table_friction, stops=stops,
+                          channels=extra, span=PERIODIC_SPAN, periodic=True)
         if any(wide.periodic):
             left = run.t_final
             tab = wide
             p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
                           omega0s=omega0s, guesses=guesses)
             p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
-                           max_events=int(settings.max_events))
+                           max_events=int(settings.max_events), **step)
             run = tab.run(p, record=4096, max_wall_s=wall)
     if run.status == "wall":
         where = describe_coordinate(tab.assemblies, [d.system.drive_kind == "revolute"
@@ -273,6 +293,10 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
             f"(guard max_wall_s) and reached t = {run.t_final:.6g} s, {where}; loosen "
             "rtol/atol, shorten t_end or raise max_wall_s")
     if run.status in ("range", "max_steps", "failed", "selflock", "start"):
+        if several and fixed:  # no exact engine steps RK4 for several assemblies
+            raise ModelError(f"the compiled RK4 run ended with status {run.status!r} at "
+                             f"t = {run.t_final:.6g} s and the coupled engine has no fixed-step "
+                             "method; use the adaptive method", f"operation {op.name}")
         res = run_exact()
         res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "
                                     f"t = {run.t_final:.6g} s; the "
@@ -281,7 +305,7 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
     if tab.mech is mech and not started:
         co = tab.co
     else:  # other force laws or another start: the recorder takes this design's
-        co = CoupledOperation(mech, op, friction=friction, free_lengths={},
+        co = CoupledOperation(mech, op, friction=table_friction, free_lengths={},
                               theta0s={part.coordinate: float(th) for part, th
                                        in zip(tab.co.parts, p.theta0, strict=True)})
     res = result_of(tab, run, co, n_out=settings.n_out, friction=friction, recorder=recorder)

@@ -66,6 +66,19 @@ class RK4:
     name: str = field(default="rk4", init=False)
 
 
+def rk4_settings(integrator: RK4, t_end: float) -> Any:
+    """The compiled engine's settings of an RK4 run over ``t_end`` s: its step (default
+    t_end / 2000) and one recorded sample per step, at most ``max_samples``."""
+    from toggledyn.dynamics.coupled import CoupledSettings
+
+    dt = integrator.dt if integrator.dt is not None else float(t_end) / 2000.0
+    if not (isinstance(dt, int | float) and dt > 0):
+        raise ModelError(f"RK4 step dt must be > 0 s, got {dt!r}")
+    return CoupledSettings(method="RK4", dt=float(dt),
+                           n_out=int(min(integrator.max_samples,
+                                         max(2, round(float(t_end) / dt) + 1))))
+
+
 @dataclass(frozen=True)
 class Adaptive:
     """Adaptive embedded Runge–Kutta (scipy ``solve_ivp``).
@@ -443,40 +456,37 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                              f"{engine!r}", "simulation")
         if not several and engine not in (None, "exact"):
             # the rule of `toggledyn run`: the exact run below is this function's own
-            if isinstance(integrator, RK4) or friction == "lagged":
-                why = (f"the {'lagged friction' if friction == 'lagged' else 'RK4'} scheme "
-                       "(the exact engine's)")
-                if engine == "tabulated":
-                    raise ModelError(f"the tabulated engine cannot run this: {why}; use "
-                                     "engine 'auto' or 'exact'", f"operation {op_.name}")
-                res = simulate(mech, op_, integrator=integrator, friction=friction,
-                               theta0=theta0, omega0=omega0, t_end=t_end, stops=stops,
-                               max_phases=max_phases, limits=limits, engine="exact")
-                res.settings["tabulated_refused"] = why
-                return res
+            if isinstance(integrator, RK4):  # the kernel's RK4 (lagged friction too)
+                cs = rk4_settings(integrator, op_.t_end if t_end is None else t_end)
             else:
                 assert isinstance(integrator, Adaptive)
                 cs = CoupledSettings(method=integrator.method, rtol=integrator.rtol,
                                      atol=integrator.atol, max_step=integrator.max_step,
                                      n_out=integrator.n_out, t_out=integrator.t_out)
 
-                def exact_run() -> SimulationResult:
-                    return simulate(mech, op_, integrator=integrator, friction=friction,
-                                    theta0=theta0, omega0=omega0, t_end=t_end, stops=stops,
-                                    max_phases=max_phases, limits=limits, engine="exact")
-                th = {op_.coordinate: float(theta0)} if theta0 is not None else None
-                om = {op_.coordinate: float(omega0)} if omega0 is not None else None
-                return simulate_operation(mech, op_, settings=cs, friction=friction,
-                                          t_end=t_end, stops=stops, theta0s=th, omega0s=om,
-                                          limits=limits, engine=engine, exact=exact_run)
-        if several:
-            if not isinstance(integrator, Adaptive):
-                raise ModelError("an operation with contacts or several assemblies runs with "
-                                 "the adaptive integrator only; use integrator=Adaptive()",
+            def exact_run() -> SimulationResult:
+                return simulate(mech, op_, integrator=integrator, friction=friction,
+                                theta0=theta0, omega0=omega0, t_end=t_end, stops=stops,
+                                max_phases=max_phases, limits=limits, engine="exact")
+            th = {op_.coordinate: float(theta0)} if theta0 is not None else None
+            om = {op_.coordinate: float(omega0)} if omega0 is not None else None
+            return simulate_operation(mech, op_, settings=cs, friction=friction,
+                                      t_end=t_end, stops=stops, theta0s=th, omega0s=om,
+                                      limits=limits, engine=engine, exact=exact_run)
+        if several and isinstance(integrator, RK4):  # on the compiled engine only
+            if engine in ("coupled", "exact"):
+                raise ModelError("the fixed-step RK4 method of an operation with contacts or "
+                                 "several assemblies runs on the compiled engine: use engine "
+                                 "'auto' or 'tabulated', or integrator=Adaptive()",
                                  f"operation {op_.name}")
-            if friction == "lagged":
-                raise ModelError("the lagged friction scheme needs one assembly without "
-                                 "contacts; use friction='coupled'", f"operation {op_.name}")
+            th = {op_.coordinate: float(theta0)} if theta0 is not None else None
+            om = {op_.coordinate: float(omega0)} if omega0 is not None else None
+            return simulate_operation(
+                mech, op_, settings=rk4_settings(integrator, op_.t_end if t_end is None
+                                                  else t_end),
+                friction=friction, t_end=t_end, stops=stops, theta0s=th, omega0s=om,
+                limits=limits, engine=engine or "auto")
+        if several:
             default = Adaptive()
             # the coupled engine's own defaults stand unless a value was set (by keyword,
             # an integrator given, or the operation table)

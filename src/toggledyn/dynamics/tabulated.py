@@ -1305,7 +1305,7 @@ class TabulatedOperation:
         theta0 = self.theta_start_guess.copy()
         omega0 = np.array([p.omega0 for p in self.co.parts], float)
         p = kern.Params(e_par, r_par, c_par, j_par, s_par, theta0, omega0, float(tf),
-                     self.rtol, self.atol, int(max_events), 2_000_000)
+                     self.rtol, self.atol, int(max_events), 2_000_000, 0.0, False)
         return p, e_pre, r_pre
 
     def work(self) -> Any:
@@ -1321,7 +1321,8 @@ class TabulatedOperation:
                       np.zeros(2 * max(m.np_, 1)), np.zeros(max(m.nj, 1)),
                       np.zeros((max(m.np_, 1), 6)), np.zeros(m.ny), np.zeros(n, np.bool_),
                       np.zeros(1, np.int64), np.zeros(max(m.nj, 1)), np.zeros(2, np.int64),
-                      np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)))
+                      np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)), np.zeros(max(m.nj, 1)),
+                      np.zeros(max(m.nj, 1)))
 
     def start(self, mech: Mechanism, *, t_end: float | None = None,
               free_lengths: Mapping[str, float] | None = None,
@@ -1403,7 +1404,7 @@ class TabulatedOperation:
         try:
             while True:
                 rec = (np.empty(cap), np.empty((cap, m.ny)), np.empty((cap, m.ny)),
-                       np.empty((cap, 2 * self.n + m.nc + 2)), np.zeros(2, np.int64),
+                       np.empty((cap, 2 * self.n + m.nc + 2 + m.nj)), np.zeros(2, np.int64),
                        np.zeros((cap, 7, m.ny)))
                 run = self._run(p, w, reactions, rec)
                 if not rec[4][1] or run.status == "wall":

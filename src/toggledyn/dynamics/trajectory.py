@@ -53,19 +53,39 @@ _P = np.array([
     [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
 
 
+#: the cubic Hermite interpolant of a fixed RK4 step in the same form: y(t₀ + s h) =
+#: y₀ + h [f₀, f₁, Δ]ᵀ P [s, s², s³, s⁴] with f₀, f₁ the slopes at the step's ends (the
+#: first and last stage) and Δ = (y₁ − y₀)/h the mean slope
+_P_HERMITE = np.array([[1.0, -2.0, 1.0, 0.0], [0.0, -1.0, 1.0, 0.0], [0.0, 3.0, -2.0, 0.0]])
+
+
 class _DenseDP5:
     """The kernel's dense output over one piece: the continuous extension of each of
-    its accepted steps, from the records (t, y) and each step's stages K;
-    ``self(ts)`` → states of shape (ny, len(ts))."""
+    its accepted steps, from the records (t, y) and each step's stages K (of an RK4
+    run, ``hermite``: the cubic Hermite interpolant through each step's ends and end
+    slopes); ``self(ts)`` → states of shape (ny, len(ts)).  ``lag``: the friction loads
+    each step held (the lagged scheme; one row per record, the step ending there)."""
 
-    def __init__(self, t: np.ndarray, y: np.ndarray, K: np.ndarray) -> None:
-        self.t, self.y = t, y
-        self.Q = np.einsum("jsn,sp->jnp", K, _P)  # per step: ny × 4 (step j ends at t[j])
+    def __init__(self, t: np.ndarray, y: np.ndarray, K: np.ndarray, *,
+                 hermite: bool = False, lag: np.ndarray | None = None) -> None:
+        self.t, self.y, self.lag = t, y, lag
+        if hermite:
+            h = np.diff(t, prepend=t[0])
+            mean = np.zeros_like(y)
+            mean[1:] = (y[1:] - y[:-1]) / np.where(h[1:] > 0, h[1:], 1.0)[:, None]
+            G = np.stack([K[:, 0], K[:, 6], mean], axis=1)  # (steps, 3, ny)
+            self.Q = np.einsum("jsn,sp->jnp", G, _P_HERMITE)
+        else:
+            self.Q = np.einsum("jsn,sp->jnp", K, _P)  # per step: ny × 4 (ends at t[j])
+
+    def _step(self, ts: np.ndarray) -> np.ndarray:
+        """The index j of the step (ending at t[j]) each time in ``ts`` falls in."""
+        return np.clip(np.searchsorted(self.t, ts, side="left"), 1, len(self.t) - 1)
 
     def __call__(self, ts: np.ndarray) -> np.ndarray:
         ts = np.atleast_1d(np.asarray(ts, float))
         t, y = self.t, self.y
-        j = np.clip(np.searchsorted(t, ts, side="left"), 1, len(t) - 1)  # step ending at t[j]
+        j = self._step(ts)
         h = t[j] - t[j - 1]
         s = np.where(h > 0, (ts - t[j - 1]) / np.where(h > 0, h, 1.0), 1.0)
         powers = np.stack([s, s**2, s**3, s**4], axis=-1)  # (m, 4)
@@ -73,6 +93,15 @@ class _DenseDP5:
         exact = ts == t[j]
         out[exact] = y[j[exact]]
         return out.T
+
+    def lag_at(self, ts: np.ndarray) -> np.ndarray:
+        """The held friction loads (one row per time) of the steps the times fall in; at
+        a step's end the next step's (the loads the reactions there give, as the
+        single-assembly engine records them)."""
+        assert self.lag is not None
+        ts = np.atleast_1d(np.asarray(ts, float))
+        return self.lag[np.clip(np.searchsorted(self.t, ts, side="right"), 1,
+                                len(self.t) - 1)]
 
 
 def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
@@ -82,6 +111,8 @@ def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
     T, Y, _DY, MODE, K = run.trajectory
     n, nc = tab.n, tab.model.nc
     flag = 2 * n + nc + kern.REC_NEW
+    hermite = float(run.params.h_fixed) > 0.0  # RK4 steps: Hermite, not DP5's extension
+    lagged = bool(run.params.lagged)
     # a restart that changes neither the state nor the mode (after a travel mark, which
     # the kernel times as an event) continues the piece, as in the coupled engine
     same = np.r_[False, (T[1:] == T[:-1]) & np.all(Y[1:] == Y[:-1], axis=1)
@@ -97,13 +128,16 @@ def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
         direction = mode[n:2 * n].copy()
         v_in = mode[2 * n:2 * n + nc].copy()
         e_imp = float(mode[2 * n + nc + kern.REC_EIMP])
+        lag = MODE[a:b, flag + 1:] if lagged else None
         if b - a >= 2 and T[b - 1] > T[a]:
-            sol = _DenseDP5(T[a:b], Y[a:b], K[a:b])
+            sol = _DenseDP5(T[a:b], Y[a:b], K[a:b], hermite=hermite, lag=lag)
             pieces.append(_Piece(float(T[a]), float(T[b - 1]), sol, Y[a].copy(), direction,
                                  held, v_in, e_imp))
         else:
-            pieces.append(_Piece(float(T[a]), float(T[a]), None, Y[a].copy(), direction,
-                                 held, v_in, e_imp))
+            pc = _Piece(float(T[a]), float(T[a]), None, Y[a].copy(), direction, held, v_in,
+                        e_imp)
+            pc.lag = None if lag is None else lag[0]  # type: ignore[attr-defined]
+            pieces.append(pc)
     return pieces
 
 
@@ -241,17 +275,21 @@ def result_of(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, *,
         msg = f"ended after the event limit at t = {t:.6g} s (a decaying oscillation)"
     else:
         msg = f"reached t_end = {run.params.tf:g} s"
+    h_fixed = float(run.params.h_fixed)
     opt = CoupledSettings(rtol=float(run.params.rtol), atol=float(run.params.atol),
-                          n_out=n_out)
+                          n_out=n_out, method="RK4" if h_fixed > 0 else "DOP853",
+                          dt=h_fixed if h_fixed > 0 else None)
     if why is None:
         res = _record_tables(tab, run, co, opt, pieces, events, status, msg, friction)
     else:
         res = _record(co, opt, pieces, events, status, msg, float(run.params.tf), friction)
     res.settings.update({"engine": "tabulated", "provider": "table",
                          "recorded_by": "exact" if why is not None else TABLE_PROVIDER,
-                         "integrator": "kernel-dopri5",
+                         "integrator": "kernel-rk4" if h_fixed > 0 else "kernel-dopri5",
                          "table_nodes": len(tab.grids[0]), "steps": run.steps,
                          "tables": "periodic" if any(tab.periodic) else "range"})
+    if h_fixed > 0:  # the fixed step (s); no error control: the tolerances do not apply
+        res.settings.update({"dt": h_fixed, "rtol": None, "atol": None})
     if any(tab.periodic):  # which assemblies' tables were one periodic turn
         res.settings["periodic_tables"] = [c for c, per in zip(tab.assemblies, tab.periodic,
                                                                strict=True) if per]
@@ -357,11 +395,17 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
     ts, Y, rows_p = _samples(pieces, events, opt)
     m_ = len(ts)
     n, nc = tab.n, tab.model.nc
-    MODE = np.empty((m_, 2 * n + nc))
+    lagged = bool(run.params.lagged)
+    MODE = np.empty((m_, 2 * n + nc + (tab.model.nj if lagged else 0)))
     for i, pc in enumerate(rows_p):
         MODE[i, :n] = pc.held
         MODE[i, n:2 * n] = pc.direction
-        MODE[i, 2 * n:] = pc.v_in
+        MODE[i, 2 * n:2 * n + nc] = pc.v_in
+    if lagged:  # each sample's friction loads: the ones its step held
+        for pc in {id(pc): pc for pc in rows_p}.values():
+            sel = np.flatnonzero([q is pc for q in rows_p])
+            MODE[sel, 2 * n + nc:] = (pc.sol.lag_at(ts[sel]) if pc.sol is not None
+                                      else pc.lag)
     p, w = run.params, tab.work()
     (A, LAM, FJ, LW, RT, E3, R1, C3, VG, CH, KIN), args = record_arrays(tab, m_)
     kern.record_samples(tab.model, p, w, np.bool_(friction != "off"),
