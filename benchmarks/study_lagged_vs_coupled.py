@@ -22,7 +22,12 @@ Two windows per example:
 * ``smooth`` — t_end = 25 ms, before the first such point: the textbook orders.
 
 Finally the energy books of the full operations (to their stop events) are closed with
-RK4 at dt = 1e-5 s in both schemes, and with the default adaptive integrator.
+RK4 at dt = 1e-5 s in both schemes, and with the default adaptive integrator; and the
+paper's scheme runs on the whole reference breaker (``vacuum-breaker``, its closing:
+three poles with contacts, the latch, coupled assemblies) on the compiled engine, whose
+kernel steps RK4 with either friction scheme: the contacts' touch instant, the touch
+speed, the friction loss and the paper's energy margin against a tight adaptive
+(Dormand–Prince, rtol 1e-11) run with coupled friction.
 
 The table is printed and written as markdown (default docs/friction-schemes.md).
 """
@@ -172,6 +177,58 @@ def closure_full(mech: td.Mechanism) -> list[tuple[str, float, str, float]]:
     return out
 
 
+BREAKER_DTS = (4e-5, 2e-5, 1e-5, 5e-6)
+
+
+def breaker_block() -> list[str]:
+    """The paper's scheme on the reference breaker's closing (compiled engine, RK4 with
+    lagged and with coupled friction) against a tight adaptive run: markdown lines."""
+    from toggledyn.breaker.results import breaker_results
+    from toggledyn.dynamics.coupled import CoupledSettings
+    from toggledyn.dynamics.engine import simulate_operation
+    from toggledyn.energy import ledger
+
+    mech = td.load_model("vacuum-breaker")
+
+    def numbers(r: td.SimulationResult) -> tuple[float, float, float, float, float]:
+        br = breaker_results(r, mech)
+        book = ledger(r, mech)
+        return (br.closing_time_s, br.contact_speed_at_touch_m_s,
+                float(sum(book.friction.values())), book.paper().margin_pct,
+                book.residual_rel)
+    ref = simulate_operation(mech, mech.operation("close"),
+                             settings=CoupledSettings(rtol=1e-11, atol=1e-14),
+                             engine="tabulated")
+    t_ref, v_ref, f_ref, m_ref, c_ref = numbers(ref)
+    lines = ["## The paper's scheme on the whole breaker (compiled engine)", "",
+             f"`vacuum-breaker`, closing. Reference: adaptive Dormand–Prince at rtol 1e-11 with "
+             f"coupled friction (closing time {t_ref * 1e3:.6f} ms, touch speed "
+             f"{v_ref:.6f} m/s, friction loss {f_ref:.6f} J, energy margin "
+             f"{m_ref:.4f} %, closure residual {c_ref:.1e}). Fixed-step RK4 on the same "
+             "kernel and tables with the lagged and the coupled scheme; *order* = "
+             "log₂(e(2h)/e(h)) of the closing time's error.", "",
+             "| scheme | dt [s] | closing time error [s] | order | touch speed error [m/s] "
+             "| friction loss error [J] | margin [%] | closure residual | wall [s] |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for scheme in ("lagged", "coupled"):
+        prev = math.nan
+        for dt in BREAKER_DTS:
+            t0 = time.perf_counter()
+            r = td.simulate(mech, "close", integrator=td.RK4(dt=dt), friction=scheme,
+                            engine="auto")
+            sec = time.perf_counter() - t0
+            assert r.settings["integrator"] == "kernel-rk4", r.settings
+            t_c, v_c, f_c, m_c, c_c = numbers(r)
+            e = t_c - t_ref
+            order = math.log2(prev / e) if prev == prev and prev * e > 0 else math.nan
+            lines.append(f"| {scheme} | {dt:.3g} | {e:.3e} | {_fmt(order)} | "
+                         f"{v_c - v_ref:.3e} | {f_c - f_ref:.3e} | {m_c:.4f} | {c_c:.1e} | "
+                         f"{sec:.2f} |")
+            prev = e
+    lines.append("")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1]
@@ -234,6 +291,9 @@ def main() -> None:
         block.append("")
         print("\n".join(block))
         md += block
+    block = breaker_block()
+    print("\n".join(block))
+    md += block
     md += [
         "## Reading the tables",
         "",
@@ -248,6 +308,11 @@ def main() -> None:
         "below the lagged one. The adaptive integrator restarts at spring engagements and "
         "joint reversals (not where a guide's normal force changes sign; its step-size "
         "control copes there), which is why it is the default.",
+        "* On the breaker the lagged scheme is first order too (the contacts touch "
+        "early by about 1.4 µs at dt = 10 µs: friction a step late is less friction "
+        "while the mechanism accelerates); the coupled RK4 scheme is orders of magnitude "
+        "closer. The energy margin, the paper's design figure, moves by less than a "
+        "hundredth of a percentage point either way.",
         "* The energy books close in both schemes: the friction energy is integrated "
         "with the same friction torque that the motion sees, so the lagged scheme is "
         "*consistent* in its energy even though its motion is only first-order accurate.",

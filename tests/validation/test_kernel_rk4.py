@@ -163,6 +163,25 @@ def test_run_command_steps_the_breaker_with_rk4_and_lagged_friction(
     assert 0 <= d["closure_residual_rel"] <= 1e-6
 
 
+def test_close_command_gives_the_papers_books_with_its_scheme(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """``toggledyn close --method rk4 --friction lagged``: the paper's energy books and the
+    dynamic margin from the paper's own scheme on the compiled engine; the margin (a
+    bracket 0.01 wide in the preload factor) lies within 0.2 percentage points of the
+    adaptive coupled scheme's (measured: the same bracket, 4.97 % both)."""
+    out = {}
+    for extra in ([], ["--method", "rk4", "--dt", "10us", "--friction", "lagged"]):
+        assert main(["close", "vacuum-breaker", "--json", *extra]) == 0
+        out[bool(extra)] = json.loads(capsys.readouterr().out)
+    paper, ref = out[True], out[False]
+    assert (paper["settings"]["integrator"], paper["settings"]["friction"]) == ("kernel-rk4",
+                                                                              "lagged")
+    assert ref["settings"]["integrator"] == "kernel-dopri5"
+    assert paper["latched"]
+    assert abs(paper["dynamic_margin_pct"] - ref["dynamic_margin_pct"]) <= 0.2
+    assert paper["closing_time_s"] == pytest.approx(ref["closing_time_s"], abs=5e-6)
+
+
 def test_a_study_with_rk4_runs_on_the_kernel_without_recording() -> None:
     """A study's ``method = "rk4"`` takes the kernel's fast path (no fallback label) and
     gives the responses the recorded result gives (to 1e-9 relative)."""

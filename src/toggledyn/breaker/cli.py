@@ -28,7 +28,11 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
                                         "O-0.3s-CO-3min-CO; CO@10ms or CO@5mm is a "
                                         "trip-free CO (tripped 10 ms after release, or "
                                         "at 5 mm of travel)")
-    p.add_argument("--friction", choices=("coupled", "off"), default="coupled")
+    p.add_argument("--friction", choices=("coupled", "off") if sequence else
+                   ("coupled", "lagged", "off"), default="coupled",
+                   help="joint friction: consistent with the reactions at every evaluation "
+                   "(coupled, default)" + ("" if sequence else ", the paper's one-step lag "
+                                           "(lagged, needs --method rk4)") + ", or none")
     add_tolerances(p, f"relative tolerance (default {RTOL_DEFAULT:g})", ATOL_RATIO)
     p.add_argument("--engine", choices=("auto", "tabulated", "coupled"), default="auto",
                    help="auto (default): the compiled tabulated engine where it models the "
@@ -37,6 +41,12 @@ def add_breaker_arguments(p: argparse.ArgumentParser, sequence: bool = False) ->
     if sequence:  # a sequence takes no other option (its steps run to their stops)
         return
     add_t_end(p)
+    p.add_argument("--method", choices=("adaptive", "rk4"), default="adaptive",
+                   help="integrator: adaptive Dormand–Prince with events (default) or the "
+                   "paper's fixed-step classical RK4 (on the compiled engine)")
+    p.add_argument("--dt", type=opt.quantity("time", 0.0, 1.0, lo_open=True), default=None,
+                   help="RK4 step, s or with a unit ('10 us'; default: run time / 2000; at "
+                   f"most {opt.MAX_RK4_STEPS:,} steps)")
     p.add_argument("--no-margin", dest="margin", action="store_false",
                    help="skip the dynamic margin (closing: bisecting the closing-spring "
                         "preload takes about eight more simulations)")
@@ -197,6 +207,11 @@ def _settings(args: argparse.Namespace, op: Any = None) -> Any:
     from toggledyn.cli import tolerances
     from toggledyn.dynamics.coupled import CoupledSettings
 
+    if getattr(args, "method", "adaptive") == "rk4":  # the compiled engine's fixed step
+        from toggledyn.dynamics.integrate import RK4, rk4_settings
+
+        t_end = args.t_end if args.t_end is not None else op.t_end
+        return rk4_settings(RK4(dt=args.dt if args.dt is not None else t_end / 2000), t_end)
     given = tolerances(args, RTOL_DEFAULT, ATOL_RATIO)
     return CoupledSettings.of_operation(op, **given) if op is not None else \
         CoupledSettings(**given)
@@ -206,6 +221,23 @@ def _check_options(args: argparse.Namespace) -> None:
     """Everything about the options that can be checked before a simulation."""
     from toggledyn.cli import check_outputs
 
+    method = getattr(args, "method", "adaptive")
+    if method == "adaptive" and getattr(args, "dt", None) is not None:
+        raise OptionError("--dt is the step of --method rk4; the adaptive integrator "
+                          "chooses its own steps (set its accuracy with --rtol / --atol)")
+    if method == "rk4" and (args.rtol is not None or args.atol is not None):
+        raise OptionError("--rtol / --atol set the adaptive integrator; --method rk4 takes a "
+                          "fixed step, --dt")
+    if args.friction == "lagged" and method != "rk4":
+        raise OptionError("--friction lagged (the paper's one-step lag) needs the fixed-step "
+                          "integrator: add --method rk4, or use --friction coupled")
+    if method == "rk4" and getattr(args, "engine", "auto") == "coupled":
+        raise OptionError("--method rk4 runs on the compiled engine; the coupled engine is "
+                          "adaptive: use --engine auto or tabulated")
+    if method == "rk4" and (getattr(args, "trip_at", None) is not None
+                            or getattr(args, "trip_window", None) is not None):
+        raise OptionError("a trip-free run has two degrees of freedom and runs on the "
+                          "coupled engine, which is adaptive: leave out --method rk4")
     if getattr(args, "measured", None) is None:
         for name, val in (("--align-time", getattr(args, "align_time", None)),
                           ("--measured-plot", getattr(args, "measured_plot", None))):
@@ -361,7 +393,8 @@ def _run_one(args: argparse.Namespace, which: str) -> int:
         same = settings == CoupledSettings() and args.t_end is None
         dm = dynamic_margin(mech, friction=args.friction, tol=args.margin_tol, nominal=b,
                             nominal_result=r if same else None, x_open=xo,
-                            engine=args.engine, rtol=settings.rtol)
+                            engine=args.engine, rtol=settings.rtol,
+                            method=getattr(args, "method", "adaptive"), dt=settings.dt)
         b = replace(b, dynamic_margin_pct=dm.margin_pct,
                     dynamic_margin_bracket=(dm.bracket.lo_fails, dm.bracket.hi_ok))
     rep = None

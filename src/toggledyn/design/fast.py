@@ -70,11 +70,11 @@ WIDER = 2.0
 
 
 def tabulated_capability(mech: Mechanism, operation: str | None, *,
-                         friction: str = "coupled") -> str | None:
-    """Whether the tabulated engine is the engine for ``operation`` of ``mech``: None
-    when it is (the operation needs the coupled engine — contacts or several
-    assemblies — and :func:`toggledyn.dynamics.engine.refusal` has no objection), else
-    why not."""
+                         friction: str = "coupled", method: str = "adaptive") -> str | None:
+    """Whether the tabulated engine is the engine for ``operation`` of ``mech`` with
+    ``friction`` and the study ``method`` (``"adaptive"`` or ``"rk4"``): None when it is
+    (the operation needs the coupled engine — contacts or several assemblies — and
+    :func:`toggledyn.dynamics.engine.refusal` has no objection), else why not."""
     from toggledyn.dynamics.coupled import needs_coupled
     from toggledyn.dynamics.engine import refusal
 
@@ -82,7 +82,8 @@ def tabulated_capability(mech: Mechanism, operation: str | None, *,
     if not needs_coupled(mech, op):
         return (f"operation {op.name} has one assembly and no contacts: the single-assembly "
                 "engine runs it")
-    return refusal(mech, op, friction=friction)
+    return refusal(mech, op, friction=friction,
+                   method="RK4" if method == "rk4" else "DOP853")
 
 
 def tabulated_for(mech: Mechanism, operation: str | None, *, friction: str = "coupled",
@@ -286,11 +287,9 @@ def _latch_ok(mech: Mechanism, operation: str | None, options: Mapping[str, Any]
               text: str | None, base: Mechanism | None) -> bool:
     """Whether the model's tables track the latch load (a locked guide's is not)."""
     src = base if base is not None else mech
-    friction = options.get("friction", "coupled")
     try:
         tab = tabulated_for(src, operation or src.operations[0].name,
-                            friction="coupled" if friction == "lagged" else friction,
-                            text=text)
+                            friction=options.get("friction", "coupled"), text=text)
     except TabulationError:
         return True  # the motion's own refusal says why
     return bool(tab.latch_ok)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from toggledyn.breaker.results import BreakerResults, breaker_of, breaker_results, open_positions
-from toggledyn.design.responses import scale_closing_energy
+from toggledyn.design.responses import RK4_DT, scale_closing_energy
 from toggledyn.design.search import Bracket, bracket_boundary
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism, Spring
@@ -100,14 +100,17 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
                    nominal_result: SimulationResult | None = None,
                    x_open: dict[str, float] | None = None,
                    simulate: Callable[[Mechanism, str], object] | None = None,
-                   engine: str = "auto", rtol: float = 1e-9
+                   engine: str = "auto", rtol: float = 1e-9,
+                   method: str = "adaptive", dt: float | None = None
                    ) -> DynamicMargin:
     """Bracket the least closing-spring scale factor at which the closing operation
     closes and latches (within ``tol``, between ``lower`` and 1) and the margin.
 
     ``engine``: ``"auto"`` (the tabulated engine where it declares it can model the
     closing, see the module docstring), ``"tabulated"`` (an error where it cannot) or
-    ``"coupled"``; ``rtol`` the tabulated engine's relative tolerance.
+    ``"coupled"``; ``rtol`` the tabulated engine's relative tolerance; ``method``
+    ``"rk4"`` with its step ``dt`` (s) the compiled engine's fixed-step RK4 (with
+    ``friction="lagged"`` the paper's scheme), which the coupled engine does not step.
     ``simulate(mech, operation)`` returns a result for the other factors (default
     :func:`toggledyn.simulate` with ``friction`` on the coupled engine; giving it selects
     that engine);
@@ -123,20 +126,31 @@ def dynamic_margin(mech: Mechanism, *, friction: str = "coupled", lower: float =
                          "dynamic margin")
     br = breaker_of(mech)
     op = br.closing or mech.operations[0].name
-    # the factors the tables do not decide run on the coupled engine (the reference)
-    sim = simulate or (lambda m, o: td.simulate(m, o, friction=friction, engine="coupled"))
+    # the factors the tables do not decide run on the coupled engine (the reference); a
+    # fixed-step run on the compiled engine with its recording
+    fixed = method == "rk4"
+    step = float(dt) if dt is not None else RK4_DT
+    if fixed and engine == "coupled":
+        raise ModelError("the coupled engine has no fixed step: the RK4 margin runs on the "
+                         "compiled engine (engine 'auto' or 'tabulated')", "dynamic margin")
+    sim = simulate or (
+        (lambda m, o: td.simulate(m, o, friction=friction, integrator=td.RK4(dt=step),
+                                  engine="tabulated")) if fixed else
+        (lambda m, o: td.simulate(m, o, friction=friction, engine="coupled")))
     xo = x_open if x_open is not None else open_positions(mech)
     latched_theta: list[float] = []
     engines: list[tuple[float, str]] = []
     use_tab = False
     if simulate is None and engine != "coupled":
-        why = tabulated_capability(mech, op, friction=friction)
+        why = tabulated_capability(mech, op, friction=friction, method=method)
         if why is not None and engine == "tabulated":
             raise ModelError(f"the tabulated engine cannot run the closing: {why}",
                              "dynamic margin")
         use_tab = why is None
     names = ("breaker_closed", "latched", "theta_final")
-    opts = {"friction": friction, "rtol": rtol}
+    opts: dict[str, object] = {"friction": friction, "rtol": rtol}
+    if fixed:
+        opts.update({"method": "rk4", "dt": step})
 
     def closes(s: float) -> bool:
         m = scale_closing_energy(mech, s, mode) if s != 1.0 else mech

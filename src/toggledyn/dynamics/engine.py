@@ -128,9 +128,12 @@ def tables_for(mech: Mechanism, operation: str, *, friction: str = "coupled",
     further ``channels`` tabulated and the stop conditions ``stops`` watched (default:
     the operation's); ``span`` / ``periodic`` as :func:`build_tables` takes them.  Raises
     ``TabulationError`` for a model the tables do not take (check
-    :func:`toggledyn.dynamics.tabulated.unsupported` first)."""
+    :func:`toggledyn.dynamics.tabulated.unsupported` first).  ``friction="lagged"`` (the
+    kernel's lagged scheme) reads the coupled scheme's tables."""
     from toggledyn.dynamics.tabulated import TabulationError
 
+    if friction == "lagged":
+        friction = "coupled"
     key = tables_key(mech, operation, friction, text, tuple(channels), stops, span, periodic)
     tab = _TABLES.get(key)
     if tab is None:
