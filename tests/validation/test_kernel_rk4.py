@@ -198,3 +198,16 @@ def test_a_study_with_rk4_runs_on_the_kernel_without_recording() -> None:
     full = compute_responses(mech, "close", names, {**opts, "engine": "auto"})
     for n in names:
         assert fast[n] == pytest.approx(full[n], rel=1e-9), n
+
+
+def test_a_step_too_long_for_the_breaker_is_a_clear_error() -> None:
+    """RK4 has no step control: a step far too long for the contacts (2 ms, 25 steps over
+    the closing) sends the motion off its tables; with no exact engine that steps RK4 for
+    several assemblies the run ends in an error naming the step and the remedy, never in
+    a silent result."""
+    from toggledyn.errors import ModelError
+
+    mech = td.load_model("vacuum-breaker")
+    with pytest.raises(ModelError, match=r"dt = 0\.002 s.*shorten dt, or use the adaptive"):
+        td.simulate(mech, "close", integrator=td.RK4(dt=2e-3), friction="lagged",
+                    engine="auto")

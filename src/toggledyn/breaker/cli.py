@@ -211,7 +211,9 @@ def _settings(args: argparse.Namespace, op: Any = None) -> Any:
         from toggledyn.dynamics.integrate import RK4, rk4_settings
 
         t_end = args.t_end if args.t_end is not None else op.t_end
-        return rk4_settings(RK4(dt=args.dt if args.dt is not None else t_end / 2000), t_end)
+        dt = args.dt if args.dt is not None else t_end / 2000
+        opt.check_rk4_step(dt, t_end)
+        return rk4_settings(RK4(dt=dt), t_end)
     given = tolerances(args, RTOL_DEFAULT, ATOL_RATIO)
     return CoupledSettings.of_operation(op, **given) if op is not None else \
         CoupledSettings(**given)

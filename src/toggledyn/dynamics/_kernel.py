@@ -1248,6 +1248,10 @@ def simulate(m, p, w, friction, ev_kind, ev_idx, ev_t, ev_y, ev_v, track, reacti
                 k1[i] = dy0[i]
             if fixed:
                 err, st = _rk4_step(m, p, w, friction, y, h, k1, k2, k3, k4, k7, yt, y1)
+                if st == 0:  # the fixed step's state blew up: no step control to catch it
+                    for i in range(ny):
+                        if not math.isfinite(y1[i]):
+                            return ST_FAILED, nev, t, y, steps
             else:
                 err, st = _dp_step(m, p, w, friction, y, h, k1, k2, k3, k4, k5, k6, k7, yt,
                                    y1)

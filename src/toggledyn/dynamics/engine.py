@@ -297,9 +297,12 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
             "rtol/atol, shorten t_end or raise max_wall_s")
     if run.status in ("range", "max_steps", "failed", "selflock", "start"):
         if several and fixed:  # no exact engine steps RK4 for several assemblies
-            raise ModelError(f"the compiled RK4 run ended with status {run.status!r} at "
-                             f"t = {run.t_final:.6g} s and the coupled engine has no fixed-step "
-                             "method; use the adaptive method", f"operation {op.name}")
+            why = ("its state became non-finite (the step is too long for the stiffest "
+                   "element)" if run.status == "failed" else f"status {run.status!r}")
+            raise ModelError(f"the compiled RK4 run (dt = {dt:.3g} s) ended with {why} at "
+                             f"t = {run.t_final:.6g} s, and the coupled engine has no "
+                             "fixed-step method; shorten dt, or use the adaptive method",
+                             f"operation {op.name}")
         res = run_exact()
         res.settings["fallback"] = (f"the tabulated run ended with status {run.status!r} at "
                                     f"t = {run.t_final:.6g} s; the "
