@@ -86,6 +86,8 @@ NUMERIC = [
     (RUN, "--t-end", True, []),
     ([*RUN, "--method", "rk4"], "--dt", True, SHORT),
     (["run", "slider-crank-toggle", "--method", "rk4"], "--dt", True, SHORT),
+    (["close", "vacuum-breaker", "--no-margin", "--method", "rk4", "--friction", "lagged"],
+     "--dt", True, []),
     (["run", "toggle-clamp"], "--t-end", True, []),
     (["run", "slider-crank-toggle"], "--rtol", True, SHORT),
     (["torque", "fourbar-toggle", "--n", "5"], "--from", False, []),
@@ -211,8 +213,16 @@ def cases(n: int, seed: int) -> list[Case]:
         [*RUN, "--measured-plot", "m.png"], [*RUN, "--measured-channel", "x"],
         [*RUN, "--measured", "CURVE", "--measured-channel", "no.such.channel", *SHORT],
         [*RUN, "--measured", "CURVE", "--align", "no-such-event", *SHORT],
-        ["run", "vacuum-breaker", "--method", "rk4"],
+        ["run", "vacuum-breaker", "--method", "rk4", "--engine", "exact"],
+        ["run", "vacuum-breaker", "--method", "rk4", "--engine", "coupled"],
         ["run", "vacuum-breaker", "--friction", "lagged"],
+        ["run", "vacuum-breaker", "--method", "rk4", "--dt", "2ms"],
+        ["close", "vacuum-breaker", "--friction", "lagged"],
+        ["close", "vacuum-breaker", "--method", "rk4", "--rtol", "1e-6"],
+        ["close", "vacuum-breaker", "--method", "rk4", "--dt", "1ns"],
+        ["close", "vacuum-breaker", "--method", "rk4", "--trip-at", "5ms"],
+        ["close", "vacuum-breaker", "--dt", "10us"],
+        ["sequence", "vacuum-breaker", "O-C", "--friction", "lagged"],
         [*RUN, "--operation", "nope"], [*RUN, "-o", ""], [*RUN, "--operation", "x" * 10000],
         [*RUN, "--method", "euler"], [*RUN, "--friction", "on"],
         [*RUN, "--t-end", "1ms", "--t-end", "nan"], [*RUN, "--bogus"], ["run"], [],
@@ -240,7 +250,9 @@ def cases(n: int, seed: int) -> list[Case]:
     # control cases that must succeed
     for c in (["examples"], ["examples", "--json"], ["--help"], ["run", "--help"],
               [*RUN, *SHORT], [*RUN, *SHORT, "--json"], [*RUN, "--t-end", "2", "ms"],
-              ["torque", "fourbar-toggle", "--n", "3", "--json"]):
+              ["torque", "fourbar-toggle", "--n", "3", "--json"],
+              ["run", "vacuum-breaker", "--method", "rk4", "--friction", "lagged", "--t-end",
+               "2ms", "--json"]):
         out.append(Case("valid control", c, False))
     # 6. random combinations of options to reach n
     pool = NEVER + NOT_POSITIVE + MAYBE
