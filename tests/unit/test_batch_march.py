@@ -85,3 +85,38 @@ def test_coarse_march_is_the_exact_path_at_the_nodes(slider_crank: Dynamics) -> 
         ks = path.state(float(grid[i]))
         assert np.max(np.abs(gs.q[i] - ks.q)) <= 1e-10 * path.scale, i
         assert np.max(np.abs(gs.h[i] - ks.h)) <= 1e-8 * max(1.0, np.max(np.abs(ks.h))), i
+
+
+@pytest.mark.parametrize("name", ["fourbar-toggle", "slider-crank-toggle", "vacuum-breaker"])
+def test_compiled_newton_rows_are_numpys_solve(name: str) -> None:
+    """The row-by-row compiled Newton iteration, inverse and Γ (``compiled=True``)
+    against the array-wise numpy solve with numpy.linalg's inverse (``compiled=False``)
+    from predictors 1e-3 off the branch over ±0.4 rad (or ± a tenth of the size):
+    revolute pins, a prismatic guide and driver (the slider-crank's, the breaker's
+    poles) and locked bodies (the breaker's latch): the same rows converge, to the
+    same configurations, coefficients h and h′, points, determinants and inverses.
+    A row that starts singular (a NaN predictor) stays unsolved in both."""
+    from toggledyn.dynamics.coupled import CoupledOperation
+
+    mech = td.load_model(name)
+    op = "close" if name == "vacuum-breaker" else mech.operations[0].name
+    co = CoupledOperation(mech, op, free_lengths={}, friction="off")
+    for d in co.dyn:
+        path = d.path
+        span = 0.4 if d.system.drive_kind == "revolute" else 0.1 * path.scale
+        th = np.linspace(path.theta0 - span, path.theta0 + span, 41)
+        ks = path.state(float(path.theta0))
+        q0 = ks.q + np.outer(th - path.theta0, ks.h) + 1e-3 * path.scale
+        q0[7] = np.nan
+        bk = BatchKinematics(d.system)
+        a = bk.solve(th, q0, path.tol, tight=1e-2 * path.tol, compiled=True)
+        with np.errstate(invalid="ignore"):  # numpy.linalg's det of the NaN row
+            b = bk.solve(th, q0, path.tol, tight=1e-2 * path.tol, compiled=False)
+        assert np.array_equal(a[0], b[0])
+        assert a[0].sum() == len(th) - 1
+        assert not a[0][7]
+        good = a[0]
+        for x, y, what in zip(a[1:], b[1:], ("q", "h", "hp", "P", "rel", "det", "Jinv"),
+                              strict=True):
+            scale = max(1.0, float(np.max(np.abs(y[good]))))
+            assert np.max(np.abs(x[good] - y[good])) <= 1e-12 * scale, (d.system.nq, what)

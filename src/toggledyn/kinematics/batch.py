@@ -16,11 +16,21 @@ actions, the bodies' kinetic coefficients) are the per-state definitions of
 :class:`~toggledyn.kinematics.system.System`, :mod:`toggledyn.kinematics.channels` and
 :class:`~toggledyn.dynamics.kinetostatics.Kinetostatics` with a leading batch axis.
 
+The solve the march and the tables use (``compiled=True``) runs Newton's method row by
+row in compiled code (:func:`_newton_rows`: residual, Jacobian and the pivoted
+elimination of each configuration, :func:`_residual_jacobian`) and then each row's
+inverse, determinant, h and h' (:func:`_finish_rows`) — the same arithmetic as the
+array-wise numpy methods (:meth:`BatchKinematics.residual`, :meth:`~BatchKinematics.jacobian`,
+:meth:`~BatchKinematics.gamma`, the reference of ``compiled=False``), without the
+per-iteration cost of dozens of small array operations, which dominated a table
+build's continuation (a few rounds of a few Newton iterations on tens of nodes).
+
 Units: SI (m, rad; coefficients per unit of the generalized coordinate, rad or m).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -210,6 +220,329 @@ def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cove
     return inv, det
 
 
+@njit(cache=True, error_model="numpy")
+def _frame(q: np.ndarray, sysi: np.ndarray, sysf: np.ndarray, pb: np.ndarray,
+           ps: np.ndarray, rfix: np.ndarray, phifix: np.ndarray, r: np.ndarray,
+           phi: np.ndarray, P: np.ndarray, rel: np.ndarray) -> None:  # pragma: no cover - jit
+    """One configuration's body poses (``r`` (nb_ext, 2) m, ``phi`` (nb_ext,) rad) and its
+    indexed points' global positions ``P`` and CG-relative vectors ``rel`` (np, 2), m —
+    :meth:`BatchKinematics.pose` and :meth:`BatchKinematics.points` for one row, in
+    place (``r`` holds each body's cos φ and sin φ in columns 2 and 3)."""
+    nb = sysi[0]
+    for b in range(nb):
+        r[b, 0] = q[3 * b]
+        r[b, 1] = q[3 * b + 1]
+        phi[b] = q[3 * b + 2]
+    for f in range(rfix.shape[0]):
+        r[nb + f, 0] = rfix[f, 0]
+        r[nb + f, 1] = rfix[f, 1]
+        phi[nb + f] = phifix[f]
+    for b in range(r.shape[0]):
+        r[b, 2] = math.cos(phi[b])
+        r[b, 3] = math.sin(phi[b])
+    for i in range(pb.shape[0]):
+        b = pb[i]
+        c = r[b, 2]
+        sn = r[b, 3]
+        rel[i, 0] = c * ps[i, 0] - sn * ps[i, 1]
+        rel[i, 1] = sn * ps[i, 0] + c * ps[i, 1]
+        P[i, 0] = r[b, 0] + rel[i, 0]
+        P[i, 1] = r[b, 1] + rel[i, 1]
+
+
+@njit(cache=True, error_model="numpy")
+def _projection(J: np.ndarray, row: int, ax: float, ay: float, pg: int, pq: int, gb: int,
+                sb: int, nb: int, P: np.ndarray, rel: np.ndarray) -> None:  # pragma: no cover - jit
+    """The Jacobian row ``row`` of a projection a·(P_s − P_g) onto the guide-fixed
+    direction a = (ax, ay) — :meth:`BatchKinematics._projection_rows` for one row."""
+    dx = P[pq, 0] - P[pg, 0]
+    dy = P[pq, 1] - P[pg, 1]
+    if gb < nb:
+        c = 3 * gb
+        J[row, c] -= ax
+        J[row, c + 1] -= ay
+        # perp(a)·d − a·perp(rel_g), perp(v) = (−v_y, v_x)
+        J[row, c + 2] += (-ay * dx + ax * dy) - (-ax * rel[pg, 1] + ay * rel[pg, 0])
+    if sb < nb:
+        c = 3 * sb
+        J[row, c] += ax
+        J[row, c + 1] += ay
+        J[row, c + 2] += -ax * rel[pq, 1] + ay * rel[pq, 0]
+
+
+@njit(cache=True, error_model="numpy")
+def _residual_jacobian(q: np.ndarray, theta: float, sysi: np.ndarray, sysf: np.ndarray,
+                       pb: np.ndarray, ps: np.ndarray, rfix: np.ndarray,
+                       phifix: np.ndarray, rev: np.ndarray, pri_i: np.ndarray,
+                       pri_f: np.ndarray, J0: np.ndarray, jidx: np.ndarray,
+                       jsign: np.ndarray, r: np.ndarray, phi: np.ndarray, P: np.ndarray,
+                       rel: np.ndarray, F: np.ndarray,
+                       J: np.ndarray) -> float:  # pragma: no cover - jit
+    """[Φ; θ(q) − θ] (``F``, in place) and the driven Jacobian ``J`` (nq, nq) of one
+    configuration — :meth:`BatchKinematics.residual` and
+    :meth:`BatchKinematics.jacobian` for one row; returns max |F| (NaN when an entry
+    is not finite).  ``sysi``: nb, drive kind (0 revolute, 1 prismatic), the driver's
+    four indices (revolute: bodies a, b; prismatic: guide point, slider point, guide
+    body, slider body); ``sysf``: the drive's offset and, prismatic, its unit axis."""
+    nb = sysi[0]
+    _frame(q, sysi, sysf, pb, ps, rfix, phifix, r, phi, P, rel)
+    nr = rev.shape[0]
+    for k in range(nr):
+        a = rev[k, 0]
+        b = rev[k, 1]
+        F[2 * k] = P[a, 0] - P[b, 0]
+        F[2 * k + 1] = P[a, 1] - P[b, 1]
+    n = J0.shape[0]
+    for i in range(n):
+        for j in range(n):
+            J[i, j] = J0[i, j]
+    for m in range(jidx.shape[0]):
+        J[jidx[m, 0], jidx[m, 1]] += jsign[m] * rel[jidx[m, 2], jidx[m, 3]]
+    base = 2 * nr
+    for k in range(pri_i.shape[0]):
+        pg, pq, gb, sb = pri_i[k, 0], pri_i[k, 1], pri_i[k, 2], pri_i[k, 3]
+        c = r[gb, 2]
+        sn = r[gb, 3]
+        tx = c * pri_f[k, 0] - sn * pri_f[k, 1]
+        ty = sn * pri_f[k, 0] + c * pri_f[k, 1]
+        ax, ay = -ty, tx  # the guide's normal: perp of the turned axis
+        F[base + 2 * k] = ax * (P[pq, 0] - P[pg, 0]) + ay * (P[pq, 1] - P[pg, 1])
+        F[base + 2 * k + 1] = phi[sb] - phi[gb] - pri_f[k, 2]
+        _projection(J, base + 2 * k, ax, ay, pg, pq, gb, sb, nb, P, rel)
+    last = n - 1
+    if sysi[1] == 0:
+        F[last] = phi[sysi[3]] - phi[sysi[2]] + sysf[0] - theta
+    else:
+        pg, pq, gb, sb = sysi[2], sysi[3], sysi[4], sysi[5]
+        c = r[gb, 2]
+        sn = r[gb, 3]
+        ax = c * sysf[1] - sn * sysf[2]
+        ay = sn * sysf[1] + c * sysf[2]
+        F[last] = ax * (P[pq, 0] - P[pg, 0]) + ay * (P[pq, 1] - P[pg, 1]) + sysf[0] - theta
+        _projection(J, last, ax, ay, pg, pq, gb, sb, nb, P, rel)
+    res = 0.0
+    for i in range(n):
+        v = abs(F[i])
+        if not v <= 1e308:  # NaN or infinite
+            return np.nan
+        if v > res:
+            res = v
+    return res
+
+
+@njit(cache=True, error_model="numpy")
+def _newton_rows(theta: np.ndarray, q: np.ndarray, tight: float, maxit: int,
+                 sysi: np.ndarray, sysf: np.ndarray, pb: np.ndarray, ps: np.ndarray,
+                 rfix: np.ndarray, phifix: np.ndarray, rev: np.ndarray, pri_i: np.ndarray,
+                 pri_f: np.ndarray, J0: np.ndarray, jidx: np.ndarray, jsign: np.ndarray,
+                 phi_out: np.ndarray, P_out: np.ndarray, rel_out: np.ndarray,
+                 J_out: np.ndarray, res_out: np.ndarray) -> None:  # pragma: no cover - jit
+    """Newton's method on every row of ``q`` (N, nq; in place) for the coordinates
+    ``theta`` (N,): each row iterates while its residual max |F| is not below ``tight``
+    and finite, at most ``maxit`` times, and stops where the Jacobian is singular —
+    the iteration of :meth:`BatchKinematics.solve`, one row at a time in compiled
+    code.  Fills each row's angles, points, Jacobian and final residual."""
+    N, n = q.shape
+    nbx = phi_out.shape[1]
+    r = np.empty((nbx, 4))  # x, y, cos φ, sin φ of every body
+    F = np.empty(n)
+    M = np.empty((n, n))
+    y = np.empty(n)
+    dq = np.empty(n)
+    for k in range(N):
+        phi = phi_out[k]
+        P = P_out[k]
+        rel = rel_out[k]
+        J = J_out[k]
+        qk = q[k]
+        res = _residual_jacobian(qk, theta[k], sysi, sysf, pb, ps, rfix, phifix, rev,
+                                 pri_i, pri_f, J0, jidx, jsign, r, phi, P, rel, F, J)
+        for _ in range(maxit):
+            if not res >= tight:  # converged, or not finite: the row stays as it is
+                break
+            # dq = J⁻¹ F by Gaussian elimination with partial pivoting (as _lu_solve)
+            for i in range(n):
+                y[i] = F[i]
+                for j in range(n):
+                    M[i, j] = J[i, j]
+            bad = False
+            for c in range(n):
+                p = c
+                big = abs(M[c, c])
+                for rr in range(c + 1, n):
+                    if abs(M[rr, c]) > big:
+                        big = abs(M[rr, c])
+                        p = rr
+                if big == 0.0:
+                    bad = True
+                    break
+                if p != c:
+                    for j in range(n):
+                        M[c, j], M[p, j] = M[p, j], M[c, j]
+                    y[c], y[p] = y[p], y[c]
+                for rr in range(c + 1, n):
+                    f = M[rr, c] / M[c, c]
+                    if f != 0.0:
+                        for j in range(c + 1, n):
+                            M[rr, j] -= f * M[c, j]
+                        y[rr] -= f * y[c]
+            if bad:
+                break
+            fin = True
+            for c in range(n - 1, -1, -1):
+                acc = y[c]
+                for j in range(c + 1, n):
+                    acc -= M[c, j] * dq[j]
+                dq[c] = acc / M[c, c]
+                if not abs(dq[c]) <= 1e308:
+                    fin = False
+            if not fin:  # singular to rounding: the row stays unsolved
+                break
+            for i in range(n):
+                qk[i] -= dq[i]
+            res = _residual_jacobian(qk, theta[k], sysi, sysf, pb, ps, rfix, phifix, rev,
+                                     pri_i, pri_f, J0, jidx, jsign, r, phi, P, rel, F, J)
+        res_out[k] = res
+
+
+@njit(cache=True, error_model="numpy")
+def _gamma_row(h: np.ndarray, phi: np.ndarray, P: np.ndarray, rel: np.ndarray,
+               sysi: np.ndarray, sysf: np.ndarray, pb: np.ndarray, rev: np.ndarray,
+               pri_i: np.ndarray, pri_f: np.ndarray,
+               out: np.ndarray) -> None:  # pragma: no cover - jit
+    """Γ(q, h) of one configuration (``out``, in place; J h' = −Γ) —
+    :meth:`BatchKinematics.gamma` for one row."""
+    nb = sysi[0]
+    n = out.shape[0]
+    for i in range(n):
+        out[i] = 0.0
+    nr = rev.shape[0]
+    for k in range(nr):
+        a = rev[k, 0]
+        b = rev[k, 1]
+        ba, bb = pb[a], pb[b]
+        wa = h[3 * ba + 2] if ba < nb else 0.0
+        wb = h[3 * bb + 2] if bb < nb else 0.0
+        out[2 * k] = -rel[a, 0] * wa ** 2 - (-rel[b, 0] * wb ** 2)
+        out[2 * k + 1] = -rel[a, 1] * wa ** 2 - (-rel[b, 1] * wb ** 2)
+    npri = pri_i.shape[0]
+    for k in range(npri + (1 if sysi[1] == 1 else 0)):
+        if k < npri:
+            pg, pq, gb, sb = pri_i[k, 0], pri_i[k, 1], pri_i[k, 2], pri_i[k, 3]
+            c = math.cos(phi[gb])
+            sn = math.sin(phi[gb])
+            tx = c * pri_f[k, 0] - sn * pri_f[k, 1]
+            ty = sn * pri_f[k, 0] + c * pri_f[k, 1]
+            ax, ay = -ty, tx
+            row = 2 * nr + 2 * k
+        else:  # the prismatic driver's row
+            pg, pq, gb, sb = sysi[2], sysi[3], sysi[4], sysi[5]
+            c = math.cos(phi[gb])
+            sn = math.sin(phi[gb])
+            ax = c * sysf[1] - sn * sysf[2]
+            ay = sn * sysf[1] + c * sysf[2]
+            row = n - 1
+        dx = P[pq, 0] - P[pg, 0]
+        dy = P[pq, 1] - P[pg, 1]
+        wg = h[3 * gb + 2] if gb < nb else 0.0
+        ws = h[3 * sb + 2] if sb < nb else 0.0
+        hgx = h[3 * gb] if gb < nb else 0.0
+        hgy = h[3 * gb + 1] if gb < nb else 0.0
+        hsx = h[3 * sb] if sb < nb else 0.0
+        hsy = h[3 * sb + 1] if sb < nb else 0.0
+        # d' = h_s + perp(rel_s) ω_s − h_g − perp(rel_g) ω_g; perp(v) = (−v_y, v_x)
+        dpx = hsx + (-rel[pq, 1]) * ws - hgx - (-rel[pg, 1]) * wg
+        dpy = hsy + rel[pq, 0] * ws - hgy - rel[pg, 0] * wg
+        dcx = -rel[pq, 0] * ws ** 2 + rel[pg, 0] * wg ** 2
+        dcy = -rel[pq, 1] * ws ** 2 + rel[pg, 1] * wg ** 2
+        out[row] = (-(ax * dx + ay * dy) * wg ** 2 + 2.0 * wg * ((-ay) * dpx + ax * dpy)
+                    + (ax * dcx + ay * dcy))
+
+
+@njit(cache=True, error_model="numpy")
+def _finish_rows(J: np.ndarray, phi: np.ndarray, P: np.ndarray, rel: np.ndarray,
+                 sysi: np.ndarray, sysf: np.ndarray, pb: np.ndarray, rev: np.ndarray,
+                 pri_i: np.ndarray, pri_f: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - jit
+    """Per row of the Jacobians ``J`` (N, n, n): J⁻¹, written over J in place (the
+    factorization of :func:`_inv_det`: no second table-sized array, whose first touch
+    costs as much as the arithmetic), det J, h = J⁻¹ e_θ (the last column) and
+    h' = −J⁻¹ Γ(q, h) (:func:`_gamma_row`); det 0 and NaN J⁻¹, h, h' where J is
+    singular.  Returns (det, h, hp)."""
+    N, n, _ = J.shape
+    det = np.empty(N)
+    h = np.empty((N, n))
+    hp = np.empty((N, n))
+    g = np.empty(n)
+    M = np.empty((n, n))
+    perm = np.empty(n, np.int64)
+    for k in range(N):
+        X = J[k]
+        for i in range(n):
+            perm[i] = i
+            for j in range(n):
+                M[i, j] = X[i, j]
+        d = 1.0
+        for c in range(n):
+            p = c
+            big = abs(M[c, c])
+            for r in range(c + 1, n):
+                if abs(M[r, c]) > big:
+                    big = abs(M[r, c])
+                    p = r
+            if big == 0.0:
+                d = 0.0
+                break
+            if p != c:
+                d = -d
+                for j in range(n):
+                    M[c, j], M[p, j] = M[p, j], M[c, j]
+                perm[c], perm[p] = perm[p], perm[c]
+            piv = M[c, c]
+            d *= piv
+            for r in range(c + 1, n):
+                f = M[r, c] / piv
+                M[r, c] = f
+                if f != 0.0:
+                    for j in range(c + 1, n):
+                        M[r, j] -= f * M[c, j]
+        det[k] = d
+        if d == 0.0:
+            for i in range(n):
+                h[k, i] = np.nan
+                hp[k, i] = np.nan
+                for j in range(n):
+                    X[i, j] = np.nan
+            continue
+        for i in range(n):  # forward: L⁻¹ P
+            for j in range(n):
+                X[i, j] = 0.0
+            X[i, perm[i]] = 1.0
+            for c in range(i):
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(n):
+                        X[i, j] -= f * X[c, j]
+        for i in range(n - 1, -1, -1):  # back: U⁻¹
+            for c in range(i + 1, n):
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(n):
+                        X[i, j] -= f * X[c, j]
+            r_ = 1.0 / M[i, i]
+            for j in range(n):
+                X[i, j] *= r_
+        for i in range(n):
+            h[k, i] = X[i, n - 1]
+        _gamma_row(h[k], phi[k], P[k], rel[k], sysi, sysf, pb, rev, pri_i, pri_f, g)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += X[i, j] * g[j]
+            hp[k, i] = -acc
+    return det, h, hp
+
+
 def _hermite5(t: np.ndarray, ta: np.ndarray, qa: np.ndarray, ha: np.ndarray,
               hpa: np.ndarray, tb: np.ndarray, qb: np.ndarray, hb: np.ndarray,
               hpb: np.ndarray) -> np.ndarray:
@@ -250,6 +583,37 @@ class BatchKinematics:
         self.nr = len(s.rev_a)
         self.pri = [(pg, ps, gb, sb, np.asarray(u, float), phi0)
                     for pg, ps, gb, sb, u, phi0 in s.pri]
+        self._compiled: tuple | None = None
+
+    def _arrays(self) -> tuple:
+        """The system's constraint data as the compiled Newton rows read them
+        (:func:`_newton_rows`), built on first use."""
+        if self._compiled is None:
+            s = self.s
+            if s.drive_kind == "revolute":
+                ba, bb = s.drive_bodies
+                drive_i, drive_f = [ba, bb, 0, 0], [float(s.op.offset), 0.0, 0.0]
+            else:
+                pg, ps, gb, sb, u, _ = s.drive_prismatic
+                drive_i = [pg, ps, gb, sb]
+                drive_f = [float(s.op.offset), float(u[0]), float(u[1])]
+            sysi = np.array([s.nb, 0 if s.drive_kind == "revolute" else 1, *drive_i],
+                            np.int64)
+            sysf = np.array(drive_f, float)
+            pri_i = np.array([[pg, ps, gb, sb] for pg, ps, gb, sb, _, _ in self.pri],
+                             np.int64).reshape(-1, 4)
+            pri_f = np.array([[u[0], u[1], phi0] for _, _, _, _, u, phi0 in self.pri],
+                             float).reshape(-1, 3)
+            rev = np.column_stack([s.rev_a, s.rev_b]).astype(np.int64).reshape(-1, 2)
+            jidx = np.column_stack([s._jr, s._jc, s._jp, s._jcomp_src]).astype(
+                np.int64).reshape(-1, 4)
+            self._compiled = (sysi, sysf, np.ascontiguousarray(s._pb, np.int64),
+                              np.ascontiguousarray(s._ps, float),
+                              np.ascontiguousarray(s.r_fixed, float),
+                              np.ascontiguousarray(s.phi_fixed, float), rev, pri_i, pri_f,
+                              np.ascontiguousarray(s._J0, float), jidx,
+                              np.ascontiguousarray(s._jsign, float))
+        return self._compiled
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """CG positions (N, nb_ext, 2) and angles (N, nb_ext) of all bodies."""
@@ -384,14 +748,25 @@ class BatchKinematics:
         A row is solved when its residual is below ``tol``; the iterations go on to
         ``tight`` (default ``tol``) while they may, so that the configurations are
         accurate well below ``tol`` when the predictors were far.  ``compiled``: the
-        linear algebra by the compiled routines of this module (half the time of
-        :mod:`numpy.linalg` for stacks of small matrices; compiled on first use and
-        cached on disk) instead of numpy's.
+        iteration, inverse and Γ row by row in compiled code (:func:`_newton_rows`,
+        :func:`_finish_rows`; compiled on first use and cached on disk) instead of the
+        array-wise numpy methods and :mod:`numpy.linalg` (the reference).
 
         Returns (ok mask, q, h, hp, P, rel, detJ, Jinv).
         """
-        q = q.copy()
+        q = np.array(q, dtype=float)  # a copy: solved in place
         tight = tol if tight is None else min(tight, tol)
+        s = self.s
+        if compiled and s._J0.shape[0] == s.nq:  # Newton row by row in compiled code
+            n = q.shape[0]
+            npt = len(s._pb)
+            phi = np.empty((n, s.nb + len(s.r_fixed)))
+            P, rel = np.empty((n, npt, 2)), np.empty((n, npt, 2))
+            J = np.empty((n, s.nq, s.nq))
+            res = np.empty(n)
+            _newton_rows(np.ascontiguousarray(theta, dtype=float), q, float(tight),
+                         int(maxit), *self._arrays(), phi, P, rel, J, res)
+            return self._finish(res < tol, q, J, phi, P, rel)
         F, _r, phi, P, rel = self.residual(q, theta)
         J = self.jacobian(phi, P, rel)
         res = np.max(np.abs(F), axis=1)
@@ -429,16 +804,25 @@ class BatchKinematics:
             act[rows] = ~(res[rows] < tight) & np.all(np.isfinite(Fr), axis=1)
         ok = res < tol
         if compiled:
-            Jinv, det = _inv_det(np.ascontiguousarray(J))
-            good = ok & (np.abs(det) > 0)
-        else:
-            Jinv = np.full_like(J, np.nan)
-            det = np.linalg.det(J)
-            good = ok & (np.abs(det) > 0)
-            if good.any():
-                Jinv[good] = np.linalg.inv(J[good])
+            return self._finish(ok, q, J, phi, P, rel)
+        Jinv = np.full_like(J, np.nan)
+        det = np.linalg.det(J)
+        good = ok & (np.abs(det) > 0)
+        if good.any():
+            Jinv[good] = np.linalg.inv(J[good])
         h = Jinv[:, :, -1].copy()
         hp = -(Jinv @ self.gamma(phi, P, rel, h)[..., None])[..., 0]
+        return good, q, h, hp, P, rel, det, Jinv
+
+    def _finish(self, ok: np.ndarray, q: np.ndarray, J: np.ndarray, phi: np.ndarray,
+                P: np.ndarray, rel: np.ndarray):  # type: ignore[no-untyped-def]
+        """:meth:`solve`'s result from the converged rows ``ok``: the compiled inverse
+        and determinant of each Jacobian, h = J⁻¹ e_θ and h' = −J⁻¹ Γ."""
+        sysi, sysf, pb, _ps, _rf, _pf, rev, pri_i, pri_f, *_ = self._arrays()
+        Jinv = np.ascontiguousarray(J)  # inverted in place
+        det, h, hp = _finish_rows(Jinv, np.ascontiguousarray(phi), P, rel, sysi, sysf, pb,
+                                  rev, pri_i, pri_f)
+        good = ok & (np.abs(det) > 0)
         return good, q, h, hp, P, rel, det, Jinv
 
     # ------------------------------------------------------------ continuation
