@@ -77,7 +77,7 @@ from toggledyn.dynamics.generalized import Dynamics
 from toggledyn.dynamics.guards import WATCHDOG
 from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError
-from toggledyn.kinematics.batch import BatchKinematics, GridStates
+from toggledyn.kinematics.batch import BatchKinematics, GridStates, _hermite5
 from toggledyn.kinematics.channels import coefficient, evaluate, joint_coordinate
 from toggledyn.kinematics.system import KinState, System
 from toggledyn.model.channels import Channel, parse_output
@@ -231,38 +231,131 @@ def drawn_coordinates(mech: Mechanism, op: Operation) -> dict[str, float]:
             for p in partition(mech, op)}
 
 
-def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
-                    like: tuple[np.ndarray, np.ndarray] | None = None
-                    ) -> tuple[GridStates, list[tuple[int, float]]]:
-    """The states of assembly ``d``'s branch on ``nodes`` uniform nodes of [lo, hi]
-    (rad or m) and its lock-ups there, as (direction, θ) pairs.
+#: the error control of a table's node count: the largest error of any column between
+#: the nodes, relative to its block's largest magnitude (the measure of
+#: :func:`table_errors`), that the node count is chosen for — a fifth of the 1e-8 the
+#: tables are held to against the exact provider (tests/validation/test_fast_tables.py)
+TABLE_TOL = 2e-9
 
-    The branch is followed over the grid by batched continuation
-    (:meth:`BatchKinematics.march`, a few milliseconds).  When it cannot reach every
-    node — a lock-up or turning point inside [lo, hi] — the exact path locates the
-    lock-up as it always has (:meth:`Path.scan`), the grid stops ``2e-7 scale`` short
-    of it and its nodes are solved by :meth:`Path.states` (near a lock-up the exact
-    provider's own solve: there the node values are sensitive to how the solve
+#: the coarse check grid's spacing in nodes of the finest grid (see :func:`_node_count`)
+_COARSE = 8
+
+
+def _hermite3(t: np.ndarray, x: np.ndarray, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The cubic Hermite curves through the configurations ``q`` (N, nq) and their
+    coefficients ``h`` = dq/dθ at the uniform nodes ``x`` (N,), at θ = ``t`` (clamped to
+    the end intervals): (len(t), nq) — a nearby geometry's branch read on another grid,
+    as a predictor."""
+    step = (float(x[-1]) - float(x[0])) / (len(x) - 1)
+    i = np.clip(np.floor((t - x[0]) / step).astype(np.int64), 0, len(x) - 2)
+    s = ((t - x[i]) / step)[:, None]
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * q[i] + (s3 - 2 * s2 + s) * step * h[i]
+            + (3 * s2 - 2 * s3) * q[i + 1] + (s3 - s2) * step * h[i + 1])
+
+
+def _midpoint_error(x: np.ndarray, cols: Mapping[str, np.ndarray]) -> float:
+    """The error control on a coarse grid: the not-a-knot splines through the column
+    blocks ``cols`` (name → (N, width)) at every other node of the uniform grid ``x``
+    (N odd), against the blocks at the nodes between (exact states: the midpoints of
+    the spline's intervals, where a cubic spline errs most); the largest error relative
+    to its block's largest magnitude (absolute for a block that is zero throughout), as
+    :func:`table_errors` measures it."""
+    xe, xo = x[0::2], x[1::2]
+    blocks = list(cols.values())
+    data = np.concatenate(blocks, axis=1)
+    c = _spline_coefficients(xe, data[0::2])  # every block's columns in one solve
+    dx = (xo - xe[:-1])[:, None]
+    err = np.max(np.abs(((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
+                        - data[1::2]), axis=0)
+    mag = np.max(np.abs(data), axis=0)
+    worst = 0.0
+    c0 = 0
+    for a in blocks:
+        w = a.shape[1]
+        scale = float(np.max(mag[c0:c0 + w]))
+        e = float(np.max(err[c0:c0 + w]))
+        worst = max(worst, e / scale if scale > 0 else e)
+        c0 += w
+    return worst
+
+
+def _node_count(nodes: int, coarse: int, err: float) -> int:
+    """The node count of a table whose coarse check grid of ``coarse`` nodes (spacing H)
+    measured the midpoint error ``err`` at spacing 2H (:func:`_midpoint_error`): a
+    cubic spline's error falls as the fourth power of the spacing, so the spacing
+    2H (TABLE_TOL / err)^¼ meets :data:`TABLE_TOL`; rounded up to a multiple of 8
+    intervals, at least the coarse grid's and at most ``nodes`` (the finest: the
+    default spacing, kept where the error is not in that regime — a lock-up's or a
+    fold's neighbourhood)."""
+    if not err > 0.0:
+        return coarse
+    if not math.isfinite(err):
+        return nodes
+    intervals = 0.5 * (coarse - 1) * (err / TABLE_TOL) ** 0.25
+    n = 1 + 8 * math.ceil(intervals / 8.0 - 1e-9)
+    return int(min(max(n, coarse), nodes))
+
+
+def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
+                    like: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                    columns: Any = None
+                    ) -> tuple[GridStates, list[tuple[int, float]]]:
+    """The states of assembly ``d``'s branch on a uniform grid of [lo, hi] (rad or m) and
+    its lock-ups there, as (direction, θ) pairs.
+
+    The grid has ``nodes`` nodes, or — with ``columns`` (a function of branch states,
+    :class:`GridStates`, to the table's column blocks there) — as many as the error
+    control asks for, at most ``nodes``: the branch is first followed over a coarse grid
+    of every 8th node's spacing by batched continuation
+    (:meth:`BatchKinematics.march`); the columns there give the splines' midpoint
+    error at twice that spacing (:func:`_midpoint_error`) and so the node count that
+    meets :data:`TABLE_TOL` (:func:`_node_count`); every node of that grid is then
+    solved at once from the quintic Hermite curves through the coarse states (most
+    nodes take no Newton iteration).  Without ``columns`` the march runs on the
+    ``nodes`` grid with its own coarse pass.  When the branch cannot reach every node —
+    a lock-up or turning point inside [lo, hi] — the exact path locates the lock-up as
+    it always has (:meth:`Path.scan`), the grid of ``nodes`` nodes stops ``2e-7 scale``
+    short of it and its nodes are solved by :meth:`Path.states` (near a lock-up the
+    exact provider's own solve: there the node values are sensitive to how the solve
     converges).
 
-    ``like``: (grid, configurations (N, nq)) of a nearby geometry: on the same grid
-    they seed the solve (one batched Newton solve of every node instead of the
-    march)."""
+    ``like``: (grid, configurations (N, nq), coefficients (N, nq)) of a nearby
+    geometry on the same range: read on this grid (cubic Hermite curves), they seed the
+    solve (one batched Newton solve instead of the march's rounds)."""
     path = d.path
     grid = np.linspace(lo, hi, nodes)
+    bk = BatchKinematics(d.system)
+    check = columns is not None and nodes > 16 * _COARSE
+    if check:
+        grid = np.linspace(lo, hi, 1 + 2 * math.ceil((nodes - 1) / (2 * _COARSE)))
     i0 = int(np.argmin(np.abs(grid - path.theta0)))
     try:
         ks = path.state(float(grid[i0]))
         guess = None
-        coarse = 8  # the march's coarse pass (see BatchKinematics.march)
-        if like is not None and np.array_equal(like[0], grid) \
+        coarse = 1 if check else _COARSE  # the march's own coarse pass
+        if like is not None and like[0][0] == grid[0] and like[0][-1] == grid[-1] \
                 and like[1].shape[1] == ks.q.shape[0]:
-            guess = like[1]
+            guess = like[1] if np.array_equal(like[0], grid) else \
+                _hermite3(grid, like[0], like[1], like[2])
         elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
             guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
             coarse = 1
-        gs, complete = BatchKinematics(d.system).march(grid, i0, ks.q, path.tol, path.scale,
-                                                       guess=guess, coarse=coarse)
+        gs, complete = bk.march(grid, i0, ks.q, path.tol, path.scale, guess=guess,
+                                coarse=coarse)
+        if check and complete and gs is not None:
+            n = _node_count(nodes, len(grid), _midpoint_error(grid, columns(gs)))
+            if n != len(grid):
+                cs = gs
+                fine = np.linspace(lo, hi, n)
+                pos = np.clip(np.searchsorted(grid, fine, side="right") - 1, 0,
+                              len(grid) - 2)
+                guess = _hermite5(fine, grid[pos], cs.q[pos], cs.h[pos], cs.hp[pos],
+                                  grid[pos + 1], cs.q[pos + 1], cs.h[pos + 1],
+                                  cs.hp[pos + 1])
+                j0 = int(np.argmin(np.abs(fine - path.theta0)))
+                gs, complete = bk.march(fine, j0, guess[j0], path.tol, path.scale,
+                                        guess=guess, coarse=1)
     except LockupError:
         gs, complete = None, False
     if complete and gs is not None:
@@ -952,22 +1045,27 @@ class TabulatedOperation:
                 self._table_columns(k, col, mine, my_r, my_s, my_j, my_ch, p_col, p_lam,
                                     r_asm, r_col, r_lam, s_col, j_col, j_row, j_G, ch_col)
                 continue
-            seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
+            seed = (like.grids[k], like.node_q[k], like.node_h[k]) \
+                if same and like is not None else None
+
+            def columns(states: GridStates, spec: _AsmSpec = spec, d: Dynamics = d,
+                        kin: Kinetostatics = kin) -> dict[str, np.ndarray]:
+                return spec.rows(_BatchRows(d, kin, states))
             gs: GridStates | None = None
             per_k = False
             if want_periodic:  # one full turn about the start, at the ordinary spacing
                 lo_p, hi_p = th0 - math.pi, th0 + math.pi
                 nodes_p = 1 + math.ceil((nodes - 1) * math.pi / span - 1e-9)
                 gs_p, lims_p = _branch_on_grid(d, lo_p, hi_p, nodes_p, float(co.scale[k]),
-                                               seed)
-                if not lims_p and len(gs_p.theta) == nodes_p \
-                        and gs_p.theta[0] == lo_p and gs_p.theta[-1] == hi_p \
+                                               seed, columns)
+                if not lims_p and gs_p.theta[0] == lo_p and gs_p.theta[-1] == hi_p \
                         and _closes(s, gs_p):
                     gs, lims, per_k = gs_p, [], True
                 elif (lo_p, hi_p, nodes_p) == (lo, hi, nodes_k):
                     gs, lims = gs_p, lims_p
             if gs is None:
-                gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
+                gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed,
+                                           columns)
                 cuts = _fold_cuts(d, lims, float(gs.theta[0]), float(gs.theta[-1])) \
                     if lims and single else {}
                 if cuts:  # the exact engine changes chart there: the tables stop short
@@ -976,7 +1074,7 @@ class TabulatedOperation:
                         lo_c, hi_c = lo_c - 1e-6 * (hi - lo), hi_c + 1e-6 * (hi - lo)
                     nodes_c = max(8, 1 + math.ceil((nodes_k - 1) * (hi_c - lo_c) / (hi - lo)))
                     gs, lims = _branch_on_grid(d, lo_c, hi_c, nodes_c, float(co.scale[k]),
-                                               None)
+                                               None, columns)
                     lims = [lim for lim in lims if lim[0] not in cuts]
             self.periodic.append(per_k)
             self.node_q.append(gs.q)
