@@ -128,10 +128,29 @@ class Part:
         return (self.coordinate, *(m[0] for m in self.more))
 
 
+#: recent partitions by the identities of their (frozen) mechanism and operation; each
+#: entry holds both, so that neither id is reused while it lives
+_PARTS: dict[tuple[int, int], tuple[Mechanism, Operation, tuple[Part, ...]]] = {}
+
+
 def partition(mech: Mechanism, op: Operation) -> list[Part]:
     """The assemblies of operation ``op``: the first holds the operation's coordinate,
     the others follow ``op.assemblies`` (an assembly of one body on one joint needs no
-    entry: its joint is its coordinate, and it starts in equilibrium)."""
+    entry: its joint is its coordinate, and it starts in equilibrium).  Memoized by the
+    identity of the (immutable) mechanism and operation: a run asks for it several
+    times (the engine's rule, the tables, the coupled operation)."""
+    hit = _PARTS.get((id(mech), id(op)))
+    if hit is not None and hit[0] is mech and hit[1] is op:
+        return list(hit[2])
+    parts = _partition(mech, op)
+    if len(_PARTS) >= 32:
+        _PARTS.pop(next(iter(_PARTS)))
+    _PARTS[(id(mech), id(op))] = (mech, op, tuple(parts))
+    return list(parts)
+
+
+def _partition(mech: Mechanism, op: Operation) -> list[Part]:
+    """:func:`partition`, computed."""
     locked = set(op.locked)
     free = [b.name for b in mech.bodies if b.name not in locked]
     parent = {b: b for b in free}
@@ -302,21 +321,22 @@ class CoupledOperation:
             joints = tuple(j for j in mech.joints
                            if any(b in p.bodies for b in _joint_bodies(j))
                            or all(b in fixed_names for b in _joint_bodies(j)))
-            sub_op = Operation(op.name, p.coordinate, theta0=0.0, omega0=p.omega0,
-                               t_end=op.t_end, offset=p.offset, locked=tuple(sorted(locked)))
-            sub = Mechanism(f"{mech.name}[{p.coordinate}]", bodies, joints, ground=mech.ground,
-                            forces=tuple(internal[k]), operations=(sub_op,),  # type: ignore[arg-type]
-                            hard_stops=tuple(stops[k]), gravity=mech.gravity)
             th = theta0s.get(p.coordinate, p.theta0)
             if th is None and guesses:
                 th = guesses.get(p.coordinate)
-            if th is None:
+            sub_op = Operation(op.name, p.coordinate, theta0=0.0 if th is None else float(th),
+                               omega0=p.omega0, t_end=op.t_end, offset=p.offset,
+                               locked=tuple(sorted(locked)))
+            sub = Mechanism(f"{mech.name}[{p.coordinate}]", bodies, joints, ground=mech.ground,
+                            forces=tuple(internal[k]), operations=(sub_op,),  # type: ignore[arg-type]
+                            hard_stops=tuple(stops[k]), gravity=mech.gravity)
+            if th is None:  # the drawn coordinate: the sub-mechanism once more, started there
                 from toggledyn.kinematics.system import System
 
                 s0 = System(sub, sub_op)
                 th = s0.coordinate(s0.drawn_q())
-            sub_op = replace(sub_op, theta0=float(th))
-            sub = replace(sub, operations=(sub_op,))
+                sub_op = replace(sub_op, theta0=float(th))
+                sub = replace(sub, operations=(sub_op,))
             if p.more:
                 self.dyn.append(self._multi(sub, sub_op, p, theta0s, tuple(extra[k])))
             else:

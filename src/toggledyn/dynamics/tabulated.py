@@ -79,6 +79,7 @@ from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError
 from toggledyn.kinematics.batch import BatchKinematics, GridStates, _hermite5
 from toggledyn.kinematics.channels import coefficient, evaluate, joint_coordinate
+from toggledyn.kinematics.path import _H5
 from toggledyn.kinematics.system import KinState, System
 from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
@@ -104,6 +105,11 @@ STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
 
 
 _log = logging.getLogger("toggledyn")
+
+#: non-empty once the kernel's machine code is known to be loaded or in numba's cache
+#: (:func:`toggledyn.dynamics._kernel.needs_compile`, which reads the cache's index
+#: from disk while no run has loaded it: tables built before any run ask once)
+_KERNEL_READY: list[bool] = []
 
 
 class TabulationError(ModelError):
@@ -880,11 +886,13 @@ class TabulatedOperation:
                  periodic: bool = False) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.stops: tuple[StopCondition, ...] = tuple(op.stops if stops is None else stops)
-        if kern.needs_compile():
+        if not _KERNEL_READY and kern.needs_compile():
             _log.info("compiling the simulation kernel for this processor (about 30-60 s, "
                       "once: later runs load it from numba's cache; `pip install .` builds "
                       "it into the package)")
             warm.start()  # its integrator in a second process meanwhile
+        elif not _KERNEL_READY:  # machine code loaded or cached: it stays so
+            _KERNEL_READY.append(True)
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
@@ -984,7 +992,8 @@ class TabulatedOperation:
         self.periodic: list[bool] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
-        self._pose_coef: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+        self.node_hp: list[np.ndarray] = []  # and d²q/dθ²
+        self._pose_nodes: dict[int, np.ndarray] = {}  # the three, stacked (poses)
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
@@ -1032,6 +1041,7 @@ class TabulatedOperation:
                 # this assembly's geometry is the nearby one's: its table is too
                 self.node_q.append(like.node_q[k])
                 self.node_h.append(like.node_h[k])
+                self.node_hp.append(like.node_hp[k])
                 self.limits += [lim for lim in like.limits if lim[0] == k]
                 self.grids.append(like.grids[k])
                 self.ranges.append(like.ranges[k])
@@ -1079,6 +1089,7 @@ class TabulatedOperation:
             self.periodic.append(per_k)
             self.node_q.append(gs.q)
             self.node_h.append(gs.h)
+            self.node_hp.append(gs.hp)
             for direction, lim_theta in lims:
                 self.limits.append((k, lim_theta, direction))
             grid = gs.theta
@@ -1621,19 +1632,45 @@ class TabulatedOperation:
     def poses(self, k: int, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Assembly k's body coordinates q (x m, y m, angle rad per free body; shape
         (len(theta), nq)) and their coefficients h = dq/dθ at the coordinates ``theta``,
-        from not-a-knot splines through the exact configurations at the table nodes
-        (built on first use; the same spline and grid as the kernel's columns; periodic
-        ones for a periodic table, the angles accumulated over whole turns)."""
+        from the exact branch states at the table nodes: on each interval the quintic
+        Hermite curve through q, h and h' = d²q/dθ² at its two nodes (for q) and the
+        cubic one through h and h' (for h) — local, so that a result's samples cost no
+        spline solve over every node; a coordinate beyond the grid takes its end
+        interval's curves, as the kernel's interpolation does.  On a periodic table θ is
+        wrapped into the period and the bodies' angles get the whole turns wrapped off
+        (the period's turns of each angle, as :func:`_periodic_coefficients` takes
+        them)."""
         grid = self.grids[k]
-        nq = self.node_q[k].shape[1]
-        hit = self._pose_coef.get(k)
-        if hit is None:
-            data = np.hstack([self.node_q[k], self.node_h[k]])
-            hit = _periodic_coefficients(grid, data) if self.periodic[k] else \
-                (_spline_coefficients(grid, data), None)
-            self._pose_coef[k] = hit
-        v = self._at(k, hit[0], theta, hit[1])
-        return v[:, :nq], v[:, nq:]
+        Q, H, HP = self.node_q[k], self.node_h[k], self.node_hp[k]
+        th = np.atleast_1d(np.asarray(theta, float))
+        nint = len(grid) - 1
+        step = (float(grid[-1]) - float(grid[0])) / nint
+        turns = None
+        if self.periodic[k]:
+            x = (th - grid[0]) / step
+            off = ~((x >= 0.0) & (x <= nint))
+            turns = np.where(off, np.floor((th - grid[0]) / (nint * step)), 0.0)
+            th = th - turns * (nint * step)
+        i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
+        nq = Q.shape[1]
+        D = self._pose_nodes.get(k)
+        if D is None:  # (q, h, h' scaled by the spacing: L h, L² h') at every node
+            D = self._pose_nodes[k] = np.hstack([Q, step * H, (step * step) * HP])
+        a, b = D[i], D[i + 1]
+        s = ((th - grid[i]) / step)[:, None]
+        w = np.vander(s[:, 0], 6, increasing=True) @ _H5.T  # the quintic basis at s
+        q = (w[:, 0:1] * a[:, :nq] + w[:, 3:4] * b[:, :nq] + w[:, 1:2] * a[:, nq:2 * nq]
+             + w[:, 4:5] * b[:, nq:2 * nq] + w[:, 2:3] * a[:, 2 * nq:]
+             + w[:, 5:6] * b[:, 2 * nq:])
+        s2, s3 = s * s, s * s * s  # the cubic one, for h
+        h = ((2 * s3 - 3 * s2 + 1) * a[:, nq:2 * nq] + (s3 - 2 * s2 + s) * a[:, 2 * nq:]
+             + (3 * s2 - 2 * s3) * b[:, nq:2 * nq] + (s3 - s2) * b[:, 2 * nq:]) / step
+        if turns is not None:
+            jump = np.zeros(Q.shape[1])
+            turn = 2.0 * math.pi
+            jump[2::3] = turn * np.round((Q[-1, 2::3] - Q[0, 2::3]) / turn)
+            q = q + turns[:, None] * jump[None, :]
+        return q, h
 
     def column(self, k: int, col: int, theta: np.ndarray) -> np.ndarray:
         """Column ``col`` of assembly k's table (the kernel's splines) at the

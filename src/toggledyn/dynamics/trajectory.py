@@ -357,11 +357,15 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
     ts, Y, rows_p = _samples(pieces, events, opt)
     m_ = len(ts)
     n, nc = tab.n, tab.model.nc
-    MODE = np.empty((m_, 2 * n + nc))
-    for i, pc in enumerate(rows_p):
-        MODE[i, :n] = pc.held
-        MODE[i, n:2 * n] = pc.direction
-        MODE[i, 2 * n:] = pc.v_in
+    # each sample's mode is its piece's: one row per piece, gathered by the samples
+    index = {id(pc): j for j, pc in enumerate(pieces)}
+    which = np.fromiter((index[id(pc)] for pc in rows_p), np.int64, m_)
+    modes = np.empty((len(pieces), 2 * n + nc))
+    for j, pc in enumerate(pieces):
+        modes[j, :n] = pc.held
+        modes[j, n:2 * n] = pc.direction
+        modes[j, 2 * n:] = pc.v_in
+    MODE = modes[which]
     p, w = run.params, tab.work()
     (A, LAM, FJ, LW, RT, E3, R1, C3, VG, CH, KIN), args = record_arrays(tab, m_)
     kern.record_samples(tab.model, p, w, np.bool_(friction != "off"),
@@ -436,7 +440,7 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
     ch["energy.dissipated"] = Y[2 * n].copy()
     ch["energy.contact"] = Y[2 * n + 1:2 * n + 1 + nc].sum(axis=0)
     ch["energy.friction"] = Y[2 * n + 1 + nc:].sum(axis=0)
-    ch["energy.impact"] = np.array([pc.e_impact for pc in rows_p], float)
+    ch["energy.impact"] = np.array([pc.e_impact for pc in pieces], float)[which]
     mech = tab.mech
     wanted = [co.op.output] + ([pl.travel for pl in mech.breaker.poles]
                                if mech.breaker is not None else [])
