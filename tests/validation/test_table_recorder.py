@@ -7,7 +7,7 @@ the coupled engine's recorder (``recorder="exact"``), which solves the exact pos
 and the kinetostatics at every sample in Python — a second, independent evaluation of
 every channel.  On every bundled example, with friction, impacts, stalls, latching and
 contacts, the two must give the same channels in the same order and agree to 1e-7 of
-each channel family's scale (in fact to the tables' accuracy, about 1e-10; the stiff
+each channel family's scale (in fact to the tables' accuracy, a few 1e-9; the stiff
 cage contacts of the breaker to about 4e-8 of their energy).
 """
 

@@ -15,23 +15,33 @@ instant is then the same function of each assembly's coordinate θₖ for every 
   friction action at each joint, and each joint's relative rate.
 
 :class:`TabulatedOperation` tabulates all of these once, on a uniform grid of each
-assembly's coordinate (cubic splines, 1201 nodes by default), and the compiled kernel
+assembly's coordinate (cubic splines), and the compiled kernel
 (:mod:`toggledyn.dynamics._kernel`) integrates the coupled equations of motion of any
 design from them: the force laws, Coulomb friction (consistent with the reactions,
 solved by fixed-point iteration at every evaluation, as the coupled engine does) and
 every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
 
+The grid's node count is error-controlled: the branch is first followed over a coarse
+grid (the spacing of every 8th node of the finest grid, 1201 nodes per ±90°), the
+splines' midpoint error there at twice that spacing (through every other coarse state,
+against the states between) gives, by the fourth-power law of a cubic spline's error,
+the spacing at which every column meets :data:`TABLE_TOL` (2e-9 of its block's
+magnitude) — at most the finest grid, which stays where the error is not in that
+regime (next to a lock-up or a fold).  Smooth single-assembly linkages get 350–950
+nodes, a body sliding on a fixed guide the coarse grid's 151.
+
 The tables are built for all nodes at once: each assembly is assembled at its drawing,
-its branch is followed by batched continuation over every 8th node and then solved at
+its branch is followed by batched continuation over the coarse grid and then solved at
 every node from the quintic Hermite curves through those states (most nodes take no
-Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`), every
-column is computed for all nodes in a few array operations
-(:mod:`toggledyn.kinematics.batch`), the splines by one compiled tridiagonal solve —
-about 7 ms of CPU for a bundled single-assembly example and 25 ms for the reference
-breaker's closing (``benchmarks/bench_tables.py``), so a design that changes the
-geometry gets tables of its own (:func:`toggledyn.design.fast.tables_for_design`).
-:func:`table_errors` is their error control: every column against the exact provider
-(a position solve and the per-state coefficients at each point) between the nodes.
+Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`, Newton's
+method row by row in compiled code), every column is computed for all nodes in a few
+array operations (:mod:`toggledyn.kinematics.batch`), the splines by one compiled
+tridiagonal solve — about 4–6 ms of CPU for a bundled single-assembly example and
+15 ms for the reference breaker's closing (``benchmarks/bench_tables.py``), so a design
+that changes the geometry gets tables of its own
+(:func:`toggledyn.design.fast.tables_for_design`).  :func:`table_errors` is their error
+control against the exact provider: every column against a position solve and the
+per-state coefficients at each midpoint between the nodes.
 
 Stop conditions on position-level channels (the coordinate, body and point
 coordinates, joint coordinates) are kernel conditions on their tabulated channel at an
@@ -849,7 +859,10 @@ class TabulatedOperation:
     """One operation of ``mech`` tabulated for fast repeated simulation (see the
     module docstring).
 
-    ``friction``: ``"coupled"`` or ``"off"``; ``nodes``: grid nodes per assembly;
+    ``friction``: ``"coupled"`` or ``"off"``; ``nodes``: grid nodes per assembly at
+    most — the finest grid; the error control takes fewer where the splines meet
+    :data:`TABLE_TOL` with fewer (see the module docstring; a grid of up to 128 nodes
+    is taken as it is);
     ``rtol`` / ``atol``: the integrator's tolerances; ``channels``: further channels to
     tabulate (travel channels of the breaker's poles are always included);
     ``marks``: ``(channel, level, direction)`` crossings to time exactly, the level

@@ -14,7 +14,8 @@ contact, friction, reaction and latch quantities it integrates, from the tables 
 about 100× cheaper than the coupled engine's recorder, which solves the exact
 kinematics and reactions at every sample and which stays available as the reference
 (``recorder="exact"``, and where the tables do not carry a channel).  The two agree to
-about 1e-10 of each channel's scale (tests/validation/test_table_recorder.py).
+a few 1e-9 of each channel family's scale, the tables' accuracy
+(tests/validation/test_table_recorder.py).
 Consumers (the ledger, the breaker results, the plots) see one result type whichever
 engine ran; ``settings["recorded_by"]`` says which recorder did.
 
@@ -494,8 +495,9 @@ def channels_at(tab: TabulatedOperation, run: TabRun, names: list[str] | tuple[s
     (s) of a kernel run that kept its trajectory, provider :data:`TABLE_PROVIDER`: each
     assembly's coordinate from the dense output (:func:`states_at`), each channel from
     the cubic spline the tables hold of it over its assembly's coordinate (the tables
-    reproduce the exact kinematics to about 1e-10 of each column's magnitude,
-    :func:`toggledyn.dynamics.tabulated.table_errors`).  ``names``: channels the tables
+    reproduce the exact kinematics to about 2e-9 of each column's magnitude, the
+    positions and travels far closer: :func:`toggledyn.dynamics.tabulated.table_errors`,
+    :data:`~toggledyn.dynamics.tabulated.TABLE_TOL`).  ``names``: channels the tables
     carry (``tab.channels``: the breaker's pole travels and the channels the tables
     were built with), or ``"theta"`` (the first assembly's coordinate).  Costs
     microseconds per sample instead of the exact provider's position solve."""
