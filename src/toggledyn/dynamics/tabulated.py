@@ -1071,9 +1071,17 @@ class TabulatedOperation:
             seed = (like.grids[k], like.node_q[k], like.node_h[k]) \
                 if same and like is not None else None
 
+            last: list[tuple[GridStates, dict[str, np.ndarray]]] = []
+
             def columns(states: GridStates, spec: _AsmSpec = spec, d: Dynamics = d,
-                        kin: Kinetostatics = kin) -> dict[str, np.ndarray]:
-                return spec.rows(_BatchRows(d, kin, states))
+                        kin: Kinetostatics = kin,
+                        last: list[tuple[GridStates, dict[str, np.ndarray]]] = last
+                        ) -> dict[str, np.ndarray]:
+                """The column blocks at ``states`` (those of the last states asked for
+                again: a grid the error control keeps at its coarse check)."""
+                if not last or last[0][0] is not states:
+                    last[:] = [(states, spec.rows(_BatchRows(d, kin, states)))]
+                return last[0][1]
             gs: GridStates | None = None
             per_k = False
             if want_periodic:  # one full turn about the start, at the ordinary spacing
@@ -1108,7 +1116,7 @@ class TabulatedOperation:
             grid = gs.theta
             self.grids.append(grid)
             self.ranges.append((float(grid[0]), float(grid[-1])))
-            rows = spec.rows(_BatchRows(d, kin, gs))
+            rows = columns(gs)
             # column layout: what the right-hand side reads first, the rest after
             order_rhs = ["I", "C", "Vg", "Mg"] + [f"p{i}" for i in mine] + \
                 [f"r{ri}" for ri in my_r] + [f"s{si}" for si in my_s] + \
