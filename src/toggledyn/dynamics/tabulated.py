@@ -347,7 +347,14 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
         grid = np.linspace(lo, hi, 1 + 2 * math.ceil((nodes - 1) / (2 * _COARSE)))
     i0 = int(np.argmin(np.abs(grid - path.theta0)))
     try:
-        ks = path.state(float(grid[i0]))
+        # the start state (the path's anchor) and its Taylor step to the node nearest
+        # it, which the march solves first; a drawing away from that node (a declared
+        # start elsewhere) is walked there by the exact path
+        ks = path.state(float(path.theta0))
+        if abs(float(grid[i0]) - ks.theta) > 2.0 * float(grid[1] - grid[0]):
+            ks = path.state(float(grid[i0]))
+        d0 = float(grid[i0]) - ks.theta
+        q0 = ks.q + ks.h * d0 + 0.5 * ks.hp * (d0 * d0)
         guess = None
         coarse = 1 if check else _COARSE  # the march's own coarse pass
         if like is not None and like[0][0] == grid[0] and like[0][-1] == grid[-1] \
@@ -355,9 +362,9 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
             guess = like[1] if np.array_equal(like[0], grid) else \
                 _hermite3(grid, like[0], like[1], like[2])
         elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
-            guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
+            guess = ks.q + np.outer(grid - ks.theta, ks.h)  # a translation: exact
             coarse = 1
-        gs, complete = bk.march(grid, i0, ks.q, path.tol, path.scale, guess=guess,
+        gs, complete = bk.march(grid, i0, q0, path.tol, path.scale, guess=guess,
                                 coarse=coarse)
         if check and complete and gs is not None:
             n = _node_count(nodes, len(grid), _midpoint_error(grid, columns(gs)))
