@@ -74,3 +74,16 @@ def test_node_count_law_against_scipys_spline(f) -> None:  # type: ignore[no-unt
         return float(np.max(np.abs(CubicSpline(x, f(x))(mid) - f(mid))) / np.max(np.abs(ref)))
     assert err(n) <= 1.5 * TABLE_TOL
     assert err(n - 8) > 0.5 * TABLE_TOL
+
+
+def test_node_count_bounds() -> None:
+    """No estimate (a column not finite on the coarse grid) keeps the finest grid; an
+    error at rounding keeps the coarse grid; an error out of the fourth-power regime
+    (a spline that misses by its own magnitude) keeps the finest grid."""
+    assert _node_count(1201, 151, float("nan")) == 1201
+    assert _node_count(1201, 151, float("inf")) == 1201
+    assert _node_count(1201, 151, 0.0) == 151
+    assert _node_count(1201, 151, 1.0) == 1201
+    n = _node_count(1201, 151, 1e-5)
+    assert (n - 1) % 8 == 0
+    assert 151 < n < 1201

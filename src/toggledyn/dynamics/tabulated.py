@@ -304,10 +304,10 @@ def _node_count(nodes: int, coarse: int, err: float) -> int:
     intervals, at least the coarse grid's and at most ``nodes`` (the finest: the
     default spacing, kept where the error is not in that regime — a lock-up's or a
     fold's neighbourhood)."""
+    if not math.isfinite(err):  # a column not finite somewhere: no estimate
+        return nodes
     if not err > 0.0:
         return coarse
-    if not math.isfinite(err):
-        return nodes
     intervals = 0.5 * (coarse - 1) * (err / TABLE_TOL) ** 0.25
     n = 1 + 8 * math.ceil(intervals / 8.0 - 1e-9)
     return int(min(max(n, coarse), nodes))
