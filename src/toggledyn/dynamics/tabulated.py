@@ -15,23 +15,33 @@ instant is then the same function of each assembly's coordinate θₖ for every 
   friction action at each joint, and each joint's relative rate.
 
 :class:`TabulatedOperation` tabulates all of these once, on a uniform grid of each
-assembly's coordinate (cubic splines, 1201 nodes by default), and the compiled kernel
+assembly's coordinate (cubic splines), and the compiled kernel
 (:mod:`toggledyn.dynamics._kernel`) integrates the coupled equations of motion of any
 design from them: the force laws, Coulomb friction (consistent with the reactions,
 solved by fixed-point iteration at every evaluation, as the coupled engine does) and
 every event rule of the coupled engine, with an adaptive Dormand–Prince 5(4) method.
 
+The grid's node count is error-controlled: the branch is first followed over a coarse
+grid (the spacing of every 8th node of the finest grid, 1201 nodes per ±90°), the
+splines' midpoint error there at twice that spacing (through every other coarse state,
+against the states between) gives, by the fourth-power law of a cubic spline's error,
+the spacing at which every column meets :data:`TABLE_TOL` (2e-9 of its block's
+magnitude) — at most the finest grid, which stays where the error is not in that
+regime (next to a lock-up or a fold).  Smooth single-assembly linkages get 350–950
+nodes, a body sliding on a fixed guide the coarse grid's 151.
+
 The tables are built for all nodes at once: each assembly is assembled at its drawing,
-its branch is followed by batched continuation over every 8th node and then solved at
+its branch is followed by batched continuation over the coarse grid and then solved at
 every node from the quintic Hermite curves through those states (most nodes take no
-Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`), every
-column is computed for all nodes in a few array operations
-(:mod:`toggledyn.kinematics.batch`), the splines by one compiled tridiagonal solve —
-about 7 ms of CPU for a bundled single-assembly example and 25 ms for the reference
-breaker's closing (``benchmarks/bench_tables.py``), so a design that changes the
-geometry gets tables of its own (:func:`toggledyn.design.fast.tables_for_design`).
-:func:`table_errors` is their error control: every column against the exact provider
-(a position solve and the per-state coefficients at each point) between the nodes.
+Newton iteration; :meth:`~toggledyn.kinematics.batch.BatchKinematics.march`, Newton's
+method row by row in compiled code), every column is computed for all nodes in a few
+array operations (:mod:`toggledyn.kinematics.batch`), the splines by one compiled
+tridiagonal solve — about 4–6 ms of CPU for a bundled single-assembly example and
+15 ms for the reference breaker's closing (``benchmarks/bench_tables.py``), so a design
+that changes the geometry gets tables of its own
+(:func:`toggledyn.design.fast.tables_for_design`).  :func:`table_errors` is their error
+control against the exact provider: every column against a position solve and the
+per-state coefficients at each midpoint between the nodes.
 
 Stop conditions on position-level channels (the coordinate, body and point
 coordinates, joint coordinates) are kernel conditions on their tabulated channel at an
@@ -77,8 +87,9 @@ from toggledyn.dynamics.generalized import Dynamics
 from toggledyn.dynamics.guards import WATCHDOG
 from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError
-from toggledyn.kinematics.batch import BatchKinematics, GridStates
+from toggledyn.kinematics.batch import BatchKinematics, GridStates, _hermite5
 from toggledyn.kinematics.channels import coefficient, evaluate, joint_coordinate
+from toggledyn.kinematics.path import _H5
 from toggledyn.kinematics.system import KinState, System
 from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
@@ -104,6 +115,11 @@ STATUS = {kern.ST_TEND: "t_end", kern.ST_REST: "rest", kern.ST_LOCKUP: "lockup",
 
 
 _log = logging.getLogger("toggledyn")
+
+#: non-empty once the kernel's machine code is known to be loaded or in numba's cache
+#: (:func:`toggledyn.dynamics._kernel.needs_compile`, which reads the cache's index
+#: from disk while no run has loaded it: tables built before any run ask once)
+_KERNEL_READY: list[bool] = []
 
 
 class TabulationError(ModelError):
@@ -231,38 +247,138 @@ def drawn_coordinates(mech: Mechanism, op: Operation) -> dict[str, float]:
             for p in partition(mech, op)}
 
 
-def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
-                    like: tuple[np.ndarray, np.ndarray] | None = None
-                    ) -> tuple[GridStates, list[tuple[int, float]]]:
-    """The states of assembly ``d``'s branch on ``nodes`` uniform nodes of [lo, hi]
-    (rad or m) and its lock-ups there, as (direction, θ) pairs.
+#: the error control of a table's node count: the largest error of any column between
+#: the nodes, relative to its block's largest magnitude (the measure of
+#: :func:`table_errors`), that the node count is chosen for — a fifth of the 1e-8 the
+#: tables are held to against the exact provider (tests/validation/test_fast_tables.py)
+TABLE_TOL = 2e-9
 
-    The branch is followed over the grid by batched continuation
-    (:meth:`BatchKinematics.march`, a few milliseconds).  When it cannot reach every
-    node — a lock-up or turning point inside [lo, hi] — the exact path locates the
-    lock-up as it always has (:meth:`Path.scan`), the grid stops ``2e-7 scale`` short
-    of it and its nodes are solved by :meth:`Path.states` (near a lock-up the exact
-    provider's own solve: there the node values are sensitive to how the solve
+#: the coarse check grid's spacing in nodes of the finest grid (see :func:`_node_count`)
+_COARSE = 8
+
+
+def _hermite3(t: np.ndarray, x: np.ndarray, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The cubic Hermite curves through the configurations ``q`` (N, nq) and their
+    coefficients ``h`` = dq/dθ at the uniform nodes ``x`` (N,), at θ = ``t`` (clamped to
+    the end intervals): (len(t), nq) — a nearby geometry's branch read on another grid,
+    as a predictor."""
+    step = (float(x[-1]) - float(x[0])) / (len(x) - 1)
+    i = np.clip(np.floor((t - x[0]) / step).astype(np.int64), 0, len(x) - 2)
+    s = ((t - x[i]) / step)[:, None]
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * q[i] + (s3 - 2 * s2 + s) * step * h[i]
+            + (3 * s2 - 2 * s3) * q[i + 1] + (s3 - s2) * step * h[i + 1])
+
+
+def _midpoint_error(x: np.ndarray, cols: Mapping[str, np.ndarray]) -> float:
+    """The error control on a coarse grid: the not-a-knot splines through the column
+    blocks ``cols`` (name → (N, width)) at every other node of the uniform grid ``x``
+    (N odd), against the blocks at the nodes between (exact states: the midpoints of
+    the spline's intervals, where a cubic spline errs most); the largest error relative
+    to its block's largest magnitude (absolute for a block that is zero throughout), as
+    :func:`table_errors` measures it."""
+    xe, xo = x[0::2], x[1::2]
+    blocks = list(cols.values())
+    data = np.concatenate(blocks, axis=1)
+    c = _spline_coefficients(xe, data[0::2])  # every block's columns in one solve
+    dx = (xo - xe[:-1])[:, None]
+    err = np.max(np.abs(((c[:, 0] * dx + c[:, 1]) * dx + c[:, 2]) * dx + c[:, 3]
+                        - data[1::2]), axis=0)
+    mag = np.max(np.abs(data), axis=0)
+    worst = 0.0
+    c0 = 0
+    for a in blocks:
+        w = a.shape[1]
+        scale = float(np.max(mag[c0:c0 + w]))
+        e = float(np.max(err[c0:c0 + w]))
+        worst = max(worst, e / scale if scale > 0 else e)
+        c0 += w
+    return worst
+
+
+def _node_count(nodes: int, coarse: int, err: float) -> int:
+    """The node count of a table whose coarse check grid of ``coarse`` nodes (spacing H)
+    measured the midpoint error ``err`` at spacing 2H (:func:`_midpoint_error`): a
+    cubic spline's error falls as the fourth power of the spacing, so the spacing
+    2H (TABLE_TOL / err)^¼ meets :data:`TABLE_TOL`; rounded up to a multiple of 8
+    intervals, at least the coarse grid's and at most ``nodes`` (the finest: the
+    default spacing, kept where the error is not in that regime — a lock-up's or a
+    fold's neighbourhood)."""
+    if not math.isfinite(err):  # a column not finite somewhere: no estimate
+        return nodes
+    if not err > 0.0:
+        return coarse
+    intervals = 0.5 * (coarse - 1) * (err / TABLE_TOL) ** 0.25
+    n = 1 + 8 * math.ceil(intervals / 8.0 - 1e-9)
+    return int(min(max(n, coarse), nodes))
+
+
+def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
+                    like: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                    columns: Any = None
+                    ) -> tuple[GridStates, list[tuple[int, float]]]:
+    """The states of assembly ``d``'s branch on a uniform grid of [lo, hi] (rad or m) and
+    its lock-ups there, as (direction, θ) pairs.
+
+    The grid has ``nodes`` nodes, or — with ``columns`` (a function of branch states,
+    :class:`GridStates`, to the table's column blocks there) — as many as the error
+    control asks for, at most ``nodes``: the branch is first followed over a coarse grid
+    of every 8th node's spacing by batched continuation
+    (:meth:`BatchKinematics.march`); the columns there give the splines' midpoint
+    error at twice that spacing (:func:`_midpoint_error`) and so the node count that
+    meets :data:`TABLE_TOL` (:func:`_node_count`); every node of that grid is then
+    solved at once from the quintic Hermite curves through the coarse states (most
+    nodes take no Newton iteration).  Without ``columns`` the march runs on the
+    ``nodes`` grid with its own coarse pass.  When the branch cannot reach every node —
+    a lock-up or turning point inside [lo, hi] — the exact path locates the lock-up as
+    it always has (:meth:`Path.scan`), the grid of ``nodes`` nodes stops ``2e-7 scale``
+    short of it and its nodes are solved by :meth:`Path.states` (near a lock-up the
+    exact provider's own solve: there the node values are sensitive to how the solve
     converges).
 
-    ``like``: (grid, configurations (N, nq)) of a nearby geometry: on the same grid
-    they seed the solve (one batched Newton solve of every node instead of the
-    march)."""
+    ``like``: (grid, configurations (N, nq), coefficients (N, nq)) of a nearby
+    geometry on the same range: read on this grid (cubic Hermite curves), they seed the
+    solve (one batched Newton solve instead of the march's rounds)."""
     path = d.path
     grid = np.linspace(lo, hi, nodes)
+    bk = BatchKinematics(d.system)
+    check = columns is not None and nodes > 16 * _COARSE
+    if check:
+        grid = np.linspace(lo, hi, 1 + 2 * math.ceil((nodes - 1) / (2 * _COARSE)))
     i0 = int(np.argmin(np.abs(grid - path.theta0)))
     try:
-        ks = path.state(float(grid[i0]))
+        # the start state (the path's anchor) and its Taylor step to the node nearest
+        # it, which the march solves first; a drawing away from that node (a declared
+        # start elsewhere) is walked there by the exact path
+        ks = path.state(float(path.theta0))
+        if abs(float(grid[i0]) - ks.theta) > 2.0 * float(grid[1] - grid[0]):
+            ks = path.state(float(grid[i0]))
+        d0 = float(grid[i0]) - ks.theta
+        q0 = ks.q + ks.h * d0 + 0.5 * ks.hp * (d0 * d0)
         guess = None
-        coarse = 8  # the march's coarse pass (see BatchKinematics.march)
-        if like is not None and np.array_equal(like[0], grid) \
+        coarse = 1 if check else _COARSE  # the march's own coarse pass
+        if like is not None and like[0][0] == grid[0] and like[0][-1] == grid[-1] \
                 and like[1].shape[1] == ks.q.shape[0]:
-            guess = like[1]
+            guess = like[1] if np.array_equal(like[0], grid) else \
+                _hermite3(grid, like[0], like[1], like[2])
         elif not np.any(ks.hp) and not np.any(ks.h[2::3]):
-            guess = ks.q + np.outer(grid - grid[i0], ks.h)  # a translation: exact
+            guess = ks.q + np.outer(grid - ks.theta, ks.h)  # a translation: exact
             coarse = 1
-        gs, complete = BatchKinematics(d.system).march(grid, i0, ks.q, path.tol, path.scale,
-                                                       guess=guess, coarse=coarse)
+        gs, complete = bk.march(grid, i0, q0, path.tol, path.scale, guess=guess,
+                                coarse=coarse)
+        if check and complete and gs is not None:
+            n = _node_count(nodes, len(grid), _midpoint_error(grid, columns(gs)))
+            if n != len(grid):
+                cs = gs
+                fine = np.linspace(lo, hi, n)
+                pos = np.clip(np.searchsorted(grid, fine, side="right") - 1, 0,
+                              len(grid) - 2)
+                guess = _hermite5(fine, grid[pos], cs.q[pos], cs.h[pos], cs.hp[pos],
+                                  grid[pos + 1], cs.q[pos + 1], cs.h[pos + 1],
+                                  cs.hp[pos + 1])
+                j0 = int(np.argmin(np.abs(fine - path.theta0)))
+                gs, complete = bk.march(fine, j0, guess[j0], path.tol, path.scale,
+                                        guess=guess, coarse=1)
     except LockupError:
         gs, complete = None, False
     if complete and gs is not None:
@@ -750,7 +866,10 @@ class TabulatedOperation:
     """One operation of ``mech`` tabulated for fast repeated simulation (see the
     module docstring).
 
-    ``friction``: ``"coupled"`` or ``"off"``; ``nodes``: grid nodes per assembly;
+    ``friction``: ``"coupled"`` or ``"off"``; ``nodes``: grid nodes per assembly at
+    most — the finest grid; the error control takes fewer where the splines meet
+    :data:`TABLE_TOL` with fewer (see the module docstring; a grid of up to 128 nodes
+    is taken as it is);
     ``rtol`` / ``atol``: the integrator's tolerances; ``channels``: further channels to
     tabulate (travel channels of the breaker's poles are always included);
     ``marks``: ``(channel, level, direction)`` crossings to time exactly, the level
@@ -787,11 +906,13 @@ class TabulatedOperation:
                  periodic: bool = False) -> None:
         op = operation if isinstance(operation, Operation) else mech.operation(operation)
         self.stops: tuple[StopCondition, ...] = tuple(op.stops if stops is None else stops)
-        if kern.needs_compile():
+        if not _KERNEL_READY and kern.needs_compile():
             _log.info("compiling the simulation kernel for this processor (about 30-60 s, "
                       "once: later runs load it from numba's cache; `pip install .` builds "
                       "it into the package)")
             warm.start()  # its integrator in a second process meanwhile
+        elif not _KERNEL_READY:  # machine code loaded or cached: it stays so
+            _KERNEL_READY.append(True)
         if friction not in ("coupled", "off"):
             raise TabulationError(f"the tabulated engine takes friction 'coupled' or "
                                         f"'off', got {friction!r}", "simulation")
@@ -891,7 +1012,8 @@ class TabulatedOperation:
         self.periodic: list[bool] = []
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
-        self._pose_coef: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+        self.node_hp: list[np.ndarray] = []  # and d²q/dθ²
+        self._pose_nodes: dict[int, np.ndarray] = {}  # the three, stacked (poses)
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
@@ -939,6 +1061,7 @@ class TabulatedOperation:
                 # this assembly's geometry is the nearby one's: its table is too
                 self.node_q.append(like.node_q[k])
                 self.node_h.append(like.node_h[k])
+                self.node_hp.append(like.node_hp[k])
                 self.limits += [lim for lim in like.limits if lim[0] == k]
                 self.grids.append(like.grids[k])
                 self.ranges.append(like.ranges[k])
@@ -952,22 +1075,35 @@ class TabulatedOperation:
                 self._table_columns(k, col, mine, my_r, my_s, my_j, my_ch, p_col, p_lam,
                                     r_asm, r_col, r_lam, s_col, j_col, j_row, j_G, ch_col)
                 continue
-            seed = (like.grids[k], like.node_q[k]) if same and like is not None else None
+            seed = (like.grids[k], like.node_q[k], like.node_h[k]) \
+                if same and like is not None else None
+
+            last: list[tuple[GridStates, dict[str, np.ndarray]]] = []
+
+            def columns(states: GridStates, spec: _AsmSpec = spec, d: Dynamics = d,
+                        kin: Kinetostatics = kin,
+                        last: list[tuple[GridStates, dict[str, np.ndarray]]] = last
+                        ) -> dict[str, np.ndarray]:
+                """The column blocks at ``states`` (those of the last states asked for
+                again: a grid the error control keeps at its coarse check)."""
+                if not last or last[0][0] is not states:
+                    last[:] = [(states, spec.rows(_BatchRows(d, kin, states)))]
+                return last[0][1]
             gs: GridStates | None = None
             per_k = False
             if want_periodic:  # one full turn about the start, at the ordinary spacing
                 lo_p, hi_p = th0 - math.pi, th0 + math.pi
                 nodes_p = 1 + math.ceil((nodes - 1) * math.pi / span - 1e-9)
                 gs_p, lims_p = _branch_on_grid(d, lo_p, hi_p, nodes_p, float(co.scale[k]),
-                                               seed)
-                if not lims_p and len(gs_p.theta) == nodes_p \
-                        and gs_p.theta[0] == lo_p and gs_p.theta[-1] == hi_p \
+                                               seed, columns)
+                if not lims_p and gs_p.theta[0] == lo_p and gs_p.theta[-1] == hi_p \
                         and _closes(s, gs_p):
                     gs, lims, per_k = gs_p, [], True
                 elif (lo_p, hi_p, nodes_p) == (lo, hi, nodes_k):
                     gs, lims = gs_p, lims_p
             if gs is None:
-                gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed)
+                gs, lims = _branch_on_grid(d, lo, hi, nodes_k, float(co.scale[k]), seed,
+                                           columns)
                 cuts = _fold_cuts(d, lims, float(gs.theta[0]), float(gs.theta[-1])) \
                     if lims and single else {}
                 if cuts:  # the exact engine changes chart there: the tables stop short
@@ -976,17 +1112,18 @@ class TabulatedOperation:
                         lo_c, hi_c = lo_c - 1e-6 * (hi - lo), hi_c + 1e-6 * (hi - lo)
                     nodes_c = max(8, 1 + math.ceil((nodes_k - 1) * (hi_c - lo_c) / (hi - lo)))
                     gs, lims = _branch_on_grid(d, lo_c, hi_c, nodes_c, float(co.scale[k]),
-                                               None)
+                                               None, columns)
                     lims = [lim for lim in lims if lim[0] not in cuts]
             self.periodic.append(per_k)
             self.node_q.append(gs.q)
             self.node_h.append(gs.h)
+            self.node_hp.append(gs.hp)
             for direction, lim_theta in lims:
                 self.limits.append((k, lim_theta, direction))
             grid = gs.theta
             self.grids.append(grid)
             self.ranges.append((float(grid[0]), float(grid[-1])))
-            rows = spec.rows(_BatchRows(d, kin, gs))
+            rows = columns(gs)
             # column layout: what the right-hand side reads first, the rest after
             order_rhs = ["I", "C", "Vg", "Mg"] + [f"p{i}" for i in mine] + \
                 [f"r{ri}" for ri in my_r] + [f"s{si}" for si in my_s] + \
@@ -1524,19 +1661,45 @@ class TabulatedOperation:
     def poses(self, k: int, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Assembly k's body coordinates q (x m, y m, angle rad per free body; shape
         (len(theta), nq)) and their coefficients h = dq/dθ at the coordinates ``theta``,
-        from not-a-knot splines through the exact configurations at the table nodes
-        (built on first use; the same spline and grid as the kernel's columns; periodic
-        ones for a periodic table, the angles accumulated over whole turns)."""
+        from the exact branch states at the table nodes: on each interval the quintic
+        Hermite curve through q, h and h' = d²q/dθ² at its two nodes (for q) and the
+        cubic one through h and h' (for h) — local, so that a result's samples cost no
+        spline solve over every node; a coordinate beyond the grid takes its end
+        interval's curves, as the kernel's interpolation does.  On a periodic table θ is
+        wrapped into the period and the bodies' angles get the whole turns wrapped off
+        (the period's turns of each angle, as :func:`_periodic_coefficients` takes
+        them)."""
         grid = self.grids[k]
-        nq = self.node_q[k].shape[1]
-        hit = self._pose_coef.get(k)
-        if hit is None:
-            data = np.hstack([self.node_q[k], self.node_h[k]])
-            hit = _periodic_coefficients(grid, data) if self.periodic[k] else \
-                (_spline_coefficients(grid, data), None)
-            self._pose_coef[k] = hit
-        v = self._at(k, hit[0], theta, hit[1])
-        return v[:, :nq], v[:, nq:]
+        Q, H, HP = self.node_q[k], self.node_h[k], self.node_hp[k]
+        th = np.atleast_1d(np.asarray(theta, float))
+        nint = len(grid) - 1
+        step = (float(grid[-1]) - float(grid[0])) / nint
+        turns = None
+        if self.periodic[k]:
+            x = (th - grid[0]) / step
+            off = ~((x >= 0.0) & (x <= nint))
+            turns = np.where(off, np.floor((th - grid[0]) / (nint * step)), 0.0)
+            th = th - turns * (nint * step)
+        i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
+        nq = Q.shape[1]
+        D = self._pose_nodes.get(k)
+        if D is None:  # (q, h, h' scaled by the spacing: L h, L² h') at every node
+            D = self._pose_nodes[k] = np.hstack([Q, step * H, (step * step) * HP])
+        a, b = D[i], D[i + 1]
+        s = ((th - grid[i]) / step)[:, None]
+        w = np.vander(s[:, 0], 6, increasing=True) @ _H5.T  # the quintic basis at s
+        q = (w[:, 0:1] * a[:, :nq] + w[:, 3:4] * b[:, :nq] + w[:, 1:2] * a[:, nq:2 * nq]
+             + w[:, 4:5] * b[:, nq:2 * nq] + w[:, 2:3] * a[:, 2 * nq:]
+             + w[:, 5:6] * b[:, 2 * nq:])
+        s2, s3 = s * s, s * s * s  # the cubic one, for h
+        h = ((2 * s3 - 3 * s2 + 1) * a[:, nq:2 * nq] + (s3 - 2 * s2 + s) * a[:, 2 * nq:]
+             + (3 * s2 - 2 * s3) * b[:, nq:2 * nq] + (s3 - s2) * b[:, 2 * nq:]) / step
+        if turns is not None:
+            jump = np.zeros(Q.shape[1])
+            turn = 2.0 * math.pi
+            jump[2::3] = turn * np.round((Q[-1, 2::3] - Q[0, 2::3]) / turn)
+            q = q + turns[:, None] * jump[None, :]
+        return q, h
 
     def column(self, k: int, col: int, theta: np.ndarray) -> np.ndarray:
         """Column ``col`` of assembly k's table (the kernel's splines) at the

@@ -14,7 +14,8 @@ contact, friction, reaction and latch quantities it integrates, from the tables 
 about 100× cheaper than the coupled engine's recorder, which solves the exact
 kinematics and reactions at every sample and which stays available as the reference
 (``recorder="exact"``, and where the tables do not carry a channel).  The two agree to
-about 1e-10 of each channel's scale (tests/validation/test_table_recorder.py).
+a few 1e-9 of each channel family's scale, the tables' accuracy
+(tests/validation/test_table_recorder.py).
 Consumers (the ledger, the breaker results, the plots) see one result type whichever
 engine ran; ``settings["recorded_by"]`` says which recorder did.
 
@@ -395,17 +396,22 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
     ts, Y, rows_p = _samples(pieces, events, opt)
     m_ = len(ts)
     n, nc = tab.n, tab.model.nc
-    lagged = bool(run.params.lagged)
-    MODE = np.empty((m_, 2 * n + nc + (tab.model.nj if lagged else 0)))
-    for i, pc in enumerate(rows_p):
-        MODE[i, :n] = pc.held
-        MODE[i, n:2 * n] = pc.direction
-        MODE[i, 2 * n:2 * n + nc] = pc.v_in
-    if lagged:  # each sample's friction loads: the ones its step held
-        for pc in {id(pc): pc for pc in rows_p}.values():
-            sel = np.flatnonzero([q is pc for q in rows_p])
-            MODE[sel, 2 * n + nc:] = (pc.sol.lag_at(ts[sel]) if pc.sol is not None
-                                      else pc.lag)
+    # each sample's mode is its piece's: one row per piece, gathered by the samples
+    index = {id(pc): j for j, pc in enumerate(pieces)}
+    which = np.fromiter((index[id(pc)] for pc in rows_p), np.int64, m_)
+    modes = np.empty((len(pieces), 2 * n + nc))
+    for j, pc in enumerate(pieces):
+        modes[j, :n] = pc.held
+        modes[j, n:2 * n] = pc.direction
+        modes[j, 2 * n:] = pc.v_in
+    MODE = modes[which]
+    if run.params.lagged:  # and each sample's friction loads: the ones its step held
+        lag = np.empty((m_, tab.model.nj))
+        for j, pc in enumerate(pieces):
+            sel = np.flatnonzero(which == j)
+            if sel.size:
+                lag[sel] = pc.sol.lag_at(ts[sel]) if pc.sol is not None else pc.lag
+        MODE = np.hstack([MODE, lag])
     p, w = run.params, tab.work()
     (A, LAM, FJ, LW, RT, E3, R1, C3, VG, CH, KIN), args = record_arrays(tab, m_)
     kern.record_samples(tab.model, p, w, np.bool_(friction != "off"),
@@ -480,7 +486,7 @@ def _record_tables(tab: TabulatedOperation, run: TabRun, co: CoupledOperation, o
     ch["energy.dissipated"] = Y[2 * n].copy()
     ch["energy.contact"] = Y[2 * n + 1:2 * n + 1 + nc].sum(axis=0)
     ch["energy.friction"] = Y[2 * n + 1 + nc:].sum(axis=0)
-    ch["energy.impact"] = np.array([pc.e_impact for pc in rows_p], float)
+    ch["energy.impact"] = np.array([pc.e_impact for pc in pieces], float)[which]
     mech = tab.mech
     wanted = [co.op.output] + ([pl.travel for pl in mech.breaker.poles]
                                if mech.breaker is not None else [])
@@ -534,8 +540,9 @@ def channels_at(tab: TabulatedOperation, run: TabRun, names: list[str] | tuple[s
     (s) of a kernel run that kept its trajectory, provider :data:`TABLE_PROVIDER`: each
     assembly's coordinate from the dense output (:func:`states_at`), each channel from
     the cubic spline the tables hold of it over its assembly's coordinate (the tables
-    reproduce the exact kinematics to about 1e-10 of each column's magnitude,
-    :func:`toggledyn.dynamics.tabulated.table_errors`).  ``names``: channels the tables
+    reproduce the exact kinematics to about 2e-9 of each column's magnitude, the
+    positions and travels far closer: :func:`toggledyn.dynamics.tabulated.table_errors`,
+    :data:`~toggledyn.dynamics.tabulated.TABLE_TOL`).  ``names``: channels the tables
     carry (``tab.channels``: the breaker's pole travels and the channels the tables
     were built with), or ``"theta"`` (the first assembly's coordinate).  Costs
     microseconds per sample instead of the exact provider's position solve."""
