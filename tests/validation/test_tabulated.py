@@ -173,9 +173,12 @@ def test_what_it_cannot_tabulate_is_refused(mech: td.Mechanism) -> None:
     assert tabulated_responses(mech, "close", ["t_final_s", "no_such_response"], {}) is None
     text = td.example_path("vacuum-breaker").read_text(encoding="utf-8")
     ev = ModelEvaluator(text, "vacuum-breaker", "close", ("latched",),
-                        (("engine", "tabulated"), ("t_end", 0.004), ("method", "rk4")))
-    with pytest.raises(ModelError, match="tabulated engine cannot"):
+                        (("engine", "tabulated"), ("t_end", 0.004), ("friction", "lagged")))
+    with pytest.raises(ModelError, match="tabulated engine cannot"):  # lagged needs RK4
         ev({"bodies.shaft.mass": 3.3})
+    rk4 = ModelEvaluator(text, "vacuum-breaker", "close", ("latched",),
+                         (("engine", "tabulated"), ("t_end", 0.004), ("method", "rk4")))
+    assert rk4.evaluate_with_engine({"bodies.shaft.mass": 3.3})[1] == "tabulated:geometry"
     tabled = replace(mech, forces=tuple(
         replace(f, table=((0.0, 0.0), (0.1, 1000.0))) if f.name == "closing" else f
         for f in mech.forces))
