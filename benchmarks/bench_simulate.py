@@ -7,7 +7,8 @@ coupled), the median and spread of N runs, and the set-up (compile + assembly) a
 ``compiled`` is what ``toggledyn run`` does by default (``engine.simulate_operation``,
 engine auto: fresh tables of the run's geometry, the compiled kernel, the channels
 recorded by the exact kinematics; the tables are cleared before each run so every run
-pays for them); ``adaptive`` and ``rk4`` are the exact single-assembly engine.  Timings are
+pays for them; ``compiled rk4`` its fixed-step RK4, with coupled and with the paper's
+lagged friction); ``adaptive`` and ``rk4`` are the exact single-assembly engine.  Timings are
 wall-clock on a shared machine: compare ratios measured in
 the same run, not absolute numbers across machines.
 """
@@ -31,6 +32,13 @@ def _compiled(mech: td.Mechanism, rtol: float, friction: str) -> None:
         mech, op, settings=CoupledSettings.of_operation(op, rtol=rtol, atol=rtol * 1e-2),
         friction=friction)
     assert res.settings["engine"] == "tabulated", res.settings.get("tabulated_refused")
+
+
+def _compiled_rk4(mech: td.Mechanism, friction: str) -> None:
+    """One RK4 run (dt = t_end/2000) on the compiled engine, tables built afresh."""
+    engine._TABLES.clear()
+    res = td.simulate(mech, integrator=td.RK4(), friction=friction, engine="auto")
+    assert res.settings["integrator"] == "kernel-rk4", res.settings
 
 
 def _time(fn, repeat: int) -> list[float]:  # type: ignore[no-untyped-def]
@@ -64,6 +72,10 @@ def main() -> None:
             "adaptive(1e-11) fric": lambda m=mech: td.simulate(m),
             "adaptive(1e-8) fric": lambda m=mech: td.simulate(m, integrator=loose),
             "rk4(t_end/2000) fric": lambda m=mech: td.simulate(m, integrator=td.RK4()),
+            "compiled rk4 fric": lambda m=mech: _compiled_rk4(m, "coupled"),
+            "compiled rk4 lagged": lambda m=mech: _compiled_rk4(m, "lagged"),
+            "rk4 lagged": lambda m=mech: td.simulate(m, integrator=td.RK4(),
+                                                     friction="lagged"),
         }
         for label, fn in cases.items():
             fn()  # warm-up
