@@ -103,49 +103,57 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _gauss(M: np.ndarray, y: np.ndarray, x: np.ndarray) -> bool:  # pragma: no cover - jit
+    """x with M x = y for one small square system, by Gaussian elimination with partial
+    pivoting; M and y are overwritten; False (x untouched) for a singular M.  Element
+    loops throughout: a slice assignment would compile numba's broadcast-shape checks
+    and their messages (seconds)."""
+    n = y.shape[0]
+    for c in range(n):
+        p = c
+        big = abs(M[c, c])
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > big:
+                big = abs(M[r, c])
+                p = r
+        if big == 0.0:
+            return False
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            y[c], y[p] = y[p], y[c]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    M[r, j] -= f * M[c, j]
+                y[r] -= f * y[c]
+    for c in range(n - 1, -1, -1):
+        acc = y[c]
+        for j in range(c + 1, n):
+            acc -= M[c, j] * x[j]
+        x[c] = acc / M[c, c]
+    return True
+
+
 @njit(cache=True, error_model="numpy")
 def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - jit
     """x with A[i] x[i] = b[i] for a stack of small square systems (N, n, n), (N, n):
-    Gaussian elimination with partial pivoting (NaN rows for a singular matrix)."""
+    :func:`_gauss` on each (NaN rows for a singular matrix)."""
     N, n, _ = A.shape
     x = np.empty((N, n))
     M = np.empty((n, n))
     y = np.empty(n)
+    xk = np.empty(n)
     for k in range(N):
-        for i in range(n):  # element loops: a slice assignment would compile numba's
-            y[i] = b[k, i]  # broadcast-shape checks and their messages (seconds)
+        for i in range(n):
+            y[i] = b[k, i]
             for j in range(n):
                 M[i, j] = A[k, i, j]
-        bad = False
-        for c in range(n):
-            p = c
-            big = abs(M[c, c])
-            for r in range(c + 1, n):
-                if abs(M[r, c]) > big:
-                    big = abs(M[r, c])
-                    p = r
-            if big == 0.0:
-                bad = True
-                break
-            if p != c:
-                for j in range(n):
-                    M[c, j], M[p, j] = M[p, j], M[c, j]
-                y[c], y[p] = y[p], y[c]
-            for r in range(c + 1, n):
-                f = M[r, c] / M[c, c]
-                if f != 0.0:
-                    for j in range(c + 1, n):
-                        M[r, j] -= f * M[c, j]
-                    y[r] -= f * y[c]
-        if bad:
-            for j in range(n):
-                x[k, j] = np.nan
-            continue
-        for c in range(n - 1, -1, -1):
-            acc = y[c]
-            for j in range(c + 1, n):
-                acc -= M[c, j] * x[k, j]
-            x[k, c] = acc / M[c, c]
+        ok = _gauss(M, y, xk)
+        for j in range(n):
+            x[k, j] = xk[j] if ok else np.nan
     return x
 
 
@@ -360,40 +368,15 @@ def _newton_rows(theta: np.ndarray, q: np.ndarray, tight: float, maxit: int,
         for _ in range(maxit):
             if not res >= tight:  # converged, or not finite: the row stays as it is
                 break
-            # dq = J⁻¹ F by Gaussian elimination with partial pivoting (as _lu_solve)
+            # dq = J⁻¹ F
             for i in range(n):
                 y[i] = F[i]
                 for j in range(n):
                     M[i, j] = J[i, j]
-            bad = False
-            for c in range(n):
-                p = c
-                big = abs(M[c, c])
-                for rr in range(c + 1, n):
-                    if abs(M[rr, c]) > big:
-                        big = abs(M[rr, c])
-                        p = rr
-                if big == 0.0:
-                    bad = True
-                    break
-                if p != c:
-                    for j in range(n):
-                        M[c, j], M[p, j] = M[p, j], M[c, j]
-                    y[c], y[p] = y[p], y[c]
-                for rr in range(c + 1, n):
-                    f = M[rr, c] / M[c, c]
-                    if f != 0.0:
-                        for j in range(c + 1, n):
-                            M[rr, j] -= f * M[c, j]
-                        y[rr] -= f * y[c]
-            if bad:
+            if not _gauss(M, y, dq):
                 break
             fin = True
-            for c in range(n - 1, -1, -1):
-                acc = y[c]
-                for j in range(c + 1, n):
-                    acc -= M[c, j] * dq[j]
-                dq[c] = acc / M[c, c]
+            for c in range(n):
                 if not abs(dq[c]) <= 1e308:
                     fin = False
             if not fin:  # singular to rounding: the row stays unsolved
