@@ -104,6 +104,18 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _pivot(M: np.ndarray, c: int) -> int:  # pragma: no cover - jit
+    """The row (c or below) of the largest |M[r, c]|: partial pivoting's choice."""
+    p = c
+    big = abs(M[c, c])
+    for r in range(c + 1, M.shape[0]):
+        if abs(M[r, c]) > big:
+            big = abs(M[r, c])
+            p = r
+    return p
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _gauss(M: np.ndarray, y: np.ndarray, x: np.ndarray) -> bool:  # pragma: no cover - jit
     """x with M x = y for one small square system, by Gaussian elimination with partial
     pivoting; M and y are overwritten; False (x untouched) for a singular M.  Element
@@ -111,13 +123,8 @@ def _gauss(M: np.ndarray, y: np.ndarray, x: np.ndarray) -> bool:  # pragma: no c
     and their messages (seconds)."""
     n = y.shape[0]
     for c in range(n):
-        p = c
-        big = abs(M[c, c])
-        for r in range(c + 1, n):
-            if abs(M[r, c]) > big:
-                big = abs(M[r, c])
-                p = r
-        if big == 0.0:
+        p = _pivot(M, c)
+        if M[p, c] == 0.0:
             return False
         if p != c:
             for j in range(n):
@@ -157,74 +164,74 @@ def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover -
     return x
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _lu_inverse(M: np.ndarray, perm: np.ndarray, X: np.ndarray) -> float:  # pragma: no cover - jit
+    """det M and, where it is not 0, M⁻¹ into X: LU factorization with partial pivoting
+    (P M = L U, M overwritten by the factors, ``perm`` by P), then U X = L⁻¹ P by forward
+    and back substitution on the rows of the permuted identity, skipping zero
+    multipliers (the Jacobians are sparse); X untouched for a singular M (det 0)."""
+    n = M.shape[0]
+    for i in range(n):
+        perm[i] = i
+    d = 1.0
+    for c in range(n):
+        p = _pivot(M, c)
+        if M[p, c] == 0.0:
+            return 0.0
+        if p != c:
+            d = -d
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            perm[c], perm[p] = perm[p], perm[c]
+        piv = M[c, c]
+        d *= piv
+        for r in range(c + 1, n):
+            f = M[r, c] / piv
+            M[r, c] = f  # the multiplier: L below the diagonal
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    M[r, j] -= f * M[c, j]
+    # forward: Y = L⁻¹ P (row i of P is the unit row e_perm[i])
+    for i in range(n):
+        for j in range(n):
+            X[i, j] = 0.0
+        X[i, perm[i]] = 1.0
+        for c in range(i):
+            f = M[i, c]
+            if f != 0.0:
+                for j in range(n):
+                    X[i, j] -= f * X[c, j]
+    # back: X = U⁻¹ Y
+    for i in range(n - 1, -1, -1):
+        for c in range(i + 1, n):
+            f = M[i, c]
+            if f != 0.0:
+                for j in range(n):
+                    X[i, j] -= f * X[c, j]
+        r_ = 1.0 / M[i, i]
+        for j in range(n):
+            X[i, j] *= r_
+    return d
+
+
 @njit(cache=True, error_model="numpy")
 def _inv_det(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - jit
-    """Inverses and determinants of a stack of small square matrices (N, n, n): LU
-    factorization with partial pivoting (P A = L U), the determinant from the pivots,
-    the inverse from U X = L⁻¹ P (forward and back substitution on the rows of the
-    permuted identity, skipping zero multipliers: the Jacobians are sparse); det 0 and
-    a NaN inverse for a singular matrix."""
+    """Inverses and determinants of a stack of small square matrices (N, n, n)
+    (:func:`_lu_inverse` on each); det 0 and a NaN inverse for a singular matrix."""
     N, n, _ = A.shape
     inv = np.empty((N, n, n))
     det = np.empty(N)
     M = np.empty((n, n))
     perm = np.empty(n, np.int64)
     for k in range(N):
-        for i in range(n):  # element loops (see _lu_solve)
-            perm[i] = i
+        for i in range(n):  # element loops (see _gauss)
             for j in range(n):
                 M[i, j] = A[k, i, j]
-        d = 1.0
-        for c in range(n):
-            p = c
-            big = abs(M[c, c])
-            for r in range(c + 1, n):
-                if abs(M[r, c]) > big:
-                    big = abs(M[r, c])
-                    p = r
-            if big == 0.0:
-                d = 0.0
-                break
-            if p != c:
-                d = -d
-                for j in range(n):
-                    M[c, j], M[p, j] = M[p, j], M[c, j]
-                perm[c], perm[p] = perm[p], perm[c]
-            piv = M[c, c]
-            d *= piv
-            for r in range(c + 1, n):
-                f = M[r, c] / piv
-                M[r, c] = f  # the multiplier: L below the diagonal
-                if f != 0.0:
-                    for j in range(c + 1, n):
-                        M[r, j] -= f * M[c, j]
-        det[k] = d
-        if d == 0.0:
+        det[k] = _lu_inverse(M, perm, inv[k])
+        if det[k] == 0.0:
             for i in range(n):
                 for j in range(n):
                     inv[k, i, j] = np.nan
-            continue
-        X = inv[k]
-        # forward: Y = L⁻¹ P (row i of P is the unit row e_perm[i])
-        for i in range(n):
-            for j in range(n):
-                X[i, j] = 0.0
-            X[i, perm[i]] = 1.0
-            for c in range(i):
-                f = M[i, c]
-                if f != 0.0:
-                    for j in range(n):
-                        X[i, j] -= f * X[c, j]
-        # back: X = U⁻¹ Y
-        for i in range(n - 1, -1, -1):
-            for c in range(i + 1, n):
-                f = M[i, c]
-                if f != 0.0:
-                    for j in range(n):
-                        X[i, j] -= f * X[c, j]
-            r = 1.0 / M[i, i]
-            for j in range(n):
-                X[i, j] *= r
     return inv, det
 
 
@@ -448,7 +455,7 @@ def _finish_rows(J: np.ndarray, phi: np.ndarray, P: np.ndarray, rel: np.ndarray,
                  pri_i: np.ndarray, pri_f: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - jit
     """Per row of the Jacobians ``J`` (N, n, n): J⁻¹, written over J in place (the
-    factorization of :func:`_inv_det`: no second table-sized array, whose first touch
+    factorization of :func:`_lu_inverse`: no second table-sized array, whose first touch
     costs as much as the arithmetic), det J, h = J⁻¹ e_θ (the last column) and
     h' = −J⁻¹ Γ(q, h) (:func:`_gamma_row`); det 0 and NaN J⁻¹, h, h' where J is
     singular.  Returns (det, h, hp)."""
@@ -462,59 +469,16 @@ def _finish_rows(J: np.ndarray, phi: np.ndarray, P: np.ndarray, rel: np.ndarray,
     for k in range(N):
         X = J[k]
         for i in range(n):
-            perm[i] = i
             for j in range(n):
                 M[i, j] = X[i, j]
-        d = 1.0
-        for c in range(n):
-            p = c
-            big = abs(M[c, c])
-            for r in range(c + 1, n):
-                if abs(M[r, c]) > big:
-                    big = abs(M[r, c])
-                    p = r
-            if big == 0.0:
-                d = 0.0
-                break
-            if p != c:
-                d = -d
-                for j in range(n):
-                    M[c, j], M[p, j] = M[p, j], M[c, j]
-                perm[c], perm[p] = perm[p], perm[c]
-            piv = M[c, c]
-            d *= piv
-            for r in range(c + 1, n):
-                f = M[r, c] / piv
-                M[r, c] = f
-                if f != 0.0:
-                    for j in range(c + 1, n):
-                        M[r, j] -= f * M[c, j]
-        det[k] = d
-        if d == 0.0:
+        det[k] = _lu_inverse(M, perm, X)
+        if det[k] == 0.0:
             for i in range(n):
                 h[k, i] = np.nan
                 hp[k, i] = np.nan
                 for j in range(n):
                     X[i, j] = np.nan
             continue
-        for i in range(n):  # forward: L⁻¹ P
-            for j in range(n):
-                X[i, j] = 0.0
-            X[i, perm[i]] = 1.0
-            for c in range(i):
-                f = M[i, c]
-                if f != 0.0:
-                    for j in range(n):
-                        X[i, j] -= f * X[c, j]
-        for i in range(n - 1, -1, -1):  # back: U⁻¹
-            for c in range(i + 1, n):
-                f = M[i, c]
-                if f != 0.0:
-                    for j in range(n):
-                        X[i, j] -= f * X[c, j]
-            r_ = 1.0 / M[i, i]
-            for j in range(n):
-                X[i, j] *= r_
         for i in range(n):
             h[k, i] = X[i, n - 1]
         _gamma_row(h[k], phi[k], P[k], rel[k], sysi, sysf, pb, rev, pri_i, pri_f, g)
