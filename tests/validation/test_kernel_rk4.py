@@ -34,7 +34,7 @@ def _first_event(res: td.SimulationResult) -> float:
 @pytest.mark.parametrize("name", ["fourbar-toggle", "slider-crank-toggle"])
 def test_the_kernels_rk4_is_the_single_assembly_engines(name: str, friction: str) -> None:
     """Same method, same steps (dt = t_end/2000), another provider: the stop condition's
-    instant agrees to 1e-10 s (measured 4e-15 to 1.7e-12 s); on the common step grid (runs
+    instant agrees to 1e-10 s (measured 4e-14 to 1.7e-12 s); on the common step grid (runs
     ending at a step 80 % of the way to the stop) the state and every joint's friction
     energy agree to 1e-8 relative; both close their books to 1e-4 (the RK4 error of the
     default step; the lagged scheme's is its own)."""
