@@ -227,9 +227,10 @@ def _check_options(args: argparse.Namespace) -> None:
     if method == "adaptive" and getattr(args, "dt", None) is not None:
         raise OptionError("--dt is the step of --method rk4; the adaptive integrator "
                           "chooses its own steps (set its accuracy with --rtol / --atol)")
-    if method == "rk4" and (args.rtol is not None or args.atol is not None):
-        raise OptionError("--rtol / --atol set the adaptive integrator; --method rk4 takes a "
-                          "fixed step, --dt")
+    if method == "rk4" and any(getattr(args, k, None) is not None
+                               for k in ("rtol", "atol", "max_step", "t_out")):
+        raise OptionError("--rtol / --atol / --max-step / --t-out set the adaptive "
+                          "integrator; --method rk4 takes a fixed step, --dt")
     if args.friction == "lagged" and method != "rk4":
         raise OptionError("--friction lagged (the paper's one-step lag) needs the fixed-step "
                           "integrator: add --method rk4, or use --friction coupled")
