@@ -125,7 +125,8 @@ Path_ = tuple[Any, ...]
 #: free-text fields: any text is valid there
 TEXT_FREE = {"name", "description"}
 #: fields where a list of texts is as valid as one text
-LIST_OK = {"responses", "histograms", "springs", "constraints", "success", "locked"}
+LIST_OK = {"responses", "histograms", "springs", "constraints", "success", "locked",
+           "instances"}  # lists whose length is free (a group's instances: how many poles)
 #: fields that must be > 0 or >= 0 (a negated non-zero value is an error)
 POSITIVE = {"mass", "inertia", "stiffness", "pin_radius", "t_end", "damping", "free_length",
             "length", "gap", "rest_speed", "wave_speed", "radius", "restitution", "mu",
