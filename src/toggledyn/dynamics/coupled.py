@@ -795,6 +795,10 @@ class _Piece:
     e_impact: float
     resting: list[list[HardStop]] | None = None
     stuck: list[list[int]] | None = None
+    #: a compiled run's piece of one instant with lagged friction: the loads it holds
+    #: (a longer piece's are its dense output's, :meth:`_DenseDP5.lag_at` in
+    #: :mod:`toggledyn.dynamics.trajectory`)
+    lag: np.ndarray | None = None
 
 
 @dataclass

@@ -33,7 +33,7 @@ import dataclasses
 import hashlib
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from toggledyn.errors import ModelError
 from toggledyn.model.elements import Mechanism, Operation, StopCondition, joint_rubs
@@ -268,10 +268,13 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
     extra = (out,) if out not in (None, "theta") and output_is_geometric(mech, out) else ()
     tab = tables_for(mech, op.name, friction=table_friction, stops=stops, channels=extra)
     step = {"h_fixed": float(dt), "lagged": friction == "lagged"} if fixed else {}
-    p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
-                  omega0s=omega0s, guesses=guesses)
-    p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
-                   max_events=int(settings.max_events), **step)
+
+    def start(tab: TabulatedOperation) -> Any:  # the kernel parameters of this run
+        p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
+                      omega0s=omega0s, guesses=guesses)
+        return p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
+                          max_events=int(settings.max_events), **step)
+    p = start(tab)
     from toggledyn.dynamics.guards import GuardError, Limits, describe_coordinate
 
     wall = (limits or Limits()).max_wall_s
@@ -283,10 +286,7 @@ def simulate_operation(mech: Mechanism, op: Operation, *, settings: CoupledSetti
         if any(wide.periodic):
             left = run.t_final
             tab = wide
-            p = tab.start(mech, t_end=t_end, free_lengths=free_lengths, theta0s=theta0s,
-                          omega0s=omega0s, guesses=guesses)
-            p = p._replace(rtol=float(settings.rtol), atol=float(settings.atol),
-                           max_events=int(settings.max_events), **step)
+            p = start(tab)
             run = tab.run(p, record=4096, max_wall_s=wall)
     if run.status == "wall":
         where = describe_coordinate(tab.assemblies, [d.system.drive_kind == "revolute"

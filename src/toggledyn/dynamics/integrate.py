@@ -454,6 +454,8 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
         if engine is not None and engine not in ("auto", "tabulated", "coupled", "exact"):
             raise ModelError(f"engine must be one of auto, tabulated, coupled, exact; got "
                              f"{engine!r}", "simulation")
+        th = {op_.coordinate: float(theta0)} if theta0 is not None else None
+        om = {op_.coordinate: float(omega0)} if omega0 is not None else None
         if not several and engine not in (None, "exact"):
             # the rule of `toggledyn run`: the exact run below is this function's own
             if isinstance(integrator, RK4):  # the kernel's RK4 (lagged friction too)
@@ -468,39 +470,30 @@ def simulate(mech: Mechanism, operation: Operation | str | None = None, *,
                 return simulate(mech, op_, integrator=integrator, friction=friction,
                                 theta0=theta0, omega0=omega0, t_end=t_end, stops=stops,
                                 max_phases=max_phases, limits=limits, engine="exact")
-            th = {op_.coordinate: float(theta0)} if theta0 is not None else None
-            om = {op_.coordinate: float(omega0)} if omega0 is not None else None
             return simulate_operation(mech, op_, settings=cs, friction=friction,
                                       t_end=t_end, stops=stops, theta0s=th, omega0s=om,
                                       limits=limits, engine=engine, exact=exact_run)
-        if several and isinstance(integrator, RK4):  # on the compiled engine only
-            if engine in ("coupled", "exact"):
-                raise ModelError("the fixed-step RK4 method of an operation with contacts or "
-                                 "several assemblies runs on the compiled engine: use engine "
-                                 "'auto' or 'tabulated', or integrator=Adaptive()",
-                                 f"operation {op_.name}")
-            th = {op_.coordinate: float(theta0)} if theta0 is not None else None
-            om = {op_.coordinate: float(omega0)} if omega0 is not None else None
-            return simulate_operation(
-                mech, op_, settings=rk4_settings(integrator, op_.t_end if t_end is None
-                                                  else t_end),
-                friction=friction, t_end=t_end, stops=stops, theta0s=th, omega0s=om,
-                limits=limits, engine=engine or "auto")
         if several:
-            default = Adaptive()
-            # the coupled engine's own defaults stand unless a value was set (by keyword,
-            # an integrator given, or the operation table)
-            chosen = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
-            for k in ("rtol", "atol"):
-                if k not in chosen and getattr(op_, k) is not None and not explicit:
-                    chosen[k] = getattr(op_, k)
-                elif k not in chosen and getattr(integrator, k) != getattr(default, k):
-                    chosen[k] = getattr(integrator, k)
-            cs = CoupledSettings(
-                method=integrator.method, **chosen, max_step=integrator.max_step,
-                n_out=max(integrator.n_out, 801), t_out=integrator.t_out)
-            th = {op_.coordinate: float(theta0)} if theta0 is not None else None
-            om = {op_.coordinate: float(omega0)} if omega0 is not None else None
+            if isinstance(integrator, RK4):  # on the compiled engine only
+                if engine in ("coupled", "exact"):
+                    raise ModelError("the fixed-step RK4 method of an operation with contacts "
+                                     "or several assemblies runs on the compiled engine: use "
+                                     "engine 'auto' or 'tabulated', or integrator=Adaptive()",
+                                     f"operation {op_.name}")
+                cs = rk4_settings(integrator, op_.t_end if t_end is None else t_end)
+            else:
+                default = Adaptive()
+                # the coupled engine's own defaults stand unless a value was set (by
+                # keyword, an integrator given, or the operation table)
+                chosen = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
+                for k in ("rtol", "atol"):
+                    if k not in chosen and getattr(op_, k) is not None and not explicit:
+                        chosen[k] = getattr(op_, k)
+                    elif k not in chosen and getattr(integrator, k) != getattr(default, k):
+                        chosen[k] = getattr(integrator, k)
+                cs = CoupledSettings(
+                    method=integrator.method, **chosen, max_step=integrator.max_step,
+                    n_out=max(integrator.n_out, 801), t_out=integrator.t_out)
             return simulate_operation(mech, op_, settings=cs, friction=friction,
                                       t_end=t_end, stops=stops, theta0s=th, omega0s=om,
                                       limits=limits, engine=engine or "auto")

@@ -89,7 +89,6 @@ from toggledyn.dynamics.kinetostatics import Kinetostatics
 from toggledyn.errors import LockupError, ModelError
 from toggledyn.kinematics.batch import BatchKinematics, GridStates, _hermite5
 from toggledyn.kinematics.channels import coefficient, evaluate, joint_coordinate
-from toggledyn.kinematics.path import _H5
 from toggledyn.kinematics.system import KinState, System
 from toggledyn.model.channels import Channel, parse_output
 from toggledyn.model.elements import (
@@ -258,10 +257,10 @@ _COARSE = 8
 
 
 def _hermite3(t: np.ndarray, x: np.ndarray, q: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """The cubic Hermite curves through the configurations ``q`` (N, nq) and their
-    coefficients ``h`` = dq/dθ at the uniform nodes ``x`` (N,), at θ = ``t`` (clamped to
-    the end intervals): (len(t), nq) — a nearby geometry's branch read on another grid,
-    as a predictor."""
+    """The cubic Hermite curves through the values ``q`` (N, nq) and their derivatives
+    ``h`` at the uniform nodes ``x`` (N,), at ``t`` (an end interval's curve beyond the
+    grid): (len(t), nq) — a nearby geometry's branch read on another grid (q and dq/dθ),
+    or the velocity coefficients between the nodes (dq/dθ and d²q/dθ²)."""
     step = (float(x[-1]) - float(x[0])) / (len(x) - 1)
     i = np.clip(np.floor((t - x[0]) / step).astype(np.int64), 0, len(x) - 2)
     s = ((t - x[i]) / step)[:, None]
@@ -369,13 +368,12 @@ def _branch_on_grid(d: Dynamics, lo: float, hi: float, nodes: int, scale: float,
         if check and complete and gs is not None:
             n = _node_count(nodes, len(grid), _midpoint_error(grid, columns(gs)))
             if n != len(grid):
-                cs = gs
                 fine = np.linspace(lo, hi, n)
                 pos = np.clip(np.searchsorted(grid, fine, side="right") - 1, 0,
                               len(grid) - 2)
-                guess = _hermite5(fine, grid[pos], cs.q[pos], cs.h[pos], cs.hp[pos],
-                                  grid[pos + 1], cs.q[pos + 1], cs.h[pos + 1],
-                                  cs.hp[pos + 1])
+                guess = _hermite5(fine, grid[pos], gs.q[pos], gs.h[pos], gs.hp[pos],
+                                  grid[pos + 1], gs.q[pos + 1], gs.h[pos + 1],
+                                  gs.hp[pos + 1])
                 j0 = int(np.argmin(np.abs(fine - path.theta0)))
                 gs, complete = bk.march(fine, j0, guess[j0], path.tol, path.scale,
                                         guess=guess, coarse=1)
@@ -492,6 +490,18 @@ def _periodic_coefficients(x: np.ndarray, y: np.ndarray,
     c[:, 2] = s
     c[:, 3] = y[:-1]
     return c, jump
+
+
+def _wrapped(grid: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A periodic table's coordinates ``theta`` (rad) read in its period ``grid``: (θ
+    wrapped in by whole periods where it lies off the grid, the number of periods taken
+    off) — the kernel's :func:`~toggledyn.dynamics._kernel._wrapped`, vectorized."""
+    nint = len(grid) - 1
+    period = float(grid[-1]) - float(grid[0])
+    x = (theta - grid[0]) / (period / nint)
+    off = ~((x >= 0.0) & (x <= nint))
+    turns = np.where(off, np.floor((theta - grid[0]) / period), 0.0)
+    return theta - turns * period, turns
 
 
 def _closes(s: System, gs: GridStates) -> bool:
@@ -1013,7 +1023,6 @@ class TabulatedOperation:
         self.node_q: list[np.ndarray] = []  # each assembly's configurations at its nodes
         self.node_h: list[np.ndarray] = []  # and their velocity coefficients dq/dθ
         self.node_hp: list[np.ndarray] = []  # and d²q/dθ²
-        self._pose_nodes: dict[int, np.ndarray] = {}  # the three, stacked (poses)
         reused: list[int] = []  # assemblies whose table is ``like``'s
         for k in range(n):
             d = co.dyn[k]
@@ -1676,24 +1685,11 @@ class TabulatedOperation:
         step = (float(grid[-1]) - float(grid[0])) / nint
         turns = None
         if self.periodic[k]:
-            x = (th - grid[0]) / step
-            off = ~((x >= 0.0) & (x <= nint))
-            turns = np.where(off, np.floor((th - grid[0]) / (nint * step)), 0.0)
-            th = th - turns * (nint * step)
+            th, turns = _wrapped(grid, th)
         i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
-        nq = Q.shape[1]
-        D = self._pose_nodes.get(k)
-        if D is None:  # (q, h, h' scaled by the spacing: L h, L² h') at every node
-            D = self._pose_nodes[k] = np.hstack([Q, step * H, (step * step) * HP])
-        a, b = D[i], D[i + 1]
-        s = ((th - grid[i]) / step)[:, None]
-        w = np.vander(s[:, 0], 6, increasing=True) @ _H5.T  # the quintic basis at s
-        q = (w[:, 0:1] * a[:, :nq] + w[:, 3:4] * b[:, :nq] + w[:, 1:2] * a[:, nq:2 * nq]
-             + w[:, 4:5] * b[:, nq:2 * nq] + w[:, 2:3] * a[:, 2 * nq:]
-             + w[:, 5:6] * b[:, 2 * nq:])
-        s2, s3 = s * s, s * s * s  # the cubic one, for h
-        h = ((2 * s3 - 3 * s2 + 1) * a[:, nq:2 * nq] + (s3 - 2 * s2 + s) * a[:, 2 * nq:]
-             + (3 * s2 - 2 * s3) * b[:, nq:2 * nq] + (s3 - s2) * b[:, 2 * nq:]) / step
+        q = _hermite5(th, grid[i], Q[i], H[i], HP[i], grid[i + 1], Q[i + 1], H[i + 1],
+                      HP[i + 1])
+        h = _hermite3(th, grid, H, HP)
         if turns is not None:
             jump = np.zeros(Q.shape[1])
             turn = 2.0 * math.pi
@@ -1725,10 +1721,7 @@ class TabulatedOperation:
         step = (float(grid[-1]) - float(grid[0])) / nint
         turns = None
         if jump is not None:
-            x = (th - grid[0]) / step
-            off = ~((x >= 0.0) & (x <= nint))
-            turns = np.where(off, np.floor((th - grid[0]) / (nint * step)), 0.0)
-            th = th - turns * (nint * step)
+            th, turns = _wrapped(grid, th)
         i = np.clip(np.floor((th - grid[0]) / step).astype(np.int64), 0, nint - 1)
         dx = (th - (grid[0] + i * step))[:, None]
         c = coef[i]  # (len(theta), 4, ncol)

@@ -135,10 +135,8 @@ def _pieces(tab: TabulatedOperation, run: TabRun) -> list[Any]:
             pieces.append(_Piece(float(T[a]), float(T[b - 1]), sol, Y[a].copy(), direction,
                                  held, v_in, e_imp))
         else:
-            pc = _Piece(float(T[a]), float(T[a]), None, Y[a].copy(), direction, held, v_in,
-                        e_imp)
-            pc.lag = None if lag is None else lag[0]  # type: ignore[attr-defined]
-            pieces.append(pc)
+            pieces.append(_Piece(float(T[a]), float(T[a]), None, Y[a].copy(), direction,
+                                 held, v_in, e_imp, lag=None if lag is None else lag[0]))
     return pieces
 
 

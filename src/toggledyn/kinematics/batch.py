@@ -144,26 +144,6 @@ def _gauss(M: np.ndarray, y: np.ndarray, x: np.ndarray) -> bool:  # pragma: no c
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def _lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - jit
-    """x with A[i] x[i] = b[i] for a stack of small square systems (N, n, n), (N, n):
-    :func:`_gauss` on each (NaN rows for a singular matrix)."""
-    N, n, _ = A.shape
-    x = np.empty((N, n))
-    M = np.empty((n, n))
-    y = np.empty(n)
-    xk = np.empty(n)
-    for k in range(N):
-        for i in range(n):
-            y[i] = b[k, i]
-            for j in range(n):
-                M[i, j] = A[k, i, j]
-        ok = _gauss(M, y, xk)
-        for j in range(n):
-            x[k, j] = xk[j] if ok else np.nan
-    return x
-
-
 @njit(cache=True, error_model="numpy", inline="always")
 def _lu_inverse(M: np.ndarray, perm: np.ndarray, X: np.ndarray) -> float:  # pragma: no cover - jit
     """det M and, where it is not 0, M⁻¹ into X: LU factorization with partial pivoting
@@ -696,7 +676,8 @@ class BatchKinematics:
         ``tight`` (default ``tol``) while they may, so that the configurations are
         accurate well below ``tol`` when the predictors were far.  ``compiled``: the
         iteration, inverse and Γ row by row in compiled code (:func:`_newton_rows`,
-        :func:`_finish_rows`; compiled on first use and cached on disk) instead of the
+        :func:`_finish_rows`; compiled on first use and cached on disk; for a square
+        driven Jacobian, as every single-coordinate assembly has) instead of the
         array-wise numpy methods and :mod:`numpy.linalg` (the reference).
 
         Returns (ok mask, q, h, hp, P, rel, detJ, Jinv).
@@ -724,17 +705,10 @@ class BatchKinematics:
             if not act.any():
                 break
             rows = np.nonzero(act)[0]
-            if compiled:
-                dq = _lu_solve(np.ascontiguousarray(J[rows]), np.ascontiguousarray(F[rows]))
-                fin = np.all(np.isfinite(dq), axis=1)  # singular: the row stays unsolved
-                if not fin.any():
-                    break
-                rows, dq = rows[fin], dq[fin]
-            else:
-                try:
-                    dq = np.linalg.solve(J[rows], F[rows][..., None])[..., 0]
-                except np.linalg.LinAlgError:
-                    break
+            try:
+                dq = np.linalg.solve(J[rows], F[rows][..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
             if len(rows) == len(q):  # every row: no gather and scatter
                 q -= dq
                 F, _r, phi, P, rel = self.residual(q, theta)
@@ -750,8 +724,6 @@ class BatchKinematics:
             act[:] = False
             act[rows] = ~(res[rows] < tight) & np.all(np.isfinite(Fr), axis=1)
         ok = res < tol
-        if compiled:
-            return self._finish(ok, q, J, phi, P, rel)
         Jinv = np.full_like(J, np.nan)
         det = np.linalg.det(J)
         good = ok & (np.abs(det) > 0)
